@@ -1,0 +1,28 @@
+# Two commands on a fresh machine: `make test` and `make bench`.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: test bench lint install clean
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+test: lint
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(VENV)/bin/qrbench bench --out reports/out
+	$(PY) -m pytest -q benchmarks --benchmark-only --benchmark-min-rounds=5
+
+clean:
+	rm -rf $(VENV) reports/out .pytest_cache .benchmarks

@@ -1,0 +1,239 @@
+"""``qrbench``: the command-line tool over cases, the planner and every registered solver.
+
+Exit codes: 0 success, 2 bad input or a run refused as predicted unstable, 3 a run that
+diverged (its output up to the divergence is still written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import fields
+
+import numpy as np
+
+from solvers import base, planner
+from solvers.base import SolverError
+from solvers.mechanism import Mechanism, MechanismError
+from solvers.signal import spectrum
+
+from .cases import BUILTIN, DESCRIPTIONS, load_case
+from .io import atomic_write_csv
+
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+
+
+class UsageError(Exception):
+    """Bad command-line input; reported as one line with exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, never the usage block
+        raise UsageError(message)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="qrbench", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sub.add_parser("cases", help="list the built-in cases")
+    sub.add_parser("solvers", help="list the registered solvers")
+
+    def common(p):
+        p.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
+        p.add_argument("--solver", required=True, help="a registered solver name")
+        p.add_argument("--dt", type=_positive_float, required=True, help="time step [s]")
+        p.add_argument(
+            "--set", action="append", default=[], metavar="KEY=VALUE",
+            help="override a mechanism field or set a solver option (repeatable)",
+        )  # fmt: skip
+
+    plan = sub.add_parser("plan", help="stability of every grid up to a bound")
+    common(plan)
+    plan.add_argument("--max-grid", type=_positive_int, help="largest grid integer to list")
+    plan.add_argument("--grid", help="one grid: its verdict and largest stable dt")
+    plan.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    run = sub.add_parser("run", help="run one simulation")
+    common(run)
+    run.add_argument("--grid", required=True, help="the solver's grid spec, e.g. 36 or 14,14")
+    run.add_argument("--revolutions", type=_positive_float, default=5.0)
+    run.add_argument("--samples", type=_positive_int, default=4001)
+    run.add_argument("--out", help="CSV of t, v_tip, x1")
+    run.add_argument("--spectrum", help="CSV of f_hz, amplitude of v_tip")
+    run.add_argument("--json", action="store_true", help="print a JSON summary")
+    run.add_argument("--force", action="store_true", help="run even if predicted unstable")
+    return parser
+
+
+def _split_settings(pairs: list[str], solver_cls) -> tuple[dict, dict]:
+    """--set pairs -> (mechanism changes, solver options); unknown keys are errors."""
+    mech_fields = {f.name: f for f in fields(Mechanism)}
+    mech, opts = {}, {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"--set: expected KEY=VALUE, got {pair!r}")
+        if key in mech_fields:
+            if key in ("units", "name"):
+                mech[key] = value
+            else:
+                try:
+                    mech[key] = float(value)
+                except ValueError:
+                    raise UsageError(f"--set {key}: must be a number, got {value!r}") from None
+        elif key in solver_cls.options:
+            opts[key] = value
+        else:
+            known = sorted(set(mech_fields) - {"name"} | set(solver_cls.options))
+            raise UsageError(f"--set: unknown key {key!r} (known: {', '.join(known)})")
+    return mech, opts
+
+
+def _setup(args):
+    solver_cls = base.get(args.solver)
+    mech_changes, opts = _split_settings(args.set, solver_cls)
+    mech = load_case(args.case)
+    if mech_changes:
+        mech = mech.with_(**mech_changes)
+    return mech, solver_cls(**opts)
+
+
+def cmd_cases(args) -> int:
+    print(f"{'case':5} {'units':9} {'L':>8} {'H':>8} {'r':>8} {'EI':>11} {'rhoA':>10} "
+          f"{'m_BC':>6} {'m_C':>5} {'theta_dot':>9}  description")  # fmt: skip
+    for name in BUILTIN:
+        m = load_case(name)
+        print(
+            f"{name:5} {m.units:9} {m.L:8.5g} {m.H:8.5g} {m.r:8.5g} {m.EI:11.5g} "
+            f"{m.rhoA:10.5g} {m.m_BC:6.4g} {m.m_C:5.3g} {m.theta_dot:9.4g}  {DESCRIPTIONS[name]}"
+        )
+    return 0
+
+
+def cmd_solvers(args) -> int:
+    for name in sorted(base.available()):
+        cls = base.get(name)
+        opts = ", ".join(f"{k}={v}" for k, v in cls.options.items()) or "no options"
+        print(f"{name:14} grid {cls.grid_help}; {opts}")
+    return 0
+
+
+def _jsonable(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else "inf"
+    return value
+
+
+def cmd_plan(args) -> int:
+    mech, solver = _setup(args)
+    if args.grid:
+        grid = solver.parse_grid(args.grid)
+        rows = [planner.row(solver, mech, grid, args.dt)]
+    else:
+        rows = planner.plan(solver, mech, args.dt, args.max_grid)
+    if args.json:
+        print(json.dumps([{k: _jsonable(v) for k, v in r.items()} for r in rows], indent=1))
+        return 0
+    keys = [k for k in rows[0] if k not in ("grid", "stable", "violated")]
+    print(f"{mech.name or args.case} {solver.name} dt = {args.dt:g} s")
+    print(f"{'grid':>8} {'stable':>7} " + " ".join(f"{k:>12}" for k in keys))
+    for r in rows:
+        cells = []
+        for k in keys:
+            v = r[k]
+            cells.append(f"{str(v):>12}" if isinstance(v, bool) else f"{v:12.4g}")
+        print(f"{r['grid']:>8} {('yes' if r['stable'] else 'no'):>7} " + " ".join(cells))
+    return 0
+
+
+def cmd_run(args) -> int:
+    mech, solver = _setup(args)
+    grid = solver.parse_grid(args.grid)
+    verdict = solver.stability(mech, grid, args.dt)
+    if not verdict.stable and not args.force:
+        near = planner.nearest_stable(solver, mech, grid, args.dt)
+        hint = f"; nearest admissible grids at this dt: {', '.join(near)}" if near else ""
+        raise UsageError(
+            f"{solver.name} grid {args.grid} at dt = {args.dt:g} s is predicted unstable: "
+            f"{'; '.join(verdict.violated)}{hint} (use --force to run it anyway)"
+        )
+    if mech.theta_dot == 0.0:
+        raise UsageError("--revolutions needs theta_dot > 0")
+    sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples)
+    if args.out:
+        atomic_write_csv(args.out, {"t": sol.t, "v_tip": sol.v_tip, "x1": sol.x1})
+    if args.spectrum:
+        f_hz, amp = spectrum(sol.t, sol.v_tip)
+        atomic_write_csv(args.spectrum, {"f_hz": f_hz, "amplitude": amp})
+    max_abs = float(np.max(np.abs(sol.v_tip))) if sol.v_tip.size else 0.0
+    summary = {
+        "case": mech.name or args.case,
+        "solver": solver.name,
+        "grid": solver.grid_str(grid),
+        "dt": args.dt,
+        "status": sol.status,
+        "t_diverged": sol.t_diverged,
+        "steps": sol.steps,
+        "max_abs_v_tip": max_abs,
+        "units": mech.length_unit,
+        "cpu_s": sol.cpu_s,
+        "compile_s": sol.compile_s,
+        "predicted_stable": verdict.stable,
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        tail = f" at t = {sol.t_diverged:.6g} s" if sol.t_diverged is not None else ""
+        print(
+            f"{summary['case']} {solver.name} grid {summary['grid']} dt {args.dt:g} s: "
+            f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
+            f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu"
+        )
+    return EXIT_DIVERGED if sol.status == "diverged" else 0
+
+
+COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run}
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UsageError, MechanismError, SolverError) as exc:
+        print(f"qrbench: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        sys.stderr.close()  # the reader went away (e.g. `| head`): nothing left to report
+        return 0
+    except OSError as exc:
+        print(f"qrbench: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

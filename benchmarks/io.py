@@ -1,0 +1,32 @@
+"""Atomic output: write a temporary file beside the target, then rename it into place, so an
+interrupted job never leaves a half-written file under the requested name."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp)`` on a temporary path in the target's folder, then rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_csv(path: str | Path, columns: dict) -> Path:
+    """A CSV whose columns are the dict's keys, in order."""
+    frame = pd.DataFrame(columns)
+    return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))

@@ -1,0 +1,269 @@
+"""The one solver interface, and the registry that finds solvers by name.
+
+A method subclasses ``Solver``, declares its grid and options as class data, and fills three
+hooks: ``check_grid`` (which grids the scheme can represent at all), ``stability`` (its own
+predicted stability) and ``integrate`` (the time loop). Everything shared, from step
+counting and sampling to CPU timing, divergence flags and NaN trimming, lives here once.
+Solvers are found through the ``qrbench.solvers`` entry-point group, so a package outside
+this repository adds one by declaring an entry point.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from typing import ClassVar
+
+import numpy as np
+
+from .kinematics import kinematics
+from .mechanism import Mechanism
+
+ENTRY_POINT_GROUP = "qrbench.solvers"
+
+Grid = tuple[int, ...]
+
+
+class SolverError(ValueError):
+    """Bad grid, option or request; the message is one line for the user."""
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A solver's predicted stability for (mechanism, grid, dt).
+
+    ``criteria`` holds the dimensionless criterion numbers (e.g. ``mu_f``), ``checks`` the
+    pass/fail conditions that do not depend on dt (e.g. ``geometry_ok``), ``violated`` one
+    line per failed condition, and ``dt_max`` the largest stable time step [s] for the grid
+    (``inf`` for an unconditionally stable scheme, 0 when no dt helps).
+    """
+
+    stable: bool
+    criteria: dict[str, float] = field(default_factory=dict)
+    checks: dict[str, bool] = field(default_factory=dict)
+    violated: tuple[str, ...] = ()
+    dt_max: float = math.inf
+
+
+@dataclass
+class Solution:
+    """What every solver returns. Times in s, deflections in the case's length unit.
+
+    ``x_snap``/``v_snap`` (snapshots x nodes) hold v over physical x at ``t_snap`` when
+    snapshots were requested. After a divergence the arrays end at the last finite sample.
+    """
+
+    t: np.ndarray
+    v_tip: np.ndarray
+    x1: np.ndarray
+    status: str  # "completed" or "diverged"
+    t_diverged: float | None
+    steps: int
+    cpu_s: float
+    compile_s: float
+    units: str
+    t_snap: np.ndarray | None = None
+    x_snap: np.ndarray | None = None
+    v_snap: np.ndarray | None = None
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+
+@dataclass
+class Raw:
+    """What ``integrate`` hands back: samples at the requested steps, and where it stopped."""
+
+    v_tip: np.ndarray
+    x_snap: np.ndarray | None
+    v_snap: np.ndarray | None
+    steps_done: int
+    diverged: bool
+
+
+class Solver(ABC):
+    """Base of all methods. Subclasses set the class data and implement the hooks."""
+
+    name: ClassVar[str]
+    grid_fields: ClassVar[tuple[str, ...]]  # names of the grid-spec integers, in order
+    grid_help: ClassVar[str]
+    min_grid: ClassVar[Grid]
+    max_grid_default: ClassVar[int] = 40  # planner bound per grid integer
+    options: ClassVar[dict[str, object]] = {}  # option name -> default (its type is enforced)
+
+    def __init__(self, **options):
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            known = ", ".join(sorted(self.options)) or "none"
+            raise SolverError(f"{unknown[0]}: not an option of {self.name} (options: {known})")
+        self.opts = dict(self.options)
+        for key, value in options.items():
+            self.opts[key] = _coerce_option(self.name, key, value, self.options[key])
+        self._warm = False
+
+    # ---- grids -------------------------------------------------------------------------
+    @classmethod
+    def parse_grid(cls, spec: str | Grid) -> Grid:
+        """'36' -> (36,), '14,14' -> (14, 14); wrong arity or non-integers are refused."""
+        if isinstance(spec, tuple):
+            parts = list(spec)
+        else:
+            try:
+                parts = [int(p) for p in str(spec).split(",")]
+            except ValueError:
+                raise SolverError(
+                    f"grid: {spec!r} is not {cls.grid_help} for {cls.name}"
+                ) from None
+        if len(parts) != len(cls.grid_fields):
+            raise SolverError(f"grid: {spec!r} is not {cls.grid_help} for {cls.name}")
+        grid = tuple(int(p) for p in parts)
+        for name, value, low in zip(cls.grid_fields, grid, cls.min_grid, strict=True):
+            if value < low:
+                raise SolverError(f"grid: {name} must be >= {low} for {cls.name}, got {value}")
+        return grid
+
+    @staticmethod
+    def grid_str(grid: Grid) -> str:
+        return ",".join(str(g) for g in grid)
+
+    @classmethod
+    def candidate_grids(cls, max_grid: int | None = None):
+        """Every grid from ``min_grid`` up to ``max_grid`` in each integer, for the planner."""
+        top = max_grid or cls.max_grid_default
+        ranges = [range(low, max(low, top) + 1) for low in cls.min_grid]
+        return itertools.product(*ranges)
+
+    # ---- hooks -------------------------------------------------------------------------
+    @abstractmethod
+    def stability(self, mech: Mechanism, grid: Grid, dt: float) -> Verdict:
+        """The scheme's predicted stability, with its criterion numbers."""
+
+    @abstractmethod
+    def integrate(
+        self,
+        mech: Mechanism,
+        grid: Grid,
+        dt: float,
+        n_steps: int,
+        sample_steps: np.ndarray,
+        snap_steps: np.ndarray,
+        v_bound: float,
+    ) -> Raw:
+        """March ``n_steps`` steps of size dt from rest at theta = 0, recording v(L) at the
+        step indices ``sample_steps`` and whole-rod snapshots at ``snap_steps``; stop as
+        diverged at the first non-finite value or |v| > v_bound."""
+
+    def x1_at(self, mech: Mechanism, t: np.ndarray) -> np.ndarray:
+        """Joint position at the sample times (prescribed kinematics for every method)."""
+        return kinematics(mech, t).x1
+
+    # ---- the shared driver -------------------------------------------------------------
+    def solve(
+        self,
+        mech: Mechanism,
+        grid: str | Grid,
+        dt: float,
+        t_end: float,
+        samples: int = 2001,
+        snapshots: int = 0,
+    ) -> Solution:
+        """Run from rest at theta = 0 to t_end [s] with step dt [s]; at most ``samples`` tip
+        values and ``snapshots`` whole-rod profiles, uniform in time."""
+        grid = self.parse_grid(grid)
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
+        if not (math.isfinite(t_end) and t_end > 0.0):
+            raise SolverError(f"t_end: must be a positive finite number, got {t_end!r}")
+        if samples < 2:
+            raise SolverError(f"samples: must be >= 2, got {samples}")
+        n_steps = max(1, round(t_end / dt))
+        sample_steps = _even_steps(n_steps, samples)
+        snap_steps = _even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
+        v_bound = self.divergence_bound(mech)
+        compile_s = 0.0
+        if not self._warm:
+            # compile (or load from cache) outside the timed solve
+            w0 = time.perf_counter()
+            self.integrate(mech, grid, dt, 2, _even_steps(2, 2), np.zeros(0, np.int64), v_bound)
+            compile_s = time.perf_counter() - w0
+            self._warm = True
+        c0 = time.process_time()
+        raw = self.integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
+        cpu_s = time.process_time() - c0
+        return self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s)
+
+    def divergence_bound(self, mech: Mechanism) -> float:
+        """|v| beyond the rod length is no solution of a small-deflection beam model."""
+        return mech.L
+
+    def _solution(self, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s):
+        done = sample_steps <= raw.steps_done
+        t = sample_steps[done] * dt
+        v_tip = raw.v_tip[done]
+        keep = np.isfinite(v_tip)
+        if raw.diverged:
+            # the last sample may hold the non-finite value that stopped the run
+            t, v_tip = t[keep], v_tip[keep]
+        t_snap = x_snap = v_snap = None
+        if snap_steps.size:
+            ok = snap_steps <= raw.steps_done
+            ok &= np.all(np.isfinite(raw.v_snap), axis=1)
+            t_snap, x_snap, v_snap = snap_steps[ok] * dt, raw.x_snap[ok], raw.v_snap[ok]
+        return Solution(
+            t=t,
+            v_tip=v_tip,
+            x1=self.x1_at(mech, t),
+            status="diverged" if raw.diverged else "completed",
+            t_diverged=raw.steps_done * dt if raw.diverged else None,
+            steps=raw.steps_done,
+            cpu_s=cpu_s,
+            compile_s=compile_s,
+            units=mech.units,
+            t_snap=t_snap,
+            x_snap=x_snap,
+            v_snap=v_snap,
+        )
+
+
+def _even_steps(n_steps: int, count: int) -> np.ndarray:
+    """At most ``count`` step indices 0, s, 2s, ... <= n_steps with a uniform stride s,
+    so the samples are uniform in time (the last one may fall short of n_steps)."""
+    stride = max(1, -(-n_steps // max(1, count - 1)))
+    return np.arange(0, n_steps + 1, stride, dtype=np.int64)
+
+
+def _coerce_option(solver: str, key: str, value, default):
+    kind = type(default)
+    if isinstance(value, str) and kind is bool:
+        lowered = value.strip().lower()
+        if lowered in ("true", "1", "yes"):
+            return True
+        if lowered in ("false", "0", "no"):
+            return False
+        raise SolverError(f"{key}: must be true or false for {solver}, got {value!r}")
+    try:
+        return kind(value)
+    except (TypeError, ValueError):
+        raise SolverError(f"{key}: must be {kind.__name__} for {solver}, got {value!r}") from None
+
+
+def available() -> dict[str, object]:
+    """Registered solver names -> entry points (loaded lazily by ``get``)."""
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def get(name: str) -> type[Solver]:
+    """The solver class registered under ``name``."""
+    eps = available()
+    if name not in eps:
+        known = ", ".join(sorted(eps)) or "none installed"
+        raise SolverError(f"solver: unknown {name!r} (available: {known})")
+    cls = eps[name].load()
+    if not (isinstance(cls, type) and issubclass(cls, Solver)):
+        raise SolverError(f"solver: entry point {name!r} is not a Solver subclass")
+    return cls

@@ -1,0 +1,93 @@
+"""Pieces both finite-difference grids share: the kinematic frame of a step, the tip node
+with the corrected tip balance (13h), the divergence test, and the frozen-joint operator.
+The shared time loop is ``solvers.fd_march``.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .jit import JIT
+from .kinematics import link_state, rod_state
+from .tip import tip_coefficients
+
+# indices into the frame tuple returned by ``frame``
+X1, X1_T, X1_TT, PHI_T, PHI_TT, TIP_M, TIP_C, TIP_K, TIP_P = range(9)
+
+
+@numba.njit(**JIT)
+def frame(t, kin):
+    """Kinematics at t and the tip coefficients (zeros for a free tip).
+
+    ``kin`` = (theta_dot, r, H, L, D, EI, rhoA, m_BC, m_C, F) of the mechanism."""
+    theta_dot, r, H, L, D = kin[0], kin[1], kin[2], kin[3], kin[4]
+    m_BC, m_C, F = kin[7], kin[8], kin[9]
+    _, x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt = rod_state(t, theta_dot, r, H)
+    if m_BC > 0.0 or m_C > 0.0 or F != 0.0:
+        beta, beta_t, beta_tt = link_state(sp, cp, phi_t, phi_tt, L, D)
+        M, C, K, P = tip_coefficients(
+            m_BC, m_C, F, L, D, sp, cp, phi_t, phi_tt, beta, beta_t, beta_tt
+        )
+    else:
+        M, C, K, P = 0.0, 0.0, 0.0, 0.0
+    return (x1, x1_t, x1_tt, phi_t, phi_tt, M, C, K, P)
+
+
+@numba.njit(**JIT)
+def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
+    """v(L) at the next level from the PDE at the tip node with ghost nodes from
+    v''(L) = 0 and EI v'''(L) = M v_tt + C v_t + K v + P (see ``solvers.tip``).
+
+    With v''(L) = 0 and the shear ghost, the 5-point stencil at the tip reduces to
+    2 (v_{m-2} - 2 v_{m-1} + v_m) / hp^4 + 2 v'''(L) / hp; the tip mass joins the half cell
+    rhoA hp / 2, and v_t is the central difference, so the update stays explicit.
+    ``hp`` is the physical node spacing at the tip [length]."""
+    phi_t, phi_tt = fr[PHI_T], fr[PHI_TT]
+    M, C, K, P = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
+    inv_h = 1.0 / hp
+    d4_free = 2.0 * (v_m2 - 2.0 * v_m1 + v_m) * inv_h**4
+    mu = (rhoA + 2.0 * M * inv_h) / (k * k)
+    c = C * inv_h / k
+    rhs = rhoA * (-x_tip * phi_tt + phi_t**2 * v_m) - EI * d4_free - 2.0 * (K * v_m + P) * inv_h
+    return (rhs + mu * (2.0 * v_m - v_prev) + c * v_prev) / (mu + c)
+
+
+@numba.njit(**JIT)
+def out_of_bounds(value, bound):
+    """True for NaN, infinity or |value| > bound."""
+    return not (abs(value) <= bound)
+
+
+def kin_params(mech) -> np.ndarray:
+    """The mechanism as the float vector ``frame`` reads."""
+    return np.array(
+        [mech.theta_dot, mech.r, mech.H, mech.L, mech.D, mech.EI, mech.rhoA,
+         mech.m_BC, mech.m_C, mech.F]
+    )  # fmt: skip
+
+
+def frozen_operator(step, size, unknowns, ipar, mech, x1, prepare=None) -> np.ndarray:
+    """The matrix A of v_tt = A v over the unknowns, with the joint frozen at x1 and the
+    crank at rest (every rate zero), read off the compiled ``step`` itself: one step of
+    size k = 1 from v^{j-1} = v^j = e_c gives v^{j+1} - v^j = A e_c.
+
+    ``prepare(v)`` fills dependent entries (the fixed grid's slaves) before each probe."""
+    kin = kin_params(mech)
+    fr = (x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    A = np.zeros((unknowns.size, unknowns.size))
+    for c, idx in enumerate(unknowns):
+        v = np.zeros(size)
+        v[idx] = 1.0
+        if prepare is not None:
+            prepare(v)
+        vn = np.zeros(size)
+        step(v, v.copy(), vn, ipar.copy(), kin, 1.0, fr, fr)
+        A[:, c] = (vn - v)[unknowns]
+    return A
+
+
+def operator_frequencies(A: np.ndarray, count: int) -> np.ndarray:
+    """The lowest ``count`` natural frequencies [rad/s] of v_tt = A v."""
+    lam = np.sort(-np.linalg.eigvals(A).real)
+    return np.sqrt(lam[:count])

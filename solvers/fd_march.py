@@ -1,0 +1,72 @@
+"""The time loop both finite-difference grids share, compiled whole.
+
+Each grid supplies a compiled ``step`` (one explicit central-difference step, eq. 21a and
+its transformed or interpolated variants) and a ``snapshot`` (its nodes in physical x);
+``march`` takes both as arguments, runs them from rest, samples the tip, and stops at the
+first divergence. Numba specializes ``march`` on the functions it is given, so the step is a
+direct call; its disk cache does not key function-typed arguments stably, so ``march`` itself
+compiles once per process (about 1 s), while everything it calls loads from the cache.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .base import Raw
+from .fd import X1, frame, kin_params, out_of_bounds
+from .jit import JIT
+
+
+@numba.njit(**JIT)
+def march(
+    step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
+    out_tip, out_x, out_v,
+):  # fmt: skip
+    """Run ``n_steps`` steps from rest at t = 0; returns (steps done, diverged).
+
+    ``step(v, vp, vn, ipar, kin, k, frame_j, frame_j1)`` writes level j+1 into vn from
+    levels j (v) and j-1 (vp); ``snapshot(v, x1, ipar, kin, x_row, v_row)`` writes the
+    nodes' physical positions and values; ``tip`` is the index of v(L)."""
+    v, vp, vn = np.zeros(size), np.zeros(size), np.zeros(size)
+    f0 = frame(0.0, kin)
+    s_i, p_i = 0, 0
+    if sample_steps.size and sample_steps[0] == 0:
+        out_tip[0] = 0.0
+        s_i = 1
+    for j in range(n_steps):
+        f1 = frame((j + 1) * k, kin)
+        if p_i < snap_steps.size and snap_steps[p_i] == j:
+            snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
+            p_i += 1
+        step(v, vp, vn, ipar, kin, k, f0, f1)
+        if j == 0:
+            # from rest, v^1 = v^0 + k^2/2 v_tt(0): half the step taken with v^{-1} = v^0
+            for q in range(size):
+                vn[q] *= 0.5
+        vp, v, vn = v, vn, vp
+        f0 = f1
+        if out_of_bounds(v[tip], v_bound):
+            return j + 1, True
+        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
+            out_tip[s_i] = v[tip]
+            s_i += 1
+            for q in range(size):
+                if out_of_bounds(v[q], v_bound):
+                    return j + 1, True
+    if p_i < snap_steps.size and snap_steps[p_i] == n_steps:
+        snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
+    return n_steps, False
+
+
+def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sample_steps, snap_steps,
+              v_bound) -> Raw:  # fmt: skip
+    """Allocate the outputs, run ``march`` and wrap the result for ``Solver.solve``."""
+    out_tip = np.full(sample_steps.size, np.nan)
+    out_x = np.full((snap_steps.size, n_nodes), np.nan)
+    out_v = np.full((snap_steps.size, n_nodes), np.nan)
+    done, diverged = march(
+        step, snapshot, size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps,
+        v_bound, out_tip, out_x, out_v,
+    )  # fmt: skip
+    return Raw(out_tip, out_x, out_v, done, diverged)

@@ -1,0 +1,193 @@
+"""fdm-fixed: the paper's fixed-grid method (section 3.1, Appendix A).
+
+Nodes x_i = i h, h = L / N_f. The joint sits at x1 = (s + p) h between the slave pair s, s+1
+(the paper's i_r, i_r + 1). The slaves carry no equation of motion: their values follow from
+slope and curvature continuity (13e, f) through the three-point Lagrange interpolants (17) on
+either side, (A.3)-(A.4). Nodes s-1 and s+2 use the unequal-interval five-point stencils
+(A.1)-(A.2), which reach the joint itself (v = 0); every other node uses eq. (21a).
+
+Solving (A.3)-(A.4) in closed form, with A = v_{s-1}/(1+p) and B = v_{s+2}/(2-p), gives
+
+    v_s = p (2A - B)/3,    v_{s+1} = (1 - p)(2B - A)/3,
+
+regular for every p; the 1/p and 1/(1-p) weights of (A.1)-(A.2) on the slaves then cancel:
+(4/p) v_s = (4/3)(2A - B) and (4/(1-p)) v_{s+1} = (4/3)(2B - A). ``tests/test_stencils.py``
+re-derives all of this from eq. (17).
+
+Two ways to handle the joint crossing a node (p reaching 0 or 1):
+
+* default (beyond the paper): the slave pair is kept while -band <= p <= 1 + band and then
+  moved to the pair around the joint; the node leaving the pair starts its equation of motion
+  from its interpolated values at both time levels. The cancelled forms above keep the
+  stencils regular throughout, so any N_f with mu_f < 0.5 runs.
+* ``strict_geometry=true`` (the paper as printed): the pair is floor(x1/h) at every step,
+  (A.1)-(A.2) use the printed 1/p weights on the stored slave values, and the slaves at level
+  j+1 are computed with p_j (Step 2 precedes Step 3 in section 3.1). Where the joint crosses a
+  node this amplifies the lag of the slaves by 1/p, which is what the paper saw diverge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .base import Raw, Solver, SolverError, Verdict
+from .fd import PHI_T, PHI_TT, X1, tip_step
+from .fd_march import run_march
+from .jit import JIT
+from .mechanism import Mechanism
+from .stability import MU_LIMIT, geometry_ok, i_r, k_max_for_mu, mu_f
+
+BAND = 0.05  # hysteresis of the slave pair [cells]; the stencils stay within mu_f < 0.5 (test)
+
+
+@numba.njit(**JIT)
+def joint_slaves(v_a, v_b, p):
+    """(v_s, v_{s+1}) solving (A.3)-(A.4) for v_a = v_{s-1}, v_b = v_{s+2}, x1 = (s + p) h."""
+    A = v_a / (1.0 + p)
+    B = v_b / (2.0 - p)
+    return p * (2.0 * A - B) / 3.0, (1.0 - p) * (2.0 * B - A) / 3.0
+
+
+@numba.njit(**JIT)
+def a1_weights(p):
+    """h^4 v'''' at node s-1 from (A.1): weights on v_{s-3}, v_{s-2}, v_{s-1}, v_s."""
+    return 4.0 / (3.0 + p), -12.0 / (2.0 + p), 12.0 / (1.0 + p), -4.0 / p
+
+
+@numba.njit(**JIT)
+def a2_weights(p):
+    """h^4 v'''' at node s+2 from (A.2): weights on v_{s+1}, v_{s+2}, v_{s+3}, v_{s+4}."""
+    return 4.0 / (p - 1.0), 12.0 / (2.0 - p), -12.0 / (3.0 - p), 4.0 / (4.0 - p)
+
+
+@numba.njit(**JIT)
+def joint_d4(v, s, p, strict):
+    """h^4 v'''' at nodes s-1 and s+2 (array index = node + 1)."""
+    w0, w1, w2, w3 = a1_weights(p)
+    z0, z1, z2, z3 = a2_weights(p)
+    va, vb = v[s], v[s + 3]
+    if strict:
+        left = w3 * v[s + 1]
+        right = z0 * v[s + 2]
+    else:
+        A = va / (1.0 + p)
+        B = vb / (2.0 - p)
+        left = -4.0 * (2.0 * A - B) / 3.0
+        right = -4.0 * (2.0 * B - A) / 3.0
+    d4_a = w0 * v[s - 2] + w1 * v[s - 1] + w2 * va + left
+    d4_b = right + z1 * vb + z2 * v[s + 4] + z3 * v[s + 5]
+    return d4_a, d4_b
+
+
+@numba.njit(**JIT)
+def set_slaves(v, s, p):
+    v[s + 1], v[s + 2] = joint_slaves(v[s], v[s + 3], p)
+
+
+@numba.njit(**JIT)
+def step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """Eq. (21a) at the regular nodes, (A.1)-(A.2) beside the joint, the tip balance at L;
+    then the slaves (A.3)-(A.4) at level j+1. ``ipar`` = (N_f, s, strict), s updated here."""
+    N, s, strict = ipar[0], ipar[1], ipar[2] != 0
+    L, EI, rhoA = kin[3], kin[5], kin[6]
+    h = L / N
+    kk = k * k
+    c_4 = kk * EI / (rhoA * h**4)
+    c_0 = kk * fr[PHI_T] ** 2
+    c_x = kk * fr[PHI_TT] * h
+    p = fr[X1] / h - s
+    v[0] = -v[2]  # pinned O: v''(0) = 0
+    v[N + 2] = 2.0 * v[N + 1] - v[N]  # v''(L) = 0
+    d4_a, d4_b = joint_d4(v, s, p, strict)
+    for i in range(1, N):
+        q = i + 1
+        if i == s - 1:
+            d4 = d4_a
+        elif i == s + 2:
+            d4 = d4_b
+        elif i == s or i == s + 1:
+            continue
+        else:
+            d4 = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
+        vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * i - c_4 * d4
+    vn[N + 1] = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr)
+    # slaves at level j+1: the printed scheme still uses p_j, the default p_{j+1}
+    if strict:
+        set_slaves(vn, s, p)
+        s_next = int(math.floor(fr_next[X1] / h))
+    else:
+        p_next = fr_next[X1] / h - s
+        set_slaves(vn, s, p_next)
+        s_next = s
+        if p_next < -BAND or p_next > 1.0 + BAND:
+            s_next = int(math.floor(fr_next[X1] / h))
+            set_slaves(vn, s_next, fr_next[X1] / h - s_next)
+    ipar[1] = s_next
+
+
+@numba.njit(**JIT)
+def snapshot(v, x1, ipar, kin, x_row, v_row):
+    N = ipar[0]
+    for i in range(N + 1):
+        x_row[i] = i * kin[3] / N
+        v_row[i] = v[i + 1]
+
+
+def slave_range(mech: Mechanism, N_f: int) -> tuple[int, int]:
+    """Lowest and highest slave-pair index s over a revolution: s is always floor(x1/h) of
+    a joint position that occurs, whichever scheme moves it."""
+    h = mech.L / N_f
+    return math.floor((mech.H - mech.r) / h), math.floor((mech.H + mech.r) / h)
+
+
+class FixedGrid(Solver):
+    """Fixed grid with interpolated stencils at the joint; grid spec ``N_f``."""
+
+    name = "fdm-fixed"
+    grid_fields = ("N_f",)
+    grid_help = "'N_f' (intervals over L, e.g. '36')"
+    min_grid = (5,)
+    max_grid_default = 70
+    options = {"strict_geometry": False}
+
+    def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
+        """Eq. (28) mu_f < 0.5; eq. (29) in the paper's strict scheme; and room for the
+        joint stencils (nodes s-3 .. s+4 with s the slave pair) in either scheme."""
+        (N,) = grid
+        mu = mu_f(mech, N, dt)
+        geo = geometry_ok(mech, N)
+        lo, hi = slave_range(mech, N)
+        fits = lo >= 2 and hi <= N - 3
+        violated = []
+        if mu >= MU_LIMIT:
+            violated.append(f"mu_f = {mu:.4f} >= {MU_LIMIT} (eq. 28)")
+        if self.opts["strict_geometry"] and not geo:
+            violated.append(f"geometry constraint (29) fails: the joint reaches a node (i_r = "
+                            f"{i_r(mech, N)})")  # fmt: skip
+        if not fits:
+            violated.append("the joint stencils need nodes s-3 .. s+4 inside the rod")
+        structural = (self.opts["strict_geometry"] and not geo) or not fits
+        return Verdict(
+            stable=not violated,
+            criteria={"mu_f": mu},
+            checks={"geometry_ok": geo, "stencil_fits": fits},
+            violated=tuple(violated),
+            dt_max=0.0 if structural else k_max_for_mu(mu, dt),
+        )
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
+        (N,) = grid
+        lo, hi = slave_range(mech, N)
+        if lo < 2 or hi > N - 3:
+            raise SolverError(f"grid: N_f = {N} leaves no room for the joint stencils")
+        x1_0 = mech.H + mech.r  # theta = 0
+        ipar = np.array(
+            [N, math.floor(x1_0 * N / mech.L), int(self.opts["strict_geometry"])], np.int64
+        )
+        return run_march(
+            step, snapshot, N + 3, N + 1, N + 1, ipar, mech, dt, n_steps, sample_steps,
+            snap_steps, v_bound,
+        )  # fmt: skip

@@ -1,0 +1,162 @@
+"""fdm-variable: the paper's variable-grid method (section 3.2, Appendix B).
+
+Each region is mapped onto [0, 1], xi1 = x / x1 (18) and xi2 = (x - x1)/(L - x1) (19), so the
+joint is always a grid line: n intervals of h1 = 1/n in region 1, m of h2 = 1/m in region 2.
+The mapping brings the convective terms of (B.1)-(B.2); they are differenced as eq. (30)
+does, central in space and, for the mixed term v_xi_t, backward in time, so the scheme stays
+explicit. (Eq. (30) prints x1j^2 under the first convective term; (B.1) needs x1j: MODEL.md,
+slip 7.) Slope and curvature continuity (13e, f) fix the two ghost values beside the joint.
+
+State layout, one array: region 1 nodes 0..n at 1..n+1 with ghosts u_{-1} at 0 and u_{n+1}
+at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} at n+m+5.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .base import Raw, Solver, Verdict
+from .fd import PHI_T, PHI_TT, X1, X1_T, X1_TT, tip_step
+from .fd_march import run_march
+from .jit import JIT
+from .mechanism import Mechanism
+from .stability import MU_LIMIT, k_max_for_mu, mu_v1, mu_v2
+
+
+@numba.njit(**JIT)
+def joint_ghosts(u_nm1, w_1, H1, H2):
+    """Ghost values u_{n+1} (region 1) and w_{-1} (region 2) from (13e, f) with central
+    differences: (g1 - u_{n-1})/H1 = (w_1 - g2)/H2 and (g1 + u_{n-1})/H1^2 = (w_1 + g2)/H2^2,
+    H1 = h1 x1 and H2 = h2 (L - x1) the physical spacings on either side. Solved in closed
+    form with rho = H1/H2; equal spacings give g1 = w_1, g2 = u_{n-1}."""
+    rho = H1 / H2
+    inv = 1.0 / (rho + 1.0)
+    g1 = (2.0 * rho * rho * w_1 + (rho - 1.0) * u_nm1) * inv
+    g2 = (2.0 * u_nm1 / (rho * rho) + (1.0 / rho - 1.0) * w_1) * rho * inv
+    return g1, g2
+
+
+@numba.njit(**JIT)
+def step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """One explicit step of (B.1) in region 1 and (B.2) in region 2, central differences in
+    space, v_tt and v_xi central and v_xi_t backward in time as in eq. (30)."""
+    n, m = ipar[0], ipar[1]
+    L, EI, rhoA = kin[3], kin[5], kin[6]
+    aa = EI / rhoA  # a^2 of eq. (21)
+    x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
+    ell = L - x1
+    h1, h2 = 1.0 / n, 1.0 / m
+    o = n + 4  # index of w_0
+    # ghosts at level j: pinned O (v'' = 0), the joint (13e, f), the tip (v'' = 0)
+    v[0] = -v[2]
+    g1, g2 = joint_ghosts(v[n], v[o + 1], h1 * x1, h2 * ell)
+    v[n + 2] = g1
+    v[o - 1] = g2
+    v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
+    # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient
+    kk = k * k
+    c_mix = k * x1_t / x1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
+    c_2 = kk * (x1_t / x1) ** 2
+    c_1 = kk * (x1 * x1_tt - 2.0 * x1_t**2) / x1**2 * 0.5
+    c_4 = kk * aa / (x1 * h1) ** 4
+    c_x = kk * x1 * phi_tt * h1
+    c_0 = kk * phi_t**2
+    # a sliding window over v and vp keeps each value in a register for five nodes
+    a0, a1, a2, a3 = v[0], v[1], v[2], v[3]
+    b0, b1 = vp[1], vp[2]
+    for i in range(1, n):
+        a4 = v[i + 3]
+        b2 = vp[i + 2]
+        d1 = a3 - a1
+        d2 = a3 - 2.0 * a2 + a1
+        d4 = a4 - 4.0 * a3 + 6.0 * a2 - 4.0 * a1 + a0
+        vn[i + 1] = (
+            (2.0 + c_0) * a2
+            - b1
+            + i * (c_mix * (d1 - b2 + b0) - i * c_2 * d2 + c_1 * d1 - c_x)
+            - c_4 * d4
+        )
+        a0, a1, a2, a3 = a1, a2, a3, a4
+        b0, b1 = b1, b2
+    # (B.2) at eta = xi2 - 1 = (i - m) h2, physical x = x1 + i h2 (L - x1)
+    c_mix = k * x1_t / ell
+    c_2 = kk * (x1_t / ell) ** 2
+    c_1 = kk * (ell * x1_tt + 2.0 * x1_t**2) / ell**2 * 0.5
+    c_4 = kk * aa / (ell * h2) ** 4
+    c_x = kk * phi_tt
+    a0, a1, a2, a3 = v[o - 1], v[o], v[o + 1], v[o + 2]
+    b0, b1 = vp[o], vp[o + 1]
+    for i in range(1, m):
+        e = i - m  # eta / h2
+        a4 = v[o + i + 2]
+        b2 = vp[o + i + 1]
+        d1 = a3 - a1
+        d2 = a3 - 2.0 * a2 + a1
+        d4 = a4 - 4.0 * a3 + 6.0 * a2 - 4.0 * a1 + a0
+        vn[o + i] = (
+            (2.0 + c_0) * a2
+            - b1
+            - e * (c_mix * (d1 - b2 + b0) + e * c_2 * d2 + c_1 * d1)
+            - c_x * (x1 + i * h2 * ell)
+            - c_4 * d4
+        )
+        a0, a1, a2, a3 = a1, a2, a3, a4
+        b0, b1 = b1, b2
+    # the tip, where every convective coefficient of (B.2) vanishes
+    q = o + m
+    vn[q] = tip_step(v[q - 2], v[q - 1], v[q], vp[q], L, h2 * ell, k, rhoA, EI, fr)
+
+
+@numba.njit(**JIT)
+def snapshot(v, x1, ipar, kin, x_row, v_row):
+    n, m = ipar[0], ipar[1]
+    ell = kin[3] - x1
+    for i in range(n + 1):
+        x_row[i] = i * x1 / n
+        v_row[i] = v[i + 1]
+    for i in range(1, m + 1):
+        x_row[n + i] = x1 + i * ell / m
+        v_row[n + i] = v[n + 4 + i]
+
+
+def layout(n: int, m: int) -> tuple[int, int, np.ndarray]:
+    """(array size, index of v(L), indices of the unknowns) of the state array."""
+    size = n + m + 6
+    unknowns = np.r_[np.arange(2, n + 1), np.arange(n + 5, n + m + 5)]
+    return size, n + m + 4, unknowns
+
+
+class VariableGrid(Solver):
+    """Coordinate-transformed grid; grid spec ``n,m`` (intervals in regions 1 and 2)."""
+
+    name = "fdm-variable"
+    grid_fields = ("n", "m")
+    grid_help = "'n,m' (intervals in regions 1 and 2, e.g. '14,14')"
+    min_grid = (2, 2)
+    max_grid_default = 40
+
+    def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
+        """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths."""
+        n, m = grid
+        mv1, mv2 = mu_v1(mech, n, dt), mu_v2(mech, m, dt)
+        violated = tuple(
+            f"{name} = {value:.4f} >= {MU_LIMIT} (eq. {eq})"
+            for name, value, eq in (("mu_v1", mv1, 33), ("mu_v2", mv2, 34))
+            if value >= MU_LIMIT
+        )
+        return Verdict(
+            stable=not violated,
+            criteria={"mu_v1": mv1, "mu_v2": mv2},
+            violated=violated,
+            dt_max=min(k_max_for_mu(mv1, dt), k_max_for_mu(mv2, dt)),
+        )
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
+        n, m = grid
+        size, tip, _ = layout(n, m)
+        ipar = np.array([n, m], dtype=np.int64)
+        return run_march(
+            step, snapshot, size, tip, n + m + 1, ipar, mech, dt, n_steps, sample_steps, snap_steps,
+            v_bound,
+        )  # fmt: skip

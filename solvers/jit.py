@@ -1,0 +1,47 @@
+"""One set of compiler options for every compiled loop, and a guard for numba's disk cache.
+
+``error_model="numpy"`` drops the zero-division checks Python semantics would add to each
+division; the fast-math subset allows fused multiply-adds and reassociation but keeps NaN
+and infinity semantics, which the divergence test relies on.
+
+Numba's cache checks only the source file of the function it loads, not the files of the
+compiled functions it calls (a step in one module calls the tip balance of another). So the
+cache is keyed on all of this package's sources at once: when any of them changes, the
+package's cached machine code is dropped before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+JIT = {
+    "cache": True,
+    "error_model": "numpy",
+    "fastmath": {"nsz", "arcp", "contract", "reassoc"},
+}
+
+
+def _guard_cache() -> None:
+    here = Path(__file__).parent
+    digest = hashlib.sha256()
+    for source in sorted(here.glob("*.py")):
+        digest.update(source.name.encode())
+        digest.update(source.read_bytes())
+    cache = here / "__pycache__"
+    stamp = cache / "numba-sources.sha256"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return
+    except OSError:
+        pass
+    try:
+        cache.mkdir(exist_ok=True)
+        for stale in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+            stale.unlink(missing_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:
+        pass  # a read-only install: numba then falls back to compiling in memory
+
+
+_guard_cache()

@@ -1,0 +1,79 @@
+"""Rigid-body kinematics of the quick-return mechanism, eqs. (14)-(16), theta = theta_dot t.
+
+``state`` is compiled once and serves both the vectorized public call and the solvers'
+compiled time loops, so the formulas exist in exactly one place.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from .jit import JIT
+from .mechanism import Mechanism
+
+NAMES = ("theta", "x1", "x1_t", "x1_tt", "phi", "phi_t", "phi_tt", "beta", "beta_t", "beta_tt")
+
+
+class Kinematics(NamedTuple):
+    """Crank angle [rad], joint position x1 [length] and rod/link angles [rad] with their
+    first and second time derivatives [1/s, 1/s^2]."""
+
+    theta: np.ndarray
+    x1: np.ndarray
+    x1_t: np.ndarray
+    x1_tt: np.ndarray
+    phi: np.ndarray
+    phi_t: np.ndarray
+    phi_tt: np.ndarray
+    beta: np.ndarray
+    beta_t: np.ndarray
+    beta_tt: np.ndarray
+
+
+@numba.njit(**JIT)
+def rod_state(t, theta_dot, r, H):
+    """Eqs. (14)-(15) at time t: theta, x1, x1_t, x1_tt, sin(phi), cos(phi), phi_t, phi_tt."""
+    theta = theta_dot * t
+    s, c = np.sin(theta), np.cos(theta)
+    rH = r * H
+    x1 = np.sqrt(r * r + H * H + 2.0 * rH * c)  # (15a)
+    inv = 1.0 / x1
+    x1_t = -rH * theta_dot * s * inv  # (15b)
+    x1_tt = (-x1 * rH * theta_dot * theta_dot * c + x1_t * rH * theta_dot * s) * inv * inv  # (15c)
+    # sin(phi) of (14a); cos(phi) = (H + r cos(theta))/x1 from the same triangle
+    sp = r * s * inv
+    cp = (H + r * c) * inv
+    # (14b) with cos(theta - phi) = (H cos(theta) + r)/x1
+    phi_t = r * theta_dot * (H * c + r) * inv * inv
+    phi_tt = rH * theta_dot * theta_dot * (r * r - H * H) * s * (inv * inv) ** 2  # (14c)
+    return theta, x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt
+
+
+@numba.njit(**JIT)
+def link_state(sp, cp, phi_t, phi_tt, L, D):
+    """Eqs. (16a-c): beta, beta_t, beta_tt of the rigid link BC from the rod's swing."""
+    sb = L * (1.0 - cp) / D
+    cb = np.sqrt(1.0 - sb * sb)
+    beta_t = L * phi_t * sp / (D * cb)  # (16b)
+    beta_tt = (L * phi_tt * sp + L * phi_t * phi_t * cp + D * beta_t * beta_t * sb) / (
+        D * cb
+    )  # (16c)
+    return np.arcsin(sb), beta_t, beta_tt  # (16a)
+
+
+@numba.njit(**JIT)
+def state(t, theta_dot, r, H, L, D):
+    """All of eqs. (14a-c), (15a-c), (16a-c) at time t (scalar or array)."""
+    theta, x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt = rod_state(t, theta_dot, r, H)
+    beta, beta_t, beta_tt = link_state(sp, cp, phi_t, phi_tt, L, D)
+    return theta, x1, x1_t, x1_tt, np.arcsin(sp), phi_t, phi_tt, beta, beta_t, beta_tt  # (14a)
+
+
+def kinematics(mech: Mechanism, t) -> Kinematics:
+    """All ten kinematic quantities at the times t [s] (any shape)."""
+    t = np.asarray(t, dtype=float)
+    out = state(t.ravel(), mech.theta_dot, mech.r, mech.H, mech.L, mech.D)
+    return Kinematics(*(np.reshape(q, t.shape) for q in out))

@@ -1,0 +1,112 @@
+"""Closed-form results for the overhanging beam: pinned at O (x = 0), pinned at the joint
+x1, free (or carrying a point mass M) at L.
+
+These are the references of MODEL.md's independent checks: the frozen-joint natural
+frequencies, and the quasi-static deflection under the inertial load -rhoA x phi_tt.
+Region 1 is 0 <= x <= x1, region 2 is x1 <= x <= L with s = x - x1 and b = L - x1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .mechanism import Mechanism
+
+
+def _frequency_matrix(beta: float, x1: float, b: float, mass_ratio: float) -> np.ndarray:
+    """Rows: v1(x1) = 0, slope and curvature continuity, v2''(b) = 0, and the tip shear
+    EI v2'''(b) = -M omega^2 v2(b); columns scaled by cosh so the determinant stays finite.
+
+    Unknowns: v1 = A sin(bx) + B' sinh(bx)/cosh(b x1),
+    v2 = C sin(bs) + (D' sinh(bs) + E' (cos(bs) - cosh(bs)))/cosh(bb).
+    ``mass_ratio`` is M beta / rhoA (dimensionless)."""
+    s1, c1 = np.sin(beta * x1), np.cos(beta * x1)
+    t1 = np.tanh(beta * x1)
+    sb, cb = np.sin(beta * b), np.cos(beta * b)
+    tb, sechb = np.tanh(beta * b), 1.0 / np.cosh(beta * b)
+    mu = mass_ratio
+    return np.array(
+        [
+            [s1, t1, 0.0, 0.0, 0.0],
+            [c1, 1.0, -1.0, -sechb, 0.0],
+            [-s1, t1, 0.0, 0.0, 2.0 * sechb],
+            [0.0, 0.0, -sb, tb, -cb * sechb - 1.0],
+            [
+                0.0,
+                0.0,
+                -cb + mu * sb,
+                1.0 + mu * tb,
+                sb * sechb - tb + mu * (cb * sechb - 1.0),
+            ],
+        ]
+    )
+
+
+def frequencies(mech: Mechanism, x1: float, count: int = 4, tip_mass: float = 0.0) -> np.ndarray:
+    """The lowest ``count`` natural frequencies omega [rad/s] of the rod with the joint
+    frozen at x1 and a point mass ``tip_mass`` at L (0: free tip)."""
+    b = mech.L - x1
+
+    def det(beta_L: float) -> float:
+        beta = beta_L / mech.L
+        mu = tip_mass * beta / mech.rhoA
+        return float(np.linalg.det(_frequency_matrix(beta, x1, b, mu)))
+
+    roots: list[float] = []
+    grid = np.arange(0.05, 4.0 * (count + 2) + 10.0, 0.01)
+    values = np.array([det(g) for g in grid])
+    for lo, hi, flo, fhi in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True):
+        if flo == 0.0 or flo * fhi < 0.0:
+            roots.append(brentq(det, lo, hi, xtol=1e-14, rtol=1e-15))
+            if len(roots) == count:
+                break
+    if len(roots) < count:
+        raise RuntimeError(f"only {len(roots)} roots of the frequency equation found")
+    beta = np.array(roots) / mech.L
+    return mech.a * beta**2
+
+
+def quasi_static(
+    mech: Mechanism, x1: float, phi_tt: float, x: np.ndarray, tip_force: float = 0.0
+) -> np.ndarray:
+    """Static deflection v(x) [length] under q = -rhoA x phi_tt with the joint at x1.
+
+    Solves EI v'''' = q in each region (cubic plus the particular x^5 term) with
+    v(0) = v''(0) = 0, v(x1-) = v(x1+) = 0, v' and v'' continuous at x1, v''(L) = 0 and
+    EI v'''(L) = tip_force (the static part of the tip balance; 0 for a free tip).
+    """
+    q5 = -mech.rhoA * phi_tt / (120.0 * mech.EI)  # v_p = q5 x^5
+
+    def rows(xx: float, order: int) -> np.ndarray:
+        """d^order/dx^order of (1, x, x^2, x^3) at xx."""
+        basis = np.polynomial.polynomial.polyder(np.eye(4), order, axis=0) if order else np.eye(4)
+        return np.array([np.polynomial.polynomial.polyval(xx, basis[:, j]) for j in range(4)])
+
+    def vp(xx: float, order: int) -> float:
+        coef = np.polynomial.polynomial.polyder([0, 0, 0, 0, 0, q5], order)
+        return float(np.polynomial.polynomial.polyval(xx, coef))
+
+    Z = np.zeros(4)
+    A = np.array(
+        [
+            np.r_[rows(0.0, 0), Z],
+            np.r_[rows(0.0, 2), Z],
+            np.r_[rows(x1, 0), Z],
+            np.r_[Z, rows(x1, 0)],
+            np.r_[rows(x1, 1), -rows(x1, 1)],
+            np.r_[rows(x1, 2), -rows(x1, 2)],
+            np.r_[Z, rows(mech.L, 2)],
+            np.r_[Z, rows(mech.L, 3)],
+        ]
+    )
+    rhs = -np.array(
+        [vp(0.0, 0), vp(0.0, 2), vp(x1, 0), vp(x1, 0), 0.0, 0.0, vp(mech.L, 2), vp(mech.L, 3)]
+    )
+    rhs[7] += tip_force / mech.EI
+    c = np.linalg.solve(A, rhs)
+    x = np.asarray(x, dtype=float)
+    c1 = np.r_[c[:4], 0.0, q5]
+    c2 = np.r_[c[4:], 0.0, q5]
+    P = np.polynomial.polynomial
+    return np.where(x <= x1, P.polyval(x, c1), P.polyval(x, c2))
