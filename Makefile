@@ -21,8 +21,9 @@ test: lint
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(VENV)/bin/qrbench bench --out reports/out
-	$(PY) -m pytest -q benchmarks --benchmark-only --benchmark-min-rounds=5
+	$(PY) -m benchmarks.run_all --out reports/out
+	$(PY) -m pytest -q benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds \
+		--benchmark-json=reports/out/speed.json
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache .benchmarks

@@ -67,14 +67,17 @@ def kin_params(mech) -> np.ndarray:
     )  # fmt: skip
 
 
-def frozen_operator(step, size, unknowns, ipar, mech, x1, prepare=None) -> np.ndarray:
+def frozen_operator(
+    step, size, unknowns, ipar, mech, x1, prepare=None, tip_mass=0.0
+) -> np.ndarray:
     """The matrix A of v_tt = A v over the unknowns, with the joint frozen at x1 and the
     crank at rest (every rate zero), read off the compiled ``step`` itself: one step of
     size k = 1 from v^{j-1} = v^j = e_c gives v^{j+1} - v^j = A e_c.
 
-    ``prepare(v)`` fills dependent entries (the fixed grid's slaves) before each probe."""
+    ``prepare(v)`` fills dependent entries (the fixed grid's slaves) before each probe;
+    ``tip_mass`` [mass] is the M of the tip balance (13h) with the crank at rest."""
     kin = kin_params(mech)
-    fr = (x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    fr = (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
     A = np.zeros((unknowns.size, unknowns.size))
     for c, idx in enumerate(unknowns):
         v = np.zeros(size)

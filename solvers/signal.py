@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 
 def spectrum(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -22,12 +23,19 @@ def spectrum(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.fft.rfftfreq(v.size, dt[0]), amp
 
 
-def relative_errors(v: np.ndarray, v_ref: np.ndarray) -> tuple[float, float]:
-    """(max, RMS) of v - v_ref, each divided by max |v_ref|, on common samples."""
-    v = np.asarray(v, float)
-    v_ref = np.asarray(v_ref, float)
-    if v.shape != v_ref.shape:
-        raise ValueError("relative_errors: histories must share their sample times")
+def relative_errors(
+    t: np.ndarray, v: np.ndarray, t_ref: np.ndarray, v_ref: np.ndarray
+) -> tuple[float, float]:
+    """(max, RMS) of v - v_ref over the samples t, each divided by max |v_ref|.
+
+    The reference is interpolated onto t with a cubic spline (its samples need not match);
+    samples of t outside the reference's time span are ignored."""
+    t, v = np.asarray(t, float), np.asarray(v, float)
+    t_ref, v_ref = np.asarray(t_ref, float), np.asarray(v_ref, float)
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    if not inside.any():
+        raise ValueError("relative_errors: no common time span")
+    on_t = CubicSpline(t_ref, v_ref)(t[inside])
+    diff = v[inside] - on_t
     scale = np.max(np.abs(v_ref))
-    diff = v - v_ref
     return float(np.max(np.abs(diff)) / scale), float(np.sqrt(np.mean(diff**2)) / scale)

@@ -1,0 +1,71 @@
+"""Shared fixtures: the built-in cases, and a solver plugin registered from outside the
+package through a throwaway distribution on sys.path (the test double of the interface)."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import sys
+import textwrap
+
+import pytest
+
+from benchmarks.cases import load_case
+
+
+@pytest.fixture(scope="session")
+def S0():
+    return load_case("S0")
+
+
+@pytest.fixture(scope="session")
+def S1():
+    return load_case("S1")
+
+
+@pytest.fixture(scope="session")
+def L0():
+    return load_case("L0")
+
+
+PLUGIN = '''
+"""A solver outside the repository: the quasi-static response, registered by entry point."""
+import math
+import numpy as np
+from solvers.base import Raw, Solver, Verdict
+from solvers.kinematics import kinematics
+from solvers.overhang import quasi_static
+
+
+class QuasiStatic(Solver):
+    name = "quasi-static"
+    grid_fields = ("points",)
+    grid_help = "'points' (any positive integer; unused)"
+    min_grid = (1,)
+    max_grid_default = 3
+
+    def stability(self, mech, grid, dt):
+        return Verdict(stable=True, criteria={}, dt_max=math.inf)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
+        kin = kinematics(mech, sample_steps * dt)
+        tip = np.array([quasi_static(mech, x1, a, np.array([mech.L]))[0]
+                        for x1, a in zip(kin.x1, kin.phi_tt)])
+        return Raw(tip, np.zeros((0, 1)), np.zeros((0, 1)), n_steps, False)
+'''
+
+
+@pytest.fixture
+def plugin_solver(tmp_path, monkeypatch):
+    """Installs the 'quasi-static' solver as a separate distribution, for this test only."""
+    (tmp_path / "qr_plugin.py").write_text(textwrap.dedent(PLUGIN))
+    dist = tmp_path / "qr_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: qr-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(
+        "[qrbench.solvers]\nquasi-static = qr_plugin:QuasiStatic\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    yield "quasi-static"
+    sys.modules.pop("qr_plugin", None)
+    importlib.metadata.distributions  # noqa: B018 - entry points are re-read per call

@@ -1,0 +1,196 @@
+"""The two finite-difference grids against closed forms, against each other, and against the
+paper's stability tables."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from benchmarks.cli import main
+from solvers import fd, overhang
+from solvers import fdm_fixed as ff
+from solvers import fdm_variable as fv
+from solvers.base import get
+from solvers.kinematics import kinematics
+from solvers.signal import relative_errors
+
+
+def variable_operator(mech, n, m, x1, tip_mass=0.0):
+    size, _, unknowns = fv.layout(n, m)
+    ipar = np.array([n, m], np.int64)
+    return fd.frozen_operator(fv.step, size, unknowns, ipar, mech, x1, tip_mass=tip_mass)
+
+
+def fixed_operator(mech, N, x1):
+    s = math.floor(x1 * N / mech.L)
+    p = x1 * N / mech.L - s
+    unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
+    return fd.frozen_operator(ff.step, N + 3, unknowns, np.array([N, s, 0], np.int64), mech,
+                              x1, prepare=lambda v: ff.set_slaves(v, s, p))  # fmt: skip
+
+
+def observed_order(hs, errs):
+    return np.polyfit(np.log(hs), np.log(errs), 1)[0]
+
+
+class FrozenJointOrder:
+    """Lowest frequencies of the discrete operator with the joint frozen, against the
+    closed-form overhanging beam; the fitted order of the error in h is asserted."""
+
+    expected_order: float
+    tolerance = 0.25
+    modes = 3
+
+    def errors(self, mech):  # (h, max relative error over the modes)
+        raise NotImplementedError
+
+    def test_order(self, S0):
+        hs, errs = self.errors(S0)
+        order = observed_order(hs, errs)
+        print(f"{type(self).__name__}: observed order {order:.3f}, errors {errs}")
+        assert abs(order - self.expected_order) < self.tolerance
+
+
+class TestVariableFrozen(FrozenJointOrder):
+    expected_order = 2.0
+
+    def errors(self, mech):
+        x1 = mech.H
+        w = overhang.frequencies(mech, x1, self.modes)
+        hs, errs = [], []
+        for n in (8, 16, 32, 64):
+            found = fd.operator_frequencies(variable_operator(mech, n, n, x1), self.modes)
+            hs.append(1.0 / n)
+            errs.append(np.max(np.abs(found - w) / w))
+        return hs, errs
+
+
+class TestFixedFrozen(FrozenJointOrder):
+    """Appendix A's three-point interpolants give the curvature at the joint to O(h), and the
+    scheme inherits that order (measured with the joint at the same fraction p of a cell)."""
+
+    expected_order = 1.0
+
+    def errors(self, mech):
+        hs, errs = [], []
+        for N in (24, 48, 96, 192):
+            x1 = (math.floor(0.6 * N) + 0.5) * mech.L / N
+            w = overhang.frequencies(mech, x1, self.modes)
+            found = fd.operator_frequencies(fixed_operator(mech, N, x1), self.modes)
+            hs.append(mech.L / N)
+            errs.append(np.max(np.abs(found - w) / w))
+        return hs, errs
+
+
+def test_closed_form_with_tip_mass_matches_the_variable_grid(S1):
+    M = S1.m_BC + S1.m_C  # the tip mass of (13h) with the rod at phi = 0
+    w = overhang.frequencies(S1, S1.H, 3, tip_mass=M)
+    found = fd.operator_frequencies(variable_operator(S1, 64, 64, S1.H, tip_mass=M), 3)
+    np.testing.assert_allclose(found, w, rtol=2e-3)
+    assert w[0] < overhang.frequencies(S1, S1.H, 1)[0]  # the mass lowers the fundamental
+
+
+def test_fixed_grid_stencils_stay_within_the_mu_f_bound(S0):
+    """With the slave pair's hysteresis band the joint stencils never raise the operator's
+    spectral radius past the interior's 16 a^2/h^4, so mu_f < 0.5 remains the criterion."""
+    N = 40
+    h = S0.L / N
+    for p in (-ff.BAND, 0.0, 0.3, 0.7, 1.0, 1.0 + ff.BAND):
+        s = 24
+        x1 = (s + p) * h
+        unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
+        A = fd.frozen_operator(ff.step, N + 3, unknowns, np.array([N, s, 0], np.int64), S0,
+                               x1, prepare=lambda v, s=s, p=p: ff.set_slaves(v, s, p))  # fmt: skip
+        lam = -np.linalg.eigvals(A)
+        assert np.abs(lam.imag).max() < 1e-6 * np.abs(lam.real).max()
+        assert lam.real.max() * h**4 / S0.a**2 < 16.0
+
+
+T5 = 5 * 2 * math.pi / 100.0  # five revolutions of S0/S1
+
+
+@pytest.mark.parametrize("case", ["S0", "S1"])
+@pytest.mark.parametrize(
+    "solver, grid, dt, stable",
+    [("fdm-fixed", "12", 5e-6, True), ("fdm-fixed", "24", 5e-6, True),
+     ("fdm-fixed", "36", 5e-6, True), ("fdm-fixed", "38", 5e-6, False),
+     ("fdm-fixed", "59", 2e-6, True), ("fdm-fixed", "60", 2e-6, False),
+     ("fdm-variable", "3,3", 5e-6, True), ("fdm-variable", "6,6", 5e-6, True),
+     ("fdm-variable", "14,14", 5e-6, True), ("fdm-variable", "22,14", 5e-6, True),
+     ("fdm-variable", "23,3", 5e-6, False), ("fdm-variable", "3,15", 5e-6, False),
+     ("fdm-variable", "23,15", 5e-6, False), ("fdm-variable", "35,23", 2e-6, True),
+     ("fdm-variable", "36,3", 2e-6, False), ("fdm-variable", "3,24", 2e-6, False)],
+)  # fmt: skip
+def test_tables_1_and_2_runs(request, case, solver, grid, dt, stable):
+    mech = request.getfixturevalue(case)
+    s = get(solver)()
+    assert s.stability(mech, s.parse_grid(grid), dt).stable is stable
+    sol = s.solve(mech, grid, dt, T5, samples=501)
+    assert np.isfinite(sol.v_tip).all()
+    if stable:
+        assert sol.completed and np.abs(sol.v_tip).max() < 0.01 * mech.L
+    else:
+        assert not sol.completed and sol.t_diverged < T5
+
+
+def test_geometry_violations_default_survives_strict_grows(S0):
+    """N_f = 10 and 37 violate (29). The default scheme runs them to the end with bounded
+    amplitude; the paper's strict scheme (lagged slaves, printed 1/p weights) grows and ends
+    diverged within 40 revolutions."""
+    ref = get("fdm-variable")().solve(S0, "35,23", 2e-6, T5, samples=2001)
+    peak = np.abs(ref.v_tip).max()
+    for N in (10, 37):
+        default = get("fdm-fixed")().solve(S0, str(N), 5e-6, T5, samples=2001)
+        assert default.completed and np.abs(default.v_tip).max() < 2.0 * peak
+        strict = get("fdm-fixed")(strict_geometry=True).solve(S0, str(N), 5e-6, 40 * T5 / 5,
+                                                              samples=2001)  # fmt: skip
+        assert not strict.completed
+        early = np.abs(strict.v_tip[strict.t < T5]).max()
+        assert early > 1.1 * np.abs(default.v_tip).max()
+
+
+@pytest.mark.parametrize("solver, grid", [("fdm-variable", "12,12"), ("fdm-fixed", "59")])
+def test_slow_crank_tends_to_quasi_static(S0, solver, grid):
+    w1 = overhang.frequencies(S0, S0.H, 1)[0]
+    slow = S0.with_(theta_dot=w1 / 400.0)
+    s = get(solver)()
+    dt = 0.4 * s.stability(slow, s.parse_grid(grid), 1e-6).dt_max
+    sol = s.solve(slow, grid, dt, 0.5 * slow.period, samples=201)
+    k = kinematics(slow, sol.t)
+    qs = np.array([overhang.quasi_static(slow, x1, a, [slow.L])[0]
+                   for x1, a in zip(k.x1, k.phi_tt, strict=True)])  # fmt: skip
+    err = np.abs(sol.v_tip - qs).max() / np.abs(qs).max()
+    assert err < 0.03, err
+
+
+@pytest.mark.parametrize("case", ["S0", "S1"])
+def test_variable_grid_converges_at_second_order(request, case):
+    mech = request.getfixturevalue(case)
+    s = get("fdm-variable")()
+    k = 5e-7  # stable for the finest grid; the same k everywhere isolates the grid's error
+    runs = {n: s.solve(mech, f"{n},{n}", k, T5 / 5, samples=1001) for n in (5, 10, 20, 40)}
+    ref = runs[40]
+    assert ref.completed
+    hs, errs = [], []
+    for n in (5, 10, 20):
+        errs.append(relative_errors(runs[n].t, runs[n].v_tip, ref.t, ref.v_tip)[0])
+        hs.append(1.0 / n)
+    # against the finest run, e(h) ~ C (h^2 - h_40^2): the fit leans slightly above 2
+    order = observed_order(hs, errs)
+    print(f"{case} variable grid: observed order {order:.2f}, errors {errs}")
+    assert 1.7 < order < 2.5
+
+
+def test_large_crank_variable_grid_and_spectrum(L0, tmp_path):
+    spec = tmp_path / "l0.csv"
+    rc = main(["run", "--case", "L0", "--solver", "fdm-variable", "--grid", "12,19",
+               "--dt", "2e-7", "--spectrum", str(spec)])  # fmt: skip
+    assert rc == 0
+    frame = pd.read_csv(spec)
+    assert list(frame.columns) == ["f_hz", "amplitude"] and frame.notna().all().all()
+    crank_hz = L0.theta_dot / (2 * math.pi)
+    top = frame.sort_values("amplitude").f_hz.iloc[-1]
+    assert top < 3 * crank_hz  # the dominant peaks sit at periods 1 and 2 of the crank

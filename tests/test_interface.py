@@ -1,0 +1,119 @@
+"""The solver interface: registry by entry point (a plugin outside the repo), the shared
+driver's Solution, and the CLI's run contract (CSV, JSON, refusals, divergence)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from benchmarks.cli import main
+from benchmarks.io import atomic_write
+from solvers import base
+from solvers.kinematics import kinematics
+from solvers.overhang import quasi_static
+
+
+def test_builtin_solvers_are_registered():
+    names = set(base.available())
+    assert {"fdm-fixed", "fdm-variable"} <= names
+    for name in ("fdm-fixed", "fdm-variable"):
+        cls = base.get(name)
+        assert issubclass(cls, base.Solver) and cls.name == name
+
+
+def test_a_plugin_outside_the_repo_is_found_and_runs(plugin_solver, S0, tmp_path, capsys):
+    assert plugin_solver in base.available()
+    cls = base.get(plugin_solver)
+    sol = cls().solve(S0, "1", 1e-5, S0.period, samples=51)
+    assert sol.completed and sol.steps == round(S0.period / 1e-5)
+    assert 45 <= sol.t.size <= 51 and np.allclose(np.diff(sol.t), sol.t[1] - sol.t[0])
+    i = 13
+    phi_tt = kinematics(S0, sol.t[i]).phi_tt
+    assert sol.v_tip[i] == pytest.approx(quasi_static(S0, sol.x1[i], phi_tt, [S0.L])[0])
+    out = tmp_path / "qs.csv"
+    rc = main(["run", "--case", "S0", "--solver", plugin_solver, "--grid", "1", "--dt", "1e-5",
+               "--revolutions", "1", "--samples", "11", "--out", str(out), "--json"])  # fmt: skip
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["status"] == "completed" and summary["steps"] == sol.steps
+    assert list(pd.read_csv(out).columns[:2]) == ["t", "v_tip"]
+
+
+def test_unknown_solver_and_bad_grid_are_one_line(capsys):
+    for args in (["--solver", "nope", "--grid", "3"], ["--solver", "fdm-variable", "--grid", "3"],
+                 ["--solver", "fdm-variable", "--grid", "a,b"],
+                 ["--solver", "fdm-variable", "--grid", "1,4"]):  # fmt: skip
+        rc = main(["run", "--case", "S0", "--dt", "5e-6", *args])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and err.startswith("qrbench: error:"), err
+
+
+@pytest.mark.parametrize(
+    "extra, fragment",
+    [(["--dt", "-1"], "--dt"), (["--dt", "nan"], "--dt"), (["--set", "zeta=1"], "unknown key"),
+     (["--set", "L"], "KEY=VALUE"), (["--set", "theta_dot=fast"], "must be a number"),
+     (["--set", "r=0.7"], "r: must be < H"), (["--revolutions", "0"], "--revolutions")],
+)  # fmt: skip
+def test_bad_cli_input_exits_2(capsys, extra, fragment):
+    args = ["run", "--case", "S0", "--solver", "fdm-variable", "--grid", "6,6", "--dt", "5e-6"]
+    rc = main(args + extra)
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and fragment in err, err
+
+
+def test_run_writes_csv_and_json(tmp_path, capsys):
+    out, spec = tmp_path / "run.csv", tmp_path / "spec.csv"
+    rc = main(["run", "--case", "S0", "--solver", "fdm-variable", "--grid", "6,6",
+               "--dt", "5e-6", "--revolutions", "1", "--out", str(out),
+               "--spectrum", str(spec), "--json"])  # fmt: skip
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in ("max_abs_v_tip", "cpu_s", "steps", "status", "t_diverged"):
+        assert key in summary
+    assert summary["status"] == "completed" and summary["t_diverged"] is None
+    frame = pd.read_csv(out)
+    assert list(frame.columns[:2]) == ["t", "v_tip"] and frame.notna().all().all()
+    assert frame.v_tip.abs().max() == pytest.approx(summary["max_abs_v_tip"])
+    assert list(pd.read_csv(spec).columns) == ["f_hz", "amplitude"]
+
+
+def test_predicted_unstable_is_refused_with_criterion_and_neighbours(capsys, tmp_path):
+    out = tmp_path / "never.csv"
+    rc = main(["run", "--case", "S0", "--solver", "fdm-variable", "--grid", "23,3",
+               "--dt", "5e-6", "--out", str(out)])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "mu_v1 = 0.5353" in err and "22,3" in err and not out.exists()
+
+
+def test_forced_divergent_run_exits_3_and_keeps_finite_output(capsys, tmp_path):
+    out = tmp_path / "div.csv"
+    rc = main(["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "38", "--dt", "5e-6",
+               "--force", "--out", str(out), "--json"])  # fmt: skip
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 3 and summary["status"] == "diverged"
+    assert 0.0 < summary["t_diverged"] < 5 * 2 * np.pi / 100
+    frame = pd.read_csv(out)
+    assert np.isfinite(frame.to_numpy()).all() and frame.t.max() <= summary["t_diverged"]
+
+
+def test_atomic_write_leaves_nothing_when_interrupted(tmp_path):
+    target = tmp_path / "x.csv"
+
+    def explode(tmp):
+        tmp.write_text("half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(target, explode)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_console_script_cases_lists_units():
+    out = subprocess.run([sys.executable, "-m", "benchmarks.cli", "cases"], check=True,
+                         capture_output=True, text=True).stdout  # fmt: skip
+    assert "S0" in out and "L0" in out and "in-lbf-s" in out

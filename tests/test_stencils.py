@@ -1,0 +1,66 @@
+"""Appendix A re-derived from the three-point Lagrange formula (17) and its five-point
+analogue, and checked on polynomials."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from solvers.fdm_fixed import a1_weights, a2_weights, joint_slaves
+
+
+def lagrange_weights(points, x, order):
+    """Weights of f^(order)(x) in f(x) = sum zeta_i(x) f(a_i), zeta_i of eq. (17)."""
+    X = sp.Symbol("X")
+    gamma = sp.prod([X - a for a in points])
+    weights = []
+    for a in points:
+        zeta = sp.cancel(gamma / ((X - a) * sp.diff(gamma, X).subs(X, a)))
+        weights.append(sp.simplify(sp.diff(zeta, X, order).subs(X, x)))
+    return weights
+
+
+P = sp.Symbol("p")  # the joint at x1 = (i_r + p) h; lengths in units of h, origin at i_r
+
+
+def test_a3_a4_from_equal_slope_and_curvature():
+    # region 1 through (i_r - 1, i_r, x1), region 2 through (x1, i_r + 1, i_r + 2), v(x1) = 0
+    vm1, v0, v1, v2 = sp.symbols("vm1 v0 v1 v2")
+    left, right = [-1, 0, P], [P, 1, 2]
+    s1 = sum(w * f for w, f in zip(lagrange_weights(left, P, 1), [vm1, v0, 0], strict=True))
+    s2 = sum(w * f for w, f in zip(lagrange_weights(right, P, 1), [0, v1, v2], strict=True))
+    c1 = sum(w * f for w, f in zip(lagrange_weights(left, P, 2), [vm1, v0, 0], strict=True))
+    c2 = sum(w * f for w, f in zip(lagrange_weights(right, P, 2), [0, v1, v2], strict=True))
+    sol = sp.solve([s1 - s2, c1 - c2], [v0, v1], dict=True)[0]
+    # the printed (A.3) and (A.4) hold for the solution
+    a3 = (P - 2) / (1 - P) * v1 - (P + 1) / P * v0 + P / (P + 1) * vm1 - (P - 1) / (2 - P) * v2
+    a4 = v1 / (1 - P) - v0 / P + vm1 / (P + 1) - v2 / (2 - P)
+    assert sp.simplify(a3.subs(sol)) == 0 and sp.simplify(a4.subs(sol)) == 0
+    f = sp.lambdify((vm1, v2, P), (sol[v0], sol[v1]))
+    for p in (0.01, 0.3, 0.5, 0.77, 0.999):
+        np.testing.assert_allclose(joint_slaves(0.3, -1.7, p), f(0.3, -1.7, p), rtol=1e-13)
+
+
+def test_a1_a2_are_five_point_lagrange_fourth_derivatives():
+    w_a1 = lagrange_weights([-3, -2, -1, 0, P], -1, 4)[:4]  # node i_r - 1, joint weight dropped
+    w_a2 = lagrange_weights([P, 1, 2, 3, 4], 2, 4)[1:]  # node i_r + 2
+    for p in (0.05, 0.4, 0.93):
+        np.testing.assert_allclose(a1_weights(p), [float(w.subs(P, p)) for w in w_a1], rtol=1e-13)
+        np.testing.assert_allclose(a2_weights(p), [float(w.subs(P, p)) for w in w_a2], rtol=1e-13)
+
+
+@pytest.mark.parametrize("p", [0.02, 0.35, 0.8, 0.98])
+def test_polynomials_are_reproduced(p):
+    rng = np.random.default_rng(int(p * 100))
+    # quadratics on both sides that meet the joint conditions: zero at p, equal slope/curvature
+    slope, curv = rng.normal(size=2)
+    q = np.polynomial.Polynomial([-slope * p + curv / 2 * p * p, slope - curv * p, curv / 2])
+    assert abs(q(p)) < 1e-12
+    # one quadratic serves both regions, so the slaves must lie on it
+    assert np.allclose(joint_slaves(q(-1.0), q(2.0), p), (q(0.0), q(1.0)), atol=1e-12)
+    # a quartic vanishing at the joint: (A.1) and (A.2) give its exact fourth derivative
+    quartic = np.polynomial.Polynomial.fromroots([p, *rng.normal(size=3)]) * rng.normal()
+    d4 = quartic.deriv(4)(0.0)
+    assert np.dot(a1_weights(p), quartic(np.array([-3.0, -2.0, -1.0, 0.0]))) == pytest.approx(d4)
+    assert np.dot(a2_weights(p), quartic(np.array([1.0, 2.0, 3.0, 4.0]))) == pytest.approx(d4)
