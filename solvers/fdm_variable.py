@@ -56,10 +56,11 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
     # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient
     kk = k * k
-    c_mix = k * x1_t / x1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
-    c_2 = kk * (x1_t / x1) ** 2
-    c_1 = kk * (x1 * x1_tt - 2.0 * x1_t**2) / x1**2 * 0.5
-    c_4 = kk * aa / (x1 * h1) ** 4
+    u1 = x1_t / x1  # one division per region and step: the loop is short
+    c_mix = k * u1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
+    c_2 = kk * u1 * u1
+    c_1 = kk * (x1_tt / x1 - 2.0 * u1 * u1) * 0.5
+    c_4 = kk * aa * (n / x1) ** 4
     c_x = kk * x1 * phi_tt * h1
     c_0 = kk * phi_t**2
     # a sliding window over v and vp keeps each value in a register for five nodes
@@ -80,10 +81,11 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
         a0, a1, a2, a3 = a1, a2, a3, a4
         b0, b1 = b1, b2
     # (B.2) at eta = xi2 - 1 = (i - m) h2, physical x = x1 + i h2 (L - x1)
-    c_mix = k * x1_t / ell
-    c_2 = kk * (x1_t / ell) ** 2
-    c_1 = kk * (ell * x1_tt + 2.0 * x1_t**2) / ell**2 * 0.5
-    c_4 = kk * aa / (ell * h2) ** 4
+    u2 = x1_t / ell
+    c_mix = k * u2
+    c_2 = kk * u2 * u2
+    c_1 = kk * (x1_tt / ell + 2.0 * u2 * u2) * 0.5
+    c_4 = kk * aa * (m / ell) ** 4
     c_x = kk * phi_tt
     a0, a1, a2, a3 = v[o - 1], v[o], v[o + 1], v[o + 2]
     b0, b1 = vp[o], vp[o + 1]
