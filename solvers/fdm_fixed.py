@@ -10,20 +10,21 @@ Solving (A.3)-(A.4) in closed form, with A = v_{s-1}/(1+p) and B = v_{s+2}/(2-p)
 
     v_s = p (2A - B)/3,    v_{s+1} = (1 - p)(2B - A)/3,
 
-regular for every p; the 1/p and 1/(1-p) weights of (A.1)-(A.2) on the slaves then cancel:
-(4/p) v_s = (4/3)(2A - B) and (4/(1-p)) v_{s+1} = (4/3)(2B - A). ``tests/test_stencils.py``
-re-derives all of this from eq. (17).
+regular for every p, so the 1/p and 1/(1-p) weights of (A.1)-(A.2) on the slaves cancel.
+``tests/test_stencils.py`` re-derives all of this from eq. (17).
 
-Two ways to handle the joint crossing a node (p reaching 0 or 1):
+Two schemes:
 
-* default (beyond the paper): the slave pair is kept while -band <= p <= 1 + band and then
-  moved to the pair around the joint; the node leaving the pair starts its equation of motion
-  from its interpolated values at both time levels. The cancelled forms above keep the
-  stencils regular throughout, so any N_f with mu_f < 0.5 runs.
-* ``strict_geometry=true`` (the paper as printed): the pair is floor(x1/h) at every step,
-  (A.1)-(A.2) use the printed 1/p weights on the stored slave values, and the slaves at level
-  j+1 are computed with p_j (Step 2 precedes Step 3 in section 3.1). Where the joint crosses a
-  node this amplifies the lag of the slaves by 1/p, which is what the paper saw diverge.
+* default (beyond the paper): curvature continuity from four-point interpolants (the
+  three-point curvature of (A.4) is O(h) and costs the scheme its second order); the slave
+  ratios fed to (A.1)-(A.2), so every stencil stays regular; and a slave pair that is kept
+  while -BAND <= p <= 1 + BAND and then moved to the pair around the joint, the node leaving
+  the pair starting its equation of motion from its interpolated values at both time levels.
+  Any N_f with mu_f < 0.5 runs, whether the joint crosses nodes or not.
+* ``strict_geometry=true`` (the paper as printed): (A.3)-(A.4), the pair floor(x1/h) at every
+  step, the printed 1/p weights on the stored slave values, and slaves at level j+1 computed
+  with p_j (Step 2 precedes Step 3 in section 3.1). Where the joint crosses a node this
+  amplifies the lag of the slaves by 1/p, which is what the paper saw diverge.
 """
 
 from __future__ import annotations
@@ -44,11 +45,33 @@ BAND = 0.05  # hysteresis of the slave pair [cells]; the stencils stay within mu
 
 
 @numba.njit(**JIT)
-def joint_slaves(v_a, v_b, p):
-    """(v_s, v_{s+1}) solving (A.3)-(A.4) for v_a = v_{s-1}, v_b = v_{s+2}, x1 = (s + p) h."""
-    A = v_a / (1.0 + p)
-    B = v_b / (2.0 - p)
-    return p * (2.0 * A - B) / 3.0, (1.0 - p) * (2.0 * B - A) / 3.0
+def slave_ratios(v_m2, v_m1, v_p2, v_p3, p, cubic):
+    """(v_s / p, v_{s+1} / (p - 1)) from slope and curvature continuity at x1 = (s + p) h,
+    given the dynamic values v_{s-2}, v_{s-1}, v_{s+2}, v_{s+3}; both ratios are regular
+    for -1 < p < 2, so the slaves vanish as the joint reaches them.
+
+    ``cubic=False``: (A.3)-(A.4) as printed, three-point interpolants (17) on both sides.
+    ``cubic=True``: slope (A.3) as printed, curvature from four-point interpolants through
+    (s-2, s-1, s, x1) and (x1, s+1, s+2, s+3); the three-point curvature is only O(h) and
+    makes the whole scheme first order."""
+    if not cubic:
+        A = v_m1 / (1.0 + p)
+        B = v_p2 / (2.0 - p)
+        return (2.0 * A - B) / 3.0, (A - 2.0 * B) / 3.0
+    den = 4.0 * p * p - 4.0 * p - 11.0
+    r0 = (
+        -(p - 2.0) * (2.0 * p + 1.0) / (p + 2.0) * v_m2
+        + (6.0 * p * p - 9.0 * p - 8.0) / (p + 1.0) * v_m1
+        - (2.0 * p * p - 9.0 * p + 11.0) / (p - 2.0) * v_p2
+        + (p - 2.0) * (2.0 * p - 3.0) / (p - 3.0) * v_p3
+    ) / den
+    r1 = (
+        (p + 1.0) * (2.0 * p + 1.0) / (p + 2.0) * v_m2
+        - (2.0 * p * p + 5.0 * p + 4.0) / (p + 1.0) * v_m1
+        + (6.0 * p * p - 3.0 * p - 11.0) / (p - 2.0) * v_p2
+        - (p + 1.0) * (2.0 * p - 3.0) / (p - 3.0) * v_p3
+    ) / den
+    return r0, r1
 
 
 @numba.njit(**JIT)
@@ -65,26 +88,31 @@ def a2_weights(p):
 
 @numba.njit(**JIT)
 def joint_d4(v, s, p, strict):
-    """h^4 v'''' at nodes s-1 and s+2 (array index = node + 1)."""
+    """h^4 v'''' at nodes s-1 and s+2 (array index = node + 1). The default scheme feeds
+    (A.1)-(A.2) the slave ratios, so the 1/p and 1/(p-1) weights cancel exactly; the strict
+    scheme multiplies the printed weights with the stored slaves."""
     w0, w1, w2, w3 = a1_weights(p)
     z0, z1, z2, z3 = a2_weights(p)
-    va, vb = v[s], v[s + 3]
     if strict:
         left = w3 * v[s + 1]
         right = z0 * v[s + 2]
     else:
-        A = va / (1.0 + p)
-        B = vb / (2.0 - p)
-        left = -4.0 * (2.0 * A - B) / 3.0
-        right = -4.0 * (2.0 * B - A) / 3.0
-    d4_a = w0 * v[s - 2] + w1 * v[s - 1] + w2 * va + left
-    d4_b = right + z1 * vb + z2 * v[s + 4] + z3 * v[s + 5]
+        left = -4.0 * v[-2]  # (-4/p) v_s, with the ratio stored by set_slaves
+        right = 4.0 * v[-1]  # (4/(p-1)) v_{s+1}
+    d4_a = w0 * v[s - 2] + w1 * v[s - 1] + w2 * v[s] + left
+    d4_b = right + z1 * v[s + 3] + z2 * v[s + 4] + z3 * v[s + 5]
     return d4_a, d4_b
 
 
 @numba.njit(**JIT)
-def set_slaves(v, s, p):
-    v[s + 1], v[s + 2] = joint_slaves(v[s], v[s + 3], p)
+def set_slaves(v, s, p, cubic):
+    """Write v_s and v_{s+1} (array indices s+1, s+2) from the dynamic nodes around them,
+    and their ratios v_s/p, v_{s+1}/(p-1) in the state's last two entries for joint_d4."""
+    r0, r1 = slave_ratios(v[s - 1], v[s], v[s + 3], v[s + 4], p, cubic)
+    v[s + 1] = p * r0
+    v[s + 2] = (p - 1.0) * r1
+    v[-2] = r0
+    v[-1] = r1
 
 
 @numba.njit(**JIT)
@@ -116,15 +144,15 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     vn[N + 1] = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr)
     # slaves at level j+1: the printed scheme still uses p_j, the default p_{j+1}
     if strict:
-        set_slaves(vn, s, p)
+        set_slaves(vn, s, p, False)
         s_next = int(math.floor(fr_next[X1] / h))
     else:
         p_next = fr_next[X1] / h - s
-        set_slaves(vn, s, p_next)
+        set_slaves(vn, s, p_next, True)
         s_next = s
         if p_next < -BAND or p_next > 1.0 + BAND:
             s_next = int(math.floor(fr_next[X1] / h))
-            set_slaves(vn, s_next, fr_next[X1] / h - s_next)
+            set_slaves(vn, s_next, fr_next[X1] / h - s_next, True)
     ipar[1] = s_next
 
 
@@ -134,6 +162,11 @@ def snapshot(v, x1, ipar, kin, x_row, v_row):
     for i in range(N + 1):
         x_row[i] = i * kin[3] / N
         v_row[i] = v[i + 1]
+
+
+def state_size(N_f: int) -> int:
+    """Nodes 0..N_f at 1..N_f+1, ghosts at 0 and N_f+2, then the two slave ratios."""
+    return N_f + 5
 
 
 def slave_range(mech: Mechanism, N_f: int) -> tuple[int, int]:
@@ -188,6 +221,6 @@ class FixedGrid(Solver):
             [N, math.floor(x1_0 * N / mech.L), int(self.opts["strict_geometry"])], np.int64
         )
         return run_march(
-            step, snapshot, N + 3, N + 1, N + 1, ipar, mech, dt, n_steps, sample_steps,
+            step, snapshot, state_size(N), N + 1, N + 1, ipar, mech, dt, n_steps, sample_steps,
             snap_steps, v_bound,
         )  # fmt: skip

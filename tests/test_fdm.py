@@ -24,12 +24,13 @@ def variable_operator(mech, n, m, x1, tip_mass=0.0):
     return fd.frozen_operator(fv.step, size, unknowns, ipar, mech, x1, tip_mass=tip_mass)
 
 
-def fixed_operator(mech, N, x1):
+def fixed_operator(mech, N, x1, cubic=True):
     s = math.floor(x1 * N / mech.L)
     p = x1 * N / mech.L - s
     unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
-    return fd.frozen_operator(ff.step, N + 3, unknowns, np.array([N, s, 0], np.int64), mech,
-                              x1, prepare=lambda v: ff.set_slaves(v, s, p))  # fmt: skip
+    ipar = np.array([N, s, 0 if cubic else 1], np.int64)
+    return fd.frozen_operator(ff.step, ff.state_size(N), unknowns, ipar, mech, x1,
+                              prepare=lambda v: ff.set_slaves(v, s, p, cubic))  # fmt: skip
 
 
 def observed_order(hs, errs):
@@ -69,20 +70,28 @@ class TestVariableFrozen(FrozenJointOrder):
 
 
 class TestFixedFrozen(FrozenJointOrder):
-    """Appendix A's three-point interpolants give the curvature at the joint to O(h), and the
-    scheme inherits that order (measured with the joint at the same fraction p of a cell)."""
+    """The default fixed grid (four-point curvature at the joint), measured with the joint at
+    the same fraction p of a cell; the paper's three-point (A.4) alone gives order 1."""
 
-    expected_order = 1.0
+    expected_order = 2.0
+    cubic = True
 
     def errors(self, mech):
         hs, errs = [], []
         for N in (24, 48, 96, 192):
             x1 = (math.floor(0.6 * N) + 0.5) * mech.L / N
             w = overhang.frequencies(mech, x1, self.modes)
-            found = fd.operator_frequencies(fixed_operator(mech, N, x1), self.modes)
+            found = fd.operator_frequencies(fixed_operator(mech, N, x1, self.cubic), self.modes)
             hs.append(mech.L / N)
             errs.append(np.max(np.abs(found - w) / w))
         return hs, errs
+
+
+class TestFixedFrozenAsPrinted(TestFixedFrozen):
+    """The paper's (A.3)-(A.4) (strict scheme): the three-point curvature is O(h)."""
+
+    expected_order = 1.0
+    cubic = False
 
 
 def test_closed_form_with_tip_mass_matches_the_variable_grid(S1):
@@ -102,8 +111,10 @@ def test_fixed_grid_stencils_stay_within_the_mu_f_bound(S0):
         s = 24
         x1 = (s + p) * h
         unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
-        A = fd.frozen_operator(ff.step, N + 3, unknowns, np.array([N, s, 0], np.int64), S0,
-                               x1, prepare=lambda v, s=s, p=p: ff.set_slaves(v, s, p))  # fmt: skip
+        A = fd.frozen_operator(
+            ff.step, ff.state_size(N), unknowns, np.array([N, s, 0], np.int64), S0, x1,
+            prepare=lambda v, s=s, p=p: ff.set_slaves(v, s, p, True),
+        )  # fmt: skip
         lam = -np.linalg.eigvals(A)
         assert np.abs(lam.imag).max() < 1e-6 * np.abs(lam.real).max()
         assert lam.real.max() * h**4 / S0.a**2 < 16.0
@@ -194,3 +205,29 @@ def test_large_crank_variable_grid_and_spectrum(L0, tmp_path):
     crank_hz = L0.theta_dot / (2 * math.pi)
     top = frame.sort_values("amplitude").f_hz.iloc[-1]
     assert top < 3 * crank_hz  # the dominant peaks sit at periods 1 and 2 of the crank
+
+
+@pytest.mark.parametrize("case, tol", [("S0", 0.02), ("S1", 0.015)])
+def test_fixed_and_variable_agree_at_the_finest_stable_grids(request, case, tol):
+    """Table 1's and Table 2's finest stable grids at k = 2e-6 s, over 5 revolutions. Most of
+    the difference is the variable grid's own spatial error at n,m = 35,23 (1.6 % on S0
+    against n,m = 70,46); the fixed grid at N_f = 59 is within 0.3 % of that finer run."""
+    mech = request.getfixturevalue(case)
+    a = get("fdm-fixed")().solve(mech, "59", 2e-6, T5, samples=4001)
+    b = get("fdm-variable")().solve(mech, "35,23", 2e-6, T5, samples=4001)
+    err = relative_errors(a.t, a.v_tip, b.t, b.v_tip)[0]
+    print(f"{case}: fixed 59 vs variable 35,23: {err:.4f}")
+    assert a.completed and b.completed and err < tol
+
+
+def test_fixed_grid_crosses_nodes_on_the_large_crank(L0):
+    """Beyond the paper: the joint sweeps 3 in of the rod and crosses about ten nodes per
+    stroke, yet the default fixed grid agrees with a fine variable grid within 2 %."""
+    T = 5 * L0.period
+    fixed = get("fdm-fixed")().solve(L0, "30", 2e-7, T, samples=4001)
+    ref = get("fdm-variable")().solve(L0, "24,38", 5e-8, T, samples=4001)
+    err = relative_errors(fixed.t, fixed.v_tip, ref.t, ref.v_tip)[0]
+    print(f"L0: fixed 30 vs variable 24,38: {err:.4f}")
+    assert fixed.completed and err < 0.02
+    strict = get("fdm-fixed")(strict_geometry=True)
+    assert not strict.stability(L0, (30,), 2e-7).stable  # (29) fails: refused as printed

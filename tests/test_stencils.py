@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from solvers.fdm_fixed import a1_weights, a2_weights, joint_slaves
+from solvers.fdm_fixed import a1_weights, a2_weights, slave_ratios
 
 
 def lagrange_weights(points, x, order):
@@ -37,9 +37,26 @@ def test_a3_a4_from_equal_slope_and_curvature():
     a3 = (P - 2) / (1 - P) * v1 - (P + 1) / P * v0 + P / (P + 1) * vm1 - (P - 1) / (2 - P) * v2
     a4 = v1 / (1 - P) - v0 / P + vm1 / (P + 1) - v2 / (2 - P)
     assert sp.simplify(a3.subs(sol)) == 0 and sp.simplify(a4.subs(sol)) == 0
-    f = sp.lambdify((vm1, v2, P), (sol[v0], sol[v1]))
+    f = sp.lambdify((vm1, v2, P), (sol[v0] / P, sol[v1] / (P - 1)))
     for p in (0.01, 0.3, 0.5, 0.77, 0.999):
-        np.testing.assert_allclose(joint_slaves(0.3, -1.7, p), f(0.3, -1.7, p), rtol=1e-13)
+        ours = slave_ratios(9.0, 0.3, -1.7, 5.0, p, False)  # v_{s-2}, v_{s+3} unused here
+        np.testing.assert_allclose(ours, f(0.3, -1.7, p), rtol=1e-13)
+
+
+def test_four_point_curvature_slaves():
+    """The default scheme keeps (A.3) and takes the curvature from cubic interpolants."""
+    vm2, vm1, v0, v1, v2, v3 = sp.symbols("vm2 vm1 v0 v1 v2 v3")
+    s1 = sum(w * f for w, f in zip(lagrange_weights([-1, 0, P], P, 1), [vm1, v0, 0], strict=True))
+    s2 = sum(w * f for w, f in zip(lagrange_weights([P, 1, 2], P, 1), [0, v1, v2], strict=True))
+    c1 = sum(w * f for w, f in zip(lagrange_weights([-2, -1, 0, P], P, 2), [vm2, vm1, v0, 0],
+                                   strict=True))  # fmt: skip
+    c2 = sum(w * f for w, f in zip(lagrange_weights([P, 1, 2, 3], P, 2), [0, v1, v2, v3],
+                                   strict=True))  # fmt: skip
+    sol = sp.solve([s1 - s2, c1 - c2], [v0, v1], dict=True)[0]
+    f = sp.lambdify((vm2, vm1, v2, v3, P), (sol[v0] / P, sol[v1] / (P - 1)))
+    for p in (-0.05, 0.01, 0.4, 0.77, 0.999, 1.05):
+        args = (0.8, 0.3, -1.7, 0.4)
+        np.testing.assert_allclose(slave_ratios(*args, p, True), f(*args, p), rtol=1e-12)
 
 
 def test_a1_a2_are_five_point_lagrange_fourth_derivatives():
@@ -57,8 +74,10 @@ def test_polynomials_are_reproduced(p):
     slope, curv = rng.normal(size=2)
     q = np.polynomial.Polynomial([-slope * p + curv / 2 * p * p, slope - curv * p, curv / 2])
     assert abs(q(p)) < 1e-12
-    # one quadratic serves both regions, so the slaves must lie on it
-    assert np.allclose(joint_slaves(q(-1.0), q(2.0), p), (q(0.0), q(1.0)), atol=1e-12)
+    # one quadratic serves both regions, so the slaves must lie on it, in both schemes
+    for cubic in (False, True):
+        r0, r1 = slave_ratios(q(-2.0), q(-1.0), q(2.0), q(3.0), p, cubic)
+        assert np.allclose((p * r0, (p - 1) * r1), (q(0.0), q(1.0)), atol=1e-12)
     # a quartic vanishing at the joint: (A.1) and (A.2) give its exact fourth derivative
     quartic = np.polynomial.Polynomial.fromroots([p, *rng.normal(size=3)]) * rng.normal()
     d4 = quartic.deriv(4)(0.0)
