@@ -3,7 +3,7 @@ package through a throwaway distribution on sys.path (the test double of the int
 
 from __future__ import annotations
 
-import importlib.metadata
+import importlib
 import sys
 import textwrap
 
@@ -67,5 +67,4 @@ def plugin_solver(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     importlib.invalidate_caches()
     yield "quasi-static"
-    sys.modules.pop("qr_plugin", None)
-    importlib.metadata.distributions  # noqa: B018 - entry points are re-read per call
+    sys.modules.pop("qr_plugin", None)  # entry points themselves are re-read on every call
