@@ -231,3 +231,22 @@ def test_fixed_grid_crosses_nodes_on_the_large_crank(L0):
     assert fixed.completed and err < 0.02
     strict = get("fdm-fixed")(strict_geometry=True)
     assert not strict.stability(L0, (30,), 2e-7).stable  # (29) fails: refused as printed
+
+
+@pytest.mark.parametrize("case", ["S0", "S1"])
+def test_fixed_grid_history_converges_at_second_order(request, case):
+    """One revolution at k = 5e-7 s against an independent, much finer variable-grid run.
+    The joint's fraction p of a cell differs from grid to grid (a node near the joint costs
+    accuracy), so single ratios scatter; the fitted order over the ladder is near 2."""
+    mech = request.getfixturevalue(case)
+    T = mech.period
+    ref = get("fdm-variable")().solve(mech, "140,92", 1.25e-7, T, samples=2001)
+    fixed = get("fdm-fixed")()
+    Ns = (10, 14, 20, 28, 40, 56, 80)
+    errs = []
+    for N in Ns:
+        sol = fixed.solve(mech, str(N), 5e-7, T, samples=2001)
+        errs.append(relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0])
+    order = observed_order([mech.L / N for N in Ns], errs)
+    print(f"{case} fixed grid: observed order {order:.2f}, errors {np.round(errs, 5)}")
+    assert 1.5 < order < 2.6 and errs[-1] < 0.005
