@@ -9,7 +9,7 @@ import numba
 import numpy as np
 
 from .jit import JIT
-from .kinematics import link_state, rod_state
+from .kinematics import link_state, rod_state_sc
 from .tip import tip_coefficients
 
 # indices into the frame tuple returned by ``frame``
@@ -21,9 +21,16 @@ def frame(t, kin):
     """Kinematics at t and the tip coefficients (zeros for a free tip).
 
     ``kin`` = (theta_dot, r, H, L, D, EI, rhoA, m_BC, m_C, F) of the mechanism."""
+    theta = kin[0] * t
+    return frame_sc(np.sin(theta), np.cos(theta), kin)
+
+
+@numba.njit(**JIT)
+def frame_sc(s, c, kin):
+    """``frame`` from s, c = sin(theta), cos(theta) of the crank angle."""
     theta_dot, r, H, L, D = kin[0], kin[1], kin[2], kin[3], kin[4]
     m_BC, m_C, F = kin[7], kin[8], kin[9]
-    _, x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt = rod_state(t, theta_dot, r, H)
+    x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt = rod_state_sc(s, c, theta_dot, r, H)
     if m_BC > 0.0 or m_C > 0.0 or F != 0.0:
         beta, beta_t, beta_tt = link_state(sp, cp, phi_t, phi_tt, L, D)
         M, C, K, P = tip_coefficients(

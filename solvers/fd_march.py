@@ -14,8 +14,10 @@ import numba
 import numpy as np
 
 from .base import Raw
-from .fd import X1, frame, kin_params, out_of_bounds
+from .fd import X1, frame, frame_sc, kin_params, out_of_bounds
 from .jit import JIT
+
+RESYNC = 256
 
 
 @numba.njit(**JIT)
@@ -30,12 +32,20 @@ def march(
     nodes' physical positions and values; ``tip`` is the index of v(L)."""
     v, vp, vn = np.zeros(size), np.zeros(size), np.zeros(size)
     f0 = frame(0.0, kin)
+    # the crank angle advances by a fixed rotation, re-anchored to sin/cos every RESYNC
+    # steps, so rounding drifts by less than RESYNC ulps
+    rot_s, rot_c = np.sin(kin[0] * k), np.cos(kin[0] * k)
+    s_th, c_th = 0.0, 1.0
     s_i, p_i = 0, 0
     if sample_steps.size and sample_steps[0] == 0:
         out_tip[0] = 0.0
         s_i = 1
     for j in range(n_steps):
-        f1 = frame((j + 1) * k, kin)
+        if (j + 1) % RESYNC == 0:
+            s_th, c_th = np.sin(kin[0] * (j + 1) * k), np.cos(kin[0] * (j + 1) * k)
+        else:
+            s_th, c_th = s_th * rot_c + c_th * rot_s, c_th * rot_c - s_th * rot_s
+        f1 = frame_sc(s_th, c_th, kin)
         if p_i < snap_steps.size and snap_steps[p_i] == j:
             snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
             p_i += 1

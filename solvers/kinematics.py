@@ -37,7 +37,13 @@ class Kinematics(NamedTuple):
 def rod_state(t, theta_dot, r, H):
     """Eqs. (14)-(15) at time t: theta, x1, x1_t, x1_tt, sin(phi), cos(phi), phi_t, phi_tt."""
     theta = theta_dot * t
-    s, c = np.sin(theta), np.cos(theta)
+    return (theta, *rod_state_sc(np.sin(theta), np.cos(theta), theta_dot, r, H))
+
+
+@numba.njit(**JIT)
+def rod_state_sc(s, c, theta_dot, r, H):
+    """``rod_state`` from s, c = sin(theta), cos(theta), for loops that advance the crank
+    angle by rotation instead of calling sin and cos every step."""
     rH = r * H
     x1 = np.sqrt(r * r + H * H + 2.0 * rH * c)  # (15a)
     inv = 1.0 / x1
@@ -49,7 +55,7 @@ def rod_state(t, theta_dot, r, H):
     # (14b) with cos(theta - phi) = (H cos(theta) + r)/x1
     phi_t = r * theta_dot * (H * c + r) * inv * inv
     phi_tt = rH * theta_dot * theta_dot * (r * r - H * H) * s * (inv * inv) ** 2  # (14c)
-    return theta, x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt
+    return x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt
 
 
 @numba.njit(**JIT)
