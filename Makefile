@@ -22,7 +22,7 @@ test: lint
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run_all --out reports/out
-	$(PY) -m pytest -q benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds \
+	$(PY) -m pytest -q -s benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds \
 		--benchmark-json=reports/out/speed.json
 
 clean:

@@ -1,8 +1,10 @@
 """Solve-time benchmarks (pytest-benchmark): the paper's CPU-time settings of section 5.1,
-five revolutions of S0 after compilation. Run with ``make bench``; not part of ``make test``."""
+five revolutions of S0 after compilation, and the FEM's cost per step against its size.
+Run with ``make bench``; not part of ``make test``."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from benchmarks.cases import load_case
@@ -12,6 +14,7 @@ PAPER = [
     # solver, grid, dt [s], the paper's CPU time for the same run [s]
     ("fdm-fixed", "36", 5e-6, 41.0),
     ("fdm-variable", "14,14", 5e-6, 406.0),
+    ("fem", "3,3", 5e-5, 569.0),
 ]
 
 
@@ -26,3 +29,22 @@ def test_s0_five_revolutions(benchmark, solver, grid, dt, paper_s):
     assert sol.completed
     benchmark.extra_info.update({"case": "S0", "grid": grid, "dt": dt, "paper_s": paper_s,
                                  "solve_cpu_s": sol.cpu_s})  # fmt: skip
+
+
+def test_fem_cost_per_step_scaling(benchmark):
+    """CPU seconds per step (minimum of 5) for n,n elements; the fitted exponent in n goes
+    to extra_info and is printed."""
+    mech = load_case("S0")
+    s = base.get("fem")()
+    sizes = (4, 8, 16, 32, 64)
+    per_step = []
+    for n in sizes:
+        s.solve(mech, f"{n},{n}", 5e-5, 0.1 * mech.period)
+        runs = [s.solve(mech, f"{n},{n}", 5e-5, mech.period) for _ in range(5)]
+        per_step.append(min(r.cpu_s for r in runs) / runs[0].steps)
+    exponent = float(np.polyfit(np.log(sizes), np.log(per_step), 1)[0])
+    benchmark.pedantic(s.solve, args=(mech, "64,64", 5e-5, mech.period), rounds=5)
+    benchmark.extra_info.update({"elements_per_region": list(sizes),
+                                 "cpu_s_per_step": per_step, "exponent": exponent})  # fmt: skip
+    table = ", ".join(f"{n}: {t * 1e6:.2f}" for n, t in zip(sizes, per_step, strict=True))
+    print(f"\nfem cost per step [us] by elements per region: {table}; exponent {exponent:.2f}")

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from orders import FrozenJointOrder, observed_order
 
 from benchmarks.cli import main
 from solvers import fd, overhang
@@ -31,28 +32,6 @@ def fixed_operator(mech, N, x1, cubic=True):
     ipar = np.array([N, s, 0 if cubic else 1], np.int64)
     return fd.frozen_operator(ff.step, ff.state_size(N), unknowns, ipar, mech, x1,
                               prepare=lambda v: ff.set_slaves(v, s, p, cubic))  # fmt: skip
-
-
-def observed_order(hs, errs):
-    return np.polyfit(np.log(hs), np.log(errs), 1)[0]
-
-
-class FrozenJointOrder:
-    """Lowest frequencies of the discrete operator with the joint frozen, against the
-    closed-form overhanging beam; the fitted order of the error in h is asserted."""
-
-    expected_order: float
-    tolerance = 0.25
-    modes = 3
-
-    def errors(self, mech):  # (h, max relative error over the modes)
-        raise NotImplementedError
-
-    def test_order(self, S0):
-        hs, errs = self.errors(S0)
-        order = observed_order(hs, errs)
-        print(f"{type(self).__name__}: observed order {order:.3f}, errors {errs}")
-        assert abs(order - self.expected_order) < self.tolerance
 
 
 class TestVariableFrozen(FrozenJointOrder):

@@ -119,7 +119,9 @@ def test_console_script_cases_lists_units():
     assert "S0" in out and "L0" in out and "in-lbf-s" in out
 
 
-@pytest.mark.parametrize("solver, grid", [("fdm-fixed", "24"), ("fdm-variable", "8,6")])
+@pytest.mark.parametrize(
+    "solver, grid", [("fdm-fixed", "24"), ("fdm-variable", "8,6"), ("fem", "8,6")]
+)
 def test_snapshots_are_over_physical_x(S1, solver, grid):
     s = base.get(solver)()
     sol = s.solve(S1, grid, 5e-6, S1.period, samples=101, snapshots=11)
@@ -132,7 +134,7 @@ def test_snapshots_are_over_physical_x(S1, solver, grid):
     # the tip column is v(L) at the same instants as the tip history
     common = np.isin(sol.t, sol.t_snap)
     np.testing.assert_allclose(sol.v_snap[np.isin(sol.t_snap, sol.t), -1], sol.v_tip[common])
-    if solver == "fdm-variable":  # the joint is a node of the variable grid: v = 0 there
+    if solver != "fdm-fixed":  # the joint is a node of these grids: v = 0 there
         x1 = kinematics(S1, sol.t_snap).x1
         np.testing.assert_allclose(sol.x_snap[:, 8], x1, rtol=1e-12)
         np.testing.assert_allclose(sol.v_snap[:, 8], 0.0, atol=1e-15)

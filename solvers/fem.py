@@ -1,0 +1,352 @@
+"""fem: moving-node cubic Hermite beam elements, the paper's FEM comparator done properly.
+
+Region r (1: 0 <= x <= x1, 2: x1 <= x <= L) of length s_r(t) (x1, L - x1) is mapped onto
+xi in [0, 1] exactly as the variable grid maps it (eqs. 18-19), and cut into n_r equal
+elements, so the nodes ride with the regions and one node always sits on the joint. On each
+region v = w(xi, t) = N(xi) q with Hermite cubics N in xi and nodal values and xi-slopes q;
+the generalized coordinates are the nodal values and *physical* slopes z, q = S(t) z with
+S = diag(1, s_r, 1, s_r, ...), so one rotation is shared at the joint (slope continuity
+built in, curvature continuity natural) and v = 0 there and at O.
+
+The material velocity v_t|x = w_t + g (xi - xi0) w_xi (g = -x1_t/x1, xi0 = 0 in region 1;
+g = x1_t/(L - x1), xi0 = 1 in region 2) carries the convective terms of the moving nodes into
+the kinetic energy of eq. (4); with U of eq. (9) and the tip's T_BC, T_C and delta W (the
+coefficients of ``solvers.tip``), Lagrange's equations give
+
+    A z_tt + (A_t + B - B^T) z_t + (B_t - C + K) z = b - a_t
+
+for T = z_t^T A z_t / 2 + z_t^T B z + z^T C z / 2 + z_t^T a + z^T b (+ terms free of z).
+Each of A, B, C, K is a fixed combination of four constant banded matrices of xi-integrals
+(N^T N, (xi - xi0) N^T N', (xi - xi0)^2 N'^T N', N''^T N'') with scalars of the kinematics,
+so a step assembles O(n) band entries and solves one banded system; nothing is re-integrated.
+Time integration: Newmark average acceleration (beta = 1/4, gamma = 1/2), unconditionally
+stable and energy-conserving for frozen coefficients, so dt is chosen by accuracy alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .base import Raw, Solver, Verdict
+from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
+from .jit import JIT
+from .mechanism import Mechanism
+
+BW = 3  # half bandwidth: two DOFs per node, neighbours only
+GAUSS_X, GAUSS_W = np.polynomial.legendre.leggauss(5)  # exact for the degree-8 integrands
+
+
+def _hermite(eta: np.ndarray, he: float):
+    """Cubic Hermite shape functions on an element of xi-length he, with xi-derivatives."""
+    N = np.array([1 - 3 * eta**2 + 2 * eta**3, he * (eta - 2 * eta**2 + eta**3),
+                  3 * eta**2 - 2 * eta**3, he * (-(eta**2) + eta**3)])  # fmt: skip
+    dN = np.array([-6 * eta + 6 * eta**2, he * (1 - 4 * eta + 3 * eta**2),
+                   6 * eta - 6 * eta**2, he * (-2 * eta + 3 * eta**2)]) / he  # fmt: skip
+    d2N = np.array([-6 + 12 * eta, he * (-4 + 6 * eta), 6 - 12 * eta, he * (-2 + 6 * eta)]) / he**2
+    return N, dN, d2N
+
+
+def region_integrals(n: int, xi0: float):
+    """Constant xi-integrals of one region with n elements, local DOFs (w_i, w_xi_i) per node:
+    dense A0 = int N^T N, B1 = int (xi-xi0) N^T N', C2 = int (xi-xi0)^2 N'^T N',
+    K4 = int N''^T N'', and vectors f0 = int N, f1 = int xi N, e1 = int (xi-xi0) N',
+    e2 = int (xi-xi0) xi N'."""
+    nd = 2 * (n + 1)
+    he = 1.0 / n
+    A0, B1, C2, K4 = (np.zeros((nd, nd)) for _ in range(4))
+    f0, f1, e1, e2 = (np.zeros(nd) for _ in range(4))
+    eta = 0.5 * (GAUSS_X + 1.0)
+    w = 0.5 * GAUSS_W * he
+    N, dN, d2N = _hermite(eta, he)
+    for e in range(n):
+        xi = (e + eta) * he
+        c = xi - xi0
+        sl = slice(2 * e, 2 * e + 4)
+        A0[sl, sl] += (N * w) @ N.T
+        B1[sl, sl] += (N * w * c) @ dN.T
+        C2[sl, sl] += (dN * w * c * c) @ dN.T
+        K4[sl, sl] += (d2N * w) @ d2N.T
+        f0[sl] += N @ w
+        f1[sl] += N @ (w * xi)
+        e1[sl] += dN @ (w * c)
+        e2[sl] += dN @ (w * c * xi)
+    return A0, B1, C2, K4, f0, f1, e1, e2
+
+
+def to_band(A: np.ndarray) -> np.ndarray:
+    """Dense -> band storage band[i, BW + j - i] = A[i, j] for |i - j| <= BW."""
+    nd = A.shape[0]
+    band = np.zeros((nd, 2 * BW + 1))
+    for i in range(nd):
+        for j in range(max(0, i - BW), min(nd, i + BW + 1)):
+            band[i, BW + j - i] = A[i, j]
+    return band
+
+
+def band_to_dense(band: np.ndarray) -> np.ndarray:
+    nd = band.shape[0]
+    A = np.zeros((nd, nd))
+    for i in range(nd):
+        for j in range(max(0, i - BW), min(nd, i + BW + 1)):
+            A[i, j] = band[i, BW + j - i]
+    return A
+
+
+@numba.njit(**JIT)
+def _region(cst, off, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t, phi_tt,
+            Mb, Db, Kb, f):  # fmt: skip
+    """Add one region's A, A_t + B - B^T, B_t - C + K (bands) and b - a_t (vector) at the
+    global offset ``off``. ``cst`` rows: A0, B1, C2, K4 bands; f0, f1, e1, e2 vectors."""
+    A0, B1, C2, K4 = cst[0], cst[1], cst[2], cst[3]
+    f0, f1, e1, e2 = cst[4][:, 0], cst[5][:, 0], cst[6][:, 0], cst[7][:, 0]
+    k_el = EI / s**3
+    for i in range(nd):
+        di = float(i % 2)  # 1 for a slope DOF
+        si = 1.0 + (s - 1.0) * di
+        for o in range(2 * BW + 1):
+            j = i + o - BW
+            if j < 0 or j >= nd:
+                continue
+            dj = float(j % 2)
+            sj = 1.0 + (s - 1.0) * dj
+            a0 = A0[i, o]
+            b1 = B1[i, o]
+            b1t = B1[j, 2 * BW - o]  # B1[j, i]
+            ss = si * sj
+            A = rho * s * ss * a0
+            A_t = rho * (s_t * ss + s * s_t * (di * sj + si * dj)) * a0
+            B = rho * s * (s_t * si * dj * a0 + g * ss * b1)
+            BT = rho * s * (s_t * sj * di * a0 + g * ss * b1t)
+            Cq = rho * s * (s_t * s_t * di * dj * a0 + g * s_t * (di * sj * b1 + si * dj * b1t)
+                            + ss * (g * g * C2[i, o] + phi_t * phi_t * a0))  # fmt: skip
+            B_t = rho * s_t * (s_t * si * dj * a0 + g * ss * b1) + rho * s * (
+                s_tt * si * dj * a0 + s_t * s_t * di * dj * a0 + g_t * ss * b1
+                + g * s_t * (di * sj + si * dj) * b1
+            )  # fmt: skip
+            Mb[off + i, o] += A
+            Db[off + i, o] += A_t + B - BT
+            Kb[off + i, o] += B_t - Cq + k_el * ss * K4[i, o]
+        F = a * f0[i] + b * f1[i]
+        F_t = a_t * f0[i] + b_t * f1[i]
+        E = a * e1[i] + b * e2[i]
+        vec_b = rho * s * phi_t * (s_t * di * F + g * si * E)
+        vec_a_t = rho * (s_t * phi_t * si * F + s * phi_tt * si * F + s * phi_t * s_t * di * F
+                         + s * phi_t * si * F_t)  # fmt: skip
+        f[off + i] += vec_b - vec_a_t
+
+
+@numba.njit(**JIT)
+def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f):
+    """Global bands of mass, damping and stiffness and the load at one frame."""
+    L, EI, rhoA = kin[3], kin[5], kin[6]
+    x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
+    Mb[:] = 0.0
+    Db[:] = 0.0
+    Kb[:] = 0.0
+    f[:] = 0.0
+    ell = L - x1
+    # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
+    _region(c1, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
+            -(x1_tt * x1 - x1_t * x1_t) / (x1 * x1), 0.0, x1, 0.0, x1_t, phi_t, phi_tt,
+            Mb, Db, Kb, f)  # fmt: skip
+    # region 2: s = L - x1, xi_t = (xi - 1) x1_t/(L - x1), x = x1 + xi (L - x1)
+    _region(c2, 2 * n1, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
+            (x1_tt * ell + x1_t * x1_t) / (ell * ell), x1, ell, x1_t, -x1_t, phi_t, phi_tt,
+            Mb, Db, Kb, f)  # fmt: skip
+    # the tip balance (13h): M v_tt + C v_t + K v + P joins the equation of v(L)
+    tip = 2 * (n1 + n2)
+    Mb[tip, BW] += fr[TIP_M]
+    Db[tip, BW] += fr[TIP_C]
+    Kb[tip, BW] += fr[TIP_K]
+    f[tip] -= fr[TIP_P]
+
+
+@numba.njit(**JIT)
+def band_matvec(band, x, out):
+    nd = x.size
+    for i in range(nd):
+        acc = 0.0
+        for o in range(2 * BW + 1):
+            j = i + o - BW
+            if 0 <= j < nd:
+                acc += band[i, o] * x[j]
+        out[i] = acc
+
+
+@numba.njit(**JIT)
+def band_solve(band, rhs):
+    """Solve in place by banded Gaussian elimination without pivoting (the Newmark matrix is
+    dominated by the symmetric positive definite M + dt^2/4 K). Overwrites both."""
+    nd = rhs.size
+    for kk in range(nd):
+        piv = band[kk, BW]
+        for i in range(kk + 1, min(nd, kk + BW + 1)):
+            fac = band[i, BW + kk - i] / piv
+            if fac == 0.0:
+                continue
+            for j in range(kk, min(nd, kk + BW + 1)):
+                band[i, BW + j - i] -= fac * band[kk, BW + j - kk]
+            rhs[i] -= fac * rhs[kk]
+    for i in range(nd - 1, -1, -1):
+        acc = rhs[i]
+        for j in range(i + 1, min(nd, i + BW + 1)):
+            acc -= band[i, BW + j - i] * rhs[j]
+        rhs[i] = acc / band[i, BW]
+
+
+@numba.njit(**JIT)
+def _constrain(band, rhs, c):
+    """Row c of the system becomes a_c = 0 (a DOF held at zero: v at O, v at the joint)."""
+    for o in range(2 * BW + 1):
+        band[c, o] = 0.0
+    band[c, BW] = 1.0
+    rhs[c] = 0.0
+
+
+@numba.njit(**JIT)
+def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
+            out_v, frozen_x1):  # fmt: skip
+    """Average-acceleration Newmark from the state (d, v) at t = 0, updated in place; tip
+    samples at ``sample_steps``, nodal deflections over physical x at ``snap_steps``.
+    ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
+    frequency checks). Returns (steps done, diverged)."""
+    nd = d.size
+    Mb = np.zeros((nd, 2 * BW + 1))
+    Db = np.zeros_like(Mb)
+    Kb = np.zeros_like(Mb)
+    S = np.zeros_like(Mb)
+    f = np.zeros(nd)
+    rhs = np.zeros(nd)
+    tmp = np.zeros(nd)
+    dp = np.zeros(nd)
+    vp = np.zeros(nd)
+    acc = np.zeros(nd)
+    fixed = (0, 2 * n1)
+    tip = 2 * (n1 + n2)
+    bound = kin[3]
+
+    def frame_at(t):
+        if frozen_x1 > 0.0:
+            return (frozen_x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return frame(t, kin)
+
+    # a_0 from M a_0 = f - D v - K d at t = 0
+    assemble(c1, c2, n1, n2, kin, frame_at(0.0), Mb, Db, Kb, f)
+    band_matvec(Db, v, tmp)
+    rhs[:] = f - tmp
+    band_matvec(Kb, d, tmp)
+    rhs -= tmp
+    S[:] = Mb
+    for c in fixed:
+        _constrain(S, rhs, c)
+    band_solve(S, rhs)
+    acc[:] = rhs
+    s_i, p_i = 0, 0
+    if sample_steps.size and sample_steps[0] == 0:
+        out_tip[0] = d[tip]
+        s_i = 1
+    if snap_steps.size and snap_steps[0] == 0:
+        _snapshot(d, n1, n2, frame_at(0.0)[X1], kin[3], out_x[0], out_v[0])
+        p_i = 1
+    h2 = 0.25 * dt * dt
+    h1 = 0.5 * dt
+    for j in range(n_steps):
+        assemble(c1, c2, n1, n2, kin, frame_at((j + 1) * dt), Mb, Db, Kb, f)
+        for i in range(nd):
+            dp[i] = d[i] + dt * v[i] + h2 * acc[i]
+            vp[i] = v[i] + h1 * acc[i]
+        band_matvec(Db, vp, tmp)
+        band_matvec(Kb, dp, rhs)
+        for i in range(nd):
+            rhs[i] = f[i] - tmp[i] - rhs[i]
+        for i in range(nd):
+            for o in range(2 * BW + 1):
+                S[i, o] = Mb[i, o] + h1 * Db[i, o] + h2 * Kb[i, o]
+        for c in fixed:
+            _constrain(S, rhs, c)
+        band_solve(S, rhs)
+        for i in range(nd):
+            acc[i] = rhs[i]
+            d[i] = dp[i] + h2 * acc[i]
+            v[i] = vp[i] + h1 * acc[i]
+        if not (abs(d[tip]) <= bound):
+            return j + 1, True
+        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
+            out_tip[s_i] = d[tip]
+            s_i += 1
+        if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
+            _snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[3], out_x[p_i], out_v[p_i])
+            p_i += 1
+    return n_steps, False
+
+
+@numba.njit(**JIT)
+def _snapshot(d, n1, n2, x1, L, x_row, v_row):
+    """Nodal deflections at the nodes' physical positions (they ride with the regions)."""
+    for i in range(n1 + n2 + 1):
+        x_row[i] = x1 * i / n1 if i <= n1 else x1 + (L - x1) * (i - n1) / n2
+        v_row[i] = d[2 * i]
+
+
+class MovingNodeFEM(Solver):
+    """Moving-node cubic Hermite elements; grid spec ``n1,n2`` (elements per region)."""
+
+    name = "fem"
+    grid_fields = ("n1", "n2")
+    grid_help = "'n1,n2' (elements in regions 1 and 2, e.g. '3,3')"
+    min_grid = (1, 1)
+    max_grid_default = 12
+
+    def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
+        """Average acceleration is unconditionally stable for frozen coefficients; the
+        coefficients here vary with the crank, slowly against the rod's periods, and a long
+        run checks that no numerical growth appears (``tests/test_fem.py``). A parametric
+        resonance of the mechanism itself would be physics, not the integrator."""
+        return Verdict(stable=True, criteria={"dt_over_crank_period": dt / mech.period},
+                       dt_max=math.inf)  # fmt: skip
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
+        n1, n2 = grid
+        c1, c2 = constants(n1, n2)
+        nd = 2 * (n1 + n2 + 1)
+        out_tip = np.full(sample_steps.size, np.nan)
+        out_x = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
+        out_v = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
+        done, diverged = newmark(
+            c1, c2, n1, n2, kin_params(mech), dt, n_steps, np.zeros(nd), np.zeros(nd),
+            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0,
+        )  # fmt: skip
+        return Raw(out_tip, out_x, out_v, done, diverged)
+
+
+def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
+    """Both regions' constant integrals, stacked as (8, nd, 2 BW + 1) arrays for the loop
+    (bands first, then the four vectors in column 0)."""
+    out = []
+    for n, xi0 in ((n1, 0.0), (n2, 1.0)):
+        A0, B1, C2, K4, f0, f1, e1, e2 = region_integrals(n, xi0)
+        nd = A0.shape[0]
+        stack = np.zeros((8, nd, 2 * BW + 1))
+        for k, M in enumerate((A0, B1, C2, K4)):
+            stack[k] = to_band(M)
+        for k, vec in enumerate((f0, f1, e1, e2)):
+            stack[4 + k, :, 0] = vec
+        out.append(stack)
+    return out[0], out[1]
+
+
+def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
+    """Dense mass and stiffness over the free DOFs with the joint frozen at x1 (rates zero)."""
+    n1, n2 = grid
+    c1, c2 = constants(n1, n2)
+    nd = 2 * (n1 + n2 + 1)
+    Mb, Db, Kb = (np.zeros((nd, 2 * BW + 1)) for _ in range(3))
+    f = np.zeros(nd)
+    fr = (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
+    assemble(c1, c2, n1, n2, kin_params(mech), fr, Mb, Db, Kb, f)
+    free = np.setdiff1d(np.arange(nd), [0, 2 * n1])
+    M, K = band_to_dense(Mb), band_to_dense(Kb)
+    return M[np.ix_(free, free)], K[np.ix_(free, free)]

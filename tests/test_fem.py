@@ -1,0 +1,120 @@
+"""The moving-node FEM: closed-form frequencies at the order of cubic Hermite elements, the
+quasi-static limit, agreement with the variable grid, energy conservation, long runs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from orders import FrozenJointOrder
+
+from solvers import fem, overhang
+from solvers.base import get
+from solvers.fd import kin_params
+from solvers.kinematics import kinematics
+from solvers.signal import relative_errors
+
+
+def frozen_frequencies(mech, grid, x1, count, tip_mass=0.0):
+    M, K = fem.frozen_matrices(mech, grid, x1, tip_mass)
+    return np.sqrt(np.sort(sl.eigh(K, M, eigvals_only=True))[:count])
+
+
+class TestFemFrozen(FrozenJointOrder):
+    """Cubic Hermite elements: eigenvalue errors O(h^4), so frequencies too."""
+
+    expected_order = 4.0
+    tolerance = 0.3
+
+    def errors(self, mech):
+        w = overhang.frequencies(mech, mech.H, self.modes)
+        hs, errs = [], []
+        for n in (2, 4, 8, 16):
+            found = frozen_frequencies(mech, (n, n), mech.H, self.modes)
+            hs.append(1.0 / n)
+            errs.append(np.max(np.abs(found - w) / w))
+        return hs, errs
+
+
+def test_frozen_with_tip_mass(S1):
+    M = S1.m_BC + S1.m_C
+    w = overhang.frequencies(S1, S1.H, 3, tip_mass=M)
+    np.testing.assert_allclose(frozen_frequencies(S1, (8, 8), S1.H, 3, M), w, rtol=2e-4)
+
+
+def test_slow_crank_tends_to_quasi_static(S0):
+    w1 = overhang.frequencies(S0, S0.H, 1)[0]
+    slow = S0.with_(theta_dot=w1 / 400.0)
+    sol = get("fem")().solve(slow, "4,4", 2e-4, 0.5 * slow.period, samples=201)
+    k = kinematics(slow, sol.t)
+    qs = np.array([overhang.quasi_static(slow, x1, a, [slow.L])[0]
+                   for x1, a in zip(k.x1, k.phi_tt, strict=True)])  # fmt: skip
+    assert np.abs(sol.v_tip - qs).max() / np.abs(qs).max() < 0.01
+
+
+@pytest.mark.parametrize(
+    "case, fem_grid, fem_dt, var_grid, var_dt",
+    [("S0", "8,6", 5e-6, "70,46", 5e-7), ("S1", "8,6", 5e-6, "70,46", 5e-7),
+     ("L0", "6,8", 1e-6, "24,38", 5e-8)],
+)  # fmt: skip
+def test_agrees_with_the_variable_grid(request, case, fem_grid, fem_dt, var_grid, var_dt):
+    """Two independent discretizations (Galerkin in space with implicit time stepping, and
+    explicit finite differences) of the same moving-boundary problem, over 5 revolutions."""
+    mech = request.getfixturevalue(case)
+    T = 5 * mech.period
+    a = get("fem")().solve(mech, fem_grid, fem_dt, T, samples=4001)
+    b = get("fdm-variable")().solve(mech, var_grid, var_dt, T, samples=4001)
+    err = relative_errors(a.t, a.v_tip, b.t, b.v_tip)[0]
+    print(f"{case}: fem {fem_grid} vs fdm-variable {var_grid}: {err:.4f}")
+    assert a.completed and b.completed and err < 0.01
+
+
+def test_the_papers_fem_setting(S0):
+    """Six elements and dt = 5e-5 s (section 5.1): its error against a converged FEM run."""
+    T = 5 * S0.period
+    paper = get("fem")().solve(S0, "3,3", 5e-5, T, samples=2001)
+    fine = get("fem")().solve(S0, "12,8", 2e-6, T, samples=2001)
+    err = relative_errors(paper.t, paper.v_tip, fine.t, fine.v_tip)[0]
+    print(f"paper's FEM setting (3,3 elements, 5e-5 s): max error {err:.4f}")
+    assert paper.completed and err < 0.02
+
+
+def energy(mech, grid, x1, d, v):
+    M, K = fem.frozen_matrices(mech, grid, x1)
+    free = np.setdiff1d(np.arange(d.size), [0, 2 * grid[0]])
+    return 0.5 * v[free] @ M @ v[free] + 0.5 * d[free] @ K @ d[free]
+
+
+def test_energy_is_conserved_with_the_joint_frozen(S0):
+    grid = (3, 3)
+    frozen = S0.with_(theta_dot=0.0)
+    c1, c2 = fem.constants(*grid)
+    nd = 2 * (sum(grid) + 1)
+    x = np.linspace(0, 1, nd)
+    d = 1e-4 * np.sin(3 * x) * x  # any deflection with v = 0 at O and at the joint
+    d[[0, 2 * grid[0]]] = 0.0
+    v = np.zeros(nd)
+    e0 = energy(frozen, grid, S0.H, d, v)
+    none, rows = np.zeros(0, np.int64), np.zeros((0, 7))
+    done, diverged = fem.newmark(c1, c2, *grid, kin_params(frozen), 1e-5, 100_000, d, v, none,
+                                 np.zeros(0), none, rows, rows, S0.H)  # fmt: skip
+    assert done == 100_000 and not diverged
+    drift = abs(energy(frozen, grid, S0.H, d, v) / e0 - 1.0)
+    print(f"energy drift over 1e5 steps: {drift:.2e}")
+    assert drift < 1e-10
+
+
+def test_long_run_shows_no_numerical_growth(S0):
+    """The time-varying coefficients void the textbook proof; 50 revolutions at a coarse step
+    show the periodic response neither growing nor decaying."""
+    sol = get("fem")().solve(S0, "3,3", 1e-4, 50 * S0.period, samples=5001)
+    v = np.abs(sol.v_tip)
+    first, last = v[: v.size // 10].max(), v[-v.size // 10 :].max()
+    assert sol.completed and 0.7 < last / first < 1.3
+
+
+def test_predicted_stability_is_unconditional(S0):
+    verdict = get("fem")().stability(S0, (3, 3), 5e-5)
+    assert verdict.stable and math.isinf(verdict.dt_max)
