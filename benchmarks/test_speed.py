@@ -15,6 +15,8 @@ PAPER = [
     ("fdm-fixed", "36", 5e-6, 41.0),
     ("fdm-variable", "14,14", 5e-6, 406.0),
     ("fem", "3,3", 5e-5, 569.0),
+    # the fewest modes within 1 % of the converged response (0.85 %, tests/test_galerkin.py)
+    ("galerkin", "2", 5e-5, None),
 ]
 
 
@@ -28,7 +30,10 @@ def test_s0_five_revolutions(benchmark, solver, grid, dt, paper_s):
                              warmup_rounds=2)  # fmt: skip
     assert sol.completed
     benchmark.extra_info.update({"case": "S0", "grid": grid, "dt": dt, "paper_s": paper_s,
-                                 "solve_cpu_s": sol.cpu_s})  # fmt: skip
+                                 "solve_cpu_s": sol.cpu_s, "setup_s": sol.setup_s})  # fmt: skip
+    if sol.setup_s:
+        fresh = base.get(solver)().solve(mech, grid, dt, t_end)  # a new solver builds anew
+        print(f"\n{solver} {grid}: one-off setup (modal tables) {fresh.setup_s:.3f} s cpu")
 
 
 def test_fem_cost_per_step_scaling(benchmark):

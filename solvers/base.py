@@ -66,6 +66,7 @@ class Solution:
     cpu_s: float
     compile_s: float
     units: str
+    setup_s: float = 0.0  # one-off work before the time loop (e.g. modal tables), untimed
     t_snap: np.ndarray | None = None
     x_snap: np.ndarray | None = None
     v_snap: np.ndarray | None = None
@@ -158,6 +159,11 @@ class Solver(ABC):
         step indices ``sample_steps`` and whole-rod snapshots at ``snap_steps``; stop as
         diverged at the first non-finite value or |v| > v_bound."""
 
+    def setup(self, mech: Mechanism, grid: Grid) -> None:
+        """One-off preparation for (mechanism, grid) before the timed loop, such as modal
+        tables; cached by the solver as it sees fit. Default: nothing."""
+        return None
+
     def x1_at(self, mech: Mechanism, t: np.ndarray) -> np.ndarray:
         """Joint position at the sample times (prescribed kinematics for every method)."""
         return kinematics(mech, t).x1
@@ -185,6 +191,9 @@ class Solver(ABC):
         sample_steps = _even_steps(n_steps, samples)
         snap_steps = _even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
         v_bound = self.divergence_bound(mech)
+        s0 = time.process_time()
+        self.setup(mech, grid)
+        setup_s = time.process_time() - s0
         compile_s = 0.0
         if not self._warm:
             # compile (or load from cache) outside the timed solve
@@ -195,7 +204,9 @@ class Solver(ABC):
         c0 = time.process_time()
         raw = self.integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
         cpu_s = time.process_time() - c0
-        return self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s)
+        sol = self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s)
+        sol.setup_s = setup_s
+        return sol
 
     def divergence_bound(self, mech: Mechanism) -> float:
         """|v| beyond the rod length is no solution of a small-deflection beam model."""

@@ -19,7 +19,7 @@ for T = z_t^T A z_t / 2 + z_t^T B z + z^T C z / 2 + z_t^T a + z^T b (+ terms fre
 Each of A, B, C, K is a fixed combination of four constant banded matrices of xi-integrals
 (N^T N, (xi - xi0) N^T N', (xi - xi0)^2 N'^T N', N''^T N'') with scalars of the kinematics,
 so a step assembles O(n) band entries and solves one banded system; nothing is re-integrated.
-Time integration: Newmark average acceleration (beta = 1/4, gamma = 1/2), unconditionally
+Time integration: Newmark average acceleration (``solvers.newmark``), unconditionally
 stable and energy-conserving for frozen coefficients, so dt is chosen by accuracy alone.
 """
 
@@ -34,6 +34,7 @@ from .base import Raw, Solver, Verdict
 from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
 from .jit import JIT
 from .mechanism import Mechanism
+from .newmark import correct, predict
 
 BW = 3  # half bandwidth: two DOFs per node, neighbours only
 GAUSS_X, GAUSS_W = np.polynomial.legendre.leggauss(5)  # exact for the degree-8 integrands
@@ -255,9 +256,7 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
     h1 = 0.5 * dt
     for j in range(n_steps):
         assemble(c1, c2, n1, n2, kin, frame_at((j + 1) * dt), Mb, Db, Kb, f)
-        for i in range(nd):
-            dp[i] = d[i] + dt * v[i] + h2 * acc[i]
-            vp[i] = v[i] + h1 * acc[i]
+        predict(d, v, acc, dt, dp, vp)
         band_matvec(Db, vp, tmp)
         band_matvec(Kb, dp, rhs)
         for i in range(nd):
@@ -268,10 +267,8 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
         for c in fixed:
             _constrain(S, rhs, c)
         band_solve(S, rhs)
-        for i in range(nd):
-            acc[i] = rhs[i]
-            d[i] = dp[i] + h2 * acc[i]
-            v[i] = vp[i] + h1 * acc[i]
+        acc[:] = rhs
+        correct(dp, vp, acc, dt, d, v)
         if not (abs(d[tip]) <= bound):
             return j + 1, True
         if s_i < sample_steps.size and sample_steps[s_i] == j + 1:

@@ -2,7 +2,8 @@
 x1, free (or carrying a point mass M) at L.
 
 These are the references of MODEL.md's independent checks: the frozen-joint natural
-frequencies, and the quasi-static deflection under the inertial load -rhoA x phi_tt.
+frequencies, and the quasi-static deflection under the inertial load -rhoA x phi_tt; the
+mode shapes are the Galerkin basis (Beale and Scott's pinned-pinned overhanging beam modes).
 Region 1 is 0 <= x <= x1, region 2 is x1 <= x <= L with s = x - x1 and b = L - x1.
 """
 
@@ -14,57 +15,76 @@ from scipy.optimize import brentq
 from .mechanism import Mechanism
 
 
-def _frequency_matrix(beta: float, x1: float, b: float, mass_ratio: float) -> np.ndarray:
+def _frequency_matrix(beta, x1: float, b: float, mass_ratio) -> np.ndarray:
     """Rows: v1(x1) = 0, slope and curvature continuity, v2''(b) = 0, and the tip shear
     EI v2'''(b) = -M omega^2 v2(b); columns scaled by cosh so the determinant stays finite.
+    ``beta`` may be an array: the result then stacks one 5 x 5 matrix per value.
 
     Unknowns: v1 = A sin(bx) + B' sinh(bx)/cosh(b x1),
     v2 = C sin(bs) + (D' sinh(bs) + E' (cos(bs) - cosh(bs)))/cosh(bb).
     ``mass_ratio`` is M beta / rhoA (dimensionless)."""
+    beta = np.asarray(beta, dtype=float)
     s1, c1 = np.sin(beta * x1), np.cos(beta * x1)
     t1 = np.tanh(beta * x1)
     sb, cb = np.sin(beta * b), np.cos(beta * b)
     tb, sechb = np.tanh(beta * b), 1.0 / np.cosh(beta * b)
-    mu = mass_ratio
-    return np.array(
-        [
-            [s1, t1, 0.0, 0.0, 0.0],
-            [c1, 1.0, -1.0, -sechb, 0.0],
-            [-s1, t1, 0.0, 0.0, 2.0 * sechb],
-            [0.0, 0.0, -sb, tb, -cb * sechb - 1.0],
-            [
-                0.0,
-                0.0,
-                -cb + mu * sb,
-                1.0 + mu * tb,
-                sb * sechb - tb + mu * (cb * sechb - 1.0),
-            ],
-        ]
-    )
+    mu = mass_ratio * np.ones_like(beta)
+    zero, one = np.zeros_like(beta), np.ones_like(beta)
+    rows = [
+        [s1, t1, zero, zero, zero],
+        [c1, one, -one, -sechb, zero],
+        [-s1, t1, zero, zero, 2.0 * sechb],
+        [zero, zero, -sb, tb, -cb * sechb - 1.0],
+        [zero, zero, -cb + mu * sb, 1.0 + mu * tb, sb * sechb - tb + mu * (cb * sechb - 1.0)],
+    ]
+    return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
+
+
+def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float) -> np.ndarray:
+    """The lowest ``count`` roots beta [1/length] of the frequency determinant."""
+    b = mech.L - x1
+
+    def det(beta_L):
+        beta = np.asarray(beta_L) / mech.L
+        return np.linalg.det(_frequency_matrix(beta, x1, b, tip_mass * beta / mech.rhoA))
+
+    grid = np.arange(0.05, 4.0 * (count + 2) + 10.0, 0.01)
+    values = det(grid)
+    change = np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) <= 0)[0][:count]
+    if change.size < count:
+        raise RuntimeError(f"only {change.size} roots of the frequency equation found")
+    roots = [brentq(lambda g: float(det(g)), grid[i], grid[i + 1], xtol=1e-14, rtol=1e-15)
+             for i in change]  # fmt: skip
+    return np.array(roots) / mech.L
 
 
 def frequencies(mech: Mechanism, x1: float, count: int = 4, tip_mass: float = 0.0) -> np.ndarray:
     """The lowest ``count`` natural frequencies omega [rad/s] of the rod with the joint
     frozen at x1 and a point mass ``tip_mass`` at L (0: free tip)."""
+    return mech.a * _roots(mech, x1, count, tip_mass) ** 2
+
+
+def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.ndarray):
+    """(omega [rad/s], Y) of the free-tip overhanging beam: Y[i] is mode i at the points x,
+    scaled so that sum(weights * rhoA * Y_i^2) = 1 (``weights`` a quadrature over [0, L])
+    and signed so that its slope at O is positive."""
+    beta = _roots(mech, x1, count, 0.0)
     b = mech.L - x1
-
-    def det(beta_L: float) -> float:
-        beta = beta_L / mech.L
-        mu = tip_mass * beta / mech.rhoA
-        return float(np.linalg.det(_frequency_matrix(beta, x1, b, mu)))
-
-    roots: list[float] = []
-    grid = np.arange(0.05, 4.0 * (count + 2) + 10.0, 0.01)
-    values = np.array([det(g) for g in grid])
-    for lo, hi, flo, fhi in zip(grid[:-1], grid[1:], values[:-1], values[1:], strict=True):
-        if flo == 0.0 or flo * fhi < 0.0:
-            roots.append(brentq(det, lo, hi, xtol=1e-14, rtol=1e-15))
-            if len(roots) == count:
-                break
-    if len(roots) < count:
-        raise RuntimeError(f"only {len(roots)} roots of the frequency equation found")
-    beta = np.array(roots) / mech.L
-    return mech.a * beta**2
+    x = np.asarray(x, dtype=float)
+    Y = np.zeros((count, x.size))
+    left = x <= x1
+    s = x[~left] - x1
+    for i, bt in enumerate(beta):
+        # the null vector of the 5 x 5 system gives (A, B', C, D', E')
+        _, _, vt = np.linalg.svd(_frequency_matrix(bt, x1, b, 0.0))
+        A, B, C, D, E = vt[-1]
+        Y[i, left] = A * np.sin(bt * x[left]) + B * np.sinh(bt * x[left]) / np.cosh(bt * x1)
+        Y[i, ~left] = C * np.sin(bt * s) + (
+            D * np.sinh(bt * s) + E * (np.cos(bt * s) - np.cosh(bt * s))
+        ) / np.cosh(bt * b)
+        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2))
+        Y[i] *= np.sign(A + B / np.cosh(bt * x1)) / norm
+    return mech.a * beta**2, Y
 
 
 def quasi_static(

@@ -1,0 +1,237 @@
+"""galerkin: assumed modes that move with the joint (Beale and Scott's pinned-pinned
+overhanging-beam modes, the paper's refs [2, 3]).
+
+v(x, t) = sum_i q_i(t) Y_i(x; x1(t)), with Y_i the free-tip modes of the rod pinned at O and
+at x1, mass-normalized (int rhoA Y_i Y_j dx = delta_ij, int EI Y_i'' Y_j'' dx = omega_i^2
+delta_ij). The material velocity carries the modes' own rate, v_t = Y q_t + x1_t Y_x1 q, so
+with T of eq. (4), U of eq. (9) and the tip's T_BC, T_C, delta W, Lagrange's equations give
+
+    M q_tt + D q_t + K q = f,
+    M = I + M_tip y y^T,
+    D = 2 x1_t G + y (2 M_tip x1_t y1 + C_tip y)^T,
+    K = Omega^2 + x1_tt G + x1_t^2 (dG/dx1 - H) - phi_t^2 I
+        + y (M_tip (x1_tt y1 + x1_t^2 dy1/dx1) + C_tip x1_t y1 + K_tip y)^T,
+    f = -phi_tt a - P_tip y,
+
+with G_ij = int rhoA Y_i dY_j/dx1 (antisymmetric, since the modes stay orthonormal),
+H_ij = int rhoA dY_i/dx1 dY_j/dx1, a_i = int rhoA x Y_i, y = Y(L), y1 = dY(L)/dx1, and the
+tip coefficients of ``solvers.tip``. (The x1_t phi_t terms cancel: d a/d x1 equals the
+coefficient int rhoA x dY/dx1 they carry.) Every x1-dependent quantity is tabulated once
+per case over [H - r, H + r] and interpolated by cubic splines, whose derivatives give
+dG/dx1 and dy1/dx1; dY/dx1 itself comes from central differences of the closed-form modes
+at fixed x. Time integration: Newmark average acceleration, so the stiffness of the highest
+retained mode costs accuracy, not stability.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .base import Raw, Solver, Verdict
+from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
+from .jit import JIT
+from .kinematics import kinematics
+from .mechanism import Mechanism
+from .newmark import correct, predict
+from .overhang import modes
+
+QUAD = 48  # Gauss-Legendre points per region for the modal integrals
+KNOTS = 41  # table knots over a joint range that is short against L, and more for a long one
+DX1 = 1e-6  # relative step of the central difference in x1
+
+
+def quadrature(mech: Mechanism, x1: float):
+    """Points and weights over [0, L], Gauss-Legendre in each region, then the tip itself
+    with weight 0 (so Y(L) comes out of the same evaluation)."""
+    g, w = np.polynomial.legendre.leggauss(QUAD)
+    x = np.r_[0.5 * x1 * (g + 1), x1 + 0.5 * (mech.L - x1) * (g + 1), mech.L]
+    wt = np.r_[0.5 * x1 * w, 0.5 * (mech.L - x1) * w, 0.0]
+    return x, wt
+
+
+def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.ndarray]:
+    """Omega^2, G, H, a, y, y1 at one joint position (see the module docstring)."""
+    x, w = quadrature(mech, x1)
+    omega, Y = modes(mech, x1, count, x, w)
+    h = DX1 * mech.L
+    # the shapes at x1 +- h, evaluated at the same physical points x, normalized with the
+    # quadrature of their own regions
+    def shifted(x1s):
+        xs, ws = quadrature(mech, x1s)
+        _, Ys = modes(mech, x1s, count, np.r_[xs, x], np.r_[ws, np.zeros(x.size)])
+        return Ys[:, xs.size :]
+
+    dY = (shifted(x1 + h) - shifted(x1 - h)) / (2.0 * h)
+    rw = mech.rhoA * w
+    return {
+        "Omega2": omega**2,
+        "G": (Y * rw) @ dY.T,
+        "H": (dY * rw) @ dY.T,
+        "a": Y @ (rw * x),
+        "y": Y[:, -1],
+        "y1": dY[:, -1],
+    }
+
+
+NAMES = ("Omega2", "G", "H", "a", "y", "y1")
+
+
+class ModalTable:
+    """The modal quantities on KNOTS joint positions, as cubic splines packed for the loop:
+    coefficient array (4, KNOTS - 1, Q) over a uniform grid from ``lo`` with step ``dx``."""
+
+    def __init__(self, mech: Mechanism, count: int, knots: int | None = None):
+        lo, hi = mech.H - mech.r, mech.H + mech.r
+        if knots is None:
+            # spline error ~ (knot spacing)^4: keep the spacing near 0.4 % of L or finer
+            knots = KNOTS + int(200 * (hi - lo) / mech.L)
+        self.count = count
+        self.knots = np.linspace(lo, hi, knots)
+        rows = [modal_quantities(mech, x1, count) for x1 in self.knots]
+        self.flat = np.array([np.concatenate([r[k].ravel() for k in NAMES]) for r in rows])
+        self.spline = CubicSpline(self.knots, self.flat, axis=0)
+        self.coef = np.ascontiguousarray(self.spline.c)
+        self.lo, self.dx = lo, self.knots[1] - self.knots[0]
+
+    def at(self, x1: float) -> dict[str, np.ndarray]:
+        """The interpolated quantities at x1 (for tests and snapshots)."""
+        values = self.spline(x1)
+        out, i, n = {}, 0, self.count
+        for k in NAMES:
+            size = n * n if k in ("G", "H") else n
+            out[k] = values[i : i + size].reshape((n, n) if size == n * n else n)
+            i += size
+        return out
+
+
+@numba.njit(**JIT)
+def _interp(coef, lo, dx, x1, val, der):
+    """Value and x1-derivative of every packed spline at x1."""
+    i = min(max(int((x1 - lo) / dx), 0), coef.shape[1] - 1)
+    u = x1 - (lo + i * dx)
+    for q in range(coef.shape[2]):
+        c0, c1, c2, c3 = coef[0, i, q], coef[1, i, q], coef[2, i, q], coef[3, i, q]
+        val[q] = ((c0 * u + c1) * u + c2) * u + c3
+        der[q] = (3.0 * c0 * u + 2.0 * c1) * u + c2
+
+
+@numba.njit(**JIT)
+def _assemble(n, val, der, fr, M, D, K, f):
+    x1_t, x1_tt, phi_t, phi_tt = fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
+    Mt, Ct, Kt, Pt = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
+    oG, oH = n, n + n * n
+    oa, oy = n + 2 * n * n, 2 * n + 2 * n * n
+    oy1 = oy + n
+    for i in range(n):
+        yi = val[oy + i]
+        f[i] = -phi_tt * val[oa + i] - Pt * yi
+        for j in range(n):
+            G = val[oG + i * n + j]
+            dG = der[oG + i * n + j]
+            H = val[oH + i * n + j]
+            yj, y1j, dy1j = val[oy + j], val[oy1 + j], der[oy1 + j]
+            M[i, j] = Mt * yi * yj
+            D[i, j] = 2.0 * x1_t * G + yi * (2.0 * Mt * x1_t * y1j + Ct * yj)
+            K[i, j] = (
+                x1_tt * G
+                + x1_t * x1_t * (dG - H)
+                + yi * (Mt * (x1_tt * y1j + x1_t * x1_t * dy1j) + Ct * x1_t * y1j + Kt * yj)
+            )
+        M[i, i] += 1.0
+        K[i, i] += val[i] - phi_t * phi_t
+
+
+@numba.njit(**JIT)
+def newmark(coef, lo, dx, n, kin, dt, n_steps, sample_steps, out_tip, snap_steps, out_q):
+    """Average-acceleration Newmark from rest at theta = 0; returns (steps done, diverged)."""
+    Q = coef.shape[2]
+    val, der = np.zeros(Q), np.zeros(Q)
+    M, D, K = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    f = np.zeros(n)
+    q, qd, acc = np.zeros(n), np.zeros(n), np.zeros(n)
+    qp, qdp = np.zeros(n), np.zeros(n)
+    oy = 2 * n + 2 * n * n
+    bound = kin[3]
+    fr = frame(0.0, kin)
+    _interp(coef, lo, dx, fr[X1], val, der)
+    _assemble(n, val, der, fr, M, D, K, f)
+    acc[:] = np.linalg.solve(M, f)
+    s_i, p_i = 0, 0
+    if sample_steps.size and sample_steps[0] == 0:
+        out_tip[0] = 0.0
+        s_i = 1
+    if snap_steps.size and snap_steps[0] == 0:
+        p_i = 1  # out_q[0] stays zero: the rest state
+    h1, h2 = 0.5 * dt, 0.25 * dt * dt
+    for j in range(n_steps):
+        fr = frame((j + 1) * dt, kin)
+        _interp(coef, lo, dx, fr[X1], val, der)
+        _assemble(n, val, der, fr, M, D, K, f)
+        predict(q, qd, acc, dt, qp, qdp)
+        rhs = f - D @ qdp - K @ qp
+        acc[:] = np.linalg.solve(M + h1 * D + h2 * K, rhs)
+        correct(qp, qdp, acc, dt, q, qd)
+        tip = 0.0
+        for i in range(n):
+            tip += val[oy + i] * q[i]
+        if not (abs(tip) <= bound):
+            return j + 1, True
+        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
+            out_tip[s_i] = tip
+            s_i += 1
+        if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
+            out_q[p_i, :] = q
+            p_i += 1
+    return n_steps, False
+
+
+class ModalGalerkin(Solver):
+    """Time-dependent overhanging-beam modes; grid spec ``N`` (number of modes)."""
+
+    name = "galerkin"
+    grid_fields = ("modes",)
+    grid_help = "'N' (number of modes, e.g. '6')"
+    min_grid = (1,)
+    max_grid_default = 12
+    snapshot_points = 101
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        self._tables: dict[tuple, ModalTable] = {}
+
+    def table(self, mech: Mechanism, count: int) -> ModalTable:
+        key = (mech, count)
+        if key not in self._tables:
+            self._tables[key] = ModalTable(mech, count)
+        return self._tables[key]
+
+    def setup(self, mech: Mechanism, grid) -> None:
+        self.table(mech, grid[0])
+
+    def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
+        """Average acceleration: unconditionally stable for frozen coefficients, so dt is an
+        accuracy choice; ``omega_max_dt`` says how coarsely the highest mode is resolved."""
+        w_max = math.sqrt(self.table(mech, grid[0]).flat[:, grid[0] - 1].max())
+        return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
+        (n,) = grid
+        tab = self.table(mech, n)
+        out_tip = np.full(sample_steps.size, np.nan)
+        out_q = np.zeros((snap_steps.size, n))
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
+                                 sample_steps, out_tip, snap_steps, out_q)  # fmt: skip
+        x = np.linspace(0.0, mech.L, self.snapshot_points)
+        out_x = np.tile(x, (snap_steps.size, 1))
+        out_v = np.full((snap_steps.size, x.size), np.nan)
+        x1s = kinematics(mech, snap_steps * dt).x1
+        for p in range(snap_steps.size):
+            if snap_steps[p] <= done:
+                xq, wq = quadrature(mech, x1s[p])
+                _, Y = modes(mech, x1s[p], n, np.r_[xq, x], np.r_[wq, np.zeros(x.size)])
+                out_v[p] = out_q[p] @ Y[:, xq.size :]
+        return Raw(out_tip, out_x, out_v, done, diverged)

@@ -1,0 +1,104 @@
+"""Galerkin with time-dependent overhanging-beam modes: the basis against the closed form
+and an independent FEM eigen solve, the tables against direct evaluation, convergence with
+the number of modes, and agreement with the other methods."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from solvers import fem, galerkin, overhang
+from solvers.base import get
+from solvers.signal import relative_errors
+
+
+def test_closed_form_basis_against_an_independent_fem_eigen_solve(S0):
+    w = overhang.frequencies(S0, S0.H, 4)
+    M, K = fem.frozen_matrices(S0, (32, 32), S0.H)
+    found = np.sqrt(np.sort(sl.eigh(K, M, eigvals_only=True))[:4])
+    np.testing.assert_allclose(found, w, rtol=1e-5)
+
+
+def test_frozen_modal_frequencies_are_the_closed_form_ones(S0):
+    q = galerkin.modal_quantities(S0, S0.H, 4)
+    np.testing.assert_allclose(np.sqrt(q["Omega2"]), overhang.frequencies(S0, S0.H, 4),
+                               rtol=1e-12)  # fmt: skip
+    # the modes are orthonormal in rhoA and their stiffness is diagonal: check by quadrature
+    x, w = galerkin.quadrature(S0, S0.H)
+    _, Y = overhang.modes(S0, S0.H, 4, x, w)
+    np.testing.assert_allclose((Y * S0.rhoA * w) @ Y.T, np.eye(4), atol=1e-10)
+
+
+def test_mode_rate_is_antisymmetric_and_converged(S0):
+    q = galerkin.modal_quantities(S0, S0.H, 5)
+    assert np.abs(q["G"] + q["G"].T).max() < 1e-7 * np.abs(q["G"]).max()
+    coarse = galerkin.DX1
+    try:
+        galerkin.DX1 = coarse * 10
+        q10 = galerkin.modal_quantities(S0, S0.H, 5)
+    finally:
+        galerkin.DX1 = coarse
+    assert np.abs(q10["G"] - q["G"]).max() < 1e-6 * np.abs(q["G"]).max()
+
+
+@pytest.mark.parametrize("case", ["S0", "L0"])
+def test_tables_interpolate_to_tolerance(request, case):
+    mech = request.getfixturevalue(case)
+    tab = galerkin.ModalTable(mech, 4)
+    mids = 0.5 * (tab.knots[:-1] + tab.knots[1:])
+    # H and y1 are built from the x1-rates of the modes and vary fastest; they only enter
+    # multiplied by x1_t, so they get a looser bound
+    tol = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2e-4}
+    for x1 in mids[:: max(1, mids.size // 6)]:
+        direct, interp = galerkin.modal_quantities(mech, x1, 4), tab.at(x1)
+        for k in galerkin.NAMES:
+            scale = np.abs(direct[k]).max()
+            assert np.abs(interp[k] - direct[k]).max() < tol[k] * scale, (case, x1, k)
+
+
+CONVERGENCE = {
+    # case, fine FEM reference (grid, dt), Galerkin dt, modes, smallest rate
+    "S0": (("8,6", 5e-6), 5e-6, (1, 2, 3, 4), 2.5),
+    "S1": (("8,6", 5e-6), 5e-6, (1, 2, 3, 4, 6, 8, 10), 1.8),
+    "L0": (("6,8", 1e-6), 2e-6, (1, 2, 3, 4), 2.5),
+}
+
+
+@pytest.mark.parametrize("case", list(CONVERGENCE))
+def test_convergence_with_the_number_of_modes(request, case):
+    mech = request.getfixturevalue(case)
+    (fgrid, fdt), dt, counts, rate_min = CONVERGENCE[case]
+    T = 5 * mech.period
+    ref = get("fem")().solve(mech, fgrid, fdt, T, samples=4001)
+    g = get("galerkin")()
+    errs = []
+    for n in counts:
+        sol = g.solve(mech, str(n), dt, T, samples=4001)
+        errs.append(relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0])
+    rate = -np.polyfit(np.log(counts), np.log(errs), 1)[0]
+    print(f"{case}: error ~ N^-{rate:.2f}, errors {np.round(errs, 5)}")
+    assert rate > rate_min and errs[-1] < 0.01
+
+
+@pytest.mark.parametrize("case, modes", [("S0", 6), ("S1", 10), ("L0", 6)])
+def test_agrees_with_fdm_variable_and_fem(request, case, modes):
+    mech = request.getfixturevalue(case)
+    T = 5 * mech.period
+    gal = get("galerkin")().solve(mech, str(modes), 5e-6 if case != "L0" else 2e-6, T,
+                                  samples=4001)  # fmt: skip
+    var_grid, var_dt = ("70,46", 5e-7) if case != "L0" else ("24,38", 5e-8)
+    var = get("fdm-variable")().solve(mech, var_grid, var_dt, T, samples=4001)
+    fe = get("fem")().solve(mech, "8,6" if case != "L0" else "6,8",
+                            5e-6 if case != "L0" else 1e-6, T, samples=4001)  # fmt: skip
+    e_var = relative_errors(gal.t, gal.v_tip, var.t, var.v_tip)[0]
+    e_fem = relative_errors(gal.t, gal.v_tip, fe.t, fe.v_tip)[0]
+    print(f"{case}: galerkin {modes} vs fdm-variable {e_var:.4f}, vs fem {e_fem:.4f}")
+    assert e_var < 0.01 and e_fem < 0.01
+
+
+def test_predicted_stability_is_unconditional(S0):
+    verdict = get("galerkin")().stability(S0, (4,), 1e-3)
+    assert verdict.stable and verdict.criteria["omega_max_dt"] > 1.0  # coarse, yet stable
+    sol = get("galerkin")().solve(S0, "4", 1e-3, 20 * S0.period, samples=501)
+    assert sol.completed and np.abs(sol.v_tip).max() < 2e-3
