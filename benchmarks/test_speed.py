@@ -31,9 +31,8 @@ def test_s0_five_revolutions(benchmark, solver, grid, dt, paper_s):
     assert sol.completed
     benchmark.extra_info.update({"case": "S0", "grid": grid, "dt": dt, "paper_s": paper_s,
                                  "solve_cpu_s": sol.cpu_s, "setup_s": sol.setup_s})  # fmt: skip
-    if sol.setup_s:
-        fresh = base.get(solver)().solve(mech, grid, dt, t_end)  # a new solver builds anew
-        print(f"\n{solver} {grid}: one-off setup (modal tables) {fresh.setup_s:.3f} s cpu")
+    fresh = base.get(solver)().solve(mech, grid, dt, t_end)  # a new solver sets up anew
+    print(f"\n{solver} {grid}: one-off setup {fresh.setup_s:.3f} s cpu (galerkin: its tables)")
 
 
 def test_fem_cost_per_step_scaling(benchmark):
