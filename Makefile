@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test bench lint install clean
+.PHONY: test bench bench-quick report bench-check bench-baseline lint install clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,9 +21,21 @@ test: lint
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(PY) -m benchmarks.run_all --out reports/out
+	$(VENV)/bin/qrbench bench --out reports/out
 	$(PY) -m pytest -q -s benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds \
 		--benchmark-json=reports/out/speed.json
+
+bench-quick: $(STAMP)
+	$(VENV)/bin/qrbench bench --quick --out reports/out/quick
+
+report: $(STAMP)
+	$(VENV)/bin/qrbench report --out reports/out
+
+bench-check: $(STAMP)
+	$(PY) -m benchmarks.check
+
+bench-baseline: $(STAMP)
+	$(PY) -m benchmarks.check --write
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache .benchmarks

@@ -11,6 +11,7 @@ import json
 import math
 import sys
 from dataclasses import fields
+from pathlib import Path
 
 import numpy as np
 
@@ -86,6 +87,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--spectrum", help="CSV of f_hz, amplitude of v_tip")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--force", action="store_true", help="run even if predicted unstable")
+    bench = sub.add_parser("bench", help="the benchmark matrix, then the report")
+    bench.add_argument("--out", default="reports/out", help="output folder")
+    bench.add_argument("--quick", action="store_true", help="the reduced matrix")
+    bench.add_argument("--workers", type=_positive_int, help="worker processes (default: cores)")
+    bench.add_argument("--refresh", action="store_true", help="recompute the references")
+
+    report = sub.add_parser("report", help="rebuild the HTML report from stored results")
+    report.add_argument("--out", default="reports/out", help="folder with results.csv")
     return parser
 
 
@@ -217,7 +226,28 @@ def cmd_run(args) -> int:
     return EXIT_DIVERGED if sol.status == "diverged" else 0
 
 
-COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run}
+def cmd_bench(args) -> int:
+    from reports.build import build
+
+    from .harness import run_matrix
+
+    frame = run_matrix(Path(args.out), quick=args.quick, workers=args.workers,
+                       refresh=args.refresh)  # fmt: skip
+    print(f"{len(frame)} runs in {Path(args.out) / 'results.csv'}; report {build(Path(args.out))}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from reports.build import build
+
+    if not (Path(args.out) / "results.csv").exists():
+        raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
+    print(build(Path(args.out)))
+    return 0
+
+
+COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
+            "bench": cmd_bench, "report": cmd_report}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -177,9 +177,12 @@ class Solver(ABC):
         t_end: float,
         samples: int = 2001,
         snapshots: int = 0,
+        sample_dt: float | None = None,
     ) -> Solution:
         """Run from rest at theta = 0 to t_end [s] with step dt [s]; at most ``samples`` tip
-        values and ``snapshots`` whole-rod profiles, uniform in time."""
+        values and ``snapshots`` whole-rod profiles, uniform in time. ``sample_dt`` [s], a
+        whole multiple of dt, fixes the sample interval instead, so runs with different
+        steps share their sample times exactly."""
         grid = self.parse_grid(grid)
         if not (math.isfinite(dt) and dt > 0.0):
             raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
@@ -188,7 +191,13 @@ class Solver(ABC):
         if samples < 2:
             raise SolverError(f"samples: must be >= 2, got {samples}")
         n_steps = max(1, round(t_end / dt))
-        sample_steps = _even_steps(n_steps, samples)
+        if sample_dt is None:
+            sample_steps = _even_steps(n_steps, samples)
+        else:
+            stride = round(sample_dt / dt)
+            if stride < 1 or abs(stride * dt - sample_dt) > 1e-9 * sample_dt:
+                raise SolverError(f"sample_dt: {sample_dt!r} is not a whole multiple of dt {dt!r}")
+            sample_steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
         snap_steps = _even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
         v_bound = self.divergence_bound(mech)
         s0 = time.process_time()

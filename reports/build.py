@@ -1,0 +1,326 @@
+"""The benchmark report: one self-contained HTML page (figures embedded as PNG data, no
+network needed) built from the harness's stored results alone, so ``make report`` rebuilds
+it without rerunning anything.
+
+Sections: work-precision diagrams; time to accuracy; the paper's CPU-time claims beside
+ours; stability (Tables 1 and 2, predicted and observed); tip histories in the layout of
+Figs. 5-9 and spectra as Figs. 10-11; cost scaling with fitted exponents; the peer tool.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from benchmarks.harness import load_results  # noqa: E402
+from benchmarks.io import atomic_write  # noqa: E402
+from benchmarks.matrix import FIGURES, PAPER_CPU, SPECTRA, Run  # noqa: E402
+from solvers.signal import spectrum  # noqa: E402
+
+SOLVERS = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
+TARGETS = (1e-2, 1e-3)
+SECTIONS = ("work-precision", "time-to-accuracy", "paper-cpu", "stability", "histories",
+            "spectra", "scaling", "peer")  # fmt: skip
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    data = base64.b64encode(buf.getvalue()).decode()
+    return f'<img alt="figure" src="data:image/png;base64,{data}">'
+
+
+def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
+    if frame.empty:
+        return "<p>(no rows)</p>"
+    styled = frame.copy()
+    body = styled.to_html(index=False, float_format=lambda x: f"{x:.4g}", na_rep="",
+                          escape=True, border=0, classes="t")  # fmt: skip
+    if highlight is not None:
+        rows = body.split("<tr>")
+        # the header row carries a style attribute, so rows[1:] are the data rows in order
+        for i, flag in enumerate(highlight.tolist()):
+            if flag:
+                rows[i + 1] = rows[i + 1].replace("<td>", '<td class="bad">')
+        body = "<tr>".join(rows)
+    return body
+
+
+def _floor(frame: pd.DataFrame) -> pd.Series:
+    """The smallest error a run may claim: 10 times its case's reference error."""
+    return 10.0 * frame["ref_err"]
+
+
+def completed(frame: pd.DataFrame) -> pd.DataFrame:
+    ok = frame[frame["status"] == "completed"].copy()
+    ok["err_claim"] = np.maximum(ok["err_max_rel"], _floor(ok))
+    return ok
+
+
+def work_precision(frame: pd.DataFrame) -> str:
+    ok = completed(frame)
+    parts = []
+    for case in sorted(ok["case"].unique()):
+        fig, ax = plt.subplots(figsize=(6, 4.2))
+        sub = ok[(ok["case"] == case) & (ok["options"] == "")]
+        for solver in SOLVERS:
+            s = sub[sub["solver"] == solver].sort_values("cpu_s_min")
+            if s.empty:
+                continue
+            ax.loglog(s["cpu_s_min"], s["err_claim"], "o-", label=solver)
+        floor = _floor(sub).min() if not sub.empty else None
+        if floor:
+            ax.axhline(floor, color="grey", lw=0.8, ls=":", label="10 x reference error")
+        ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
+        ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
+        ax.set_title(f"{case}: work-precision, 5 revolutions")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        parts.append(f"<h3>{case}</h3>" + _png(fig))
+    return "".join(parts)
+
+
+def time_to_accuracy(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per case, solver and target: the cheapest run within the target, its CPU time and its
+    ratio to the fastest solver for that target."""
+    ok = completed(frame)
+    ok = ok[ok["options"] == ""]
+    rows = []
+    for case in sorted(ok["case"].unique()):
+        for target in TARGETS:
+            best = []
+            for solver in SOLVERS:
+                s = ok[(ok["case"] == case) & (ok["solver"] == solver)
+                       & (ok["err_claim"] <= target)]  # fmt: skip
+                if s.empty:
+                    rows.append({"case": case, "target": target, "solver": solver,
+                                 "grid": "not reached", "dt": np.nan, "err_max_rel": np.nan,
+                                 "cpu_s_min": np.nan})  # fmt: skip
+                    continue
+                r = s.sort_values("cpu_s_min").iloc[0]
+                best.append(r["cpu_s_min"])
+                rows.append({"case": case, "target": target, "solver": solver, "grid": r["grid"],
+                             "dt": r["dt"], "err_max_rel": r["err_claim"],
+                             "cpu_s_min": r["cpu_s_min"]})  # fmt: skip
+            fastest = min(best) if best else np.nan
+            for row in rows:
+                if row["case"] == case and row["target"] == target:
+                    row["ratio_to_fastest"] = row["cpu_s_min"] / fastest
+    return pd.DataFrame(rows)
+
+
+def paper_cpu(frame: pd.DataFrame) -> pd.DataFrame:
+    ok = completed(frame)
+    s0 = ok[(ok["case"] == "S0") & (ok["options"] == "")]
+    rows = []
+    for claim in PAPER_CPU:
+        r = s0[(s0["solver"] == claim["solver"]) & (s0["grid"] == claim["grid"])
+               & np.isclose(s0["dt"], claim["dt"])]  # fmt: skip
+        if r.empty:
+            continue
+        r = r.iloc[0]
+        # at equal error: the cheapest run of the same solver reaching this run's error
+        rows.append({"solver": claim["solver"], "setting": f"{claim['grid']} @ {claim['dt']:g} s",
+                     "paper_cpu_s": claim["paper_cpu_s"], "our_cpu_s": r["cpu_s_min"],
+                     "speedup": claim["paper_cpu_s"] / r["cpu_s_min"],
+                     "our_err_max_rel": r["err_claim"]})  # fmt: skip
+    table = pd.DataFrame(rows)
+    if not table.empty:
+        target = table["our_err_max_rel"].max()
+        for solver in SOLVERS:
+            s = s0[(s0["solver"] == solver) & (s0["err_claim"] <= target)]
+            if not s.empty:
+                best = s.sort_values("cpu_s_min").iloc[0]
+                table.loc[len(table)] = {
+                    "solver": solver, "setting": f"cheapest within {target:.2%}: "
+                    f"{best['grid']} @ {best['dt']:g} s", "paper_cpu_s": np.nan,
+                    "our_cpu_s": best["cpu_s_min"], "speedup": np.nan,
+                    "our_err_max_rel": best["err_claim"]}  # fmt: skip
+    return table
+
+
+def stability(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
+    """Tables 1 and 2 with the paper's verdict, our prediction and what the run did."""
+    paper = frame[(frame["case"] == "S0") & (frame["tag"] == "paper")
+                  & frame["solver"].isin(["fdm-fixed", "fdm-variable"])].copy()  # fmt: skip
+    crit = [c for c in ("crit_mu_f", "crit_mu_v1", "crit_mu_v2") if c in paper]
+    table = paper[["solver", "options", "grid", "dt", *crit, "predicted_stable",
+                   "observed_stable", "status", "t_diverged"]].copy()  # fmt: skip
+    table["paper_says_stable"] = table.apply(_paper_verdict, axis=1)
+    table = table.sort_values(["solver", "options", "dt", "grid"],
+                              ascending=[True, True, False, True])  # fmt: skip
+    # the paper's verdict belongs to its own scheme: compare it with strict runs of the fixed
+    # grid and with every run of the variable grid
+    mine = table["predicted_stable"] != table["observed_stable"]
+    theirs = (table["paper_says_stable"] != table["observed_stable"]) & (
+        (table["solver"] == "fdm-variable") | (table["options"] != "")
+    )
+    return table, (mine | theirs).reset_index(drop=True)
+
+
+def _paper_verdict(row) -> bool:
+    stable_fixed = {(12, 5e-6), (24, 5e-6), (36, 5e-6), (12, 2e-6), (36, 2e-6), (59, 2e-6)}
+    if row["solver"] == "fdm-fixed":
+        return (int(row["grid"]), float(f"{row['dt']:.1g}")) in stable_fixed
+    return bool(row.get("crit_mu_v1", 1) < 0.5 and row.get("crit_mu_v2", 1) < 0.5)
+
+
+def _history(out: Path, frame: pd.DataFrame, run: Run):
+    row = frame[frame["key"] == run.key]
+    if row.empty:
+        return None, None
+    path = out / row.iloc[0]["history"]
+    if not path.exists():
+        return None, None
+    data = np.load(path)
+    return data, row.iloc[0]
+
+
+def histories(out: Path, frame: pd.DataFrame) -> str:
+    parts = []
+    for title, runs in FIGURES.items():
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        drawn, unit = 0, ""
+        for run in runs:
+            data, row = _history(out, frame, run)
+            if data is None:
+                continue
+            unit = row["units"]
+            label = f"{run.solver} {run.grid} k={run.dt:g}"
+            if run.options:
+                label += " (as printed)"
+            if row["status"] == "diverged":
+                label += f", diverged at {row['t_diverged']:.3g} s"
+            ax.plot(data["t"], data["v"], lw=0.8, label=label)
+            drawn += 1
+        if not drawn:
+            plt.close(fig)
+            continue
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"v(L, t) [{unit}]")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        parts.append(_png(fig))
+    return "".join(parts)
+
+
+def spectra(out: Path, frame: pd.DataFrame) -> str:
+    parts = []
+    for title, run in SPECTRA.items():
+        data, row = _history(out, frame, run)
+        if data is None:
+            continue
+        f, amp = spectrum(data["t"], data["v"])
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        ax.plot(f, amp, lw=0.8)
+        ax.set_xlim(0, f[np.nonzero(amp > 1e-3 * amp.max())[0].max()] * 1.1)
+        ax.set_xlabel("f [Hz]")
+        ax.set_ylabel(f"amplitude [{row['units']}]")
+        ax.set_title(f"{title}: {run.solver} {run.grid}, FFT over 5 revolutions")
+        ax.grid(alpha=0.3)
+        parts.append(_png(fig))
+    return "".join(parts)
+
+
+def unknowns(solver: str, grid: str) -> int:
+    g = [int(x) for x in str(grid).split(",")]
+    return {"fdm-fixed": g[0] - 1, "fdm-variable": sum(g) - 1, "fem": 2 * sum(g) - 1,
+            "galerkin": g[0]}.get(solver, sum(g))  # fmt: skip
+
+
+def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
+    """CPU time per step against the number of unknowns, per solver (S0 ladders)."""
+    ok = completed(frame)
+    ok = ok[(ok["case"] == "S0") & (ok["options"] == "")].copy()
+    ok["unknowns"] = [unknowns(s, g) for s, g in zip(ok["solver"], ok["grid"], strict=True)]
+    ok["cpu_per_step_us"] = ok["cpu_s_min"] / ok["steps"] * 1e6
+    fig, ax = plt.subplots(figsize=(6, 4))
+    rows = []
+    for solver in SOLVERS:
+        s = ok[ok["solver"] == solver].groupby("unknowns")["cpu_per_step_us"].min()
+        if s.size < 2:
+            continue
+        p = np.polyfit(np.log(s.index.to_numpy(float)), np.log(s.to_numpy()), 1)[0]
+        rows.append({"solver": solver, "unknowns": f"{s.index.min()}-{s.index.max()}",
+                     "fitted_exponent": p})  # fmt: skip
+        ax.loglog(s.index, s.to_numpy(), "o-", label=f"{solver} (exponent {p:.2f})")
+    ax.set_xlabel("unknowns")
+    ax.set_ylabel("CPU time per step [us]")
+    ax.set_title("S0: cost per step against size")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _png(fig), pd.DataFrame(rows)
+
+
+CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table.t{border-collapse:collapse;font-size:12px;margin:0.5em 0}
+table.t td,table.t th{border:1px solid #ccc;padding:2px 6px;text-align:right}
+td.bad{background:#fdd}img{max-width:100%}h2{border-bottom:1px solid #ccc}"""
+
+
+def build(out: Path) -> Path:
+    """Write ``out/index.html`` from ``out/results.csv`` and the stored histories."""
+    frame = load_results(out)
+    ref_path = out / "references.json"
+    refs = json.loads(ref_path.read_text()) if ref_path.exists() else {}
+    peer_rows = frame[frame["solver"] == "exudyn"]
+    stab, flags = stability(frame)
+    scale_fig, scale_table = scaling(frame)
+    ref_table = pd.DataFrame([{"case": c, "reference": " vs ".join(v["settings"]),
+                               "estimated_error": v["err"]} for c, v in refs.items()])  # fmt: skip
+    v = frame.iloc[0] if not frame.empty else {}
+    sections = {
+        "work-precision": ("1. Work-precision", "<p>Maximum error of v(L, t) over 5 revolutions "
+                           "against the reference, relative to max |v_ref|, against the solve's "
+                           "CPU time (minimum of repeats). Errors below 10 times the reference's "
+                           "estimated error are drawn at that floor.</p>"
+                           + _table(ref_table) + work_precision(frame)),
+        "time-to-accuracy": ("2. Time to accuracy", _table(time_to_accuracy(frame))),
+        "paper-cpu": ("3. The paper's CPU-time claims", "<p>Section 5.1 reports 41 s, 406 s and "
+                      "569 s for these S0 runs; ours are the solve's CPU time on this machine, "
+                      "and the last rows compare at equal measured error.</p>"
+                      + _table(paper_cpu(frame))),
+        "stability": ("4. Stability: Tables 1 and 2", "<p>Predicted by each scheme's criterion, "
+                      "observed over 5 revolutions; rows where prediction, paper and "
+                      "observation disagree are highlighted.</p>" + _table(stab, flags)),
+        "histories": ("5. Tip deflection, Figs. 5-9", histories(out, frame)),
+        "spectra": ("5b. Tip spectra, Figs. 10-11", spectra(out, frame)),
+        "scaling": ("6. Cost scaling", scale_fig + _table(scale_table)),
+        "peer": ("7. The peer tool (Exudyn)", _table(peer_rows[["case", "grid", "dt", "status",
+                 "cpu_s_min", "err_max_rel"]]) if not peer_rows.empty else
+                 "<p>Exudyn is not installed (<code>pip install .[peers]</code>), so the peer "
+                 "was not run.</p>"),
+    }  # fmt: skip
+    meta = (f"project {html.escape(str(v.get('version', '?')))}, numpy {v.get('numpy', '?')}, "
+            f"numba {v.get('numba', '?')}, Python {v.get('python', '?')}; {len(frame)} runs")
+    body = "".join(f'<h2 id="{k}">{html.escape(t)}</h2>{c}' for k, (t, c) in sections.items())
+    page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>qrbench report</title>"
+            f"<style>{CSS}</style></head><body><h1>qrbench: four methods on the flexible "
+            f"quick-return mechanism</h1><p>{meta}</p>{body}</body></html>")  # fmt: skip
+    return atomic_write(out / "index.html", lambda tmp: tmp.write_text(page))
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Rebuild the HTML report from stored results")
+    parser.add_argument("--out", default="reports/out")
+    args = parser.parse_args(argv)
+    print(build(Path(args.out)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
