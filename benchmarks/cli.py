@@ -95,6 +95,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
     report.add_argument("--out", default="reports/out", help="folder with results.csv")
+    report.add_argument("--export", help="also write the README's S0 figure and table here")
     return parser
 
 
@@ -242,7 +243,7 @@ def cmd_report(args) -> int:
 
     if not (Path(args.out) / "results.csv").exists():
         raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
-    print(build(Path(args.out)))
+    print(build(Path(args.out), Path(args.export) if args.export else None))
     return 0
 
 

@@ -22,6 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from benchmarks.cases import load_case  # noqa: E402
 from benchmarks.harness import load_results  # noqa: E402
 from benchmarks.io import atomic_write  # noqa: E402
 from benchmarks.matrix import FIGURES, PAPER_CPU, SPECTRA, Run  # noqa: E402
@@ -68,27 +69,37 @@ def completed(frame: pd.DataFrame) -> pd.DataFrame:
     return ok
 
 
+def pareto(s: pd.DataFrame) -> pd.DataFrame:
+    """The runs no cheaper run beats in error, cheapest first."""
+    s = s.sort_values("cpu_s_min")
+    return s[s["err_claim"] < s["err_claim"].cummin().shift(fill_value=np.inf)]
+
+
+def work_precision_figure(ok: pd.DataFrame, case: str):
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    sub = ok[(ok["case"] == case) & (ok["options"] == "")]
+    for solver in SOLVERS:
+        s = sub[sub["solver"] == solver]
+        if s.empty:
+            continue
+        front = pareto(s)
+        line = ax.loglog(front["cpu_s_min"], front["err_claim"], "-", label=solver)[0]
+        ax.loglog(s["cpu_s_min"], s["err_claim"], "o", color=line.get_color(), ms=4)
+    if not sub.empty:
+        ax.axhline(_floor(sub).min(), color="grey", lw=0.8, ls=":",
+                   label="10 x reference error")  # fmt: skip
+    ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
+    ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
+    ax.set_title(f"{case}: work-precision, 5 revolutions (lines: best so far)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
 def work_precision(frame: pd.DataFrame) -> str:
     ok = completed(frame)
-    parts = []
-    for case in sorted(ok["case"].unique()):
-        fig, ax = plt.subplots(figsize=(6, 4.2))
-        sub = ok[(ok["case"] == case) & (ok["options"] == "")]
-        for solver in SOLVERS:
-            s = sub[sub["solver"] == solver].sort_values("cpu_s_min")
-            if s.empty:
-                continue
-            ax.loglog(s["cpu_s_min"], s["err_claim"], "o-", label=solver)
-        floor = _floor(sub).min() if not sub.empty else None
-        if floor:
-            ax.axhline(floor, color="grey", lw=0.8, ls=":", label="10 x reference error")
-        ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
-        ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
-        ax.set_title(f"{case}: work-precision, 5 revolutions")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        parts.append(f"<h3>{case}</h3>" + _png(fig))
-    return "".join(parts)
+    return "".join(f"<h3>{case}</h3>" + _png(work_precision_figure(ok, case))
+                   for case in sorted(ok["case"].unique()))  # fmt: skip
 
 
 def time_to_accuracy(frame: pd.DataFrame) -> pd.DataFrame:
@@ -97,10 +108,11 @@ def time_to_accuracy(frame: pd.DataFrame) -> pd.DataFrame:
     ok = completed(frame)
     ok = ok[ok["options"] == ""]
     rows = []
+    present = [x for x in SOLVERS if x in set(ok["solver"])]
     for case in sorted(ok["case"].unique()):
         for target in TARGETS:
             best = []
-            for solver in SOLVERS:
+            for solver in present:
                 s = ok[(ok["case"] == case) & (ok["solver"] == solver)
                        & (ok["err_claim"] <= target)]  # fmt: skip
                 if s.empty:
@@ -223,10 +235,19 @@ def spectra(out: Path, frame: pd.DataFrame) -> str:
         if data is None:
             continue
         f, amp = spectrum(data["t"], data["v"])
+        crank_hz = load_case(run.case).theta_dot / (2 * np.pi)
         fig, ax = plt.subplots(figsize=(7, 3.2))
-        ax.plot(f, amp, lw=0.8)
-        ax.set_xlim(0, f[np.nonzero(amp > 1e-3 * amp.max())[0].max()] * 1.1)
-        ax.set_xlabel("f [Hz]")
+        ax.semilogy(f / crank_hz, np.maximum(amp, 1e-12), lw=0.8,
+                    label=f"{run.solver} {run.grid}, k = {run.dt:g} s (the paper's setting)")
+        for ref in sorted((out / "cache").glob(f"reference_{run.case}_*.npz"))[-1:]:
+            data_ref = np.load(ref)
+            f_ref, amp_ref = spectrum(data_ref["t"], data_ref["v"])
+            ax.semilogy(f_ref / crank_hz, np.maximum(amp_ref, 1e-12), lw=0.6, alpha=0.7,
+                        label="converged reference (fem)")  # fmt: skip
+        ax.legend(fontsize=7)
+        ax.set_xlim(0, 160)  # the paper's Fig. 11 reaches 140 times the crank frequency
+        ax.set_ylim(max(amp.max() * 1e-7, 1e-12), amp.max() * 2)
+        ax.set_xlabel("frequency / crank frequency")
         ax.set_ylabel(f"amplitude [{row['units']}]")
         ax.set_title(f"{title}: {run.solver} {run.grid}, FFT over 5 revolutions")
         ax.grid(alpha=0.3)
@@ -260,7 +281,8 @@ def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     ax.set_ylabel("CPU time per step [us]")
     ax.set_title("S0: cost per step against size")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    if rows:
+        ax.legend(fontsize=8)
     return _png(fig), pd.DataFrame(rows)
 
 
@@ -270,9 +292,32 @@ table.t td,table.t th{border:1px solid #ccc;padding:2px 6px;text-align:right}
 td.bad{background:#fdd}img{max-width:100%}h2{border-bottom:1px solid #ccc}"""
 
 
-def build(out: Path) -> Path:
-    """Write ``out/index.html`` from ``out/results.csv`` and the stored histories."""
+def export(frame: pd.DataFrame, folder: Path) -> None:
+    """The README's excerpts: S0's work-precision figure and the time-to-accuracy table."""
+    folder.mkdir(parents=True, exist_ok=True)
+    fig = work_precision_figure(completed(frame), "S0")
+    def save(tmp: Path) -> None:
+        fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
+
+    atomic_write(folder / "work_precision_S0.png", save)
+    plt.close(fig)
+    table = time_to_accuracy(frame)
+    table = table[table["grid"] != "not reached"]
+    lines = ["| case | target | solver | grid | dt [s] | error | CPU [ms] | x fastest |",
+             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in table.itertuples():
+        lines.append(f"| {r.case} | {r.target:.1%} | {r.solver} | {r.grid} | {r.dt:g} | "
+                     f"{r.err_max_rel:.2g} | {r.cpu_s_min * 1e3:.3g} | {r.ratio_to_fastest:.2f} |")
+    text = "\n".join(lines) + "\n"
+    atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
+
+
+def build(out: Path, export_to: Path | None = None) -> Path:
+    """Write ``out/index.html`` from ``out/results.csv`` and the stored histories (and the
+    README's excerpts to ``export_to``)."""
     frame = load_results(out)
+    if export_to is not None:
+        export(frame, export_to)
     ref_path = out / "references.json"
     refs = json.loads(ref_path.read_text()) if ref_path.exists() else {}
     peer_rows = frame[frame["solver"] == "exudyn"]
@@ -317,8 +362,9 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description="Rebuild the HTML report from stored results")
     parser.add_argument("--out", default="reports/out")
+    parser.add_argument("--export", help="folder for the README's figure and table")
     args = parser.parse_args(argv)
-    print(build(Path(args.out)))
+    print(build(Path(args.out), Path(args.export) if args.export else None))
     return 0
 
 
