@@ -20,12 +20,19 @@ lint: $(STAMP)
 test: lint
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
+PEERS := $(VENV)/.peers
+
+# the benchmark job also installs the optional peer tool; without it the report says so
+$(PEERS): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,peers]' || echo "peer tool (exudyn) not installed"
+	touch $(PEERS)
+
+bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
 	$(PY) -m pytest -q -s benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds \
 		--benchmark-json=reports/out/speed.json
 
-bench-quick: $(STAMP)
+bench-quick: $(PEERS)
 	$(VENV)/bin/qrbench bench --quick --out reports/out/quick
 
 report: $(STAMP)

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .peers.exudyn_ancf import available
+
 # every case's samples fall on this interval [s], a whole multiple of every step below, so
 # all runs of a case share their sample times exactly
 SAMPLE_DT = {"S0": 1e-4, "S1": 1e-4, "L0": 2e-5}
@@ -47,6 +49,7 @@ GALERKIN_SMALL = [("1", 5e-5), ("2", 5e-5), ("3", 2e-5), ("4", 2e-5), ("6", 1e-5
 GALERKIN_S1 = [("2", 5e-5), ("4", 2e-5), ("6", 1e-5), ("8", 1e-5), ("10", 5e-6), ("12", 5e-6)]
 
 
+EXUDYN_S0 = [("4", 1e-4), ("6", 1e-4), ("8", 1e-4), ("8", 5e-5)]
 STRICT = (("strict_geometry", "true"),)
 QUICK = {
     ("S0", "fdm-fixed", "12", 5e-6, ()), ("S0", "fdm-fixed", "36", 5e-6, ()),
@@ -57,6 +60,7 @@ QUICK = {
     ("S0", "galerkin", "4", 2e-5, ()), ("S1", "fem", "3,3", 5e-5, ()),
     ("S1", "galerkin", "4", 2e-5, ()), ("S1", "fdm-variable", "14,14", 5e-6, ()),
     ("L0", "fdm-variable", "4,6", 2e-6, ()), ("L0", "galerkin", "2", 4e-6, ()),
+    ("S0", "exudyn", "4", 1e-4, ()),
 }  # fmt: skip
 
 
@@ -88,6 +92,8 @@ def runs(quick: bool = False) -> list[Run]:
             Run("L0", "fem", "6,8", 1e-6),
             Run("L0", "galerkin", "2", 4e-6), Run("L0", "galerkin", "4", 2e-6),
             Run("L0", "galerkin", "6", 1e-6)]  # fmt: skip
+    if available():  # the peer tool, when its optional extra is installed
+        out += [Run("S0", "exudyn", g, dt) for g, dt in EXUDYN_S0]
     if quick:
         out = [r for r in out if (r.case, r.solver, r.grid, r.dt, r.options) in QUICK]
     return out

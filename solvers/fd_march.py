@@ -4,8 +4,8 @@ Each grid supplies a compiled ``step`` (one explicit central-difference step, eq
 its transformed or interpolated variants) and a ``snapshot`` (its nodes in physical x);
 ``march`` takes both as arguments, runs them from rest, samples the tip, and stops at the
 first divergence. Numba specializes ``march`` on the functions it is given, so the step is a
-direct call; its disk cache does not key function-typed arguments stably, so ``march`` itself
-compiles once per process (about 1 s), while everything it calls loads from the cache.
+direct call; its disk cache cannot key function-typed arguments, so ``march`` itself compiles
+once per process (about 1 s), while everything it calls loads from the cache.
 """
 
 from __future__ import annotations
@@ -20,7 +20,9 @@ from .jit import JIT
 RESYNC = 256
 
 
-@numba.njit(**JIT)
+# not cached: numba's cache cannot key function-typed arguments across processes (its index
+# then holds entries whose dispatchers are gone, and saving the next one fails)
+@numba.njit(**{**JIT, "cache": False})
 def march(
     step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
     out_tip, out_x, out_v,

@@ -1,0 +1,124 @@
+"""exudyn: the mechanism in a general flexible-multibody code, for comparison.
+
+Exudyn (PyPI ``exudyn``, optional extra ``pip install .[peers]``) models the rod with planar
+ANCF cable elements (``ObjectANCFCable2D``, n over L), pins it at O, drives the crank pin J
+on its circle by prescribed coordinates, and lets J slide along the cable
+(``ObjectJointSliding2D``). The rod starts rotating rigidly with the kinematics' phi_t(0),
+so v = v_t = 0 in the rotating frame, as for our solvers. Exudyn integrates with its
+generalized-alpha solver at the step dt. Its cable is extensible: the axial stiffness is
+that of a solid round aluminium rod with the case's EI and rhoA (``axial_stiffness``), stiff
+enough that stretching is negligible. The tip deflection in the rotating frame is
+v = (B - O) . e_j(phi), with phi the angle of the line O-J. Only the free-tip cases (no link
+or slider) are modelled.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from solvers.base import Raw, Solver, SolverError, Verdict
+from solvers.kinematics import kinematics
+from solvers.mechanism import Mechanism
+
+DENSITY = 2700.0  # kg/m^3, for the axial stiffness only
+
+
+def available() -> bool:
+    try:
+        import exudyn  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class ExudynANCF(Solver):
+    """Exudyn ANCF cable with a sliding joint; grid spec ``n`` (elements over L)."""
+
+    name = "exudyn"
+    grid_fields = ("elements",)
+    grid_help = "'n' (ANCF cable elements over L, e.g. '16')"
+    min_grid = (2,)
+    max_grid_default = 64
+
+    def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
+        """Exudyn's implicit generalized-alpha: no step limit of its own."""
+        return Verdict(stable=True, criteria={}, dt_max=math.inf)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
+        if not available():
+            raise SolverError("exudyn: not installed (pip install .[peers])")
+        if mech.m_BC or mech.m_C or mech.F:
+            raise SolverError("exudyn: only the free-tip cases (m_BC = m_C = F = 0) are modelled")
+        import exudyn as exu
+        from exudyn import itemInterface as ei
+        from exudyn.beams import GenerateBeamElementsAlongLine, GenerateSlidingJoint
+
+        (n,) = grid
+        L, H, r, td = mech.L, mech.H, mech.r, mech.theta_dot
+        phi_t0 = r * td / (H + r)
+        SC = exu.SystemContainer()
+        mbs = SC.AddSystem()
+        cable = ei.ObjectANCFCable2D(physicsMassPerLength=mech.rhoA,
+                                     physicsBendingStiffness=mech.EI,
+                                     physicsAxialStiffness=axial_stiffness(mech),
+                                     useReducedOrderIntegration=2)  # fmt: skip
+        beam = GenerateBeamElementsAlongLine(mbs, [0, 0, 0], [0, L, 0], n, cable,
+                                             groundConstraintsStart=[1, 1, 0, 0])  # fmt: skip
+        nodes, elements = beam["nodes"], beam["elements"]
+        for node in nodes:  # rigid rotation about O: velocity s phi_t e_j, slope rate phi_t e_j
+            s = mbs.GetNodeParameter(node, "referenceCoordinates")[1]
+            mbs.SetNodeParameter(node, "initialVelocities", [s * phi_t0, 0.0, phi_t0, 0.0])
+        # the crank pin J, on its circle: x = r sin(theta), y = H + r cos(theta)
+        nJ = mbs.AddNode(ei.NodePoint2D(referenceCoordinates=[0.0, H + r],
+                                        initialVelocities=[r * td, 0.0]))  # fmt: skip
+        mbs.AddObject(ei.ObjectMassPoint2D(physicsMass=1e-3 * mech.rhoA * L, nodeNumber=nJ))
+        nG = mbs.AddNode(ei.NodePointGround(referenceCoordinates=[0, 0, 0]))
+        mG = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=nG, coordinate=0))
+        for k, f in ((0, lambda mbs, t, i, off: r * math.sin(td * t)),
+                     (1, lambda mbs, t, i, off: r * math.cos(td * t) - r)):  # fmt: skip
+            mJ_k = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=nJ, coordinate=k))
+            mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[mG, mJ_k], offsetUserFunction=f))
+        mJ = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=nJ))
+        le = L / n
+        index = min(int((H + r) / le), n - 1)
+        GenerateSlidingJoint(mbs, elements, mJ, localMarkerIndexOfStartCable=index,
+                             slidingCoordinateStartPosition=(H + r) - index * le)  # fmt: skip
+        sensor = mbs.AddSensor(ei.SensorNode(nodeNumber=nodes[-1], storeInternal=True,
+                                             outputVariableType=exu.OutputVariableType.Position))
+        mbs.Assemble()
+        sims = exu.SimulationSettings()
+        sims.timeIntegration.endTime = n_steps * dt
+        sims.timeIntegration.numberOfSteps = n_steps
+        sims.timeIntegration.verboseMode = 0
+        sims.solutionSettings.writeSolutionToFile = False
+        sims.solutionSettings.sensorsWritePeriod = dt
+        sims.displayComputationTime = False
+        sims.displayStatistics = False
+        out_tip = np.full(sample_steps.size, np.nan)
+        try:
+            exu.SolveDynamic(mbs, sims)
+            ok = True
+        except Exception:  # noqa: BLE001 - a failed solve is a divergent run, not a crash
+            ok = False
+        data = mbs.GetSensorStoredData(sensor)
+        t, x, y = data[:, 0], data[:, 1], data[:, 2]
+        phi = kinematics(mech, t).phi
+        v = x * np.cos(phi) - y * np.sin(phi)  # (B - O) . e_j
+        finite = np.isfinite(v) & (np.abs(v) <= v_bound)
+        # the first bad sample ends the usable history
+        last = int(np.argmin(finite)) - 1 if not finite.all() else t.size - 1
+        done = int(np.floor(t[last] / dt + 1e-6)) if last >= 0 else 0
+        reached = sample_steps <= done
+        out_tip[reached] = np.interp(sample_steps[reached] * dt, t[: last + 1], v[: last + 1])
+        diverged = not ok or done < n_steps
+        empty = np.zeros((0, 1))
+        return Raw(out_tip, empty, empty, min(done, n_steps), diverged)
+
+
+def axial_stiffness(mech: Mechanism) -> float:
+    """E A of a solid round rod with the case's EI and rhoA: A = rhoA / DENSITY and
+    I = A^2 / (4 pi), so E A = 4 pi EI / A (1.7e8 N for S0; aluminium gives 1.9e8 N)."""
+    A = mech.rhoA / DENSITY
+    return 4.0 * math.pi * mech.EI / A
