@@ -15,6 +15,14 @@ def test_refuses_what_it_does_not_model(S1):
         ExudynANCF().integrate(S1, (4,), 1e-4, 10, None, None, 1.0)
 
 
+def test_missing_peer_is_one_clear_error(S0, monkeypatch):
+    import benchmarks.peers.exudyn_ancf as peer
+
+    monkeypatch.setattr(peer, "available", lambda: False)
+    with pytest.raises(SolverError, match="not installed"):
+        ExudynANCF().integrate(S0, (4,), 1e-4, 10, None, None, 1.0)
+
+
 def test_axial_stiffness_is_an_aluminium_rods(S0):
     assert axial_stiffness(S0) == pytest.approx(0.7e11 * S0.rhoA / 2700.0, rel=0.1)
 

@@ -47,10 +47,10 @@ class ExudynANCF(Solver):
         return Verdict(stable=True, criteria={}, dt_max=math.inf)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
-        if not available():
-            raise SolverError("exudyn: not installed (pip install .[peers])")
         if mech.m_BC or mech.m_C or mech.F:
             raise SolverError("exudyn: only the free-tip cases (m_BC = m_C = F = 0) are modelled")
+        if not available():
+            raise SolverError("exudyn: not installed (pip install .[peers])")
         import exudyn as exu
         from exudyn import itemInterface as ei
         from exudyn.beams import GenerateBeamElementsAlongLine, GenerateSlidingJoint
