@@ -60,9 +60,8 @@ class ExudynANCF(Solver):
         phi_t0 = r * td / (H + r)
         SC = exu.SystemContainer()
         mbs = SC.AddSystem()
-        cable = ei.ObjectANCFCable2D(physicsMassPerLength=mech.rhoA,
-                                     physicsBendingStiffness=mech.EI,
-                                     physicsAxialStiffness=axial_stiffness(mech),
+        cable = ei.ObjectANCFCable2D(massPerLength=mech.rhoA, bendingStiffness=mech.EI,
+                                     axialStiffness=axial_stiffness(mech),
                                      useReducedOrderIntegration=2)  # fmt: skip
         beam = GenerateBeamElementsAlongLine(mbs, [0, 0, 0], [0, L, 0], n, cable,
                                              groundConstraintsStart=[1, 1, 0, 0])  # fmt: skip
@@ -73,7 +72,7 @@ class ExudynANCF(Solver):
         # the crank pin J, on its circle: x = r sin(theta), y = H + r cos(theta)
         nJ = mbs.AddNode(ei.NodePoint2D(referenceCoordinates=[0.0, H + r],
                                         initialVelocities=[r * td, 0.0]))  # fmt: skip
-        mbs.AddObject(ei.ObjectMassPoint2D(physicsMass=1e-3 * mech.rhoA * L, nodeNumber=nJ))
+        mbs.AddObject(ei.ObjectMassPoint2D(mass=1e-3 * mech.rhoA * L, nodeNumber=nJ))
         nG = mbs.AddNode(ei.NodePointGround(referenceCoordinates=[0, 0, 0]))
         mG = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=nG, coordinate=0))
         for k, f in ((0, lambda mbs, t, i, off: r * math.sin(td * t)),
@@ -92,10 +91,10 @@ class ExudynANCF(Solver):
         sims.timeIntegration.endTime = n_steps * dt
         sims.timeIntegration.numberOfSteps = n_steps
         sims.timeIntegration.verboseMode = 0
-        sims.solutionSettings.writeSolutionToFile = False
-        sims.solutionSettings.sensorsWritePeriod = dt
-        sims.displayComputationTime = False
-        sims.displayStatistics = False
+        sims.solution.file.write = False
+        sims.solution.sensors.writePeriod = dt
+        sims.show.computationTime = False
+        sims.show.statistics = False
         out_tip = np.full(sample_steps.size, np.nan)
         try:
             exu.SolveDynamic(mbs, sims)
