@@ -21,7 +21,8 @@ from solvers.mechanism import Mechanism, MechanismError
 from solvers.signal import spectrum
 
 from .cases import BUILTIN, DESCRIPTIONS, load_case
-from .io import atomic_write_csv
+from .io import atomic_write, atomic_write_csv
+from .sweep import SweepError
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -92,6 +93,27 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="the reduced matrix")
     bench.add_argument("--workers", type=_positive_int, help="worker processes (default: cores)")
     bench.add_argument("--refresh", action="store_true", help="recompute the references")
+
+    def study(p):
+        p.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
+        p.add_argument("--solver", required=True)
+        p.add_argument("--grid", required=True)
+        p.add_argument("--param", action="append", required=True, metavar="FIELD=START:STOP:STEP",
+                       help="a mechanism field to sweep (repeatable: a grid of points)")
+
+    sweep = sub.add_parser("sweep", help="one simulation per parameter point, on Dask")
+    study(sweep)
+    sweep.add_argument("--dt", type=_positive_float, required=True)
+    sweep.add_argument("--revolutions", type=_positive_float, default=5.0)
+    sweep.add_argument("--out", required=True, help="results FILE.parquet (resumed if present)")
+    sweep.add_argument("--scheduler", help="address of a running Dask scheduler "
+                       "(default: DASK_SCHEDULER_ADDRESS, else a LocalCluster)")  # fmt: skip
+
+    flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
+    study(flo)
+    flo.add_argument("--steps", type=_positive_int, help="Newmark steps per crank period")
+    flo.add_argument("--out", required=True, help="results FILE.csv or FILE.parquet")
+    flo.add_argument("--chart", help="stability chart FILE.png")
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
     report.add_argument("--out", default="reports/out", help="folder with results.csv")
@@ -238,6 +260,42 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from .sweep import run_sweep
+
+    out = Path(args.out)
+    if out.suffix != ".parquet":
+        raise UsageError(f"--out: a sweep writes Parquet, got {args.out!r}")
+    load_case(args.case)
+    frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
+                      args.param, args.scheduler)  # fmt: skip
+    failed = int((frame["status"] != "completed").sum()) if not frame.empty else 0
+    print(f"{len(frame)} points in {out} ({failed} failed or diverged)")
+    return 0
+
+
+def cmd_floquet(args) -> int:
+    from .sweep import draw_chart, floquet_chart
+
+    mech = load_case(args.case)
+    solver = base.get(args.solver)()
+    solver.parse_grid(args.grid)
+    if not hasattr(solver, "advance"):
+        raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
+    frame = floquet_chart(args.case, args.solver, args.grid, args.param, args.steps)
+    out = Path(args.out)
+    if out.suffix == ".parquet":
+        atomic_write(out, lambda tmp: frame.to_parquet(tmp, index=False))
+    else:
+        atomic_write_csv(out, {c: frame[c].to_numpy() for c in frame.columns})
+    if args.chart:
+        title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
+        draw_chart(frame, Path(args.chart), title, mech.length_unit)
+    worst = frame["spectral_radius"].max()
+    print(f"{len(frame)} points in {out}; largest spectral radius {worst:.6g}")
+    return 0
+
+
 def cmd_report(args) -> int:
     from reports.build import build
 
@@ -248,14 +306,15 @@ def cmd_report(args) -> int:
 
 
 COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
-            "bench": cmd_bench, "report": cmd_report}  # fmt: skip
+            "bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep,
+            "floquet": cmd_floquet}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, MechanismError, SolverError) as exc:
+    except (UsageError, MechanismError, SolverError, SweepError) as exc:
         print(f"qrbench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:

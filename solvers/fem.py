@@ -301,9 +301,36 @@ class MovingNodeFEM(Solver):
         """Average acceleration is unconditionally stable for frozen coefficients; the
         coefficients here vary with the crank, slowly against the rod's periods, and a long
         run checks that no numerical growth appears (``tests/test_fem.py``). A parametric
-        resonance of the mechanism itself would be physics, not the integrator."""
-        return Verdict(stable=True, criteria={"dt_over_crank_period": dt / mech.period},
-                       dt_max=math.inf)  # fmt: skip
+        resonance of the mechanism itself would be physics, not the integrator.
+        ``omega_max_dt`` says how coarsely the highest element mode is resolved."""
+        M, K = frozen_matrices(mech, grid, mech.H)
+        w_max = math.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
+        return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
+
+    def free_dofs(self, grid) -> np.ndarray:
+        """DOFs not held at zero (v at O and at the joint are)."""
+        n1, n2 = self.parse_grid(grid)
+        return np.setdiff1d(np.arange(2 * (n1 + n2 + 1)), [0, 2 * n1])
+
+    def state_size(self, grid) -> int:
+        return 2 * self.free_dofs(grid).size
+
+    def advance(self, mech: Mechanism, grid, dt: float, n_steps: int, state: np.ndarray,
+                sample_steps: np.ndarray | None = None):  # fmt: skip
+        """From (d, v) over the free DOFs at theta = 0, n_steps steps on: (state, tip
+        samples, diverged). Affine in the state, which ``solvers.floquet`` relies on."""
+        n1, n2 = self.parse_grid(grid)
+        c1, c2 = constants(n1, n2)
+        free = self.free_dofs(grid)
+        nd = 2 * (n1 + n2 + 1)
+        d, v = np.zeros(nd), np.zeros(nd)
+        d[free], v[free] = state[: free.size], state[free.size :]
+        steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
+        tip = np.full(steps.size, np.nan)
+        none = np.zeros((0, n1 + n2 + 1))
+        _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, n_steps, d, v, steps, tip,
+                              np.zeros(0, np.int64), none, none, 0.0)  # fmt: skip
+        return np.r_[d[free], v[free]], tip, diverged
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
         n1, n2 = grid

@@ -146,29 +146,39 @@ def _assemble(n, val, der, fr, M, D, K, f):
 
 
 @numba.njit(**JIT)
-def newmark(coef, lo, dx, n, kin, dt, n_steps, sample_steps, out_tip, snap_steps, out_q):
-    """Average-acceleration Newmark from rest at theta = 0; returns (steps done, diverged)."""
+def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, snap_steps, out_q,
+            frozen_x1):  # fmt: skip
+    """Average-acceleration Newmark from the modal state (q, qd) at theta = 0, updated in
+    place; tip samples at ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0
+    freezes the joint there with every rate and the tip load zero (for frequency checks).
+    Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
     M, D, K = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
     f = np.zeros(n)
-    q, qd, acc = np.zeros(n), np.zeros(n), np.zeros(n)
-    qp, qdp = np.zeros(n), np.zeros(n)
+    acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
     oy = 2 * n + 2 * n * n
     bound = kin[3]
-    fr = frame(0.0, kin)
+
+    def frame_at(t):
+        if frozen_x1 > 0.0:
+            return (frozen_x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return frame(t, kin)
+
+    fr = frame_at(0.0)
     _interp(coef, lo, dx, fr[X1], val, der)
     _assemble(n, val, der, fr, M, D, K, f)
-    acc[:] = np.linalg.solve(M, f)
+    acc[:] = np.linalg.solve(M, f - D @ qd - K @ q)
     s_i, p_i = 0, 0
     if sample_steps.size and sample_steps[0] == 0:
-        out_tip[0] = 0.0
+        out_tip[0] = np.dot(val[oy : oy + n], q)
         s_i = 1
     if snap_steps.size and snap_steps[0] == 0:
-        p_i = 1  # out_q[0] stays zero: the rest state
+        out_q[0, :] = q
+        p_i = 1
     h1, h2 = 0.5 * dt, 0.25 * dt * dt
     for j in range(n_steps):
-        fr = frame((j + 1) * dt, kin)
+        fr = frame_at((j + 1) * dt)
         _interp(coef, lo, dx, fr[X1], val, der)
         _assemble(n, val, der, fr, M, D, K, f)
         predict(q, qd, acc, dt, qp, qdp)
@@ -204,7 +214,8 @@ class ModalGalerkin(Solver):
         self._tables: dict[tuple, ModalTable] = {}
 
     def table(self, mech: Mechanism, count: int) -> ModalTable:
-        key = (mech, count)
+        # the modes depend on the rod and the joint's range, not on the crank speed
+        key = (mech.L, mech.H, mech.r, mech.EI, mech.rhoA, count)
         if key not in self._tables:
             self._tables[key] = ModalTable(mech, count)
         return self._tables[key]
@@ -218,13 +229,32 @@ class ModalGalerkin(Solver):
         w_max = math.sqrt(self.table(mech, grid[0]).flat[:, grid[0] - 1].max())
         return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
 
+    def advance(self, mech: Mechanism, grid, dt: float, n_steps: int, state: np.ndarray,
+                sample_steps: np.ndarray | None = None, frozen_x1: float = 0.0):  # fmt: skip
+        """From the modal state (q, q_t) at theta = 0, n_steps steps on: (state, tip samples,
+        diverged). The map is affine in the state, which ``solvers.floquet`` relies on;
+        ``frozen_x1`` > 0 freezes the joint there (every rate zero)."""
+        (n,) = self.parse_grid(grid)
+        tab = self.table(mech, n)
+        q, qd = state[:n].copy(), state[n:].copy()
+        steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
+        tip = np.full(steps.size, np.nan)
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
+                                 q, qd, steps, tip, np.zeros(0, np.int64), np.zeros((0, n)),
+                                 frozen_x1)  # fmt: skip
+        return np.r_[q, qd], tip, diverged
+
+    def state_size(self, grid) -> int:
+        return 2 * self.parse_grid(grid)[0]
+
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
         (n,) = grid
         tab = self.table(mech, n)
         out_tip = np.full(sample_steps.size, np.nan)
         out_q = np.zeros((snap_steps.size, n))
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
-                                 sample_steps, out_tip, snap_steps, out_q)  # fmt: skip
+                                 np.zeros(n), np.zeros(n), sample_steps, out_tip, snap_steps,
+                                 out_q, 0.0)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
         out_x = np.tile(x, (snap_steps.size, 1))
         out_v = np.full((snap_steps.size, x.size), np.nan)

@@ -1,0 +1,71 @@
+"""Floquet analysis of the semi-discrete equations of ``galerkin`` and ``fem``.
+
+Both are linear with coefficients periodic in the crank period T = 2 pi / theta_dot, and
+both advance by Newmark steps whose one-period map is affine, z(T) = Phi z(0) + z_p. Phi (the
+monodromy matrix of the discrete system) has as its columns the responses to unit initial
+states less the forced response z_p from rest; its eigenvalues are the Floquet multipliers
+(spectral radius above 1: parametric instability) and (I - Phi) z0 = z_p gives by shooting the
+periodic forced response without any start-up transient. The period is an exact whole number
+of steps, so the map is the time-domain solver's own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Solver, SolverError
+from .mechanism import Mechanism
+
+
+@dataclass
+class PeriodMap:
+    Phi: np.ndarray  # monodromy of the discrete system over one crank period
+    z_p: np.ndarray  # the state after one period from rest (the forced part)
+    dt: float  # the step [s], T / steps
+    steps: int
+
+    @property
+    def multipliers(self) -> np.ndarray:
+        return np.linalg.eigvals(self.Phi)
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(self.multipliers)))
+
+    def periodic_state(self) -> np.ndarray:
+        """z0 with z(T) = z0: the steady periodic response, by shooting."""
+        return np.linalg.solve(np.eye(self.Phi.shape[0]) - self.Phi, self.z_p)
+
+
+def period_map(solver: Solver, mech: Mechanism, grid, steps: int, scale: float = 1e-6,
+               **advance_options) -> PeriodMap:  # fmt: skip
+    """Phi and z_p of ``solver`` (it must offer ``advance`` and ``state_size``) with
+    ``steps`` Newmark steps per crank period. Unit states are scaled by ``scale`` so that no
+    column trips the divergence bound; the map is affine, so the scale cancels."""
+    if not hasattr(solver, "advance"):
+        raise SolverError(f"floquet: {solver.name} has no period map (use galerkin or fem)")
+    if mech.theta_dot <= 0.0:
+        raise SolverError("floquet: theta_dot must be > 0 (the coefficients' period)")
+    dt = mech.period / steps
+    size = solver.state_size(grid)
+    z_p, _, diverged = solver.advance(mech, grid, dt, steps, np.zeros(size), **advance_options)
+    if diverged:
+        raise SolverError("floquet: the forced response left the bound within one period")
+    Phi = np.empty((size, size))
+    for k in range(size):
+        e = np.zeros(size)
+        e[k] = scale
+        z, _, _ = solver.advance(mech, grid, dt, steps, e, **advance_options)
+        Phi[:, k] = (z - z_p) / scale
+    return PeriodMap(Phi, z_p, dt, steps)
+
+
+def periodic_tip(solver: Solver, mech: Mechanism, grid, pm: PeriodMap, revolutions: int = 1):
+    """(t, v_tip) of the periodic response over ``revolutions`` periods from the shooting
+    state, sampled every step."""
+    steps = revolutions * pm.steps
+    samples = np.arange(0, steps + 1, dtype=np.int64)
+    _, tip, _ = solver.advance(mech, grid, pm.dt, steps, pm.periodic_state(), samples)
+    return samples * pm.dt, tip

@@ -1,0 +1,70 @@
+"""Floquet multipliers and the periodic response by shooting, against closed forms and
+against long time-domain runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solvers import floquet, overhang
+from solvers.base import get
+
+UNSTABLE_TD = 1719.4  # S0 inside the principal parametric resonance 2 omega_1 (galerkin, 2)
+
+
+def test_frozen_joint_multipliers_are_the_closed_form_rotations(S0):
+    g = get("galerkin")()
+    w = overhang.frequencies(S0, S0.H, 3)
+    for steps, tol_continuous in ((400, False), (8000, True)):
+        pm = floquet.period_map(g, S0, "3", steps, frozen_x1=S0.H)
+        T, dt = S0.period, S0.period / steps
+        angles = np.sort(np.abs(np.angle(pm.multipliers)))[::2]  # one of each conjugate pair
+        assert np.allclose(np.abs(pm.multipliers), 1.0, atol=1e-9)  # conservative
+        # Newmark's average acceleration turns omega into 2 arctan(omega dt / 2) / dt
+        discrete = np.angle(np.exp(1j * steps * 2 * np.arctan(w * dt / 2)))
+        np.testing.assert_allclose(angles, np.sort(np.abs(discrete)), atol=1e-7)
+        if tol_continuous:
+            # against exp(i omega T) itself, within Newmark's phase lag steps (omega dt)^3 / 12
+            exact = np.abs(np.angle(np.exp(1j * w * T)))
+            lag = steps * (w * dt) ** 3 / 12
+            order = np.argsort(exact)
+            assert np.all(np.abs(angles - exact[order]) <= 1.2 * lag[order] + 1e-9)
+
+
+def test_unstable_point_grows_at_the_predicted_rate(S0):
+    g = get("galerkin")()
+    mech = S0.with_(theta_dot=UNSTABLE_TD)
+    steps = 400
+    pm = floquet.period_map(g, mech, "2", steps)
+    rho = pm.spectral_radius
+    assert rho > 1.01
+    revs = 150
+    samples = np.arange(0, revs * steps + 1, dtype=np.int64)
+    _, tip, diverged = g.advance(mech, "2", pm.dt, revs * steps, np.zeros(g.state_size("2")),
+                                 samples)  # fmt: skip
+    assert not diverged
+    peaks = np.abs(tip[1:]).reshape(revs, steps).max(axis=1)
+    late = np.arange(revs // 2, revs)
+    rate = np.exp(np.polyfit(late, np.log(peaks[late]), 1)[0])
+    print(f"predicted multiplier {rho:.5f}, observed growth per revolution {rate:.5f}")
+    assert abs(np.log(rate) / np.log(rho) - 1.0) < 0.10
+
+
+@pytest.mark.parametrize("solver, grid", [("galerkin", "4"), ("fem", "3,3")])
+def test_stable_point_and_shooting(S0, solver, grid):
+    s = get(solver)()
+    pm = floquet.period_map(s, S0, grid, 400)
+    assert pm.spectral_radius < 1.0 + 1e-6
+    t, tip = floquet.periodic_tip(s, S0, grid, pm, revolutions=10)
+    per = tip[1:].reshape(10, 400)
+    drift = np.abs(per - per[0]).max() / np.abs(per[0]).max()
+    print(f"{solver}: periodic response repeats to {drift:.1e} over 10 revolutions")
+    assert drift < 1e-6
+    # and it is the steady state the start-up run settles around: same amplitude scale
+    run = s.solve(S0, grid, pm.dt, 5 * S0.period, samples=2001)
+    assert 0.5 < np.abs(per[0]).max() / np.abs(run.v_tip).max() < 1.5
+
+
+def test_solvers_without_a_period_map_are_refused(S0):
+    with pytest.raises(Exception, match="no period map"):
+        floquet.period_map(get("fdm-fixed")(), S0, "36", 100)
