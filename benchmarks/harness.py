@@ -33,6 +33,7 @@ from solvers.signal import relative_errors
 from .cases import case_path, load_case
 from .io import atomic_write
 from .matrix import REVOLUTIONS, SAMPLE_DT, Run, runs
+from .sweep import studies
 
 # two FEM levels per case: the finer is the reference, their difference its error estimate
 REFERENCE = {
@@ -220,5 +221,7 @@ def run_matrix(out: Path, quick: bool = False, workers: int | None = None,
     meta = {case: {"err": reference(case, out)["err"], "settings": [x.key for x in REFERENCE[case]]}
             for case in sorted(set(frame["case"]))}  # fmt: skip
     atomic_write(out / "references.json", lambda tmp: tmp.write_text(json.dumps(meta, indent=1)))
+    if matrix is None:  # the report's crank-speed studies come with the whole matrix
+        studies(out, quick, project_version())
     return frame
 

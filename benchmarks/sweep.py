@@ -183,6 +183,20 @@ def floquet_chart(case: str, solver: str, grid: str, params: list[str],
 
 
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
+    """The stability chart and the periodic amplitude against the parameters, as PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = chart_figure(frame, title, unit)
+
+    def save(tmp: Path) -> None:
+        fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
+
+    atomic_write(path, save)
+    plt.close(fig)
+    return path
+
+
+def chart_figure(frame: pd.DataFrame, title: str, unit: str):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -219,10 +233,26 @@ def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
     axes[0].set_title(title)
     for ax in axes:
         ax.grid(alpha=0.3)
+    return fig
 
-    def save(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
 
-    atomic_write(path, save)
-    plt.close(fig)
-    return path
+# the report's crank-speed studies: (case, solver, grid, sweep) in full and in quick mode
+STUDIES = {
+    "S0": ("galerkin", "4", "theta_dot=20:2000:10", "theta_dot=100:2000:100"),
+    "L0": ("galerkin", "4", "theta_dot=20:400:5", "theta_dot=50:400:50"),
+}
+
+
+def studies(out: Path, quick: bool, version: str) -> dict[str, Path]:
+    """Floquet charts for the report, cached per project version as CSV files."""
+    paths = {}
+    for case, (solver, grid, full, coarse) in STUDIES.items():
+        path = out / f"floquet_{case}_{'quick' if quick else 'full'}_{version}.csv"
+        if not path.exists():
+            frame = floquet_chart(case, solver, grid, [coarse if quick else full])
+            frame.insert(0, "case", case)
+            frame.insert(1, "solver", solver)
+            frame.insert(2, "grid", grid)
+            atomic_write(path, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
+        paths[case] = path
+    return paths

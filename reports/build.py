@@ -31,7 +31,7 @@ from solvers.signal import spectrum  # noqa: E402
 SOLVERS = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
 TARGETS = (1e-2, 1e-3)
 SECTIONS = ("work-precision", "time-to-accuracy", "paper-cpu", "stability", "histories",
-            "spectra", "scaling", "peer")  # fmt: skip
+            "spectra", "scaling", "peer", "crank-speed")  # fmt: skip
 
 
 def _png(fig) -> str:
@@ -292,8 +292,9 @@ table.t td,table.t th{border:1px solid #ccc;padding:2px 6px;text-align:right}
 td.bad{background:#fdd}img{max-width:100%}h2{border-bottom:1px solid #ccc}"""
 
 
-def export(frame: pd.DataFrame, folder: Path) -> None:
-    """The README's excerpts: S0's work-precision figure and the time-to-accuracy table."""
+def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
+    """The README's excerpts: S0's work-precision figure, the time-to-accuracy table and
+    S0's Floquet chart, from the results in ``out``."""
     folder.mkdir(parents=True, exist_ok=True)
     fig = work_precision_figure(completed(frame), "S0")
     def save(tmp: Path) -> None:
@@ -310,6 +311,33 @@ def export(frame: pd.DataFrame, folder: Path) -> None:
                      f"{r.err_max_rel:.2g} | {r.cpu_s_min * 1e3:.3g} | {r.ratio_to_fastest:.2f} |")
     text = "\n".join(lines) + "\n"
     atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
+    files = sorted(out.glob("floquet_S0_*.csv"), key=lambda p: p.stat().st_mtime)
+    if files:
+        from benchmarks.sweep import draw_chart
+
+        chart = pd.read_csv(files[-1]).drop(columns=["case", "solver", "grid"])
+        draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
+
+
+def crank_speed(out: Path) -> str:
+    """The Floquet charts the harness computed (the newest file per case)."""
+    from benchmarks.sweep import chart_figure
+
+    parts = []
+    for case in ("S0", "L0"):
+        files = sorted(out.glob(f"floquet_{case}_*.csv"), key=lambda p: p.stat().st_mtime)
+        if not files:
+            continue
+        frame = pd.read_csv(files[-1])
+        solver, grid = frame["solver"].iloc[0], frame["grid"].iloc[0]
+        chart = frame.drop(columns=["case", "solver", "grid"])
+        unit = load_case(case).length_unit
+        worst = chart["spectral_radius"].max()
+        parts.append(f"<h3>{case}: {solver} {grid}, {len(chart)} crank speeds, largest spectral "
+                     f"radius {worst:.4f}</h3>"
+                     + _png(chart_figure(chart, f"{case} {solver} {grid}: Floquet stability",
+                                         unit)))  # fmt: skip
+    return "".join(parts) or "<p>(no Floquet studies in this output folder)</p>"
 
 
 def build(out: Path, export_to: Path | None = None) -> Path:
@@ -317,7 +345,7 @@ def build(out: Path, export_to: Path | None = None) -> Path:
     README's excerpts to ``export_to``)."""
     frame = load_results(out)
     if export_to is not None:
-        export(frame, export_to)
+        export(frame, out, export_to)
     ref_path = out / "references.json"
     refs = json.loads(ref_path.read_text()) if ref_path.exists() else {}
     peer_rows = frame[frame["solver"] == "exudyn"]
@@ -347,6 +375,11 @@ def build(out: Path, export_to: Path | None = None) -> Path:
                  "cpu_s_min", "err_max_rel"]]) if not peer_rows.empty else
                  "<p>Exudyn is not installed (<code>pip install .[peers]</code>), so the peer "
                  "was not run.</p>"),
+        "crank-speed": ("8. Crank-speed studies: Floquet stability and periodic response",
+                        "<p>Spectral radius of the one-period map of the Galerkin equations "
+                        "(above 1: parametric resonance) and the amplitude of the periodic "
+                        "forced response found by shooting, against the crank speed.</p>"
+                        + crank_speed(out)),
     }  # fmt: skip
     meta = (f"project {html.escape(str(v.get('version', '?')))}, numpy {v.get('numpy', '?')}, "
             f"numba {v.get('numba', '?')}, Python {v.get('python', '?')}; {len(frame)} runs")

@@ -8,7 +8,7 @@ import re
 import pandas as pd
 import pytest
 
-from benchmarks import check, harness
+from benchmarks import check, harness, sweep
 from benchmarks.matrix import Run
 from reports.build import SECTIONS, build
 
@@ -60,6 +60,10 @@ def test_rows_resume_and_report(tmp_path, cheap_reference, monkeypatch):
     assert (ok["err_max_rel"] > 0).all() and (ok["repeats"] >= harness.MIN_REPEATS).all()
     assert (ok["cpu_s_min"] <= ok["cpu_s_median"]).all()
 
+    study = sweep.floquet_chart("S0", "galerkin", "2", ["theta_dot=100:300:100"])
+    for i, (col, value) in enumerate((("case", "S0"), ("solver", "galerkin"), ("grid", "2"))):
+        study.insert(i, col, value)
+    study.to_csv(tmp_path / "floquet_S0_test.csv", index=False)
     page = build(tmp_path).read_text()
     for section in SECTIONS:
         assert f'id="{section}"' in page, section
