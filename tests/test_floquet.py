@@ -68,3 +68,14 @@ def test_stable_point_and_shooting(S0, solver, grid):
 def test_solvers_without_a_period_map_are_refused(S0):
     with pytest.raises(Exception, match="no period map"):
         floquet.period_map(get("fdm-fixed")(), S0, "36", 100)
+
+
+def test_stable_point_stays_bounded_over_a_long_run(S0):
+    g = get("galerkin")()
+    pm = floquet.period_map(g, S0, "2", 400)
+    assert pm.spectral_radius < 1.0 + 1e-9
+    revs = 100
+    samples = np.arange(0, revs * 400 + 1, dtype=np.int64)
+    _, tip, diverged = g.advance(S0, "2", pm.dt, revs * 400, np.zeros(4), samples)
+    peaks = np.abs(tip[1:]).reshape(revs, 400).max(axis=1)
+    assert not diverged and peaks[-10:].max() < 1.3 * peaks[:10].max()
