@@ -54,10 +54,11 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
     M, C, K, P = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
     inv_h = 1.0 / hp
     d4_free = 2.0 * (v_m2 - 2.0 * v_m1 + v_m) * inv_h**4
-    mu = (rhoA + 2.0 * M * inv_h) / (k * k)
-    c = C * inv_h / k
+    # the balance times k^2: (mu + c) v+ = k^2 rhs + mu (2 v - v-) + c v-, one division
+    mu = rhoA + 2.0 * M * inv_h
+    c = C * inv_h * k
     rhs = rhoA * (-x_tip * phi_tt + phi_t**2 * v_m) - EI * d4_free - 2.0 * (K * v_m + P) * inv_h
-    return (rhs + mu * (2.0 * v_m - v_prev) + c * v_prev) / (mu + c)
+    return (k * k * rhs + mu * (2.0 * v_m - v_prev) + c * v_prev) / (mu + c)
 
 
 @numba.njit(**JIT)

@@ -25,15 +25,21 @@ from .stability import MU_LIMIT, k_max_for_mu, mu_v1, mu_v2
 
 
 @numba.njit(**JIT)
-def joint_ghosts(u_nm1, w_1, H1, H2):
-    """Ghost values u_{n+1} (region 1) and w_{-1} (region 2) from (13e, f) with central
-    differences: (g1 - u_{n-1})/H1 = (w_1 - g2)/H2 and (g1 + u_{n-1})/H1^2 = (w_1 + g2)/H2^2,
-    H1 = h1 x1 and H2 = h2 (L - x1) the physical spacings on either side. Solved in closed
-    form with rho = H1/H2; equal spacings give g1 = w_1, g2 = u_{n-1}."""
+def joint_ghosts(u3, u2, u1, w1, w2, w3, H1, H2):
+    """Ghost values u_{n+1} (region 1) and w_{-1} (region 2) from slope and curvature
+    continuity (13e, f), each side's slope and curvature at the joint taken from the
+    five-point Lagrange interpolant through its last three nodes, the joint (v = 0) and its
+    ghost. u_k = u_{n-k} and w_k are the nodes nearest the joint; H1 = h1 x1 and
+    H2 = h2 (L - x1) the physical spacings. (Three-point central differences here would be
+    O(h^2) too, but with a joint error several times the interior's.)"""
+    # slope H1 = A1 + g1/4, curvature H1^2 = B1 + 11 g1/12, and mirrored in region 2
+    A1 = -u3 / 12.0 + u2 / 2.0 - 1.5 * u1
+    B1 = -u3 / 12.0 + u2 / 3.0 + u1 / 2.0
+    A2 = 1.5 * w1 - w2 / 2.0 + w3 / 12.0
+    B2 = w1 / 2.0 + w2 / 3.0 - w3 / 12.0
     rho = H1 / H2
-    inv = 1.0 / (rho + 1.0)
-    g1 = (2.0 * rho * rho * w_1 + (rho - 1.0) * u_nm1) * inv
-    g2 = (2.0 * u_nm1 / (rho * rho) + (1.0 / rho - 1.0) * w_1) * rho * inv
+    g2 = -(rho * rho * B2 - B1 - (11.0 / 3.0) * (rho * A2 - A1)) / (11.0 / 12.0 * rho * (1.0 + rho))
+    g1 = 4.0 * rho * A2 - rho * g2 - 4.0 * A1
     return g1, g2
 
 
@@ -50,17 +56,19 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     o = n + 4  # index of w_0
     # ghosts at level j: pinned O (v'' = 0), the joint (13e, f), the tip (v'' = 0)
     v[0] = -v[2]
-    g1, g2 = joint_ghosts(v[n], v[o + 1], h1 * x1, h2 * ell)
+    v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
+    g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], h1 * x1,
+                          h2 * ell)  # fmt: skip
     v[n + 2] = g1
     v[o - 1] = g2
-    v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
     # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient
     kk = k * k
-    u1 = x1_t / x1  # one division per region and step: the loop is short
+    ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
+    u1 = x1_t * ix1
     c_mix = k * u1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
     c_2 = kk * u1 * u1
-    c_1 = kk * (x1_tt / x1 - 2.0 * u1 * u1) * 0.5
-    c_4 = kk * aa * (n / x1) ** 4
+    c_1 = kk * (x1_tt * ix1 - 2.0 * u1 * u1) * 0.5
+    c_4 = kk * aa * (n * ix1) ** 4
     c_x = kk * x1 * phi_tt * h1
     c_0 = kk * phi_t**2
     # a sliding window over v and vp keeps each value in a register for five nodes
@@ -81,11 +89,11 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
         a0, a1, a2, a3 = a1, a2, a3, a4
         b0, b1 = b1, b2
     # (B.2) at eta = xi2 - 1 = (i - m) h2, physical x = x1 + i h2 (L - x1)
-    u2 = x1_t / ell
+    u2 = x1_t * iell
     c_mix = k * u2
     c_2 = kk * u2 * u2
-    c_1 = kk * (x1_tt / ell + 2.0 * u2 * u2) * 0.5
-    c_4 = kk * aa * (m / ell) ** 4
+    c_1 = kk * (x1_tt * iell + 2.0 * u2 * u2) * 0.5
+    c_4 = kk * aa * (m * iell) ** 4
     c_x = kk * phi_tt
     a0, a1, a2, a3 = v[o - 1], v[o], v[o + 1], v[o + 2]
     b0, b1 = vp[o], vp[o + 1]

@@ -186,7 +186,7 @@ def test_large_crank_variable_grid_and_spectrum(L0, tmp_path):
     assert top < 3 * crank_hz  # the dominant peaks sit at periods 1 and 2 of the crank
 
 
-@pytest.mark.parametrize("case, tol", [("S0", 0.02), ("S1", 0.015)])
+@pytest.mark.parametrize("case, tol", [("S0", 0.01), ("S1", 0.01)])
 def test_fixed_and_variable_agree_at_the_finest_stable_grids(request, case, tol):
     """Table 1's and Table 2's finest stable grids at k = 2e-6 s, over 5 revolutions. Most of
     the difference is the variable grid's own spatial error at n,m = 35,23 (1.6 % on S0
