@@ -83,3 +83,16 @@ def test_polynomials_are_reproduced(p):
     d4 = quartic.deriv(4)(0.0)
     assert np.dot(a1_weights(p), quartic(np.array([-3.0, -2.0, -1.0, 0.0]))) == pytest.approx(d4)
     assert np.dot(a2_weights(p), quartic(np.array([1.0, 2.0, 3.0, 4.0]))) == pytest.approx(d4)
+
+
+@pytest.mark.parametrize("H1, H2", [(0.02, 0.02), (0.017, 0.011), (0.009, 0.03)])
+def test_variable_grid_joint_ghosts_continue_a_quartic(H1, H2):
+    """With both regions sampling one quartic that vanishes at the joint, the ghosts from
+    slope and curvature continuity are that quartic's values one spacing past the joint."""
+    from solvers.fdm_variable import joint_ghosts
+
+    rng = np.random.default_rng(3)
+    q = np.polynomial.Polynomial(np.r_[0.0, rng.normal(size=4)])  # q(0) = 0
+    g1, g2 = joint_ghosts(q(-3 * H1), q(-2 * H1), q(-H1), q(H2), q(2 * H2), q(3 * H2), H1, H2)
+    scale = np.abs(q(np.linspace(-3 * H1, 3 * H2, 7))).max()
+    assert abs(g1 - q(H1)) < 1e-12 * scale and abs(g2 - q(-H2)) < 1e-12 * scale
