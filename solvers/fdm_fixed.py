@@ -130,7 +130,9 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     v[0] = -v[2]  # pinned O: v''(0) = 0
     v[N + 2] = 2.0 * v[N + 1] - v[N]  # v''(L) = 0
     d4_a, d4_b = joint_d4(v, s, p, strict)
+    x = 0.0  # the node's position in cells, as a float: no integer conversion in the loop
     for i in range(1, N):
+        x += 1.0
         q = i + 1
         if i == s - 1:
             d4 = d4_a
@@ -140,7 +142,7 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
             continue
         else:
             d4 = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
-        vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * i - c_4 * d4
+        vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - c_4 * d4
     vn[N + 1] = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr)
     # slaves at level j+1: the printed scheme still uses p_j, the default p_{j+1}
     if strict:

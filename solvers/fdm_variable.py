@@ -25,19 +25,19 @@ from .stability import MU_LIMIT, k_max_for_mu, mu_v1, mu_v2
 
 
 @numba.njit(**JIT)
-def joint_ghosts(u3, u2, u1, w1, w2, w3, H1, H2):
+def joint_ghosts(u3, u2, u1, w1, w2, w3, rho):
     """Ghost values u_{n+1} (region 1) and w_{-1} (region 2) from slope and curvature
     continuity (13e, f), each side's slope and curvature at the joint taken from the
     five-point Lagrange interpolant through its last three nodes, the joint (v = 0) and its
-    ghost. u_k = u_{n-k} and w_k are the nodes nearest the joint; H1 = h1 x1 and
-    H2 = h2 (L - x1) the physical spacings. (Three-point central differences here would be
-    O(h^2) too, but with a joint error several times the interior's.)"""
+    ghost. u_k = u_{n-k} and w_k are the nodes nearest the joint; rho = H1 / H2 is the ratio
+    of the physical spacings H1 = h1 x1 and H2 = h2 (L - x1). (Three-point central
+    differences here would be O(h^2) too, but with a joint error several times the
+    interior's.)"""
     # slope H1 = A1 + g1/4, curvature H1^2 = B1 + 11 g1/12, and mirrored in region 2
     A1 = -u3 / 12.0 + u2 / 2.0 - 1.5 * u1
     B1 = -u3 / 12.0 + u2 / 3.0 + u1 / 2.0
     A2 = 1.5 * w1 - w2 / 2.0 + w3 / 12.0
     B2 = w1 / 2.0 + w2 / 3.0 - w3 / 12.0
-    rho = H1 / H2
     g2 = -(rho * rho * B2 - B1 - (11.0 / 3.0) * (rho * A2 - A1)) / (11.0 / 12.0 * rho * (1.0 + rho))
     g1 = 4.0 * rho * A2 - rho * g2 - 4.0 * A1
     return g1, g2
@@ -57,13 +57,13 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     # ghosts at level j: pinned O (v'' = 0), the joint (13e, f), the tip (v'' = 0)
     v[0] = -v[2]
     v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
-    g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], h1 * x1,
-                          h2 * ell)  # fmt: skip
+    ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
+    g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3],
+                          x1 * iell * m * h1)  # fmt: skip
     v[n + 2] = g1
     v[o - 1] = g2
     # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient
     kk = k * k
-    ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
     u1 = x1_t * ix1
     c_mix = k * u1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
     c_2 = kk * u1 * u1
@@ -74,7 +74,9 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     # a sliding window over v and vp keeps each value in a register for five nodes
     a0, a1, a2, a3 = v[0], v[1], v[2], v[3]
     b0, b1 = vp[1], vp[2]
+    xi = 0.0  # xi / h1, as a float: no integer conversion in the loop
     for i in range(1, n):
+        xi += 1.0
         a4 = v[i + 3]
         b2 = vp[i + 2]
         d1 = a3 - a1
@@ -83,7 +85,7 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
         vn[i + 1] = (
             (2.0 + c_0) * a2
             - b1
-            + i * (c_mix * (d1 - b2 + b0) - i * c_2 * d2 + c_1 * d1 - c_x)
+            + xi * (c_mix * (d1 - b2 + b0) - xi * c_2 * d2 + c_1 * d1 - c_x)
             - c_4 * d4
         )
         a0, a1, a2, a3 = a1, a2, a3, a4
@@ -97,8 +99,12 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     c_x = kk * phi_tt
     a0, a1, a2, a3 = v[o - 1], v[o], v[o + 1], v[o + 2]
     b0, b1 = vp[o], vp[o + 1]
+    e = -float(m)  # eta / h2, advanced as a float
+    x = x1  # the node's physical position
+    dx = h2 * ell
     for i in range(1, m):
-        e = i - m  # eta / h2
+        e += 1.0
+        x += dx
         a4 = v[o + i + 2]
         b2 = vp[o + i + 1]
         d1 = a3 - a1
@@ -108,7 +114,7 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
             (2.0 + c_0) * a2
             - b1
             - e * (c_mix * (d1 - b2 + b0) + e * c_2 * d2 + c_1 * d1)
-            - c_x * (x1 + i * h2 * ell)
+            - c_x * x
             - c_4 * d4
         )
         a0, a1, a2, a3 = a1, a2, a3, a4

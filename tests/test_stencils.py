@@ -93,6 +93,6 @@ def test_variable_grid_joint_ghosts_continue_a_quartic(H1, H2):
 
     rng = np.random.default_rng(3)
     q = np.polynomial.Polynomial(np.r_[0.0, rng.normal(size=4)])  # q(0) = 0
-    g1, g2 = joint_ghosts(q(-3 * H1), q(-2 * H1), q(-H1), q(H2), q(2 * H2), q(3 * H2), H1, H2)
+    g1, g2 = joint_ghosts(q(-3 * H1), q(-2 * H1), q(-H1), q(H2), q(2 * H2), q(3 * H2), H1 / H2)
     scale = np.abs(q(np.linspace(-3 * H1, 3 * H2, 7))).max()
     assert abs(g1 - q(H1)) < 1e-12 * scale and abs(g2 - q(-H2)) < 1e-12 * scale
