@@ -22,7 +22,6 @@ from solvers.signal import spectrum
 
 from .cases import BUILTIN, DESCRIPTIONS, load_case
 from .io import atomic_write, atomic_write_csv
-from .sweep import SweepError
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -314,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, MechanismError, SolverError, SweepError) as exc:
+    except (UsageError, MechanismError, SolverError) as exc:
         print(f"qrbench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:

@@ -8,8 +8,6 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-import pandas as pd
-
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` on a temporary path in the target's folder, then rename."""
@@ -28,5 +26,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
 
 def atomic_write_csv(path: str | Path, columns: dict) -> Path:
     """A CSV whose columns are the dict's keys, in order."""
+    import pandas as pd  # imported here: the CLI starts faster
+
     frame = pd.DataFrame(columns)
     return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from solvers import base, floquet
+from solvers.base import SolverError
 from solvers.mechanism import Mechanism
 from solvers.signal import spectrum
 
@@ -31,8 +32,8 @@ from .io import atomic_write
 PEAKS = 3  # dominant spectral peaks recorded per point
 
 
-class SweepError(ValueError):
-    """Bad sweep input; one line for the user."""
+class SweepError(SolverError):
+    """Bad sweep input; one line for the user (exit 2, like any solver input)."""
 
 
 def parse_param(spec: str) -> tuple[str, np.ndarray]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 
 def spectrum(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -30,6 +29,8 @@ def relative_errors(
 
     The reference is interpolated onto t with a cubic spline (its samples need not match);
     samples of t outside the reference's time span are ignored."""
+    from scipy.interpolate import CubicSpline  # imported here: the CLI starts faster
+
     t, v = np.asarray(t, float), np.asarray(v, float)
     t_ref, v_ref = np.asarray(t_ref, float), np.asarray(v_ref, float)
     inside = (t >= t_ref[0]) & (t <= t_ref[-1])
