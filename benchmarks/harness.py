@@ -71,9 +71,15 @@ def save_npz(path: Path, **arrays) -> None:
     atomic_write(path, write)
 
 
+_SOLVERS: dict[tuple, base.Solver] = {}  # one instance per worker: tables and warm-up reused
+
+
 def _solve(run: Run):
     mech = load_case(run.case)
-    solver = base.get(run.solver)(**dict(run.options))
+    key = (run.solver, run.options)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = base.get(run.solver)(**dict(run.options))
+    solver = _SOLVERS[key]
     grid = solver.parse_grid(run.grid)
     sol = solver.solve(mech, grid, run.dt, REVOLUTIONS * mech.period,
                        sample_dt=SAMPLE_DT[run.case])  # fmt: skip
