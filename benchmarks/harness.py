@@ -135,6 +135,7 @@ def measure(run: Run, out: Path) -> dict:
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "history": str(hist.relative_to(out)),
         **{f"crit_{k}": v for k, v in verdict.criteria.items()},
+        **{f"check_{k}": v for k, v in verdict.checks.items()},
         **versions(),
     }  # fmt: skip
     return row

@@ -166,7 +166,8 @@ def stability(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
     """Tables 1 and 2 with the paper's verdict, our prediction and what the run did."""
     paper = frame[(frame["case"] == "S0") & (frame["tag"] == "paper")
                   & frame["solver"].isin(["fdm-fixed", "fdm-variable"])].copy()  # fmt: skip
-    crit = [c for c in ("crit_mu_f", "crit_mu_v1", "crit_mu_v2") if c in paper]
+    crit = [c for c in ("crit_mu_f", "check_geometry_ok", "crit_mu_v1", "crit_mu_v2")
+            if c in paper]  # fmt: skip
     table = paper[["solver", "options", "grid", "dt", *crit, "predicted_stable",
                    "observed_stable", "status", "t_diverged"]].copy()  # fmt: skip
     table["paper_says_stable"] = table.apply(_paper_verdict, axis=1)
@@ -182,10 +183,10 @@ def stability(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
 
 
 def _paper_verdict(row) -> bool:
-    stable_fixed = {(12, 5e-6), (24, 5e-6), (36, 5e-6), (12, 2e-6), (36, 2e-6), (59, 2e-6)}
+    """The paper's rule: (28) and (29) for the fixed grid, (33) and (34) for the variable."""
     if row["solver"] == "fdm-fixed":
-        return (int(row["grid"]), float(f"{row['dt']:.1g}")) in stable_fixed
-    return bool(row.get("crit_mu_v1", 1) < 0.5 and row.get("crit_mu_v2", 1) < 0.5)
+        return bool(row["crit_mu_f"] < 0.5 and row["check_geometry_ok"])
+    return bool(row["crit_mu_v1"] < 0.5 and row["crit_mu_v2"] < 0.5)
 
 
 def _history(out: Path, frame: pd.DataFrame, run: Run):
