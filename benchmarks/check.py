@@ -20,15 +20,10 @@ from solvers import base
 
 from .cases import load_case
 from .io import atomic_write
+from .matrix import representative
 
 BASELINE = Path(__file__).with_name("baseline.json")
 THRESHOLD = 1.5
-REPRESENTATIVE = {
-    "fdm-fixed": ("S0", "36", 5e-6),
-    "fdm-variable": ("S0", "14,14", 5e-6),
-    "fem": ("S0", "3,3", 5e-5),
-    "galerkin": ("S0", "2", 5e-5),
-}
 
 
 @numba.njit(cache=True)
@@ -59,10 +54,10 @@ def measure(repeats: int = 7, solvers: tuple[str, ...] | None = None) -> dict[st
     calib = _min_time(lambda: _calibration_loop(200_000), repeats)
     slow = int(os.environ.get("QRBENCH_SLOWDOWN", "1"))
     ratios = {}
-    for name, (case, grid, dt) in REPRESENTATIVE.items():
+    for name, run in representative().items():
         if solvers is not None and name not in solvers:
             continue
-        mech = load_case(case)
+        mech, grid, dt = load_case(run.case), run.grid, run.dt
         solver = base.get(name)()
         t_end = 5 * mech.period
         solver.solve(mech, grid, dt, t_end)  # compile, tables

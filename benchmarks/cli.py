@@ -56,6 +56,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _targets(text: str) -> tuple[float, ...]:
+    values = tuple(_positive_float(t) for t in text.split(",") if t.strip())
+    if not values or any(v >= 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected errors below 1 such as 1e-2,1e-3, got {text!r}")
+    return values
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="qrbench", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -87,11 +94,47 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--spectrum", help="CSV of f_hz, amplitude of v_tip")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--force", action="store_true", help="run even if predicted unstable")
-    bench = sub.add_parser("bench", help="the benchmark matrix, then the report")
+    bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "
+                           "the report")  # fmt: skip
     bench.add_argument("--out", default="reports/out", help="output folder")
-    bench.add_argument("--quick", action="store_true", help="the reduced matrix")
+    bench.add_argument("--quick", action="store_true", help="the reduced matrix and search")
+    bench.add_argument("--case", action="append", metavar="NAME|FILE.toml",
+                       help="take part: a built-in case or a case file (repeatable; "
+                       "default S0, S1, L0)")  # fmt: skip
+    bench.add_argument("--solver", action="append", metavar="NAME",
+                       help="take part: a registered solver, plug-ins included (repeatable; "
+                       "default the built-in ones)")  # fmt: skip
+    bench.add_argument("--targets", type=_targets, metavar="E1,E2,...",
+                       help="relative maximum errors the search aims at (default: those of "
+                       "benchmarks/matrix.toml, 1e-2,1e-3,1e-4; --quick 1e-2,1e-3)")
+    bench.add_argument("--max-run-s", type=_positive_float, metavar="S",
+                       help="CPU budget of one searched run [s] (default 2; --quick 0.05)")
     bench.add_argument("--workers", type=_positive_int, help="worker processes (default: cores)")
-    bench.add_argument("--refresh", action="store_true", help="recompute the references")
+    bench.add_argument("--refresh", action="store_true",
+                       help="measure everything again, references and studies included")
+    bench.add_argument("--no-wait", action="store_true",
+                       help="refuse, instead of waiting, when another bench writes --out")
+
+    scan = sub.add_parser("scan", help="check the frontier search against a dense scan of "
+                          "grid x dt")  # fmt: skip
+    scan.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
+    scan.add_argument("--solver", required=True, help="a registered solver name")
+    scan.add_argument("--target", type=_positive_float, default=1e-3,
+                      help="relative maximum error to reach (default 1e-3)")
+    scan.add_argument("--out", default="reports/out", help="output folder (rows are shared "
+                      "with qrbench bench)")  # fmt: skip
+    scan.add_argument("--max-run-s", type=_positive_float, default=2.0,
+                      help="CPU budget of one run [s] (default 2)")
+
+    comp = sub.add_parser("compare", help="CPU-time ratios and error changes between two "
+                          "benches")  # fmt: skip
+    comp.add_argument("old", help="output folder, results file, or commit in --history")
+    comp.add_argument("new", help="output folder, results file, or commit in --history")
+    comp.add_argument("--history", default="reports/out/history.parquet",
+                      help="history table for commits (default reports/out/history.parquet)")
+    comp.add_argument("--factor", type=_positive_float, default=1.1,
+                      help="a ratio beyond this (or its inverse) is marked (default 1.1)")
+    comp.add_argument("--only-changed", action="store_true", help="list marked runs only")
 
     def study(p):
         p.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
@@ -251,11 +294,36 @@ def cmd_run(args) -> int:
 def cmd_bench(args) -> int:
     from reports.build import build
 
-    from .harness import run_matrix
+    from .harness import run_bench
+    from .store import BusyError
 
-    frame = run_matrix(Path(args.out), quick=args.quick, workers=args.workers,
-                       refresh=args.refresh)  # fmt: skip
-    print(f"{len(frame)} runs in {Path(args.out) / 'results.csv'}; report {build(Path(args.out))}")
+    out = Path(args.out)
+    try:
+        done = run_bench(out, cases=args.case, solvers=args.solver, quick=args.quick,
+                         workers=args.workers, refresh=args.refresh, wait=not args.no_wait,
+                         targets=args.targets, max_run_s=args.max_run_s)  # fmt: skip
+    except BusyError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
+          f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {build(out)}")
+    return 0
+
+
+def cmd_scan(args) -> int:
+    from .harness import dense_scan
+
+    result = dense_scan(Path(args.out), args.case, args.solver, args.target, args.max_run_s)
+    print(result["text"])
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .compare import CompareError, main
+
+    try:
+        print(main(args.old, args.new, Path(args.history), args.factor, args.only_changed))
+    except CompareError as exc:
+        raise UsageError(str(exc)) from None
     return 0
 
 
@@ -306,7 +374,7 @@ def cmd_report(args) -> int:
 
 COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
             "bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep,
-            "floquet": cmd_floquet}  # fmt: skip
+            "floquet": cmd_floquet, "scan": cmd_scan, "compare": cmd_compare}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,234 +1,511 @@
-"""The benchmark harness: every run of the matrix timed after compilation, its error measured
-against a converged reference, its predicted and observed stability recorded, one row per
-run in a pandas DataFrame that is rewritten atomically after every finished run.
+"""The benchmark harness: fixed runs and cost-frontier searches, each run timed after
+compilation, its error measured against a converged reference, its predicted and observed
+stability recorded, one row per run in a pandas DataFrame.
+
+A run's row is stored under its identity digest (``run_key``: the case's values, the
+solver's code, grid, step, resolved options, revolutions, sampling, the measuring
+environment and this timing protocol), so an interrupted bench resumes and an unchanged
+run is not measured again, while any change to what determines it measures it anew. Errors
+are taken against the case's reference, itself keyed by the case's values and the FEM's
+code; a row measured against another reference has its errors recomputed from its stored
+history. One bench writes a folder at a time (``store.exclusive``).
 
 Timing is process CPU time of the solve alone, repeated until the minimum is stable (at least
 3 repeats and 0.5 s in all, at most 15); work-precision figures use the minimum. Runs go to
-worker processes, one per core by default, each pinned to its own core so that no two timing
-runs share one. An interrupted job resumes: rows already written for this project version
-are kept and not rerun.
+worker processes, one per core by default, each pinned to its own core.
 """
 
 from __future__ import annotations
 
-import hashlib
+import fcntl
+import inspect
+import itertools
 import json
+import math
 import multiprocessing as mp
 import os
-import platform
 import resource
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from importlib.metadata import version
+from contextlib import contextmanager
 from pathlib import Path
 
-import numba
 import numpy as np
 import pandas as pd
 
 from solvers import base
+from solvers.base import SolverError
 from solvers.signal import relative_errors
 
-from .cases import case_path, load_case
+from . import store
+from .identity import code_digest, commit, digest, env_digest, provenance
 from .io import atomic_write
-from .matrix import REVOLUTIONS, SAMPLE_DT, Run, runs
-from .sweep import studies
+from .matrix import (
+    DIVISORS,
+    REVOLUTIONS,
+    BenchCase,
+    Run,
+    SearchSpec,
+    bench_case,
+    default_solvers,
+    fixed_runs,
+    normal_options,
+    search_spec,
+)
+from .search import FrontierSearch, Point
 
-# two FEM levels per case: the finer is the reference, their difference its error estimate
-REFERENCE = {
-    "S0": (Run("S0", "fem", "12,9", 2e-6), Run("S0", "fem", "16,12", 1e-6)),
-    "S1": (Run("S1", "fem", "12,9", 2e-6), Run("S1", "fem", "16,12", 1e-6)),
-    "L0": (Run("L0", "fem", "9,12", 4e-7), Run("L0", "fem", "12,16", 2e-7)),
-}
 MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3, 15, 0.5
 # observed stable: ran to the end without growing past this multiple of the reference's peak
 GROWTH = 1.5
+# no error below this multiple of the reference's estimated error is claimed
+FLOOR = 10.0
 
 
-def project_version() -> str:
-    return version("qrbench")
-
-
-def versions() -> dict:
-    return {"version": project_version(), "numpy": np.__version__, "numba": numba.__version__,
-            "python": platform.python_version()}  # fmt: skip
-
-
-def _digest(*parts: str) -> str:
-    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
-
-
-def history_path(out: Path, run: Run) -> Path:
-    return out / "histories" / f"{_digest(run.key)}.npz"
-
-
-def save_npz(path: Path, **arrays) -> None:
-    def write(tmp: Path) -> None:
-        with tmp.open("wb") as fh:
-            np.savez(fh, **arrays)
-
-    atomic_write(path, write)
-
-
-_SOLVERS: dict[tuple, base.Solver] = {}  # one instance per worker: tables and warm-up reused
-
-
-def _solve(run: Run):
-    mech = load_case(run.case)
-    key = (run.solver, run.options)
-    if key not in _SOLVERS:
-        _SOLVERS[key] = base.get(run.solver)(**dict(run.options))
-    solver = _SOLVERS[key]
-    grid = solver.parse_grid(run.grid)
-    sol = solver.solve(mech, grid, run.dt, REVOLUTIONS * mech.period,
-                       sample_dt=SAMPLE_DT[run.case])  # fmt: skip
-    return mech, solver, grid, sol
-
-
-def reference(case: str, out: Path, refresh: bool = False) -> dict:
-    """The case's reference history and its estimated error, cached under ``out/cache``
-    keyed by the case file, the reference settings and the project version."""
-    coarse, fine = REFERENCE[case]
-    key = _digest(case_path(case).read_text(), coarse.key, fine.key, project_version())
-    path = out / "cache" / f"reference_{case}_{key}.npz"
-    if path.exists() and not refresh:
-        data = np.load(path)
-        return {"t": data["t"], "v": data["v"], "err": float(data["err"]), "key": key}
-    _, _, _, a = _solve(coarse)
-    _, _, _, b = _solve(fine)
-    err = relative_errors(a.t, a.v_tip, b.t, b.v_tip)[0]
-    save_npz(path, t=b.t, v=b.v_tip, err=err)
-    return {"t": b.t, "v": b.v_tip, "err": err, "key": key}
-
-
-def measure(run: Run, out: Path) -> dict:
-    """One row: predicted and observed stability, CPU times over repeats, errors."""
-    ref = reference(run.case, out)
-    mech, solver, grid, sol = _solve(run)  # compiles (or loads the cache) once per worker
+def _timed_solves(solver, mech, grid, dt, t_end, sample_dt):
+    """The solution and the CPU times of repeated solves (the timing protocol)."""
+    sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
     compile_s = sol.compile_s
     cpu = [sol.cpu_s]
     slow = int(os.environ.get("QRBENCH_SLOWDOWN", "1"))
     while len(cpu) < MIN_REPEATS or (sum(cpu) < MIN_TOTAL_S and len(cpu) < MAX_REPEATS):
-        sol = _solve(run)[3]
+        sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
         for _ in range(slow - 1):  # injected slowdown, for testing the regression check
-            sol = _solve(run)[3]
+            sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
         cpu.append(sol.cpu_s)
+    return sol, cpu, compile_s
+
+
+PROTOCOL = digest(inspect.getsource(_timed_solves), MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S)
+METRIC = digest(inspect.getsource(relative_errors), GROWTH, FLOOR)
+
+_SOLVERS: dict[tuple, base.Solver] = {}  # one instance per process: tables and warm-up reused
+
+
+def solver_for(name: str, options: tuple[tuple[str, str], ...]) -> base.Solver:
+    key = (name, options)
+    if key not in _SOLVERS:
+        _SOLVERS[key] = base.get(name)(**dict(options))
+    return _SOLVERS[key]
+
+
+def run_key(case: BenchCase, run: Run) -> str:
+    """The identity digest of a run's row: everything that determines it."""
+    solver = solver_for(run.solver, run.options)
+    return digest({"case": case.digest, "solver": run.solver, "code": code_digest(run.solver),
+                   "grid": solver.grid_str(solver.parse_grid(run.grid)), "dt": f"{run.dt:.12g}",
+                   "options": normal_options(solver.opts), "revolutions": REVOLUTIONS,
+                   "sample_dt": case.sample_dt, "env": env_digest(), "protocol": PROTOCOL})
+
+
+# ---- references -------------------------------------------------------------------------
+def reference_key(case: BenchCase) -> str:
+    return digest(case.digest, code_digest("fem"), [r.setting for r in case.reference],
+                  case.sample_dt, REVOLUTIONS, env_digest())  # fmt: skip
+
+
+def error_key(case: BenchCase) -> str:
+    """What a row's errors depend on: the reference and the error metric."""
+    return digest(reference_key(case), METRIC)
+
+
+def _reference_path(case: BenchCase, out: Path) -> Path:
+    return out / "cache" / f"reference_{case.label}_{reference_key(case)}.npz"
+
+
+def _reference_level(case: BenchCase, run: Run) -> tuple[np.ndarray, np.ndarray]:
+    solver = solver_for(run.solver, run.options)
+    sol = solver.solve(case.mech, run.grid, run.dt, case.t_end, sample_dt=case.sample_dt)
+    return sol.t, sol.v_tip
+
+
+_REFERENCES: dict[str, dict] = {}
+
+
+def reference(case: BenchCase, out: Path, fresh_after: float = 0.0, pool=None) -> dict:
+    """The case's reference history and its estimated error, cached under ``out/cache``."""
+    path = _reference_path(case, out)
+    cached = _REFERENCES.get(str(path))
+    if cached is not None and cached["made"] >= fresh_after:
+        return cached
+    data = store.load_npz(path)
+    if data is None or float(data["made"]) < fresh_after:
+        if pool is None:
+            levels = [_reference_level(case, r) for r in case.reference]
+        else:
+            levels = list(pool.map(_reference_level, [case] * 2, case.reference))
+        (tc, vc), (t, v) = levels
+        err = relative_errors(tc, vc, t, v)[0]
+        data = {"t": t, "v": v, "err": np.float64(err), "made": np.float64(time.time())}
+        store.save_npz(path, **data)
+    ref = {"t": data["t"], "v": data["v"], "err": float(data["err"]), "made": float(data["made"]),
+           "error_key": error_key(case), "peak": float(np.max(np.abs(data["v"])))}  # fmt: skip
+    _REFERENCES[str(path)] = ref
+    return ref
+
+
+# ---- one run ----------------------------------------------------------------------------
+def judge(t: np.ndarray, v: np.ndarray, completed: bool, ref: dict) -> dict:
+    """Errors and observed stability of a history against the reference."""
+    err_max = err_rms = math.nan
+    if completed and t.size:
+        err_max, err_rms = relative_errors(t, v, ref["t"], ref["v"])
+    peak = float(np.max(np.abs(v))) if v.size else 0.0
+    return {"err_max_rel": err_max, "err_rms_rel": err_rms, "ref_err": ref["err"],
+            "err_claim": max(err_max, FLOOR * ref["err"]) if completed else math.nan,
+            "observed_stable": bool(completed and peak <= GROWTH * ref["peak"]),
+            "max_abs_v_tip": peak, "error_key": ref["error_key"]}  # fmt: skip
+
+
+def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
+    """One row: predicted and observed stability, CPU times over repeats, errors."""
+    solver = solver_for(run.solver, run.options)
+    grid = solver.parse_grid(run.grid)
+    mech = case.mech
     verdict = solver.stability(mech, grid, run.dt)
-    err_max = err_rms = np.nan
-    if sol.completed:
-        err_max, err_rms = relative_errors(sol.t, sol.v_tip, ref["t"], ref["v"])
-    peak = float(np.max(np.abs(sol.v_tip))) if sol.v_tip.size else 0.0
-    hist = history_path(out, run)
-    save_npz(hist, t=sol.t, v=sol.v_tip)
-    row = {
-        "key": run.key, "case": run.case, "solver": run.solver, "grid": run.grid, "dt": run.dt,
-        "options": ",".join(f"{k}={v}" for k, v in run.options), "tag": run.tag,
-        "units": mech.length_unit, "steps": sol.steps, "status": sol.status,
-        "t_diverged": sol.t_diverged, "predicted_stable": verdict.stable,
-        "observed_stable": bool(sol.completed and peak <= GROWTH * np.max(np.abs(ref["v"]))),
-        "cpu_s_min": min(cpu),
-        "cpu_s_median": float(np.median(cpu)), "cpu_s_max": max(cpu), "repeats": len(cpu),
-        "compile_s": compile_s, "setup_s": sol.setup_s, "err_max_rel": err_max,
-        "err_rms_rel": err_rms, "ref_err": ref["err"],
-        "max_abs_v_tip": peak,
+    row = {"key": key, "run": run.setting, "case": case.label, "case_digest": case.digest,
+           "case_source": case.source, "solver": run.solver,
+           "code_digest": code_digest(run.solver), "grid": solver.grid_str(grid), "dt": run.dt,
+           "divisor": round(case.sample_dt / run.dt), "sample_dt": case.sample_dt,
+           "revolutions": REVOLUTIONS, "options": run.options_text, "units": mech.length_unit,
+           "predicted_stable": verdict.stable, "measured_at": time.time(),
+           **{f"crit_{k}": v for k, v in verdict.criteria.items()},
+           **{f"check_{k}": v for k, v in verdict.checks.items()}, **provenance()}  # fmt: skip
+    try:
+        sol, cpu, compile_s = _timed_solves(solver, mech, grid, run.dt, case.t_end,
+                                            case.sample_dt)  # fmt: skip
+    except SolverError as exc:  # the solver cannot run this case or grid: a result too
+        row.update(status="failed", reason=str(exc), steps=0, cpu_s_min=math.nan,
+                   observed_stable=False, err_max_rel=math.nan, err_claim=math.nan,
+                   history="")  # fmt: skip
+        return row
+    hist = store.history_path(out, key)
+    store.save_npz(hist, t=sol.t, v=sol.v_tip, completed=np.bool_(sol.completed))
+    row.update({
+        "steps": sol.steps, "status": sol.status, "reason": "" if sol.completed else
+        f"diverged at t = {sol.t_diverged:.6g} s", "t_diverged": sol.t_diverged,
+        "cpu_s_min": min(cpu), "cpu_s_median": float(np.median(cpu)), "cpu_s_max": max(cpu),
+        "repeats": len(cpu), "compile_s": compile_s, "setup_s": sol.setup_s,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "history": str(hist.relative_to(out)),
-        **{f"crit_{k}": v for k, v in verdict.criteria.items()},
-        **{f"check_{k}": v for k, v in verdict.checks.items()},
-        **versions(),
-    }  # fmt: skip
+        **judge(sol.t, sol.v_tip, sol.completed, ref)})  # fmt: skip
     return row
 
 
-def _measure_in_worker(run: Run, out: Path) -> dict:
-    """What the pool runs: ``measure`` looked up when the worker calls it."""
-    return measure(run, out)
+@contextmanager
+def _claim(out: Path, key: str):
+    """Hold a per-run lock, so two workers needing one run measure it once."""
+    path = out / "rows" / f".{key}.lock"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
 
 
-def _pin(cores) -> None:
-    """Worker initializer: take one core of the queue for this process alone."""
+def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> dict:
+    """The run's row, from the store when its identity matches, else measured (and
+    stored); with its errors against the current reference. ``row["measured"]`` says
+    whether this call measured it."""
+    ref = reference(case, out)
+    key = run_key(case, run)
+    with _claim(out, key):
+        row = store.load_row(out, key)
+        if row is not None and row.get("measured_at", 0.0) < fresh_after:
+            row = None
+        if row is not None and row.get("error_key") != ref["error_key"] and row["history"]:
+            hist = store.load_npz(out / row["history"])
+            if hist is None:
+                row = None  # the history is gone or damaged: measure again
+            else:
+                row.update(judge(hist["t"], hist["v"], bool(hist["completed"]), ref))
+                store.save_row(out, row)
+        measured = row is None
+        if measured:
+            row = measure(case, run, key, out, ref)
+            store.save_row(out, row)
+    row["tags"] = " ".join(run.tags)
+    row["measured"] = measured
+    _log(row)
+    return row
+
+
+def _log(row: dict) -> None:
+    if not row["measured"]:
+        return
+    what = row["status"] if row["status"] != "completed" else f"err {row['err_max_rel']:.2e}"
+    sys.stderr.write(f"  {row['run']:42} {what:22} {row['cpu_s_min'] * 1e3:10.2f} ms  "
+                     f"[{row['tags']}]\n")  # fmt: skip
+    sys.stderr.flush()
+
+
+# ---- the search -------------------------------------------------------------------------
+def _first_index(solver: base.Solver, case: BenchCase):
+    def first(grid) -> int | None:
+        verdict = solver.stability(case.mech, grid, case.sample_dt)
+        if verdict.dt_max <= 0.0:
+            return None
+        need = case.sample_dt / verdict.dt_max  # d must exceed this (criteria are strict)
+        return int(np.searchsorted(DIVISORS, need, side="right"))
+
+    return first
+
+
+def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s: float,
+                fresh_after: float = 0.0, rows: list | None = None) -> FrontierSearch:  # fmt: skip
+    """A frontier search of real runs; each evaluated row is appended to ``rows``."""
+    solver = solver_for(solver_name, options)
+    grids = solver.search_grids(case.mech)
+
+    def evaluate_point(grid, d: int) -> Point:
+        run = Run(case.label, solver_name, solver.grid_str(grid), case.sample_dt / d, options,
+                  ("search",))  # fmt: skip
+        row = evaluate(case, run, out, fresh_after)
+        if rows is not None:
+            rows.append(row)
+        err = row["err_claim"] if row["status"] == "completed" else math.inf
+        return Point(err=err, cost=row["cpu_s_min"], steps=int(row["steps"]))
+
+    def steps(d: int) -> int:
+        return max(1, round(case.t_end * d / case.sample_dt))
+
+    return FrontierSearch(grids, DIVISORS, _first_index(solver, case), evaluate_point, steps,
+                          max_run_s)  # fmt: skip
+
+
+def option_axes(solver_name: str) -> list[tuple[tuple[str, str], ...]]:
+    """Every combination of the solver's searched options (one: the defaults)."""
+    cls = base.get(solver_name)
+    names = sorted(cls.search_options)
+    out = []
+    for combo in itertools.product(*(cls.search_options[n] for n in names)):
+        # values equal to the default are left out, so the run is named as without the axis
+        chosen = {n: v for n, v in zip(names, combo, strict=True) if v != cls.options.get(n)}
+        out.append(normal_options(chosen))
+    return out
+
+
+def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: float,
+                out: Path, fresh_after: float) -> tuple[list[dict], list[dict]]:  # fmt: skip
+    """One search chain: every evaluated row, and per target what was found."""
+    rows: list[dict] = []
+    fs = make_search(case, solver_name, options, out, max_run_s, fresh_after, rows)
+    found = []
+    for target in targets:
+        best = fs.cheapest(target)
+        grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
+        divs = [int(DIVISORS[i]) for _, i in fs.memo]
+        found.append({
+            "case": case.label, "solver": solver_name, "options": ",".join(
+                f"{k}={v}" for k, v in options), "target": target,
+            "found": best is not None,
+            "grid": base.Solver.grid_str(best.grid) if best else "",
+            "dt": case.sample_dt / DIVISORS[best.index] if best else math.nan,
+            "cpu_s_min": best.point.cost if best else math.nan,
+            "err_claim": best.point.err if best else math.nan,
+            "points": len(fs.memo), "ladder": " ".join(base.Solver.grid_str(g) for g in fs.grids),
+            "grids_evaluated": f"{base.Solver.grid_str(grids[0])} .. "
+                               f"{base.Solver.grid_str(grids[-1])}" if grids else "",
+            "dt_range": f"{case.sample_dt / max(divs):.3g} .. {case.sample_dt / min(divs):.3g}"
+                        if divs else "",
+            "sample_dt": case.sample_dt, "max_run_s": max_run_s})  # fmt: skip
+    return rows, found
+
+
+def fixed_task(case: BenchCase, run: Run, out: Path, fresh_after: float):
+    return [evaluate(case, run, out, fresh_after)], []
+
+
+# ---- the whole bench --------------------------------------------------------------------
+def _pin(cores, lock_fd) -> None:
+    """Worker initializer: take one core for this process alone; drop the folder lock's
+    descriptor (the parent holds the lock)."""
+    if lock_fd is not None:
+        os.close(lock_fd)
     core = cores.get()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {core})
 
 
-def write_results(frame: pd.DataFrame, out: Path) -> None:
-    atomic_write(out / "results.csv", lambda tmp: frame.to_csv(tmp, index=False))
-    try:
-        import pyarrow  # noqa: F401
-    except ImportError:
-        return
-    atomic_write(out / "results.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
+def _merge(rows: list[dict]) -> pd.DataFrame:
+    """One row per run identity, with the union of the tags of every task that used it."""
+    by_key: dict[str, dict] = {}
+    for row in rows:
+        if row["key"] in by_key:
+            first = by_key[row["key"]]
+            first["tags"] = " ".join(sorted(set(first["tags"].split()) | set(row["tags"].split())))
+            first["measured"] = first["measured"] or row["measured"]
+        else:
+            by_key[row["key"]] = dict(row)
+    return _ordered(pd.DataFrame(list(by_key.values())))
 
 
-TEXT_COLUMNS = ("key", "case", "solver", "grid", "options", "tag", "units", "status", "history",
-                "version")  # fmt: skip
+def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows in a fixed order (case, solver, options, grid, step), whatever order they
+    finished in, so an unchanged bench writes an unchanged table."""
+    if frame.empty:
+        return frame
+    grid = frame["grid"].map(lambda g: tuple(int(x) for x in str(g).split(",")))
+    order = sorted(range(len(frame)), key=lambda i: (
+        frame["case"].iat[i], frame["solver"].iat[i], frame["options"].iat[i], grid.iat[i],
+        -frame["dt"].iat[i]))  # fmt: skip
+    return frame.iloc[order].reset_index(drop=True)
 
 
-def load_results(out: Path) -> pd.DataFrame:
-    """``out/results.csv`` with its text columns as text (a grid like 36 stays '36')."""
-    path = out / "results.csv"
-    if not path.exists():
-        return pd.DataFrame()
-    frame = pd.read_csv(path, dtype={c: str for c in TEXT_COLUMNS})
-    for c in ("options", "tag"):
-        frame[c] = frame[c].fillna("")
-    return frame
+def still_valid(frame: pd.DataFrame) -> pd.Series:
+    """Which stored rows still describe the current code, case values and reference."""
+    ok = []
+    for row in frame.itertuples():
+        try:
+            case = bench_case(row.case_source)
+            opts = tuple(tuple(p.split("=", 1)) for p in row.options.split(",") if p)
+            run = Run(case.label, row.solver, row.grid, float(row.dt), opts)
+            ok.append(run_key(case, run) == row.key and row.error_key == error_key(case))
+        except (SolverError, ValueError, OSError):
+            ok.append(False)
+    return pd.Series(ok, index=frame.index, dtype=bool)
 
 
-class Progress:
-    """A one-line progress bar on stderr with the run in hand."""
+def select(cases: list[str] | None, solvers: list[str] | None):
+    """The cases and solver names taking part (default: the built-in matrix)."""
+    from .cases import BUILTIN
 
-    def __init__(self, total: int):
-        self.total, self.done, self.t0 = total, 0, time.time()
-
-    def update(self, label: str) -> None:
-        self.done += 1
-        width = 30
-        fill = int(width * self.done / max(1, self.total))
-        sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} "
-                         f"{time.time() - self.t0:5.0f} s  {label[:60]:60}")  # fmt: skip
-        sys.stderr.flush()
-        if self.done == self.total:
-            sys.stderr.write("\n")
+    chosen = [bench_case(c) for c in (cases or BUILTIN)]
+    names = list(dict.fromkeys(solvers or default_solvers()))
+    for name in names:
+        base.get(name)  # an unknown name is a one-line error here
+    return chosen, names
 
 
-def run_matrix(out: Path, quick: bool = False, workers: int | None = None,
-               refresh: bool = False, matrix: list[Run] | None = None) -> pd.DataFrame:  # fmt: skip
-    """Run what is not yet in ``out/results.csv`` and return the whole table."""
-    out.mkdir(parents=True, exist_ok=True)
-    todo = matrix if matrix is not None else runs(quick)
-    for case in sorted({r.case for r in todo}):
-        reference(case, out, refresh)
-    frame = load_results(out)
-    if not frame.empty:
-        frame = frame[frame["version"] == project_version()]
-        done = set(frame["key"])
-        todo = [r for r in todo if r.key not in done]
-    rows = frame.to_dict("records") if not frame.empty else []
-    available = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
-    workers = workers or len(available)
-    progress = Progress(len(todo))
-    # the longest runs first, so the pool ends together
-    todo.sort(key=lambda r: -REVOLUTIONS * load_case(r.case).period / r.dt)
-    ctx = mp.get_context("fork")
-    cores = ctx.Queue()
-    for i in range(workers):
-        cores.put(available[i % len(available)])
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pin, initargs=(cores,)) as pool:
-        futures = {pool.submit(_measure_in_worker, r, out): r for r in todo}
-        for fut in as_completed(futures):
-            r = futures[fut]
-            rows.append(fut.result())
-            write_results(pd.DataFrame(rows), out)
-            progress.update(f"{r.case} {r.solver} {r.grid} dt={r.dt:g} {rows[-1]['status']}")
-    frame = pd.DataFrame(rows)
-    write_results(frame, out)
-    meta = {case: {"err": reference(case, out)["err"], "settings": [x.key for x in REFERENCE[case]]}
-            for case in sorted(set(frame["case"]))}  # fmt: skip
-    atomic_write(out / "references.json", lambda tmp: tmp.write_text(json.dumps(meta, indent=1)))
-    if matrix is None:  # the report's crank-speed studies come with the whole matrix
-        studies(out, quick, project_version())
-    return frame
+def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | None = None,
+              quick: bool = False, workers: int | None = None, refresh: bool = False,
+              wait: bool = True, studies: bool | None = None,
+              targets: tuple[float, ...] | None = None,
+              max_run_s: float | None = None) -> dict:  # fmt: skip
+    """Run the selected matrix into ``out``; returns the results frame and counts.
+    ``targets`` and ``max_run_s`` override the search settings of ``matrix.toml``."""
+    chosen, names = select(cases, solvers)
+    labels = {c.label: c for c in chosen}
+    fresh_after = time.time() if refresh else 0.0
+    with store.exclusive(out, wait) as lock_fd:
+        available = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
+        workers = workers or len(available)
+        ctx = mp.get_context("fork")
+        cores = ctx.Queue()
+        for i in range(workers):
+            cores.put(available[i % len(available)])
+        tasks = []
+        for case in chosen:
+            for name in names:
+                spec = search_spec(name, quick)
+                spec = SearchSpec(targets if targets is not None else spec.targets,
+                                  max_run_s or spec.max_run_s)  # fmt: skip
+                if spec.targets:
+                    for opts in option_axes(name):
+                        tasks.append((search_task, (case, name, opts, spec.targets,
+                                                    spec.max_run_s, out, fresh_after)))  # fmt: skip
+        for run in fixed_runs(quick):
+            if run.case in labels and run.solver in names:
+                tasks.append((fixed_task, (labels[run.case], run, out, fresh_after)))
+        rows: list[dict] = []
+        found: list[dict] = []
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pin,
+                                 initargs=(cores, lock_fd)) as pool:  # fmt: skip
+            for case in chosen:
+                reference(case, out, fresh_after, pool)
+            futures = [pool.submit(fn, *args) for fn, args in tasks]
+            for fut in as_completed(futures):
+                r, f = fut.result()
+                rows += r
+                found += f
+        frame = _merge(rows)
+        counts = {"measured": int(frame["measured"].sum()), "runs": len(frame)}
+        frame = _with_previous(out, frame.drop(columns="measured"), chosen, names)
+        store.write_table(frame, out, "results")
+        searched = _searched_with_previous(out, pd.DataFrame(found), frame, chosen, names)
+        store.write_table(searched, out, "search")
+        store.append_history(out, frame, commit()["label"])
+        meta = {c.label: {"err": reference(c, out)["err"], "sample_dt": c.sample_dt,
+                          "settings": [r.setting for r in c.reference],
+                          "file": _reference_path(c, out).name} for c in chosen}
+        text = json.dumps(meta, indent=1)
+        atomic_write(out / "references.json", lambda tmp: tmp.write_text(text))
+        if studies if studies is not None else (cases is None and solvers is None):
+            from .sweep import studies as floquet_studies
 
+            floquet_studies(out, quick, fresh_after)
+    return {"frame": frame, "search": searched, **counts}
+
+
+def _ran(chosen, names) -> set[tuple[str, str]]:
+    return {(c.label, n) for c in chosen for n in names}
+
+
+def _others(frame: pd.DataFrame, ran) -> pd.Series:
+    return pd.Series([(c, s) not in ran for c, s in zip(frame["case"], frame["solver"],
+                                                          strict=True)], index=frame.index)
+
+
+def _searched_with_previous(out: Path, found: pd.DataFrame, frame: pd.DataFrame, chosen,
+                            names) -> pd.DataFrame:  # fmt: skip
+    """This bench's search outcomes, plus earlier ones of pairs whose rows were kept."""
+    old = store.read_results(out / "search.csv")
+    if old.empty:
+        return found
+    kept = set(zip(frame["case"], frame["solver"], strict=True))
+    old = old[_others(old, _ran(chosen, names))]
+    old = old[[(c, s) in kept for c, s in zip(old["case"], old["solver"], strict=True)]]
+    return pd.concat([old, found], ignore_index=True) if not old.empty else found
+
+
+def _with_previous(out: Path, frame: pd.DataFrame, chosen, names) -> pd.DataFrame:
+    """This bench's rows, plus the folder's earlier rows of the (case, solver) pairs this
+    bench did not run, where they are still valid."""
+    old = store.load_results(out)
+    if old.empty or "case_source" not in old:
+        return frame
+    keep = old[_others(old, _ran(chosen, names))]
+    if keep.empty:
+        return frame
+    keep = keep[still_valid(keep)]
+    return _ordered(pd.concat([keep, frame], ignore_index=True)) if not keep.empty else frame
+
+
+def dense_scan(out: Path, case_name: str, solver_name: str, target: float,
+               max_run_s: float) -> dict:  # fmt: skip
+    """The frontier search's cheapest run at ``target`` against a dense scan of the same
+    region: every grid of the ladder x every candidate step predicted to cost less than the
+    search's answer (rows are shared with ``bench`` through the folder's store)."""
+    case = bench_case(case_name)
+    base.get(solver_name)
+    lines, ratios = [], []
+    with store.exclusive(out):
+        reference(case, out)
+        for opts in option_axes(solver_name):
+            fs = make_search(case, solver_name, opts, out, max_run_s)
+            found = fs.cheapest(target)
+            name = f"{case.label} {solver_name}" + "".join(f" {k}={v}" for k, v in opts)
+            if found is None:
+                lines.append(f"{name}: target {target:g} not reached within {max_run_s:g} s "
+                             "per run; nothing to scan")  # fmt: skip
+                continue
+            searched = len(fs.memo)
+            best = fs.scan(target, found.point.cost)
+            ratio = found.point.cost / best.point.cost
+            ratios.append(ratio)
+            grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
+            dts = sorted(case.sample_dt / DIVISORS[i] for _, i in fs.memo)
+
+            def what(f) -> str:
+                return (f"{base.Solver.grid_str(f.grid)} @ {case.sample_dt / DIVISORS[f.index]:.4g}"
+                        f" s, {f.point.cost * 1e3:.3g} ms, error {f.point.err:.2e}")
+
+            lines.append(
+                f"{name}, target {target:g}: search {what(found)} ({searched} runs); dense scan "
+                f"of {len(fs.memo)} runs (grids {base.Solver.grid_str(grids[0])} .. "
+                f"{base.Solver.grid_str(grids[-1])}, dt {dts[0]:.3g} .. {dts[-1]:.3g} s, every "
+                f"run predicted under {found.point.cost * 1e3:.3g} ms): {what(best)}; "
+                f"search / scan = {ratio:.2f}")  # fmt: skip
+    return {"text": "\n".join(lines), "ratios": ratios}

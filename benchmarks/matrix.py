@@ -1,130 +1,230 @@
-"""The benchmark run matrix: for each case and solver a ladder of grids and steps, with the
-paper's settings (Tables 1 and 2, section 5.2, its FEM setting) and a few predicted-unstable
-configurations that are forced to observe their divergence."""
+"""The benchmark matrix as data: ``matrix.toml`` read into runs and search settings, and the
+rules that give every case, built-in or a user's file, its sampling and its reference.
+
+Every case samples the tip on one interval ``sample_dt``, and every step of every run of
+that case divides it a whole number of times, so all runs share their sample times exactly
+and the error is taken on the same samples. The interval is the largest of 1, 2, 5 x 10^k
+seconds that is at most a hundredth of a crank revolution and a third of the period of the
+rod's first frozen-joint mode (so the vibration is resolved): 5e-4 s for S0 and S1, 2e-4 s
+for L0. The reference is two moving-node FEM levels: 28 elements split between the regions
+by their mean lengths, at the largest step dividing the interval with omega_1 dt <= 1e-3
+(the step a whole 2^a 5^b fraction of the interval, a >= 1), and 3/4 of the elements at twice
+the step; the finer is the reference and their difference its estimated error.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import cache
+from importlib.resources import files
+from pathlib import Path
 
-from .peers.exudyn_ancf import available
+import numpy as np
 
-# every case's samples fall on this interval [s], a whole multiple of every step below, so
-# all runs of a case share their sample times exactly
-SAMPLE_DT = {"S0": 1e-4, "S1": 1e-4, "L0": 2e-5}
+from solvers import base
+from solvers.base import SolverError
+from solvers.mechanism import Mechanism
+from solvers.overhang import frequencies
+
+from .cases import BUILTIN, case_path, load_case
+from .identity import case_digest
+
 REVOLUTIONS = 5
+# the search's candidate steps are sample_dt / d for d on this ladder: whole numbers about
+# 2^(1/6) apart, so a step found by bisection is within 12 % of the largest that would do
+DIVISORS = np.unique(np.round(2.0 ** (np.arange(0, 6 * 24) / 6.0))).astype(np.int64)
+REFERENCE_ELEMENTS = 28
+REFERENCE_OMEGA_DT = 1e-3
 
 
 @dataclass(frozen=True)
 class Run:
+    """One benchmark run: case label, solver, grid spec, step [s], options (non-default, as
+    ``(name, value)`` text pairs) and the tags saying why it is in the matrix."""
+
     case: str
     solver: str
     grid: str
     dt: float
-    tag: str = ""  # "paper" for the paper's own settings, "" otherwise
     options: tuple[tuple[str, str], ...] = ()
+    tags: tuple[str, ...] = ()
 
     @property
-    def key(self) -> str:
-        opts = ",".join(f"{k}={v}" for k, v in self.options)
-        return f"{self.case}|{self.solver}|{self.grid}|{self.dt:.6g}|{opts}"
+    def setting(self) -> str:
+        """'S0 fem 3,3 5e-05 [k=v ...]': what a reader calls the run, across commits."""
+        opts = "".join(f" {k}={v}" for k, v in self.options)
+        return f"{self.case} {self.solver} {self.grid} {self.dt:.6g}{opts}"
+
+    @property
+    def options_text(self) -> str:
+        return ",".join(f"{k}={v}" for k, v in self.options)
 
 
-def _fixed_small():
-    paper = [("12", 5e-6), ("24", 5e-6), ("36", 5e-6), ("10", 5e-6), ("37", 5e-6), ("38", 5e-6),
-             ("12", 2e-6), ("36", 2e-6), ("59", 2e-6), ("10", 2e-6), ("60", 2e-6)]  # fmt: skip
-    ladder = [("80", 1e-6), ("118", 5e-7)]
-    return paper, ladder
+def _option_text(value) -> str:
+    return str(value).lower() if isinstance(value, bool) else str(value)
 
 
-def _variable_small():
-    paper = [("3,3", 5e-6), ("6,6", 5e-6), ("14,14", 5e-6), ("22,14", 5e-6), ("23,3", 5e-6),
-             ("3,15", 5e-6), ("23,15", 5e-6), ("3,3", 2e-6), ("6,6", 2e-6), ("23,23", 2e-6),
-             ("35,23", 2e-6), ("36,3", 2e-6), ("3,24", 2e-6), ("36,24", 2e-6)]  # fmt: skip
-    ladder = [("46,30", 1e-6), ("70,46", 5e-7)]
-    return paper, ladder
+def normal_options(options: dict) -> tuple[tuple[str, str], ...]:
+    return tuple(sorted((str(k), _option_text(v)) for k, v in options.items()))
 
 
-FEM_SMALL = [("2,2", 1e-4), ("4,3", 2e-5), ("6,4", 1e-5), ("8,6", 5e-6)]
-GALERKIN_SMALL = [("1", 5e-5), ("2", 5e-5), ("3", 2e-5), ("4", 2e-5), ("6", 1e-5), ("8", 5e-6)]
-GALERKIN_S1 = [("2", 5e-5), ("4", 2e-5), ("6", 1e-5), ("8", 1e-5), ("10", 5e-6), ("12", 5e-6)]
+def parse_run(text: str) -> Run:
+    """'S0 fdm-fixed 36 5e-6 strict_geometry=true' -> Run."""
+    parts = text.split()
+    if len(parts) < 4:
+        raise ValueError(f"run {text!r}: expected 'CASE SOLVER GRID DT [OPTION=VALUE ...]'")
+    opts = dict(p.split("=", 1) for p in parts[4:])
+    return Run(parts[0], parts[1], parts[2], float(parts[3]), normal_options(opts))
 
 
-EXUDYN_S0 = [("4", 1e-4), ("6", 1e-4), ("8", 1e-4), ("8", 5e-5)]
-STRICT = (("strict_geometry", "true"),)
-QUICK = {
-    ("S0", "fdm-fixed", "12", 5e-6, ()), ("S0", "fdm-fixed", "36", 5e-6, ()),
-    ("S0", "fdm-fixed", "38", 5e-6, ()), ("S0", "fdm-fixed", "37", 5e-6, STRICT),
-    ("S0", "fdm-variable", "6,6", 5e-6, ()), ("S0", "fdm-variable", "14,14", 5e-6, ()),
-    ("S0", "fdm-variable", "23,3", 5e-6, ()), ("S0", "fem", "3,3", 5e-5, ()),
-    ("S0", "fem", "6,4", 1e-5, ()), ("S0", "galerkin", "2", 5e-5, ()),
-    ("S0", "galerkin", "4", 2e-5, ()), ("S1", "fem", "3,3", 5e-5, ()),
-    ("S1", "galerkin", "4", 2e-5, ()), ("S1", "fdm-variable", "14,14", 5e-6, ()),
-    ("L0", "fdm-variable", "4,6", 2e-6, ()), ("L0", "galerkin", "2", 4e-6, ()),
-    ("S0", "exudyn", "4", 1e-4, ()),
-}  # fmt: skip
+@dataclass(frozen=True)
+class BenchCase:
+    """A case as the harness uses it: its label, values, where it came from, its sampling
+    and its reference pair (coarse, fine)."""
+
+    label: str
+    mech: Mechanism = field(repr=False)
+    source: str  # a built-in name, or the case file's absolute path
+    sample_dt: float
+    reference: tuple[Run, Run]
+
+    @property
+    def digest(self) -> str:
+        return case_digest(self.mech)
+
+    @property
+    def t_end(self) -> float:
+        return REVOLUTIONS * self.mech.period
 
 
-def runs(quick: bool = False) -> list[Run]:
-    """The whole matrix, or for ``quick`` a reduced one (a few rungs per solver and case)."""
-    out: list[Run] = []
-    fixed_paper, fixed_ladder = _fixed_small()
-    var_paper, var_ladder = _variable_small()
-    for case in ("S0", "S1"):
-        out += [Run(case, "fdm-fixed", grid, dt, "paper") for grid, dt in fixed_paper]
-        out += [Run(case, "fdm-fixed", grid, dt) for grid, dt in fixed_ladder]
-        # the paper's scheme as printed at k = 5e-6 s, Fig. 5
-        out += [Run(case, "fdm-fixed", grid, dt, "paper", STRICT) for grid, dt in fixed_paper[:6]]
-        out += [Run(case, "fdm-variable", grid, dt, "paper") for grid, dt in var_paper]
-        out += [Run(case, "fdm-variable", grid, dt) for grid, dt in var_ladder]
-        out.append(Run(case, "fem", "3,3", 5e-5, "paper"))
-        out.extend(Run(case, "fem", g, dt) for g, dt in FEM_SMALL)
-        for g, dt in GALERKIN_SMALL if case == "S0" else GALERKIN_S1:
-            out.append(Run(case, "galerkin", g, dt))
-    # the large crank, section 5.2: the variable grid at the paper's limits, one past them
-    out += [Run("L0", "fdm-variable", "4,6", 2e-6, "paper"),
-            Run("L0", "fdm-variable", "12,19", 2e-7, "paper"),
-            Run("L0", "fdm-variable", "5,7", 2e-6), Run("L0", "fdm-variable", "8,12", 4e-7),
-            Run("L0", "fdm-variable", "24,38", 5e-8),
-            Run("L0", "fdm-fixed", "10", 2e-6), Run("L0", "fdm-fixed", "20", 1e-6),
-            Run("L0", "fdm-fixed", "30", 2e-7), Run("L0", "fdm-fixed", "40", 1e-7),
-            Run("L0", "fdm-fixed", "30", 2e-7, "", STRICT),
-            Run("L0", "fem", "3,4", 4e-6), Run("L0", "fem", "4,6", 2e-6),
-            Run("L0", "fem", "6,8", 1e-6),
-            Run("L0", "galerkin", "2", 4e-6), Run("L0", "galerkin", "4", 2e-6),
-            Run("L0", "galerkin", "6", 1e-6)]  # fmt: skip
-    if available():  # the peer tool, when its optional extra is installed
-        out += [Run("S0", "exudyn", g, dt) for g, dt in EXUDYN_S0]
-    if quick:
-        out = [r for r in out if (r.case, r.solver, r.grid, r.dt, r.options) in QUICK]
+def _nice_below(x: float) -> float:
+    """The largest of 1, 2, 5 x 10^k not above x."""
+    k = math.floor(math.log10(x))
+    return max(m * 10.0**k for m in (1, 2, 5) if m * 10.0**k <= x * (1 + 1e-12))
+
+
+def _even_2a5b_above(x: float) -> int:
+    """The smallest 2^a 5^b >= x with a >= 1 (so that half of it is whole too)."""
+    best = math.inf
+    for a in range(1, 40):
+        for b in range(0, 20):
+            n = 2**a * 5**b
+            if n >= x:
+                best = min(best, n)
+                break
+    return int(best)
+
+
+def first_omega(mech: Mechanism) -> float:
+    """The rod's first frequency [rad/s] with the joint frozen at its mean position and the
+    link and slider masses lumped at the tip."""
+    return float(frequencies(mech, mech.H, 1, tip_mass=mech.m_BC + mech.m_C)[0])
+
+
+def sample_interval(mech: Mechanism) -> float:
+    """The case's sample interval [s] (module docstring)."""
+    t1 = 2.0 * math.pi / first_omega(mech)
+    return _nice_below(min(mech.period / 100.0, t1 / 3.0))
+
+
+def reference_runs(label: str, mech: Mechanism, sample_dt: float) -> tuple[Run, Run]:
+    """The two FEM levels of the case's reference (module docstring), coarse first."""
+    h = mech.H / mech.L
+    n1 = max(1, round(REFERENCE_ELEMENTS * h))
+    fine = (n1, max(1, REFERENCE_ELEMENTS - n1))
+    coarse = tuple(max(1, round(0.75 * n)) for n in fine)
+    d = _even_2a5b_above(first_omega(mech) * sample_dt / REFERENCE_OMEGA_DT)
+    grid = base.Solver.grid_str
+    return (Run(label, "fem", grid(coarse), sample_dt / (d // 2), tags=("reference",)),
+            Run(label, "fem", grid(fine), sample_dt / d, tags=("reference",)))  # fmt: skip
+
+
+@cache
+def bench_case(name_or_path: str) -> BenchCase:
+    """A built-in case by name or a case file by path, with its sampling and reference.
+    A file is labelled by its name without ``.toml``."""
+    mech = load_case(name_or_path)
+    if name_or_path in BUILTIN:
+        label, source = name_or_path, name_or_path
+    else:
+        path = Path(name_or_path).resolve()
+        label, source = path.stem, str(path)
+        if label in BUILTIN and path != case_path(label).resolve():
+            label = path.name  # a user's S0.toml is not the built-in S0
+    if mech.theta_dot == 0.0:
+        raise SolverError(f"case {label}: theta_dot = 0, no crank revolution to benchmark")
+    dt = sample_interval(mech)
+    return BenchCase(label, mech, source, dt, reference_runs(label, mech, dt))
+
+
+@dataclass(frozen=True)
+class SearchSpec:
+    """How the cost-frontier search runs for one solver: targets (relative maximum error)
+    and the CPU budget of one run [s]."""
+
+    targets: tuple[float, ...]
+    max_run_s: float
+
+
+@cache
+def _document() -> dict:
+    return tomllib.loads((files("benchmarks") / "matrix.toml").read_text())
+
+
+def search_spec(solver: str, quick: bool) -> SearchSpec:
+    doc = _document()["search"]
+    own = doc.get("solver", {}).get(solver, {})
+    prefix = "quick_" if quick else ""
+    merged = {**{k: v for k, v in doc.items() if k != "solver"}, **own}
+    return SearchSpec(tuple(merged[f"{prefix}targets"]), float(merged[f"{prefix}max_run_s"]))
+
+
+def _selected(entry: dict, values: dict, quick: bool) -> bool:
+    flag = entry.get("quick", False)
+    if not quick:
+        return True
+    if isinstance(flag, bool):
+        return flag
+    return all(values[axis] in allowed for axis, allowed in flag.items())
+
+
+def fixed_runs(quick: bool = False) -> list[Run]:
+    """The [[runs]] entries expanded, each a cross product case x grid x dt, and the
+    solvers' representative runs (in the quick matrix too: CI tracks them)."""
+    out = [Run(r.case, r.solver, r.grid, r.dt, r.options, ("representative",))
+           for r in representative().values()]
+    for entry in _document()["runs"]:
+        opts = normal_options(entry.get("options", {}))
+        for case, grid, dt in itertools.product(entry["case"], entry["grid"], entry["dt"]):
+            values = {"case": case, "grid": grid, "dt": dt}
+            if _selected(entry, values, quick):
+                out.append(Run(case, entry["solver"], grid, float(dt), opts,
+                               tuple(entry.get("tags", ()))))  # fmt: skip
     return out
 
 
-# the paper's CPU-time claims of section 5.1, S0 over 5 revolutions
-PAPER_CPU = [
-    {"solver": "fdm-fixed", "grid": "36", "dt": 5e-6, "paper_cpu_s": 41.0},
-    {"solver": "fdm-variable", "grid": "14,14", "dt": 5e-6, "paper_cpu_s": 406.0},
-    {"solver": "fem", "grid": "3,3", "dt": 5e-5, "paper_cpu_s": 569.0},
-]
+def figures() -> dict[str, list[Run]]:
+    return {f["title"]: [parse_run(r) for r in f["runs"]] for f in _document()["figures"]}
 
-# the runs whose tip histories the report draws in the layout of the paper's figures
-FIGURES = {
-    "Fig. 5a: fixed grid, k = 5e-6 s": [Run("S0", "fdm-fixed", g, 5e-6, "paper")
-                                        for g in ("12", "24", "36")],
-    "Fig. 5c: fixed grid as printed, (29) violated": [
-        Run("S0", "fdm-fixed", g, 5e-6, "paper", STRICT) for g in ("10", "37")],
-    "Fig. 5d: fixed grid, mu_f violated": [Run("S0", "fdm-fixed", "38", 5e-6, "paper"),
-                                           Run("S0", "fdm-fixed", "60", 2e-6, "paper")],
-    "Fig. 6a: variable grid, k = 5e-6 s": [Run("S0", "fdm-variable", g, 5e-6, "paper")
-                                          for g in ("3,3", "6,6", "14,14")],
-    "Fig. 6c: variable grid, mu_v violated": [Run("S0", "fdm-variable", g, 5e-6, "paper")
-                                             for g in ("23,3", "3,15")],
-    "Figs. 7a, 8a: with the rigid link and slider": [
-        Run("S1", "fdm-fixed", "36", 5e-6, "paper"),
-        Run("S1", "fdm-variable", "14,14", 5e-6, "paper")],
-    "Fig. 9: large crank, variable grid": [Run("L0", "fdm-variable", "4,6", 2e-6, "paper"),
-                                           Run("L0", "fdm-variable", "12,19", 2e-7, "paper")],
-}  # fmt: skip
-SPECTRA = {
-    "Fig. 10: small crank": Run("S0", "fdm-variable", "14,14", 5e-6, "paper"),
-    "Fig. 11: large crank": Run("L0", "fdm-variable", "12,19", 2e-7, "paper"),
-}
+
+def spectra() -> dict[str, Run]:
+    return {title: parse_run(r) for title, r in _document()["spectra"].items()}
+
+
+def paper_cpu() -> dict[Run, float]:
+    return {parse_run(r): float(s) for r, s in _document()["paper_cpu"].items()}
+
+
+def representative() -> dict[str, Run]:
+    return {name: parse_run(r) for name, r in _document()["representative"].items()}
+
+
+def default_solvers() -> list[str]:
+    """The solvers of the built-in matrix: those this project ships, where installed."""
+    from .peers.exudyn_ancf import available
+
+    names = ["fdm-fixed", "fdm-variable", "fem", "galerkin"]
+    return names + (["exudyn"] if available() else [])

@@ -244,16 +244,30 @@ STUDIES = {
 }
 
 
-def studies(out: Path, quick: bool, version: str) -> dict[str, Path]:
-    """Floquet charts for the report, cached per project version as CSV files."""
+def study_key(case: str, solver: str, grid: str, param: str) -> str:
+    """A Floquet study's identity: the case's values, the solver's code, grid, the swept
+    parameter, and the source of this module and the Floquet code it runs."""
+    from .identity import case_digest, code_digest, digest, source_closure
+
+    return digest(case_digest(load_case(case)), code_digest(solver), grid, param,
+                  source_closure(__name__))  # fmt: skip
+
+
+def studies(out: Path, quick: bool, fresh_after: float = 0.0) -> dict[str, Path]:
+    """Floquet charts for the report, cached as CSV files named by their identity; a file
+    made before ``fresh_after`` (a time stamp, for ``--refresh``) is made again. Which file
+    is current for each case is recorded in ``out/studies.json``."""
     paths = {}
     for case, (solver, grid, full, coarse) in STUDIES.items():
-        path = out / f"floquet_{case}_{'quick' if quick else 'full'}_{version}.csv"
-        if not path.exists():
-            frame = floquet_chart(case, solver, grid, [coarse if quick else full])
+        param = coarse if quick else full
+        path = out / f"floquet_{case}_{study_key(case, solver, grid, param)}.csv"
+        if not path.exists() or path.stat().st_mtime < fresh_after:
+            frame = floquet_chart(case, solver, grid, [param])
             frame.insert(0, "case", case)
             frame.insert(1, "solver", solver)
             frame.insert(2, "grid", grid)
             atomic_write(path, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
         paths[case] = path
+    text = json.dumps({case: p.name for case, p in paths.items()}, indent=1)
+    atomic_write(out / "studies.json", lambda tmp: tmp.write_text(text))
     return paths

@@ -22,16 +22,24 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from benchmarks.cases import load_case  # noqa: E402
-from benchmarks.harness import load_results  # noqa: E402
+from benchmarks import matrix, store  # noqa: E402
 from benchmarks.io import atomic_write  # noqa: E402
-from benchmarks.matrix import FIGURES, PAPER_CPU, SPECTRA, Run  # noqa: E402
+from benchmarks.matrix import Run  # noqa: E402
 from solvers.signal import spectrum  # noqa: E402
 
-SOLVERS = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
-TARGETS = (1e-2, 1e-3)
+KNOWN_ORDER = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
 SECTIONS = ("work-precision", "time-to-accuracy", "paper-cpu", "stability", "histories",
-            "spectra", "scaling", "peer", "crank-speed")  # fmt: skip
+            "spectra", "scaling", "peer", "crank-speed", "over-commits")  # fmt: skip
+
+
+def solvers_in(frame: pd.DataFrame) -> list[str]:
+    """The solvers present, the built-in ones first in their usual order, then plug-ins."""
+    present = list(dict.fromkeys(frame["solver"])) if not frame.empty else []
+    return [s for s in KNOWN_ORDER if s in present] + sorted(set(present) - set(KNOWN_ORDER))
+
+
+def tagged(frame: pd.DataFrame, tag: str) -> pd.Series:
+    return frame["tags"].fillna("").str.split().apply(lambda t: tag in t)
 
 
 def _png(fig) -> str:
@@ -59,14 +67,15 @@ def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
 
 
 def _floor(frame: pd.DataFrame) -> pd.Series:
-    """The smallest error a run may claim: 10 times its case's reference error."""
-    return 10.0 * frame["ref_err"]
+    """The smallest error a run may claim: a multiple of its case's reference error."""
+    from benchmarks.harness import FLOOR
+
+    return FLOOR * frame["ref_err"]
 
 
 def completed(frame: pd.DataFrame) -> pd.DataFrame:
-    ok = frame[frame["status"] == "completed"].copy()
-    ok["err_claim"] = np.maximum(ok["err_max_rel"], _floor(ok))
-    return ok
+    """Runs that reached the end, with ``err_claim`` the error they may claim."""
+    return frame[frame["status"] == "completed"].copy()
 
 
 def pareto(s: pd.DataFrame) -> pd.DataFrame:
@@ -76,21 +85,27 @@ def pareto(s: pd.DataFrame) -> pd.DataFrame:
 
 
 def work_precision_figure(ok: pd.DataFrame, case: str):
-    fig, ax = plt.subplots(figsize=(6, 4.2))
-    sub = ok[(ok["case"] == case) & (ok["options"] == "")]
-    for solver in SOLVERS:
+    """Every search point of the case (dots) and the paper's settings (crosses); lines join
+    each solver's Pareto front of the search points."""
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    sub = ok[ok["case"] == case]
+    for solver in solvers_in(sub):
         s = sub[sub["solver"] == solver]
-        if s.empty:
-            continue
-        front = pareto(s)
-        line = ax.loglog(front["cpu_s_min"], front["err_claim"], "-", label=solver)[0]
-        ax.loglog(s["cpu_s_min"], s["err_claim"], "o", color=line.get_color(), ms=4)
+        found = s[tagged(s, "search")]
+        line = ax.loglog([], [], "-", label=solver)[0]
+        if not found.empty:
+            front = pareto(found)
+            ax.loglog(front["cpu_s_min"], front["err_claim"], "-", color=line.get_color())
+            ax.loglog(found["cpu_s_min"], found["err_claim"], "o", color=line.get_color(),
+                      ms=2.5, alpha=0.5)  # fmt: skip
+        paper = s[tagged(s, "paper") & (s["options"] == "")]
+        ax.loglog(paper["cpu_s_min"], paper["err_claim"], "x", color=line.get_color(), ms=6)
     if not sub.empty:
         ax.axhline(_floor(sub).min(), color="grey", lw=0.8, ls=":",
-                   label="10 x reference error")  # fmt: skip
+                   label="reference error floor")  # fmt: skip
     ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
     ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
-    ax.set_title(f"{case}: work-precision, 5 revolutions (lines: best so far)")
+    ax.set_title(f"{case}: work-precision, 5 revolutions (dots: search, x: paper's settings)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return fig
@@ -102,56 +117,52 @@ def work_precision(frame: pd.DataFrame) -> str:
                    for case in sorted(ok["case"].unique()))  # fmt: skip
 
 
-def time_to_accuracy(frame: pd.DataFrame) -> pd.DataFrame:
-    """Per case, solver and target: the cheapest run within the target, its CPU time and its
-    ratio to the fastest solver for that target."""
+def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
+    """Per case, target and solver: the cheapest search point within the target, its CPU
+    time and its ratio to the fastest solver, with what the search covered."""
     ok = completed(frame)
-    ok = ok[ok["options"] == ""]
+    ok = ok[tagged(ok, "search")]
     rows = []
-    present = [x for x in SOLVERS if x in set(ok["solver"])]
-    for case in sorted(ok["case"].unique()):
-        for target in TARGETS:
-            best = []
-            for solver in present:
-                s = ok[(ok["case"] == case) & (ok["solver"] == solver)
-                       & (ok["err_claim"] <= target)]  # fmt: skip
-                if s.empty:
-                    rows.append({"case": case, "target": target, "solver": solver,
-                                 "grid": "not reached", "dt": np.nan, "err_max_rel": np.nan,
-                                 "cpu_s_min": np.nan})  # fmt: skip
-                    continue
-                r = s.sort_values("cpu_s_min").iloc[0]
-                best.append(r["cpu_s_min"])
-                rows.append({"case": case, "target": target, "solver": solver, "grid": r["grid"],
-                             "dt": r["dt"], "err_max_rel": r["err_claim"],
-                             "cpu_s_min": r["cpu_s_min"]})  # fmt: skip
-            fastest = min(best) if best else np.nan
-            for row in rows:
-                if row["case"] == case and row["target"] == target:
-                    row["ratio_to_fastest"] = row["cpu_s_min"] / fastest
-    return pd.DataFrame(rows)
+    for (case, target), group in searched.groupby(["case", "target"], sort=True):
+        for solver in solvers_in(group):
+            space = group[group["solver"] == solver].iloc[0]
+            s = ok[(ok["case"] == case) & (ok["solver"] == solver) & (ok["err_claim"] <= target)]
+            row = {"case": case, "target": target, "solver": solver, "grid": "not reached",
+                   "dt": np.nan, "options": "", "err_claim": np.nan, "cpu_s_min": np.nan,
+                   "searched_runs": space["points"], "grids": space["grids_evaluated"],
+                   "dt_range": space["dt_range"], "max_run_s": space["max_run_s"]}  # fmt: skip
+            if not s.empty:
+                best = s.sort_values("cpu_s_min").iloc[0]
+                row.update(grid=best["grid"], dt=best["dt"], options=best["options"],
+                           err_claim=best["err_claim"], cpu_s_min=best["cpu_s_min"])
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    if not table.empty:
+        fastest = table.groupby(["case", "target"])["cpu_s_min"].transform("min")
+        table.insert(8, "x_fastest", table["cpu_s_min"] / fastest)
+    return table
 
 
 def paper_cpu(frame: pd.DataFrame) -> pd.DataFrame:
     ok = completed(frame)
     s0 = ok[(ok["case"] == "S0") & (ok["options"] == "")]
     rows = []
-    for claim in PAPER_CPU:
-        r = s0[(s0["solver"] == claim["solver"]) & (s0["grid"] == claim["grid"])
-               & np.isclose(s0["dt"], claim["dt"])]  # fmt: skip
+    for claim, paper_s in matrix.paper_cpu().items():
+        r = s0[s0["run"] == claim.setting]
         if r.empty:
             continue
         r = r.iloc[0]
-        # at equal error: the cheapest run of the same solver reaching this run's error
-        rows.append({"solver": claim["solver"], "setting": f"{claim['grid']} @ {claim['dt']:g} s",
-                     "paper_cpu_s": claim["paper_cpu_s"], "our_cpu_s": r["cpu_s_min"],
-                     "speedup": claim["paper_cpu_s"] / r["cpu_s_min"],
+        rows.append({"solver": claim.solver, "setting": f"{claim.grid} @ {claim.dt:g} s",
+                     "paper_cpu_s": paper_s, "our_cpu_s": r["cpu_s_min"],
+                     "speedup": paper_s / r["cpu_s_min"],
                      "our_err_max_rel": r["err_claim"]})  # fmt: skip
     table = pd.DataFrame(rows)
     if not table.empty:
+        # at equal error: the cheapest search point of each solver reaching the worst of them
         target = table["our_err_max_rel"].max()
-        for solver in SOLVERS:
-            s = s0[(s0["solver"] == solver) & (s0["err_claim"] <= target)]
+        found = s0[tagged(s0, "search")]
+        for solver in solvers_in(found):
+            s = found[(found["solver"] == solver) & (found["err_claim"] <= target)]
             if not s.empty:
                 best = s.sort_values("cpu_s_min").iloc[0]
                 table.loc[len(table)] = {
@@ -164,8 +175,10 @@ def paper_cpu(frame: pd.DataFrame) -> pd.DataFrame:
 
 def stability(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
     """Tables 1 and 2 with the paper's verdict, our prediction and what the run did."""
-    paper = frame[(frame["case"] == "S0") & (frame["tag"] == "paper")
+    paper = frame[(frame["case"] == "S0") & tagged(frame, "paper")
                   & frame["solver"].isin(["fdm-fixed", "fdm-variable"])].copy()  # fmt: skip
+    if paper.empty:
+        return pd.DataFrame(), pd.Series(dtype=bool)
     crit = [c for c in ("crit_mu_f", "check_geometry_ok", "crit_mu_v1", "crit_mu_v2")
             if c in paper]  # fmt: skip
     table = paper[["solver", "options", "grid", "dt", *crit, "predicted_stable",
@@ -190,19 +203,16 @@ def _paper_verdict(row) -> bool:
 
 
 def _history(out: Path, frame: pd.DataFrame, run: Run):
-    row = frame[frame["key"] == run.key]
-    if row.empty:
+    row = frame[frame["run"] == run.setting]
+    if row.empty or not row.iloc[0]["history"]:
         return None, None
-    path = out / row.iloc[0]["history"]
-    if not path.exists():
-        return None, None
-    data = np.load(path)
-    return data, row.iloc[0]
+    data = store.load_npz(out / row.iloc[0]["history"])
+    return (data, row.iloc[0]) if data is not None else (None, None)
 
 
 def histories(out: Path, frame: pd.DataFrame) -> str:
     parts = []
-    for title, runs in FIGURES.items():
+    for title, runs in matrix.figures().items():
         fig, ax = plt.subplots(figsize=(7, 3.2))
         drawn, unit = 0, ""
         for run in runs:
@@ -229,19 +239,20 @@ def histories(out: Path, frame: pd.DataFrame) -> str:
     return "".join(parts)
 
 
-def spectra(out: Path, frame: pd.DataFrame) -> str:
+def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
     parts = []
-    for title, run in SPECTRA.items():
+    for title, run in matrix.spectra().items():
         data, row = _history(out, frame, run)
         if data is None:
             continue
         f, amp = spectrum(data["t"], data["v"])
-        crank_hz = load_case(run.case).theta_dot / (2 * np.pi)
+        crank_hz = matrix.bench_case(run.case).mech.theta_dot / (2 * np.pi)
         fig, ax = plt.subplots(figsize=(7, 3.2))
         ax.semilogy(f / crank_hz, np.maximum(amp, 1e-12), lw=0.8,
                     label=f"{run.solver} {run.grid}, k = {run.dt:g} s (the paper's setting)")
-        for ref in sorted((out / "cache").glob(f"reference_{run.case}_*.npz"))[-1:]:
-            data_ref = np.load(ref)
+        ref_file = refs.get(run.case, {}).get("file")
+        data_ref = store.load_npz(out / "cache" / ref_file) if ref_file else None
+        if data_ref is not None:
             f_ref, amp_ref = spectrum(data_ref["t"], data_ref["v"])
             ax.semilogy(f_ref / crank_hz, np.maximum(amp_ref, 1e-12), lw=0.6, alpha=0.7,
                         label="converged reference (fem)")  # fmt: skip
@@ -266,11 +277,13 @@ def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     """CPU time per step against the number of unknowns, per solver (S0 ladders)."""
     ok = completed(frame)
     ok = ok[(ok["case"] == "S0") & (ok["options"] == "")].copy()
+    if ok.empty:
+        return "<p>(no S0 runs in this folder)</p>", pd.DataFrame()
     ok["unknowns"] = [unknowns(s, g) for s, g in zip(ok["solver"], ok["grid"], strict=True)]
     ok["cpu_per_step_us"] = ok["cpu_s_min"] / ok["steps"] * 1e6
     fig, ax = plt.subplots(figsize=(6, 4))
     rows = []
-    for solver in SOLVERS:
+    for solver in solvers_in(ok):
         s = ok[ok["solver"] == solver].groupby("unknowns")["cpu_per_step_us"].min()
         if s.size < 2:
             continue
@@ -293,46 +306,79 @@ table.t td,table.t th{border:1px solid #ccc;padding:2px 6px;text-align:right}
 td.bad{background:#fdd}img{max-width:100%}h2{border-bottom:1px solid #ccc}"""
 
 
+def _markdown(table: pd.DataFrame) -> str:
+    lines = ["| case | target | solver | grid | dt [s] | error | CPU [ms] | x fastest | searched |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in table.itertuples():
+        if r.grid == "not reached":
+            cells = f"not reached | | | | | {r.searched_runs} runs, grids {r.grids}"
+        else:
+            cells = (f"{r.grid} | {r.dt:.3g} | {r.err_claim:.2g} | {r.cpu_s_min * 1e3:.3g} | "
+                     f"{r.x_fastest:.2f} | {r.searched_runs} runs, grids {r.grids}")
+        lines.append(f"| {r.case} | {r.target:.2%} | {r.solver} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def conclusions(table: pd.DataFrame) -> str:
+    """The README's findings, as sentences generated from the time-to-accuracy table."""
+    out = []
+    for (case, target), g in table.groupby(["case", "target"], sort=True):
+        ok = g.dropna(subset=["cpu_s_min"]).sort_values("cpu_s_min")
+        missed = ", ".join(g[g["cpu_s_min"].isna()]["solver"]) or "none"
+        if ok.empty:
+            out.append(f"* {case}, {target:.2%}: no solver reached it within the budget.")
+            continue
+        first = ok.iloc[0]
+        rest = "; ".join(f"{r.solver} x{r.x_fastest:.1f}" for r in ok.iloc[1:].itertuples())
+        out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid} at "
+                   f"dt = {first.dt:.3g} s, {first.cpu_s_min * 1e3:.3g} ms); "
+                   f"{rest or 'no other solver reached it'}; not reached: {missed}.")
+    return "\n".join(out) + "\n"
+
+
+def _latest_studies(out: Path) -> dict[str, Path]:
+    path = out / "studies.json"
+    try:
+        names = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {case: out / name for case, name in names.items() if (out / name).exists()}
+
+
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
-    """The README's excerpts: S0's work-precision figure, the time-to-accuracy table and
-    S0's Floquet chart, from the results in ``out``."""
+    """The README's excerpts: S0's work-precision figure, the time-to-accuracy table, the
+    generated conclusions and S0's Floquet chart, from the results in ``out``."""
     folder.mkdir(parents=True, exist_ok=True)
     fig = work_precision_figure(completed(frame), "S0")
+
     def save(tmp: Path) -> None:
         fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
 
     atomic_write(folder / "work_precision_S0.png", save)
     plt.close(fig)
-    table = time_to_accuracy(frame)
-    table = table[table["grid"] != "not reached"]
-    lines = ["| case | target | solver | grid | dt [s] | error | CPU [ms] | x fastest |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for r in table.itertuples():
-        lines.append(f"| {r.case} | {r.target:.1%} | {r.solver} | {r.grid} | {r.dt:g} | "
-                     f"{r.err_max_rel:.2g} | {r.cpu_s_min * 1e3:.3g} | {r.ratio_to_fastest:.2f} |")
-    text = "\n".join(lines) + "\n"
+    table = time_to_accuracy(frame, store.read_results(out / "search.csv"))
+    text = _markdown(table)
     atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
-    files = sorted(out.glob("floquet_S0_*.csv"), key=lambda p: p.stat().st_mtime)
-    if files:
+    found = conclusions(table)
+    atomic_write(folder / "conclusions.md", lambda tmp: tmp.write_text(found))
+    study = _latest_studies(out).get("S0")
+    if study is not None:
         from benchmarks.sweep import draw_chart
 
-        chart = pd.read_csv(files[-1]).drop(columns=["case", "solver", "grid"])
+        chart = pd.read_csv(study).drop(columns=["case", "solver", "grid"])
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
 
 
 def crank_speed(out: Path) -> str:
-    """The Floquet charts the harness computed (the newest file per case)."""
+    """The Floquet charts of the harness's current studies (``studies.json``)."""
     from benchmarks.sweep import chart_figure
 
     parts = []
-    for case in ("S0", "L0"):
-        files = sorted(out.glob(f"floquet_{case}_*.csv"), key=lambda p: p.stat().st_mtime)
-        if not files:
-            continue
-        frame = pd.read_csv(files[-1])
+    for case, path in _latest_studies(out).items():
+        frame = pd.read_csv(path)
         solver, grid = frame["solver"].iloc[0], frame["grid"].iloc[0]
         chart = frame.drop(columns=["case", "solver", "grid"])
-        unit = load_case(case).length_unit
+        unit = matrix.bench_case(case).mech.length_unit
         worst = chart["spectral_radius"].max()
         parts.append(f"<h3>{case}: {solver} {grid}, {len(chart)} crank speeds, largest spectral "
                      f"radius {worst:.4f}</h3>"
@@ -341,10 +387,39 @@ def crank_speed(out: Path) -> str:
     return "".join(parts) or "<p>(no Floquet studies in this output folder)</p>"
 
 
+def over_commits(out: Path) -> str:
+    """Each solver's representative run against the commits of ``history.parquet``."""
+    hist = store.read_results(out / "history.parquet")
+    if hist.empty:
+        return "<p>(no history in this output folder)</p>"
+    order = hist.groupby("bench_label")["bench_time"].min().sort_values().index.tolist()
+    fig, ax = plt.subplots(figsize=(7.5, 3.5))
+    drawn = 0
+    for solver, run in matrix.representative().items():
+        s = hist[hist["run"] == run.setting].drop_duplicates("bench_label", keep="last")
+        if s.empty:
+            continue
+        x = [order.index(b) for b in s["bench_label"]]
+        ax.plot(x, s["cpu_s_min"] * 1e3, "o-", label=f"{solver}: {run.setting}")
+        drawn += 1
+    if not drawn:
+        plt.close(fig)
+        return "<p>(no representative runs in the history)</p>"
+    ax.set_xticks(range(len(order)), [b[:10] + ("*" if "dirty" in b else "") for b in order],
+                  rotation=30, fontsize=7)  # fmt: skip
+    ax.set_ylabel("CPU time [ms], minimum of repeats")
+    ax.set_xlabel("commit (* uncommitted changes)")
+    ax.set_title("Representative runs over commits")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _png(fig)
+
+
 def build(out: Path, export_to: Path | None = None) -> Path:
     """Write ``out/index.html`` from ``out/results.csv`` and the stored histories (and the
     README's excerpts to ``export_to``)."""
-    frame = load_results(out)
+    frame = store.load_results(out)
+    searched = store.read_results(out / "search.csv")
     if export_to is not None:
         export(frame, out, export_to)
     ref_path = out / "references.json"
@@ -353,15 +428,24 @@ def build(out: Path, export_to: Path | None = None) -> Path:
     stab, flags = stability(frame)
     scale_fig, scale_table = scaling(frame)
     ref_table = pd.DataFrame([{"case": c, "reference": " vs ".join(v["settings"]),
-                               "estimated_error": v["err"]} for c, v in refs.items()])  # fmt: skip
+                               "sample_dt": v["sample_dt"], "estimated_error": v["err"]}
+                              for c, v in refs.items()])  # fmt: skip
     v = frame.iloc[0] if not frame.empty else {}
+    space = ("<p>The search (<code>benchmarks/search.py</code>): for each case, solver and "
+             "target, every grid of the solver's ladder (<code>Solver.search_grids</code>) in "
+             "turn, steps dt = sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the "
+             "largest the scheme admits, halved until the target is met, then bisected; a "
+             "grid is left when the step stops mattering, and the walk ends when a run would "
+             "cost more than the best so far or than the budget per run. The table says how "
+             "many runs each search evaluated, over which grids and steps.</p>")
     sections = {
         "work-precision": ("1. Work-precision", "<p>Maximum error of v(L, t) over 5 revolutions "
                            "against the reference, relative to max |v_ref|, against the solve's "
-                           "CPU time (minimum of repeats). Errors below 10 times the reference's "
-                           "estimated error are drawn at that floor.</p>"
+                           "CPU time (minimum of repeats). Errors below the floor (a multiple of "
+                           "the reference's estimated error) are drawn at the floor.</p>"
                            + _table(ref_table) + work_precision(frame)),
-        "time-to-accuracy": ("2. Time to accuracy", _table(time_to_accuracy(frame))),
+        "time-to-accuracy": ("2. Time to accuracy: the cheapest run found by search",
+                             space + _table(time_to_accuracy(frame, searched))),
         "paper-cpu": ("3. The paper's CPU-time claims", "<p>Section 5.1 reports 41 s, 406 s and "
                       "569 s for these S0 runs; ours are the solve's CPU time on this machine, "
                       "and the last rows compare at equal measured error.</p>"
@@ -370,7 +454,7 @@ def build(out: Path, export_to: Path | None = None) -> Path:
                       "observed over 5 revolutions; rows where prediction, paper and "
                       "observation disagree are highlighted.</p>" + _table(stab, flags)),
         "histories": ("5. Tip deflection, Figs. 5-9", histories(out, frame)),
-        "spectra": ("5b. Tip spectra, Figs. 10-11", spectra(out, frame)),
+        "spectra": ("5b. Tip spectra, Figs. 10-11", spectra(out, frame, refs)),
         "scaling": ("6. Cost scaling", scale_fig + _table(scale_table)),
         "peer": ("7. The peer tool (Exudyn)", _table(peer_rows[["case", "grid", "dt", "status",
                  "cpu_s_min", "err_max_rel"]]) if not peer_rows.empty else
@@ -381,9 +465,15 @@ def build(out: Path, export_to: Path | None = None) -> Path:
                         "(above 1: parametric resonance) and the amplitude of the periodic "
                         "forced response found by shooting, against the crank speed.</p>"
                         + crank_speed(out)),
+        "over-commits": ("9. Timing over commits", "<p>Each solver's representative run in "
+                         "every bench recorded in <code>history.parquet</code> "
+                         "(<code>qrbench compare OLD NEW</code> lists every run).</p>"
+                         + over_commits(out)),
     }  # fmt: skip
-    meta = (f"project {html.escape(str(v.get('version', '?')))}, numpy {v.get('numpy', '?')}, "
-            f"numba {v.get('numba', '?')}, Python {v.get('python', '?')}; {len(frame)} runs")
+    esc = {k: html.escape(str(v.get(k, "?"))) for k in ("version", "commit", "machine")}
+    meta = (f"project {esc['version']}, commit {esc['commit'][:10]}, {esc['machine']}, "
+            f"numpy {v.get('numpy', '?')}, numba {v.get('numba', '?')}, Python "
+            f"{v.get('python', '?')}; {len(frame)} runs")
     body = "".join(f'<h2 id="{k}">{html.escape(t)}</h2>{c}' for k, (t, c) in sections.items())
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>qrbench report</title>"
             f"<style>{CSS}</style></head><body><h1>qrbench: four methods on the flexible "

@@ -1,9 +1,11 @@
 """The one solver interface, and the registry that finds solvers by name.
 
-A method subclasses ``Solver``, declares its grid and options as class data, and fills three
-hooks: ``check_grid`` (which grids the scheme can represent at all), ``stability`` (its own
-predicted stability) and ``integrate`` (the time loop). Everything shared, from step
-counting and sampling to CPU timing, divergence flags and NaN trimming, lives here once.
+A method subclasses ``Solver``, declares its grid and options as class data, and fills two
+hooks: ``stability`` (its own predicted stability) and ``integrate`` (the time loop). Two
+more have defaults built from the class data: ``setup`` (one-off work before the timed loop)
+and ``search_grids`` (the ladder of grids the benchmark's cost-frontier search walks).
+Everything shared, from step counting and sampling to CPU timing, divergence flags and NaN
+trimming, lives here once.
 Solvers are found through the ``qrbench.solvers`` entry-point group, so a package outside
 this repository adds one by declaring an entry point.
 """
@@ -96,6 +98,12 @@ class Solver(ABC):
     min_grid: ClassVar[Grid]
     max_grid_default: ClassVar[int] = 40  # planner bound per grid integer
     options: ClassVar[dict[str, object]] = {}  # option name -> default (its type is enforced)
+    # the cost-frontier search: option values it tries as a further axis (name -> values),
+    # the largest grid integer its ladder reaches (default max_grid_default), and
+    # distributions whose version is part of the solver's identity (e.g. a wrapped tool)
+    search_options: ClassVar[dict[str, tuple]] = {}
+    search_max: ClassVar[int | None] = None
+    depends_on: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, **options):
         unknown = sorted(set(options) - set(self.options))
@@ -138,6 +146,29 @@ class Solver(ABC):
         top = max_grid or cls.max_grid_default
         ranges = [range(low, max(low, top) + 1) for low in cls.min_grid]
         return itertools.product(*ranges)
+
+    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
+        """Relative sizes of the grid integers along the search ladder (default: equal).
+        Methods with one integer per region return the regions' lengths."""
+        return (1.0,) * len(self.grid_fields)
+
+    def search_grids(self, mech: Mechanism) -> list[Grid]:
+        """The grids the cost-frontier search walks, coarsest first: the total size grows by
+        about 1.25 per rung from ``min_grid``, split as ``grid_weights``, up to
+        ``search_max`` (default ``max_grid_default``) in the largest integer."""
+        top = self.search_max or self.max_grid_default
+        weights = np.asarray(self.grid_weights(mech), float)
+        weights = weights / weights.max()
+        low = np.asarray(self.min_grid)
+        out: list[Grid] = []
+        scale = float(max(low / weights))
+        while True:
+            grid = tuple(int(g) for g in np.maximum(low, np.round(scale * weights)))
+            if max(grid) > top:
+                return out
+            if not out or grid != out[-1]:
+                out.append(grid)
+            scale = max(scale * 1.25, scale + 1.0)
 
     # ---- hooks -------------------------------------------------------------------------
     @abstractmethod

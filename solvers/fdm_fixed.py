@@ -186,6 +186,7 @@ class FixedGrid(Solver):
     grid_help = "'N_f' (intervals over L, e.g. '36')"
     min_grid = (5,)
     max_grid_default = 70
+    search_max = 300
     options = {"strict_geometry": False}
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:

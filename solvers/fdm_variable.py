@@ -151,6 +151,10 @@ class VariableGrid(Solver):
     grid_help = "'n,m' (intervals in regions 1 and 2, e.g. '14,14')"
     min_grid = (2, 2)
     max_grid_default = 40
+    search_max = 200
+
+    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
+        return mech.mean_regions
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths."""

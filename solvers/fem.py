@@ -296,6 +296,10 @@ class MovingNodeFEM(Solver):
     grid_help = "'n1,n2' (elements in regions 1 and 2, e.g. '3,3')"
     min_grid = (1, 1)
     max_grid_default = 12
+    search_max = 48
+
+    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
+        return mech.mean_regions
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Average acceleration is unconditionally stable for frozen coefficients; the

@@ -95,6 +95,11 @@ class Mechanism:
         return math.asin(self.r / self.H)
 
     @property
+    def mean_regions(self) -> tuple[float, float]:
+        """Lengths of the regions O-J and J-B with the joint at its mean position x1 = H."""
+        return self.H, self.L - self.H
+
+    @property
     def period(self) -> float:
         """One crank revolution 2 pi / theta_dot [s]; infinite for a frozen crank."""
         return math.inf if self.theta_dot == 0.0 else 2.0 * math.pi / self.theta_dot

@@ -35,6 +35,8 @@ from solvers.base import Raw, Solver, Verdict
 from solvers.kinematics import kinematics
 from solvers.overhang import quasi_static
 
+GAIN = 1.0  # a constant the tests edit, as a developer edits a solver
+
 
 class QuasiStatic(Solver):
     name = "quasi-static"
@@ -42,14 +44,17 @@ class QuasiStatic(Solver):
     grid_help = "'points' (any positive integer; unused)"
     min_grid = (1,)
     max_grid_default = 3
+    options = {"scale": 1.0}
+    search_options = {}
 
     def stability(self, mech, grid, dt):
         return Verdict(stable=True, criteria={}, dt_max=math.inf)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
         kin = kinematics(mech, sample_steps * dt)
-        tip = np.array([quasi_static(mech, x1, a, np.array([mech.L]))[0]
-                        for x1, a in zip(kin.x1, kin.phi_tt)])
+        tip = GAIN * self.opts["scale"] * np.array(
+            [quasi_static(mech, x1, a, np.array([mech.L]))[0]
+             for x1, a in zip(kin.x1, kin.phi_tt)])
         return Raw(tip, np.zeros((0, 1)), np.zeros((0, 1)), n_steps, False)
 '''
 
@@ -65,6 +70,7 @@ def plugin_solver(tmp_path, monkeypatch):
         "[qrbench.solvers]\nquasi-static = qr_plugin:QuasiStatic\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # for qrbench run as a subprocess
     importlib.invalidate_caches()
     yield "quasi-static"
     sys.modules.pop("qr_plugin", None)  # entry points themselves are re-read on every call

@@ -1,80 +1,198 @@
-"""The harness and its report: rows, resume after an interruption, the self-contained page,
-and the timing-regression check failing on an injected slowdown."""
+"""The harness as a user drives it, through ``qrbench`` in subprocesses: a plug-in solver and
+a user's case file benchmarked with their own reference; rows recomputed exactly when what
+determines them changes (solver code, case values, settings); one writer per folder, no
+row lost or measured twice by concurrent benches, no lock left by a killed one; the report;
+``qrbench compare``; and the timing-regression check failing on an injected slowdown."""
 
 from __future__ import annotations
 
+import json
+import os
 import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
-from benchmarks import check, harness, sweep
-from benchmarks.matrix import Run
-from reports.build import SECTIONS, build
+from benchmarks import check, matrix
+from benchmarks.cases import case_path
+from reports.build import SECTIONS
 
-SMALL = [
-    Run("S0", "fdm-fixed", "36", 5e-6, "paper"),
-    Run("S0", "fdm-fixed", "38", 5e-6, "paper"),  # predicted unstable, forced: diverges
-    Run("S0", "fdm-variable", "14,14", 5e-6, "paper"),
-    Run("S0", "fem", "3,3", 5e-5, "paper"),
-    Run("S0", "galerkin", "2", 5e-5),
-]
+CASE = case_path("S0").read_text().replace("theta_dot = 100.0", "theta_dot = 300.0")
+
+
+def qrbench(*args, wait=True, **kw):
+    cmd = [sys.executable, "-m", "benchmarks.cli", *args]
+    if not wait:
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True, **kw)  # fmt: skip
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
+
+
+def counts(stdout: str) -> tuple[int, int]:
+    m = re.search(r"(\d+) runs \((\d+) measured", stdout)
+    assert m, stdout
+    return int(m.group(1)), int(m.group(2))
 
 
 @pytest.fixture
-def cheap_reference(monkeypatch):
-    monkeypatch.setitem(harness.REFERENCE, "S0", (Run("S0", "fem", "4,3", 2e-5),
-                                                  Run("S0", "fem", "6,4", 1e-5)))  # fmt: skip
-    monkeypatch.setattr(harness, "MIN_TOTAL_S", 0.0)
+def user_case(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(CASE)
+    return path
 
 
-def test_rows_resume_and_report(tmp_path, cheap_reference, monkeypatch):
-    real = harness.measure
+def bench(out, case, *extra):
+    done = qrbench("bench", "--quick", "--case", str(case), "--solver", "quasi-static",
+                   "--solver", "fem", "--out", str(out), *extra)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done
 
-    def interrupted(run, out):
-        if run.solver == "galerkin":
-            raise RuntimeError("interrupted")
-        return real(run, out)
 
-    monkeypatch.setattr(harness, "measure", interrupted)
-    with pytest.raises(RuntimeError, match="interrupted"):
-        harness.run_matrix(tmp_path, workers=1, matrix=SMALL)
-    first = pd.read_csv(tmp_path / "results.csv")
-    assert 1 <= len(first) <= 4 and "galerkin" not in set(first["solver"])
+def results(out) -> pd.DataFrame:
+    return pd.read_csv(out / "results.csv", dtype={"grid": str})
 
-    monkeypatch.setattr(harness, "measure", real)
-    frame = harness.run_matrix(tmp_path, workers=1, matrix=SMALL)
-    assert sorted(frame["key"]) == sorted(r.key for r in SMALL)  # each run exactly once
-    again = frame.set_index("key").loc[first["key"]]
-    assert (again["cpu_s_min"].to_numpy() == first["cpu_s_min"].to_numpy()).all()  # not rerun
 
-    for col in ("case", "solver", "grid", "dt", "steps", "status", "t_diverged",
-                "predicted_stable", "observed_stable", "cpu_s_min", "cpu_s_median", "cpu_s_max",
-                "repeats", "compile_s", "err_max_rel", "err_rms_rel", "peak_rss_mb", "version",
-                "numpy", "numba", "python"):  # fmt: skip
-        assert col in frame, col
-    div = frame[frame["grid"] == "38"].iloc[0]
-    assert div["status"] == "diverged"
-    assert not div["predicted_stable"] and not div["observed_stable"]
-    ok = frame[frame["status"] == "completed"]
-    assert (ok["err_max_rel"] > 0).all() and (ok["repeats"] >= harness.MIN_REPEATS).all()
-    assert (ok["cpu_s_min"] <= ok["cpu_s_median"]).all()
-
-    study = sweep.floquet_chart("S0", "galerkin", "2", ["theta_dot=100:300:100"])
-    for i, (col, value) in enumerate((("case", "S0"), ("solver", "galerkin"), ("grid", "2"))):
-        study.insert(i, col, value)
-    study.to_csv(tmp_path / "floquet_S0_test.csv", index=False)
-    page = build(tmp_path).read_text()
+def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
+    plugin_solver, user_case, tmp_path
+):
+    out = tmp_path / "out"
+    first = bench(out, user_case)
+    rows = results(out)
+    total, measured = counts(first.stdout)
+    assert measured == total == len(rows)
+    assert set(rows["case"]) == {"mine"} and set(rows["solver"]) == {"quasi-static", "fem"}
+    refs = json.loads((out / "references.json").read_text())
+    assert set(refs) == {"mine"} and refs["mine"]["err"] > 0
+    plug = rows[rows["solver"] == "quasi-static"]
+    assert (plug["err_max_rel"] > 0).all() and (plug["tags"] == "search").all()
+    assert (rows["ref_err"] == refs["mine"]["err"]).all()
+    page = (out / "index.html").read_text()
+    assert "quasi-static" in page and "mine" in page
     for section in SECTIONS:
         assert f'id="{section}"' in page, section
-    chunks = re.split(r'<h2 id="', page)[1:]
-    for chunk in chunks:
-        name = chunk.split('"')[0]
-        if name != "peer":
-            assert "<img" in chunk or "<table" in chunk, name
-    assert page.count("<img") >= 5 and page.count("<table") >= 4
     assert not re.search(r'(src|href)\s*=\s*["\']?(https?:|//)', page)
-    assert "<script" not in page and "@import" not in page
+
+    # nothing changed: nothing measured, the same rows
+    again = bench(out, user_case)
+    assert counts(again.stdout) == (total, 0)
+    assert results(out)["key"].tolist() == rows["key"].tolist()
+
+    # the plug-in's code changes: its rows and only its rows are measured again
+    module = Path(os.environ["PYTHONPATH"]) / "qr_plugin.py"
+    module.write_text(module.read_text().replace("GAIN = 1.0", "GAIN = 1.01"))
+    edited = bench(out, user_case)
+    now = results(out)
+    assert counts(edited.stdout) == (total, len(plug))
+    new_plug = now[now["solver"] == "quasi-static"]
+    assert not set(new_plug["key"]) & set(rows["key"])  # none of the old rows reported
+    assert new_plug["max_abs_v_tip"].max() == pytest.approx(1.01 * plug["max_abs_v_tip"].max())
+    fem_rows = now[now["solver"] == "fem"].set_index("key")
+    old_fem = rows[rows["solver"] == "fem"].set_index("key")
+    assert (fem_rows.loc[old_fem.index, "measured_at"] == old_fem["measured_at"]).all()
+
+    # the settings change (one more target, a larger budget per run): the runs this adds
+    # are measured, the ones it shares are not
+    full = bench(out, user_case, "--targets", "1e-2,1e-3,3e-4", "--max-run-s", "0.2")
+    wider = results(out)
+    shared = wider[wider["key"].isin(set(now["key"]))].set_index("key")
+    assert counts(full.stdout) == (len(wider), len(wider) - len(shared))
+    assert len(wider) > len(now)
+    assert (shared["measured_at"] == now.set_index("key").loc[shared.index, "measured_at"]).all()
+
+    # the plug-in declares a searched option: a new code identity and a second option value
+    module.write_text(module.read_text().replace("search_options = {}",
+                                                 'search_options = {"scale": (1.0, 2.0)}'))
+    bench(out, user_case)
+    now = results(out)
+    assert set(now[now["solver"] == "quasi-static"]["options"].fillna("")) == {"", "scale=2.0"}
+
+    # the case's values change: everything, reference included, is new
+    user_case.write_text(CASE.replace("theta_dot = 300.0", "theta_dot = 320.0"))
+    moved = bench(out, user_case)
+    final = results(out)
+    assert counts(moved.stdout)[1] == len(final)
+    assert not set(final["key"]) & set(now["key"])
+    assert final["case_digest"].nunique() == 1
+    assert final["case_digest"].iloc[0] not in set(rows["case_digest"])
+    assert len(list((out / "cache").glob("reference_mine_*.npz"))) == 2
+
+    # history keeps every bench's rows; compare reads two folders
+    hist = pd.read_parquet(out / "history.parquet")
+    assert set(hist["key"]) >= set(rows["key"]) | set(final["key"])
+    other = tmp_path / "other"
+    bench(other, user_case)
+    cmp = qrbench("compare", str(out), str(other))
+    assert cmp.returncode == 0, cmp.stderr
+    assert re.search(rf"{len(final)} runs in both: \d+ slower and \d+ faster", cmp.stdout)
+    assert "mine quasi-static" in cmp.stdout
+    label = hist["bench_label"].iloc[-1]
+    by_commit = qrbench("compare", label, str(other), "--history", str(out / "history.parquet"))
+    assert by_commit.returncode == 0, by_commit.stderr
+    bad = qrbench("compare", "nosuchcommit", str(other), "--history", str(out / "history.parquet"))
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_lock(
+    plugin_solver, user_case, tmp_path
+):
+    out = tmp_path / "out"
+    args = ("bench", "--quick", "--case", str(user_case), "--solver", "quasi-static",
+            "--solver", "fem", "--out", str(out))  # fmt: skip
+    a, b = qrbench(*args, wait=False), qrbench(*args, wait=False)
+    outs = [p.communicate(timeout=600) for p in (a, b)]
+    assert a.returncode == b.returncode == 0, [o[1][-1000:] for o in outs]
+    rows = results(out)
+    assert rows["key"].is_unique
+    measured = [counts(o[0])[1] for o in outs]
+    assert sum(measured) == len(rows)  # every row measured exactly once between the two
+    assert any("waiting for another qrbench bench" in o[1] for o in outs)
+
+    # a bench killed mid-run (workers included) leaves the folder usable at once
+    user_case.write_text(CASE.replace("theta_dot = 300.0", "theta_dot = 310.0"))
+    p = qrbench(*args, wait=False)
+    deadline = time.time() + 300
+    before = len(list((out / "rows").glob("*.json")))
+    while len(list((out / "rows").glob("*.json"))) < before + 3 and time.time() < deadline:
+        time.sleep(0.2)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    resumed = qrbench(*args, "--no-wait")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    total, measured = counts(resumed.stdout)
+    assert measured < total  # the rows finished before the kill were kept
+
+
+def test_no_wait_refuses_a_busy_folder_in_one_line(tmp_path):
+    from benchmarks.store import BusyError, exclusive
+
+    with exclusive(tmp_path):
+        done = qrbench("bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out",
+                       str(tmp_path), "--no-wait")  # fmt: skip
+        assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+        assert "another qrbench bench" in done.stderr
+        with pytest.raises(BusyError):
+            with exclusive(tmp_path, wait=False):
+                pass
+
+
+def test_the_matrix_is_consistent():
+    full = {r.setting for r in matrix.fixed_runs()}
+    quick = {r.setting for r in matrix.fixed_runs(quick=True)}
+    assert quick and quick < full
+    named = [r for runs in matrix.figures().values() for r in runs]
+    named += [*matrix.spectra().values(), *matrix.paper_cpu(), *matrix.representative().values()]
+    for run in named:
+        assert run.setting in full, run.setting
+    for run in matrix.fixed_runs():
+        case = matrix.bench_case(run.case)
+        d = case.sample_dt / run.dt
+        assert abs(d - round(d)) < 1e-9, run.setting  # every step divides the sample interval
+    assert [matrix.bench_case(c).sample_dt for c in ("S0", "S1", "L0")] == [5e-4, 5e-4, 2e-4]
 
 
 def test_regression_check_catches_an_injected_slowdown(tmp_path, monkeypatch, capsys):

@@ -41,6 +41,7 @@ class ExudynANCF(Solver):
     grid_help = "'n' (ANCF cable elements over L, e.g. '16')"
     min_grid = (2,)
     max_grid_default = 64
+    depends_on = ("exudyn",)
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Exudyn's implicit generalized-alpha: no step limit of its own."""

@@ -1,0 +1,151 @@
+"""Where benchmark results live in an output folder, and who may write them.
+
+* ``rows/<key>.json``: one measured run, named by its identity digest (``harness.run_key``);
+  ``histories/<key>.npz`` its tip history. A run whose file exists is not measured again; a
+  damaged file is a cache miss.
+* ``results.csv`` / ``results.parquet``: the rows of the latest bench per (case, solver) in
+  this folder, every one checked against the current code and case values.
+* ``history.parquet``: every bench's rows, labelled by the commit they were reported at;
+  rows of earlier commits stay (``qrbench compare`` reads them).
+* ``.lock``: held (``flock``) by the one bench writing the folder. The kernel releases it
+  when the holder exits however it exits, so a killed bench never leaves it stuck.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .io import atomic_write
+
+TEXT_COLUMNS = ("key", "run", "case", "case_digest", "case_source", "solver", "code_digest",
+                "grid", "options", "tags", "units", "status", "reason", "history", "commit",
+                "machine", "version", "bench_label", "error_key")  # fmt: skip
+
+
+class BusyError(RuntimeError):
+    """Another bench holds the folder and the caller asked not to wait."""
+
+
+@contextmanager
+def exclusive(out: Path, wait: bool = True):
+    """Hold ``out/.lock`` for the duration; wait for (or refuse, with ``wait=False``)
+    another holder, saying so in one line. Yields the lock's file descriptor."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / ".lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = path.read_text().strip() or "another process"
+            if not wait:
+                raise BusyError(f"{out}: another qrbench bench is writing it ({holder})") from None
+            print(f"qrbench: {out}: waiting for another qrbench bench ({holder})",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} since {time.strftime('%H:%M:%S')}\n".encode(), 0)
+        yield fd
+    finally:
+        os.close(fd)
+
+
+def row_path(out: Path, key: str) -> Path:
+    return out / "rows" / f"{key}.json"
+
+
+def history_path(out: Path, key: str) -> Path:
+    return out / "histories" / f"{key}.npz"
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def save_row(out: Path, row: dict) -> None:
+    text = json.dumps({k: _plain(v) for k, v in row.items()}, indent=0, sort_keys=True)
+    atomic_write(row_path(out, row["key"]), lambda tmp: tmp.write_text(text))
+
+
+def load_row(out: Path, key: str) -> dict | None:
+    """The stored row, or None when absent or damaged (then it is measured again)."""
+    path = row_path(out, key)
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(row, dict) or row.get("key") != key:
+        return None
+    return {k: (np.nan if v is None else v) for k, v in row.items()}
+
+
+def save_npz(path: Path, **arrays) -> None:
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as fh:
+            np.savez(fh, **arrays)
+
+    atomic_write(path, write)
+
+
+def load_npz(path: Path) -> dict | None:
+    """The arrays of an npz file, or None when absent or damaged."""
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, KeyError):
+        return None
+
+
+def write_table(frame: pd.DataFrame, out: Path, stem: str) -> None:
+    """``stem.csv`` and ``stem.parquet``, each written atomically."""
+    atomic_write(out / f"{stem}.csv", lambda tmp: frame.to_csv(tmp, index=False))
+    atomic_write(out / f"{stem}.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
+
+
+def _typed(frame: pd.DataFrame) -> pd.DataFrame:
+    for c in TEXT_COLUMNS:
+        if c in frame:
+            frame[c] = frame[c].astype("string").fillna("").astype(object)
+    return frame
+
+
+def read_results(path: Path) -> pd.DataFrame:
+    """A results table (CSV or Parquet) with its text columns as text ('36' stays '36')."""
+    if not path.exists():
+        return pd.DataFrame()
+    if path.suffix == ".parquet":
+        return _typed(pd.read_parquet(path))
+    return _typed(pd.read_csv(path, dtype={c: str for c in TEXT_COLUMNS}))
+
+
+def load_results(out: Path) -> pd.DataFrame:
+    """``out/results.csv`` (empty when the folder has none)."""
+    return read_results(out / "results.csv")
+
+
+def append_history(out: Path, frame: pd.DataFrame, label: str) -> pd.DataFrame:
+    """Add this bench's rows to ``out/history.parquet`` under the commit label ``label``;
+    rows of the same label and key are replaced, every other row is kept."""
+    path = out / "history.parquet"
+    old = read_results(path)
+    new = frame.copy()
+    new["bench_label"] = label
+    new["bench_time"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+    if not old.empty:
+        same = (old["bench_label"] == label) & old["key"].isin(set(new["key"]))
+        new = pd.concat([old[~same], new], ignore_index=True)
+    atomic_write(path, lambda tmp: new.to_parquet(tmp, index=False))
+    return new
