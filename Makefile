@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test bench bench-quick report bench-check bench-baseline lint install clean
+.PHONY: test bench bench-quick report readme scan bench-check bench-baseline lint install clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -37,6 +37,15 @@ bench-quick: $(PEERS)
 
 report: $(STAMP)
 	$(VENV)/bin/qrbench report --out reports/out
+
+# the README's generated blocks (tables, conclusions, figures) from the rows in reports/out
+readme: $(STAMP)
+	$(VENV)/bin/qrbench report --out reports/out --export reports/figures --readme README.md
+
+# the frontier search against a dense scan of grid x dt (README, "Is the search right?")
+scan: $(STAMP)
+	$(VENV)/bin/qrbench scan --case L0 --case S0 --solver galerkin --solver fem --target 1e-3 \
+		--out reports/out --export reports/figures/scan.md
 
 bench-check: $(STAMP)
 	$(PY) -m benchmarks.check

@@ -117,8 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     scan = sub.add_parser("scan", help="check the frontier search against a dense scan of "
                           "grid x dt")  # fmt: skip
-    scan.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
-    scan.add_argument("--solver", required=True, help="a registered solver name")
+    scan.add_argument("--case", action="append", required=True,
+                      help="S0, S1, L0 or a case FILE.toml (repeatable)")
+    scan.add_argument("--solver", action="append", required=True,
+                      help="a registered solver name (repeatable: every case x solver)")
+    scan.add_argument("--export", metavar="FILE.md", help="also write the lines as Markdown")
     scan.add_argument("--target", type=_positive_float, default=1e-3,
                       help="relative maximum error to reach (default 1e-3)")
     scan.add_argument("--out", default="reports/out", help="output folder (rows are shared "
@@ -159,7 +162,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
     report.add_argument("--out", default="reports/out", help="folder with results.csv")
-    report.add_argument("--export", help="also write the README's S0 figure and table here")
+    report.add_argument("--export", help="also write the README's figures, tables and "
+                        "conclusions into this folder")  # fmt: skip
+    report.add_argument("--readme", help="with --export: replace the README's generated "
+                        "blocks (<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them")
     return parser
 
 
@@ -312,8 +318,15 @@ def cmd_bench(args) -> int:
 def cmd_scan(args) -> int:
     from .harness import dense_scan
 
-    result = dense_scan(Path(args.out), args.case, args.solver, args.target, args.max_run_s)
-    print(result["text"])
+    lines = []
+    for case in args.case:
+        for solver in args.solver:
+            text = dense_scan(Path(args.out), case, solver, args.target, args.max_run_s)["text"]
+            print(text, flush=True)
+            lines += text.splitlines()
+    if args.export:
+        md = "".join(f"* {line}\n" for line in lines)
+        atomic_write(args.export, lambda tmp: tmp.write_text(md))
     return 0
 
 
@@ -368,7 +381,14 @@ def cmd_report(args) -> int:
 
     if not (Path(args.out) / "results.csv").exists():
         raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
+    if args.readme and not args.export:
+        raise UsageError("--readme: needs --export (the folder of the generated blocks)")
     print(build(Path(args.out), Path(args.export) if args.export else None))
+    if args.readme:
+        from reports.build import splice_readme
+
+        print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
+              f"{args.readme}")
     return 0
 
 

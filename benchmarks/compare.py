@@ -3,10 +3,11 @@
 a summary line.
 
 OLD and NEW are each an output folder (its ``results.csv``), a results file (CSV or
-Parquet), or a commit (a prefix of one, or ``HEAD``-style label ``abc123+dirty``) in a
-history table (``--history``, default ``reports/out/history.parquet``). Runs are matched by
-what a reader calls them (case, solver, grid, step, options), not by their identity digest,
-which changes with the code: that is the point of comparing.
+Parquet), or a commit (anything git resolves, such as ``HEAD~1``, or a label of the
+history such as ``abc1234567+dirty``) in a history table (``--history``, default
+``reports/out/history.parquet``). Runs are matched by what a reader calls them (case,
+solver, grid, step, options), not by their identity digest, which changes with the code:
+that is the point of comparing.
 """
 
 from __future__ import annotations
@@ -40,13 +41,21 @@ def load_side(spec: str, history: Path) -> tuple[pd.DataFrame, str]:
                            "(no such history)")  # fmt: skip
     hist = store.read_results(history)
     labels = hist["bench_label"].unique().tolist()
+    rev = _git_rev(spec)  # HEAD, a branch, a tag or a short hash, where git knows it
+    prefix = rev[:10] if rev else spec
     match = [lab for lab in labels if lab == spec] or [lab for lab in labels
-                                                       if lab.startswith(spec)]  # fmt: skip
+                                                       if lab.startswith(prefix)]  # fmt: skip
     if len(match) != 1:
         known = ", ".join(labels[-8:]) or "none"
         what = "no" if not match else "more than one"
         raise CompareError(f"{spec}: {what} commit in {history} matches (recent: {known})")
     return hist[hist["bench_label"] == match[0]], match[0]
+
+
+def _git_rev(spec: str) -> str | None:
+    from .identity import _git
+
+    return _git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
 
 
 def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = 1.1) -> pd.DataFrame:

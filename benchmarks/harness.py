@@ -473,11 +473,15 @@ def _with_previous(out: Path, frame: pd.DataFrame, chosen, names) -> pd.DataFram
     return _ordered(pd.concat([keep, frame], ignore_index=True)) if not keep.empty else frame
 
 
+SCAN_MARGIN = 1.25  # the scan also covers runs predicted a little dearer (timing noise)
+
+
 def dense_scan(out: Path, case_name: str, solver_name: str, target: float,
                max_run_s: float) -> dict:  # fmt: skip
     """The frontier search's cheapest run at ``target`` against a dense scan of the same
-    region: every grid of the ladder x every candidate step predicted to cost less than the
-    search's answer (rows are shared with ``bench`` through the folder's store)."""
+    region: every grid of the ladder x every candidate step predicted to cost less than
+    ``SCAN_MARGIN`` times the search's answer (rows are shared with ``bench`` through the
+    folder's store)."""
     case = bench_case(case_name)
     base.get(solver_name)
     lines, ratios = [], []
@@ -492,7 +496,8 @@ def dense_scan(out: Path, case_name: str, solver_name: str, target: float,
                              "per run; nothing to scan")  # fmt: skip
                 continue
             searched = len(fs.memo)
-            best = fs.scan(target, found.point.cost)
+            bound = SCAN_MARGIN * found.point.cost
+            best = fs.scan(target, bound) or found  # the answer itself may fall outside
             ratio = found.point.cost / best.point.cost
             ratios.append(ratio)
             grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
@@ -506,6 +511,6 @@ def dense_scan(out: Path, case_name: str, solver_name: str, target: float,
                 f"{name}, target {target:g}: search {what(found)} ({searched} runs); dense scan "
                 f"of {len(fs.memo)} runs (grids {base.Solver.grid_str(grids[0])} .. "
                 f"{base.Solver.grid_str(grids[-1])}, dt {dts[0]:.3g} .. {dts[-1]:.3g} s, every "
-                f"run predicted under {found.point.cost * 1e3:.3g} ms): {what(best)}; "
+                f"run predicted under {bound * 1e3:.3g} ms): {what(best)}; "
                 f"search / scan = {ratio:.2f}")  # fmt: skip
     return {"text": "\n".join(lines), "ratios": ratios}

@@ -15,6 +15,10 @@ run's samples fall on the case's sample interval. For each grid, coarsest first:
    (a mode the step does not yet resolve, a plateau shared by every grid) and the halving
    goes on. A scheme whose stable step is shorter resolves every mode it carries at that
    step, so its stalls are spatial;
+   When a halving makes the error grow after the one before made it fall, the spatial and
+   temporal errors have opposite signs and cancel in between: the valley between those
+   steps is searched for its lowest point (ternary search on the ladder), which counts if
+   it meets the target;
 3. between the last failing and the first passing step, bisection finds the largest passing
    step; its failing neighbour on the divisor ladder has then been evaluated too.
 
@@ -116,6 +120,21 @@ class FrontierSearch:
             return True
         return not abs(self.point(finer, index).err - p.err) <= SAME * p.err
 
+    def _valley(self, grid, lo: int, hi: int, best: Found | None) -> int:
+        """The ladder position of the smallest error strictly between lo and hi (ternary
+        search: |error| falls, then rises), among the runs within the cost bounds."""
+        a, b = lo, hi
+        while b - a > 2:
+            m1, m2 = a + (b - a) // 3, b - (b - a) // 3
+            if self._too_dear(grid, m2, best) or (
+                self.point(grid, m1).err <= self.point(grid, m2).err
+            ):
+                b = m2
+            else:
+                a = m1
+        inside = [k for k in range(a, b + 1) if lo < k < hi and not self._too_dear(grid, k, best)]
+        return min(inside or [lo + 1], key=lambda k: self.point(grid, k).err)
+
     def cheapest(self, target: float) -> Found | None:
         """The cheapest run found with error <= target, or None within the budget."""
         best: Found | None = None
@@ -129,7 +148,7 @@ class FrontierSearch:
             i, p = first, self.point(grid, first)
             if not math.isfinite(p.cost):
                 break  # the solver cannot run this: no finer grid will do better
-            failed = None
+            failed = before = None
             while not p.err <= target:
                 failed, j = i, self.halved(i)
                 if j > top or self._too_dear(grid, j, best):
@@ -137,10 +156,16 @@ class FrontierSearch:
                     break
                 q = self.point(grid, j)
                 stalled = math.isfinite(p.err) and q.err > SATURATED * p.err
-                if not q.err <= target and stalled and self._spatial(grid, j, q, best):
-                    p = None  # the step no longer matters: this grid cannot reach the target
-                    break
-                i, p = j, q
+                if not q.err <= target and stalled:
+                    if before is not None and q.err > p.err < self.memo[(grid, before)].err:
+                        low = self._valley(grid, before, j, best)
+                        if self.point(grid, low).err <= target:
+                            failed, i, p = before, low, self.memo[(grid, low)]
+                            break
+                    if self._spatial(grid, j, q, best):
+                        p = None  # the step no longer matters: this grid cannot get there
+                        break
+                before, i, p = i, j, q
             if p is None:
                 continue
             lo, hi = failed, i

@@ -119,9 +119,13 @@ def work_precision(frame: pd.DataFrame) -> str:
 
 def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
     """Per case, target and solver: the cheapest search point within the target, its CPU
-    time and its ratio to the fastest solver, with what the search covered."""
+    time and its ratio to the fastest solver, with what the search covered. ``robust`` is
+    False where a smaller step on the same grid misses the target: the point sits in a
+    valley where spatial and temporal errors cancel."""
     ok = completed(frame)
     ok = ok[tagged(ok, "search")]
+    ok_all = frame[tagged(frame, "search")].assign(
+        err_claim=lambda f: f["err_claim"].where(f["status"] == "completed", np.inf))
     rows = []
     for (case, target), group in searched.groupby(["case", "target"], sort=True):
         for solver in solvers_in(group):
@@ -130,11 +134,20 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
             row = {"case": case, "target": target, "solver": solver, "grid": "not reached",
                    "dt": np.nan, "options": "", "err_claim": np.nan, "cpu_s_min": np.nan,
                    "searched_runs": space["points"], "grids": space["grids_evaluated"],
-                   "dt_range": space["dt_range"], "max_run_s": space["max_run_s"]}  # fmt: skip
+                   "dt_range": space["dt_range"], "max_run_s": space["max_run_s"],
+                   "robust": np.nan}  # fmt: skip
+            mine = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)]
+            if s.empty and not mine.empty and (mine["status"] == "failed").all():
+                row["grid"] = "cannot run this case"
             if not s.empty:
                 best = s.sort_values("cpu_s_min").iloc[0]
+                same = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)
+                              & (ok_all["grid"] == best["grid"])
+                              & (ok_all["options"] == best["options"])
+                              & (ok_all["dt"] < best["dt"])]  # fmt: skip
                 row.update(grid=best["grid"], dt=best["dt"], options=best["options"],
-                           err_claim=best["err_claim"], cpu_s_min=best["cpu_s_min"])
+                           err_claim=best["err_claim"], cpu_s_min=best["cpu_s_min"],
+                           robust=bool((same["err_claim"] <= target).all()))
             rows.append(row)
     table = pd.DataFrame(rows)
     if not table.empty:
@@ -310,11 +323,13 @@ def _markdown(table: pd.DataFrame) -> str:
     lines = ["| case | target | solver | grid | dt [s] | error | CPU [ms] | x fastest | searched |",
              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in table.itertuples():
-        if r.grid == "not reached":
-            cells = f"not reached | | | | | {r.searched_runs} runs, grids {r.grids}"
+        space = f"{r.searched_runs} runs, grids {r.grids}, dt {r.dt_range} s"
+        if r.grid in ("not reached", "cannot run this case"):
+            cells = f"{r.grid} | | | | | {space}"
         else:
-            cells = (f"{r.grid} | {r.dt:.3g} | {r.err_claim:.2g} | {r.cpu_s_min * 1e3:.3g} | "
-                     f"{r.x_fastest:.2f} | {r.searched_runs} runs, grids {r.grids}")
+            mark = "" if r.robust else " (valley)"
+            cells = (f"{r.grid}{mark} | {r.dt:.3g} | {r.err_claim:.2g} | "
+                     f"{r.cpu_s_min * 1e3:.3g} | {r.x_fastest:.2f} | {space}")
         lines.append(f"| {r.case} | {r.target:.2%} | {r.solver} | {cells} |")
     return "\n".join(lines) + "\n"
 
@@ -330,10 +345,32 @@ def conclusions(table: pd.DataFrame) -> str:
             continue
         first = ok.iloc[0]
         rest = "; ".join(f"{r.solver} x{r.x_fastest:.1f}" for r in ok.iloc[1:].itertuples())
+        valley = "" if first.robust else ", in a valley where spatial and temporal errors cancel"
         out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid} at "
-                   f"dt = {first.dt:.3g} s, {first.cpu_s_min * 1e3:.3g} ms); "
+                   f"dt = {first['dt']:.3g} s, {first.cpu_s_min * 1e3:.3g} ms{valley}); "
                    f"{rest or 'no other solver reached it'}; not reached: {missed}.")
     return "\n".join(out) + "\n"
+
+
+def splice_readme(readme: Path, folder: Path) -> int:
+    """Replace each block ``<!-- qrbench:NAME -->`` ... ``<!-- /qrbench:NAME -->`` of the
+    README by ``folder/NAME.md``; returns how many blocks were replaced."""
+    import re
+
+    text = readme.read_text()
+    count = 0
+
+    def fill(m: re.Match) -> str:
+        nonlocal count
+        path = folder / f"{m.group(1)}.md"
+        if not path.exists():
+            return m.group(0)
+        count += 1
+        return f"<!-- qrbench:{m.group(1)} -->\n{path.read_text()}<!-- /qrbench:{m.group(1)} -->"
+
+    new = re.sub(r"<!-- qrbench:([\w-]+) -->\n.*?<!-- /qrbench:\1 -->", fill, text, flags=re.S)
+    atomic_write(readme, lambda tmp: tmp.write_text(new))
+    return count
 
 
 def _latest_studies(out: Path) -> dict[str, Path]:
@@ -361,6 +398,16 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
     found = conclusions(table)
     atomic_write(folder / "conclusions.md", lambda tmp: tmp.write_text(found))
+    claims = paper_cpu(frame)
+    lines = ["| solver | setting | paper [s] | ours [ms] | speed-up | our error |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in claims.itertuples():
+        paper = f"{r.paper_cpu_s:g}" if np.isfinite(r.paper_cpu_s) else ""
+        speed = f"{r.speedup:,.0f}" if np.isfinite(r.speedup) else ""
+        lines.append(f"| {r.solver} | {r.setting} | {paper} | {r.our_cpu_s * 1e3:.3g} | {speed} "
+                     f"| {r.our_err_max_rel:.2%} |")
+    claims_md = "\n".join(lines) + "\n"
+    atomic_write(folder / "paper_cpu.md", lambda tmp: tmp.write_text(claims_md))
     study = _latest_studies(out).get("S0")
     if study is not None:
         from benchmarks.sweep import draw_chart

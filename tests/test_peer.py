@@ -10,9 +10,11 @@ from solvers.base import SolverError, get
 from solvers.signal import relative_errors
 
 
-def test_refuses_what_it_does_not_model(S1):
+def test_refuses_what_it_does_not_model(S1, L0):
     with pytest.raises(SolverError, match="free-tip"):
         ExudynANCF().integrate(S1, (4,), 1e-4, 10, None, None, 1.0)
+    with pytest.raises(SolverError, match="SI units"):
+        ExudynANCF().integrate(L0, (4,), 1e-6, 10, None, None, 1.0)
 
 
 def test_missing_peer_is_one_clear_error(S0, monkeypatch):

@@ -126,3 +126,18 @@ def test_a_refused_run_ends_the_walk():
 
     fs = FrontierSearch(GRIDS, DIVISORS, lambda g: 0, refuse, steps=lambda d: d, max_run_s=1.0)
     assert fs.cheapest(1e-2) is None and len(calls) == 1
+
+
+def test_a_valley_where_spatial_and_temporal_errors_cancel_is_found():
+    """Errors of opposite sign cancel at one step of a coarse grid (S0's fem 3,2 at 5e-5 s
+    is ten times more accurate than at the steps beside it): the dense scan finds that
+    step, and so must the search."""
+
+    def cancel(g, d):
+        return abs(0.05 / g**2 - 2.0 / d**2) + 1e-5, 1e-4 * g * d
+
+    fs, _ = make(cancel, lambda g: 0)
+    found = fs.cheapest(1e-3)
+    truth = brute(cancel, lambda g: 0, 1e-3)
+    assert found.point.err <= 1e-3
+    assert found.point.cost <= 1.5 * truth

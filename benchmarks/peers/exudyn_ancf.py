@@ -9,7 +9,7 @@ generalized-alpha solver at the step dt. Its cable is extensible: the axial stif
 that of a solid round aluminium rod with the case's EI and rhoA (``axial_stiffness``), stiff
 enough that stretching is negligible. The tip deflection in the rotating frame is
 v = (B - O) . e_j(phi), with phi the angle of the line O-J. Only the free-tip cases (no link
-or slider) are modelled.
+or slider) in SI units are modelled.
 """
 
 from __future__ import annotations
@@ -50,6 +50,8 @@ class ExudynANCF(Solver):
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
         if mech.m_BC or mech.m_C or mech.F:
             raise SolverError("exudyn: only the free-tip cases (m_BC = m_C = F = 0) are modelled")
+        if mech.units != "SI":
+            raise SolverError("exudyn: the axial stiffness (a density in kg/m^3) needs SI units")
         if not available():
             raise SolverError("exudyn: not installed (pip install .[peers])")
         import exudyn as exu
