@@ -49,13 +49,25 @@ def load_side(spec: str, history: Path) -> tuple[pd.DataFrame, str]:
         known = ", ".join(labels[-8:]) or "none"
         what = "no" if not match else "more than one"
         raise CompareError(f"{spec}: {what} commit in {history} matches (recent: {known})")
-    return hist[hist["bench_label"] == match[0]], match[0]
+    rows = hist[hist["bench_label"] == match[0]].sort_values("bench_time", kind="stable")
+    return rows.drop_duplicates("run", keep="last"), match[0]
 
 
 def _git_rev(spec: str) -> str | None:
     from .identity import _git
 
     return _git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
+
+
+def with_run_names(frame: pd.DataFrame) -> pd.DataFrame:
+    """Results written before runs had a ``run`` column get it from their settings."""
+    if "run" in frame or frame.empty or not {"case", "solver", "grid", "dt"} <= set(frame):
+        return frame
+    opts = frame.get("options", pd.Series("", index=frame.index)).fillna("").astype(str)
+    names = [f"{c} {s} {g} {float(d):.6g}" + "".join(f" {o}" for o in op.split(",") if o)
+             for c, s, g, d, op in zip(frame["case"], frame["solver"], frame["grid"],
+                                       frame["dt"], opts, strict=True)]  # fmt: skip
+    return frame.assign(run=names)
 
 
 def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = 1.1) -> pd.DataFrame:
@@ -107,6 +119,7 @@ def main(old_spec: str, new_spec: str, history: Path, factor: float = 1.1,
          only_changed: bool = False) -> str:  # fmt: skip
     old, old_label = load_side(old_spec, history)
     new, new_label = load_side(new_spec, history)
+    old, new = with_run_names(old), with_run_names(new)
     for side, frame in ((old_spec, old), (new_spec, new)):
         if frame.empty or "run" not in frame:
             raise CompareError(f"{side}: no benchmark rows")

@@ -164,10 +164,10 @@ def commit() -> dict:
     head = _git("rev-parse", "HEAD")
     if head is None:
         return {"commit": "unknown", "dirty": False, "label": "unknown"}
-    status = _git("status", "--porcelain", "--untracked-files=no", "--", *PROJECT_PACKAGES,
-                  "pyproject.toml")  # fmt: skip
-    dirty = bool(status)
-    label = head[:10] + ("+dirty" if dirty else "")
+    paths = ("--", *PROJECT_PACKAGES, "pyproject.toml")
+    dirty = bool(_git("status", "--porcelain", "--untracked-files=no", *paths))
+    # two different sets of uncommitted changes are two labels, so neither replaces the other
+    label = head[:10] + (f"+dirty.{digest(_git('diff', 'HEAD', *paths))[:6]}" if dirty else "")
     return {"commit": head, "dirty": dirty, "label": label}
 
 

@@ -138,7 +138,9 @@ def load_results(out: Path) -> pd.DataFrame:
 
 def append_history(out: Path, frame: pd.DataFrame, label: str) -> pd.DataFrame:
     """Add this bench's rows to ``out/history.parquet`` under the commit label ``label``;
-    rows of the same label and key are replaced, every other row is kept."""
+    rows of the same label and key are replaced, every other row is kept (a run measured
+    anew under the same label, e.g. after a plug-in changed, is a second row of that run;
+    readers take the latest)."""
     path = out / "history.parquet"
     old = read_results(path)
     new = frame.copy()

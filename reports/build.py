@@ -443,7 +443,8 @@ def over_commits(out: Path) -> str:
     fig, ax = plt.subplots(figsize=(7.5, 3.5))
     drawn = 0
     for solver, run in matrix.representative().items():
-        s = hist[hist["run"] == run.setting].drop_duplicates("bench_label", keep="last")
+        s = hist[hist["run"] == run.setting].sort_values("bench_time", kind="stable")
+        s = s.drop_duplicates("bench_label", keep="last")
         if s.empty:
             continue
         x = [order.index(b) for b in s["bench_label"]]
