@@ -31,11 +31,13 @@ def load_side(spec: str, history: Path) -> tuple[pd.DataFrame, str]:
     if path.is_dir():
         if not (path / "results.csv").exists():
             raise CompareError(f"{spec}: no results.csv in this folder (run qrbench bench)")
-        return store.load_results(path), path.name or spec
+        rows = store.load_results(path)
+        return rows, _commit_label(rows) or spec
     if path.is_file():
         if path.suffix not in (".csv", ".parquet"):
             raise CompareError(f"{spec}: not a results file (.csv or .parquet)")
-        return store.read_results(path), path.name
+        rows = store.read_results(path)
+        return rows, _commit_label(rows) or path.name
     if not history.exists():
         raise CompareError(f"{spec}: neither a folder, a file nor a commit in {history} "
                            "(no such history)")  # fmt: skip
@@ -51,6 +53,15 @@ def load_side(spec: str, history: Path) -> tuple[pd.DataFrame, str]:
         raise CompareError(f"{spec}: {what} commit in {history} matches (recent: {known})")
     rows = hist[hist["bench_label"] == match[0]].sort_values("bench_time", kind="stable")
     return rows.drop_duplicates("run", keep="last"), match[0]
+
+
+def _commit_label(rows: pd.DataFrame) -> str | None:
+    """The commit most of the rows were measured at, short, or None when not recorded."""
+    if "commit" not in rows or rows.empty:
+        return None
+    top = rows["commit"].mode().iloc[0]
+    dirty = "dirty" in rows and bool(rows.loc[rows["commit"] == top, "dirty"].any())
+    return str(top)[:10] + ("+dirty" if dirty else "")
 
 
 def _git_rev(spec: str) -> str | None:
@@ -95,13 +106,14 @@ def _err(x: float) -> str:
 
 def render(table: pd.DataFrame, old_label: str, new_label: str, only_changed: bool,
            n_old: int, n_new: int, factor: float) -> str:  # fmt: skip
-    lines = [f"{'':2}{'before':>12}{'after':>12}{'ratio':>8}  {'error before -> after':24} run",
-             f"{'':2}{('[' + old_label + ']')[:12]:>12}{('[' + new_label + ']')[:12]:>12}"]
+    w = max(12, len(old_label) + 3, len(new_label) + 3)
+    lines = [f"{'':2}{'before':>{w}}{'after':>{w}}{'ratio':>8}  {'error before -> after':24} run",
+             f"{'':2}{'[' + old_label + ']':>{w}}{'[' + new_label + ']':>{w}}"]
     shown = table[table["mark"] != " "] if only_changed else table
     for r in shown.itertuples():
         status = "" if r.status_old == r.status_new else f"  {r.status_old} -> {r.status_new}"
         ratio = f"{r.ratio:8.2f}" if math.isfinite(r.ratio) else f"{'n/a':>8}"
-        lines.append(f"{r.mark:2}{_ms(r.cpu_s_min_old):>12}{_ms(r.cpu_s_min_new):>12}{ratio}  "
+        lines.append(f"{r.mark:2}{_ms(r.cpu_s_min_old):>{w}}{_ms(r.cpu_s_min_new):>{w}}{ratio}  "
                      f"{_err(r.err_max_rel_old) + ' -> ' + _err(r.err_max_rel_new):24} "
                      f"{r.run}{status}")  # fmt: skip
     ratios = table["ratio"][np.isfinite(table["ratio"])]
