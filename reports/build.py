@@ -180,7 +180,7 @@ def paper_cpu(frame: pd.DataFrame) -> pd.DataFrame:
                 best = s.sort_values("cpu_s_min").iloc[0]
                 table.loc[len(table)] = {
                     "solver": solver, "setting": f"cheapest within {target:.2%}: "
-                    f"{best['grid']} @ {best['dt']:g} s", "paper_cpu_s": np.nan,
+                    f"{best['grid']} @ {best['dt']:.3g} s", "paper_cpu_s": np.nan,
                     "our_cpu_s": best["cpu_s_min"], "speedup": np.nan,
                     "our_err_max_rel": best["err_claim"]}  # fmt: skip
     return table
@@ -339,7 +339,10 @@ def conclusions(table: pd.DataFrame) -> str:
     out = []
     for (case, target), g in table.groupby(["case", "target"], sort=True):
         ok = g.dropna(subset=["cpu_s_min"]).sort_values("cpu_s_min")
-        missed = ", ".join(g[g["cpu_s_min"].isna()]["solver"]) or "none"
+        left = [f"{what}: {', '.join(g[g['grid'] == flag]['solver'])}"
+                for what, flag in (("not reached", "not reached"),
+                                   ("cannot run the case", "cannot run this case"))
+                if (g["grid"] == flag).any()]  # fmt: skip
         if ok.empty:
             out.append(f"* {case}, {target:.2%}: no solver reached it within the budget.")
             continue
@@ -348,7 +351,8 @@ def conclusions(table: pd.DataFrame) -> str:
         valley = "" if first.robust else ", in a valley where spatial and temporal errors cancel"
         out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid} at "
                    f"dt = {first['dt']:.3g} s, {first.cpu_s_min * 1e3:.3g} ms{valley}); "
-                   f"{rest or 'no other solver reached it'}; not reached: {missed}.")
+                   f"{rest or 'no other solver reached it'}"
+                   + "".join(f"; {x}" for x in left) + ".")
     return "\n".join(out) + "\n"
 
 
