@@ -29,7 +29,7 @@ $(PEERS): $(STAMP)
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
-	$(PY) -m pytest -q -s benchmarks --benchmark-only --benchmark-columns=min,median,max,rounds \
+	$(PY) -m pytest -q -s benchmarks/suites --benchmark-only --benchmark-columns=min,median,max,rounds \
 		--benchmark-json=reports/out/speed.json
 
 bench-quick: $(PEERS)
@@ -48,10 +48,10 @@ scan: $(STAMP)
 		--out reports/out --export reports/figures/scan.md
 
 bench-check: $(STAMP)
-	$(PY) -m benchmarks.check
+	$(PY) -m qrbench.check
 
 bench-baseline: $(STAMP)
-	$(PY) -m benchmarks.check --write
+	$(PY) -m qrbench.check --write
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache .benchmarks

@@ -1,0 +1,22 @@
+"""qrbench: the flexible quick-return mechanism, four numerical methods and a fair benchmark.
+
+The Python API (``qrbench.api``): ``load_case``, ``solvers``, ``run`` and its ``Result``;
+the solver interface for plug-ins: ``Solver``, ``Verdict``, ``Raw``; the model:
+``Mechanism``. The library itself is ``qrbench.core``; the harness, the CLI and the report
+sit on top (``qrbench.harness``, ``qrbench.cli``, ``qrbench.reports``). The model and every
+equation the code implements are in docs/MODEL.md of the repository.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .api import Result, load_case, run, solvers
+from .core.base import Raw, Solution, Solver, SolverError, Verdict
+from .core.mechanism import Mechanism, MechanismError
+
+try:
+    __version__ = version("qrbench")
+except PackageNotFoundError:  # a source tree that is not installed
+    __version__ = "unknown"
+
+__all__ = ["Mechanism", "MechanismError", "Raw", "Result", "Solution", "Solver", "SolverError",
+           "Verdict", "__version__", "load_case", "run", "solvers"]  # fmt: skip

@@ -5,7 +5,7 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
-from solvers.mechanism import Mechanism, MechanismError
+from .core.mechanism import Mechanism, MechanismError
 
 BUILTIN = ("S0", "S1", "L0")
 
@@ -17,7 +17,7 @@ DESCRIPTIONS = {
 
 
 def case_path(name: str) -> Path:
-    return Path(str(files("benchmarks") / "cases" / f"{name}.toml"))
+    return Path(str(files("qrbench") / "cases" / f"{name}.toml"))
 
 
 def load_case(name_or_path: str) -> Mechanism:

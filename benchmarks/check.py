@@ -16,9 +16,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from solvers import base
-
 from .cases import load_case
+from .core import base
 from .io import atomic_write
 from .matrix import representative
 

@@ -15,12 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from solvers import base, planner
-from solvers.base import SolverError
-from solvers.mechanism import Mechanism, MechanismError
-from solvers.signal import spectrum
-
 from .cases import BUILTIN, DESCRIPTIONS, load_case
+from .core import base, planner
+from .core.base import SolverError
+from .core.mechanism import Mechanism, MechanismError
+from .core.signal import spectrum
 from .io import atomic_write, atomic_write_csv
 
 EXIT_BAD_INPUT = 2
@@ -298,9 +297,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from reports.build import build
-
     from .harness import run_bench
+    from .reports.build import build
     from .store import BusyError
 
     out = Path(args.out)
@@ -377,7 +375,7 @@ def cmd_floquet(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from reports.build import build
+    from .reports.build import build
 
     if not (Path(args.out) / "results.csv").exists():
         raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
@@ -385,7 +383,7 @@ def cmd_report(args) -> int:
         raise UsageError("--readme: needs --export (the folder of the generated blocks)")
     print(build(Path(args.out), Path(args.export) if args.export else None))
     if args.readme:
-        from reports.build import splice_readme
+        from .reports.build import splice_readme
 
         print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
               f"{args.readme}")

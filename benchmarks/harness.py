@@ -34,11 +34,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from solvers import base
-from solvers.base import SolverError
-from solvers.signal import relative_errors
-
 from . import store
+from .core import base
+from .core.base import SolverError
+from .core.signal import relative_errors
 from .identity import code_digest, commit, digest, env_digest, provenance
 from .io import atomic_write
 from .matrix import (

@@ -25,10 +25,11 @@ from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from solvers import base
-from solvers.mechanism import Mechanism
+from .core import base
+from .core.mechanism import Mechanism
 
-PROJECT_PACKAGES = ("solvers", "benchmarks", "reports")
+PROJECT_PACKAGES = ("qrbench",)
+SOURCE_DIRS = ("solvers", "benchmarks", "reports", "pyproject.toml")  # in the checkout
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -164,7 +165,7 @@ def commit() -> dict:
     head = _git("rev-parse", "HEAD")
     if head is None:
         return {"commit": "unknown", "dirty": False, "label": "unknown"}
-    paths = ("--", *PROJECT_PACKAGES, "pyproject.toml")
+    paths = ("--", *SOURCE_DIRS)
     dirty = bool(_git("status", "--porcelain", "--untracked-files=no", *paths))
     # two different sets of uncommitted changes are two labels, so neither replaces the other
     label = head[:10] + (f"+dirty.{digest(_git('diff', 'HEAD', *paths))[:6]}" if dirty else "")

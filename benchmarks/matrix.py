@@ -24,12 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from solvers import base
-from solvers.base import SolverError
-from solvers.mechanism import Mechanism
-from solvers.overhang import frequencies
-
 from .cases import BUILTIN, case_path, load_case
+from .core import base
+from .core.base import SolverError
+from .core.mechanism import Mechanism
+from .core.overhang import frequencies
 from .identity import case_digest
 
 REVOLUTIONS = 5
@@ -171,7 +170,7 @@ class SearchSpec:
 
 @cache
 def _document() -> dict:
-    return tomllib.loads((files("benchmarks") / "matrix.toml").read_text())
+    return tomllib.loads((files("qrbench") / "matrix.toml").read_text())
 
 
 def search_spec(solver: str, quick: bool) -> SearchSpec:

@@ -21,12 +21,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from solvers import base, floquet
-from solvers.base import SolverError
-from solvers.mechanism import Mechanism
-from solvers.signal import spectrum
-
 from .cases import load_case
+from .core import base, floquet
+from .core.base import SolverError
+from .core.mechanism import Mechanism
+from .core.signal import spectrum
 from .io import atomic_write
 
 PEAKS = 3  # dominant spectral peaks recorded per point

@@ -22,10 +22,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from benchmarks import matrix, store  # noqa: E402
-from benchmarks.io import atomic_write  # noqa: E402
-from benchmarks.matrix import Run  # noqa: E402
-from solvers.signal import spectrum  # noqa: E402
+from .. import matrix, store  # noqa: E402
+from ..core.signal import spectrum  # noqa: E402
+from ..io import atomic_write  # noqa: E402
+from ..matrix import Run  # noqa: E402
 
 KNOWN_ORDER = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
 SECTIONS = ("work-precision", "time-to-accuracy", "paper-cpu", "stability", "histories",
@@ -68,7 +68,7 @@ def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
 
 def _floor(frame: pd.DataFrame) -> pd.Series:
     """The smallest error a run may claim: a multiple of its case's reference error."""
-    from benchmarks.harness import FLOOR
+    from ..harness import FLOOR
 
     return FLOOR * frame["ref_err"]
 
@@ -414,7 +414,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     atomic_write(folder / "paper_cpu.md", lambda tmp: tmp.write_text(claims_md))
     study = _latest_studies(out).get("S0")
     if study is not None:
-        from benchmarks.sweep import draw_chart
+        from ..sweep import draw_chart
 
         chart = pd.read_csv(study).drop(columns=["case", "solver", "grid"])
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
@@ -422,7 +422,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
 
 def crank_speed(out: Path) -> str:
     """The Floquet charts of the harness's current studies (``studies.json``)."""
-    from benchmarks.sweep import chart_figure
+    from ..sweep import chart_figure
 
     parts = []
     for case, path in _latest_studies(out).items():

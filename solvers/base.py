@@ -209,11 +209,14 @@ class Solver(ABC):
         samples: int = 2001,
         snapshots: int = 0,
         sample_dt: float | None = None,
+        t_eval: np.ndarray | None = None,
     ) -> Solution:
-        """Run from rest at theta = 0 to t_end [s] with step dt [s]; at most ``samples`` tip
-        values and ``snapshots`` whole-rod profiles, uniform in time. ``sample_dt`` [s], a
-        whole multiple of dt, fixes the sample interval instead, so runs with different
-        steps share their sample times exactly."""
+        """Run from rest at theta = 0 to t_end [s] with step dt [s]; about ``samples`` tip
+        values and ``snapshots`` whole-rod profiles, uniform in time and ending at the last
+        step (n dt with n = round(t_end / dt)). ``sample_dt`` [s], a whole multiple of dt,
+        fixes the sample interval instead, so runs with different steps share their sample
+        times exactly; ``t_eval`` [s] asks for samples at these times (each a whole number
+        of steps, within t_end)."""
         grid = self.parse_grid(grid)
         if not (math.isfinite(dt) and dt > 0.0):
             raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
@@ -222,7 +225,9 @@ class Solver(ABC):
         if samples < 2:
             raise SolverError(f"samples: must be >= 2, got {samples}")
         n_steps = max(1, round(t_end / dt))
-        if sample_dt is None:
+        if t_eval is not None:
+            sample_steps = _steps_at(np.asarray(t_eval, float), dt, n_steps)
+        elif sample_dt is None:
             sample_steps = _even_steps(n_steps, samples)
         else:
             stride = round(sample_dt / dt)
@@ -282,10 +287,29 @@ class Solver(ABC):
 
 
 def _even_steps(n_steps: int, count: int) -> np.ndarray:
-    """At most ``count`` step indices 0, s, 2s, ... <= n_steps with a uniform stride s,
-    so the samples are uniform in time (the last one may fall short of n_steps)."""
-    stride = max(1, -(-n_steps // max(1, count - 1)))
-    return np.arange(0, n_steps + 1, stride, dtype=np.int64)
+    """About ``count`` step indices 0, s, 2s, ..., n_steps: the stride s is a divisor of
+    n_steps near n_steps / (count - 1) (up to four times it, else down to half of it), so
+    the samples are uniform and end at the last step; where no such divisor exists, the
+    last step is added after the uniform ones (a shorter last interval)."""
+    base = max(1, -(-n_steps // max(1, count - 1)))
+    near = [*range(base, 4 * base + 1), *range(base - 1, max(1, base // 2) - 1, -1)]
+    stride = next((s for s in near if s >= 1 and n_steps % s == 0), base)
+    steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
+    return steps if steps[-1] == n_steps else np.append(steps, n_steps)
+
+
+def _steps_at(t_eval: np.ndarray, dt: float, n_steps: int) -> np.ndarray:
+    """Step indices of the requested sample times; each must be a whole number of steps."""
+    if t_eval.ndim != 1 or t_eval.size == 0 or not np.all(np.isfinite(t_eval)):
+        raise SolverError("t_eval: must be a non-empty 1-d array of finite times")
+    steps = np.round(t_eval / dt).astype(np.int64)
+    off = np.abs(steps * dt - t_eval) > 1e-6 * dt
+    if off.any():
+        raise SolverError(f"t_eval: {t_eval[off][0]!r} s is not a whole number of steps of "
+                          f"dt = {dt!r} s")  # fmt: skip
+    if steps.min() < 0 or steps.max() > n_steps or np.any(np.diff(steps) <= 0):
+        raise SolverError("t_eval: times must increase strictly and lie within [0, t_end]")
+    return steps
 
 
 def _coerce_option(solver: str, key: str, value, default):

@@ -13,6 +13,8 @@ def spectrum(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if t.size < 2:
         raise ValueError("spectrum: need at least two samples")
     dt = np.diff(t)
+    if dt.size > 1 and not np.isclose(dt[-1], dt[0], rtol=1e-9, atol=0.0):
+        t, v, dt = t[:-1], v[:-1], dt[:-1]  # a shorter last interval (the run's end) is left out
     if not np.allclose(dt, dt[0], rtol=1e-9, atol=0.0):
         raise ValueError("spectrum: samples must be uniform in time")
     amp = np.abs(np.fft.rfft(v)) * 2.0 / v.size

@@ -9,7 +9,7 @@ import textwrap
 
 import pytest
 
-from benchmarks.cases import load_case
+from qrbench.cases import load_case
 
 
 @pytest.fixture(scope="session")
@@ -31,9 +31,9 @@ PLUGIN = '''
 """A solver outside the repository: the quasi-static response, registered by entry point."""
 import math
 import numpy as np
-from solvers.base import Raw, Solver, Verdict
-from solvers.kinematics import kinematics
-from solvers.overhang import quasi_static
+from qrbench.core.base import Raw, Solver, Verdict
+from qrbench.core.kinematics import kinematics
+from qrbench.core.overhang import quasi_static
 
 GAIN = 1.0  # a constant the tests edit, as a developer edits a solver
 

@@ -10,13 +10,13 @@ import pandas as pd
 import pytest
 from orders import FrozenJointOrder, observed_order
 
-from benchmarks.cli import main
-from solvers import fd, overhang
-from solvers import fdm_fixed as ff
-from solvers import fdm_variable as fv
-from solvers.base import get
-from solvers.kinematics import kinematics
-from solvers.signal import relative_errors
+from qrbench.cli import main
+from qrbench.core import fd, overhang
+from qrbench.core import fdm_fixed as ff
+from qrbench.core import fdm_variable as fv
+from qrbench.core.base import get
+from qrbench.core.kinematics import kinematics
+from qrbench.core.signal import relative_errors
 
 
 def variable_operator(mech, n, m, x1, tip_mass=0.0):

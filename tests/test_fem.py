@@ -10,11 +10,11 @@ import pytest
 import scipy.linalg as sl
 from orders import FrozenJointOrder
 
-from solvers import fem, overhang
-from solvers.base import get
-from solvers.fd import kin_params
-from solvers.kinematics import kinematics
-from solvers.signal import relative_errors
+from qrbench.core import fem, overhang
+from qrbench.core.base import get
+from qrbench.core.fd import kin_params
+from qrbench.core.kinematics import kinematics
+from qrbench.core.signal import relative_errors
 
 
 def frozen_frequencies(mech, grid, x1, count, tip_mass=0.0):

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solvers import floquet, overhang
-from solvers.base import get
+from qrbench.core import floquet, overhang
+from qrbench.core.base import get
 
 UNSTABLE_TD = 1719.4  # S0 inside the principal parametric resonance 2 omega_1 (galerkin, 2)
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import scipy.linalg as sl
 
-from solvers import fem, galerkin, overhang
-from solvers.base import get
-from solvers.signal import relative_errors
+from qrbench.core import fem, galerkin, overhang
+from qrbench.core.base import get
+from qrbench.core.signal import relative_errors
 
 
 def test_closed_form_basis_against_an_independent_fem_eigen_solve(S0):

@@ -18,15 +18,15 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks import check, matrix
-from benchmarks.cases import case_path
-from reports.build import SECTIONS
+from qrbench import check, matrix
+from qrbench.cases import case_path
+from qrbench.reports.build import SECTIONS
 
 CASE = case_path("S0").read_text().replace("theta_dot = 100.0", "theta_dot = 300.0")
 
 
 def qrbench(*args, wait=True, **kw):
-    cmd = [sys.executable, "-m", "benchmarks.cli", *args]
+    cmd = [sys.executable, "-m", "qrbench.cli", *args]
     if not wait:
         return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True, **kw)  # fmt: skip
@@ -168,7 +168,7 @@ def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_l
 
 
 def test_no_wait_refuses_a_busy_folder_in_one_line(tmp_path):
-    from benchmarks.store import BusyError, exclusive
+    from qrbench.store import BusyError, exclusive
 
     with exclusive(tmp_path):
         done = qrbench("bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out",

@@ -11,11 +11,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.cli import main
-from benchmarks.io import atomic_write
-from solvers import base
-from solvers.kinematics import kinematics
-from solvers.overhang import quasi_static
+from qrbench.cli import main
+from qrbench.core import base
+from qrbench.core.kinematics import kinematics
+from qrbench.core.overhang import quasi_static
+from qrbench.io import atomic_write
 
 
 def test_builtin_solvers_are_registered():
@@ -31,7 +31,9 @@ def test_a_plugin_outside_the_repo_is_found_and_runs(plugin_solver, S0, tmp_path
     cls = base.get(plugin_solver)
     sol = cls().solve(S0, "1", 1e-5, S0.period, samples=51)
     assert sol.completed and sol.steps == round(S0.period / 1e-5)
-    assert 45 <= sol.t.size <= 51 and np.allclose(np.diff(sol.t), sol.t[1] - sol.t[0])
+    # uniform samples that end at the last step (6283 = 61 x 103 steps: a stride of 103)
+    assert 13 <= sol.t.size <= 101 and np.allclose(np.diff(sol.t), sol.t[1] - sol.t[0])
+    assert sol.t[-1] == pytest.approx(sol.steps * 1e-5)
     i = 13
     phi_tt = kinematics(S0, sol.t[i]).phi_tt
     assert sol.v_tip[i] == pytest.approx(quasi_static(S0, sol.x1[i], phi_tt, [S0.L])[0])
@@ -114,7 +116,7 @@ def test_atomic_write_leaves_nothing_when_interrupted(tmp_path):
 
 
 def test_console_script_cases_lists_units():
-    out = subprocess.run([sys.executable, "-m", "benchmarks.cli", "cases"], check=True,
+    out = subprocess.run([sys.executable, "-m", "qrbench.cli", "cases"], check=True,
                          capture_output=True, text=True).stdout  # fmt: skip
     assert "S0" in out and "L0" in out and "in-lbf-s" in out
 

@@ -8,9 +8,9 @@ import re
 
 import pytest
 
-from benchmarks.cases import BUILTIN, load_case
-from benchmarks.cli import main
-from solvers.mechanism import Mechanism, MechanismError
+from qrbench.cases import BUILTIN, load_case
+from qrbench.cli import main
+from qrbench.core.mechanism import Mechanism, MechanismError
 
 GOOD = {
     "units": '"SI"', "L": "1.0", "H": "0.59997", "r": "0.0059997", "D": "1.2",

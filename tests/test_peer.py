@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from benchmarks.peers.exudyn_ancf import ExudynANCF, axial_stiffness
-from solvers.base import SolverError, get
-from solvers.signal import relative_errors
+from qrbench.core.base import SolverError, get
+from qrbench.core.signal import relative_errors
+from qrbench.peers.exudyn_ancf import ExudynANCF, axial_stiffness
 
 
 def test_refuses_what_it_does_not_model(S1, L0):
@@ -18,7 +18,7 @@ def test_refuses_what_it_does_not_model(S1, L0):
 
 
 def test_missing_peer_is_one_clear_error(S0, monkeypatch):
-    import benchmarks.peers.exudyn_ancf as peer
+    import qrbench.peers.exudyn_ancf as peer
 
     monkeypatch.setattr(peer, "available", lambda: False)
     with pytest.raises(SolverError, match="not installed"):

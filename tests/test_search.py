@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks.matrix import DIVISORS
-from benchmarks.search import FrontierSearch, Point
+from qrbench.matrix import DIVISORS
+from qrbench.search import FrontierSearch, Point
 
 GRIDS = list(range(1, 25))
 

@@ -7,10 +7,10 @@ import json
 
 import pytest
 
-from benchmarks.cli import main
-from solvers import stability
-from solvers.base import get
-from solvers.planner import largest_dt, nearest_stable
+from qrbench.cli import main
+from qrbench.core import stability
+from qrbench.core.base import get
+from qrbench.core.planner import largest_dt, nearest_stable
 
 # Table 1: k, N_f, mu_f, geometry (29) satisfied, stable
 TABLE_1 = [

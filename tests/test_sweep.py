@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmarks import sweep
+from qrbench import sweep
 
 BIN = Path(sys.executable).parent
 ARGS = ["--case", "S0", "--solver", "fem", "--grid", "8,6", "--dt", "2e-6",
@@ -23,7 +23,7 @@ POINTS = 12
 
 
 def qrbench(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "benchmarks.cli", *args],
+    return subprocess.Popen([sys.executable, "-m", "qrbench.cli", *args],
                             start_new_session=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, **kw)  # fmt: skip
 

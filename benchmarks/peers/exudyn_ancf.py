@@ -18,9 +18,9 @@ import math
 
 import numpy as np
 
-from solvers.base import Raw, Solver, SolverError, Verdict
-from solvers.kinematics import kinematics
-from solvers.mechanism import Mechanism
+from ..core.base import Raw, Solver, SolverError, Verdict
+from ..core.kinematics import kinematics
+from ..core.mechanism import Mechanism
 
 DENSITY = 2700.0  # kg/m^3, for the axial stiffness only
 

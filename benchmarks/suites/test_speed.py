@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmarks.cases import load_case
-from solvers import base
+from qrbench.cases import load_case
+from qrbench.core import base
 
 PAPER = [
     # solver, grid, dt [s], the paper's CPU time for the same run [s]

@@ -1,0 +1,139 @@
+"""The Python API: cases, the solver registry, one run and its result.
+
+    import qrbench
+    mech = qrbench.load_case("S0", theta_dot=150.0)       # a built-in case, one value changed
+    res = qrbench.run(mech, "fem", "6,4", 1e-5)           # 5 revolutions from rest
+    res.v_tip[-1], res.t[-1] == 5 * mech.period           # samples end at t_end
+    frame = res.to_pandas()                                # t, v_tip, x1; metadata in .attrs
+    ax = res.plot()                                        # matplotlib Axes
+
+Times are in s, deflections in the case's length unit (``Result.length_unit``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .cases import load_case as _load_case
+from .core import base
+from .core.base import Solution, Solver, SolverError
+from .core.mechanism import Mechanism
+
+
+def load_case(name_or_path: str | Path, **overrides) -> Mechanism:
+    """A built-in case (S0, S1, L0) or a case file, with mechanism fields overridden
+    (e.g. ``theta_dot=150.0``); every value is checked as in a case file."""
+    mech = _load_case(str(name_or_path))
+    return mech.with_(**overrides) if overrides else mech
+
+
+def solvers() -> dict[str, type[Solver]]:
+    """Every registered solver, built-in and plug-in, by name."""
+    return {name: base.get(name) for name in sorted(base.available())}
+
+
+@dataclass
+class Result:
+    """One run: the tip history and what produced it.
+
+    ``t`` [s], ``v_tip`` [length unit] and ``x1`` (joint position) [length unit] are the
+    samples; ``status`` is ``completed`` or ``diverged`` (the samples then end at the last
+    finite one); ``cpu_s`` is the solve's CPU time and ``compile_s`` the one-off
+    compilation (or cache load) before it."""
+
+    case: str
+    solver: str
+    grid: str
+    dt: float
+    options: dict
+    units: str  # the case's unit system: SI or in-lbf-s
+    length_unit: str  # m or in
+    solution: Solution = field(repr=False)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.solution.t
+
+    @property
+    def v_tip(self) -> np.ndarray:
+        return self.solution.v_tip
+
+    @property
+    def x1(self) -> np.ndarray:
+        return self.solution.x1
+
+    @property
+    def status(self) -> str:
+        return self.solution.status
+
+    @property
+    def steps(self) -> int:
+        return self.solution.steps
+
+    @property
+    def cpu_s(self) -> float:
+        return self.solution.cpu_s
+
+    @property
+    def compile_s(self) -> float:
+        return self.solution.compile_s
+
+    @property
+    def t_diverged(self) -> float | None:
+        return self.solution.t_diverged
+
+    @property
+    def metadata(self) -> dict:
+        return {"case": self.case, "solver": self.solver, "grid": self.grid, "dt": self.dt,
+                "options": dict(self.options), "units": self.units,
+                "length_unit": self.length_unit, "status": self.status, "steps": self.steps,
+                "t_diverged": self.t_diverged, "cpu_s": self.cpu_s,
+                "compile_s": self.compile_s}  # fmt: skip
+
+    def to_pandas(self):
+        """A DataFrame of t, v_tip, x1 with the metadata in ``.attrs``."""
+        import pandas as pd
+
+        frame = pd.DataFrame({"t": self.t, "v_tip": self.v_tip, "x1": self.x1})
+        frame.attrs.update(self.metadata)
+        return frame
+
+    def plot(self, ax=None):
+        """The tip deflection against time on ``ax`` (a new figure's Axes by default);
+        returns the Axes."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(8, 3.5))
+        label = f"{self.case} {self.solver} {self.grid}, dt = {self.dt:g} s"
+        if self.status == "diverged":
+            label += f" (diverged at {self.t_diverged:.4g} s)"
+        ax.plot(self.t, self.v_tip, lw=0.8, label=label)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"v(L, t) [{self.length_unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        return ax
+
+
+def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, dt: float,
+        revolutions: float = 5.0, t_eval=None, samples: int = 4001, snapshots: int = 0,
+        **options) -> Result:  # fmt: skip
+    """Integrate from rest at theta = 0 over ``revolutions`` crank revolutions with step dt
+    [s]. Samples: about ``samples`` uniform ones ending at t_end, or the times ``t_eval``
+    [s] (whole numbers of steps). ``options`` are the solver's (e.g. strict_geometry=True).
+    The scheme's stability is not checked here: ``Solver.stability`` predicts it."""
+    mech = case if isinstance(case, Mechanism) else load_case(case)
+    if mech.theta_dot == 0.0:
+        raise SolverError("run: theta_dot = 0 has no crank revolution (give t_eval or a speed)")
+    method = solver if isinstance(solver, Solver) else base.get(solver)(**options)
+    spec = method.parse_grid(grid)
+    t_end = revolutions * mech.period
+    sol = method.solve(mech, spec, dt, t_end, samples=samples, snapshots=snapshots,
+                       t_eval=t_eval)  # fmt: skip
+    return Result(case=mech.name or "case", solver=method.name, grid=method.grid_str(spec),
+                  dt=dt, options=dict(method.opts), units=mech.units,
+                  length_unit=mech.length_unit, solution=sol)  # fmt: skip
