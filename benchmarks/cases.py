@@ -1,4 +1,4 @@
-"""The built-in cases of the paper's section 5 (MODEL.md's table), shipped as TOML files."""
+"""The built-in cases of the paper's section 5 (docs/MODEL.md, section 7), shipped as TOML files."""
 
 from __future__ import annotations
 

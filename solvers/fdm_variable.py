@@ -4,7 +4,7 @@ Each region is mapped onto [0, 1], xi1 = x / x1 (18) and xi2 = (x - x1)/(L - x1)
 joint is always a grid line: n intervals of h1 = 1/n in region 1, m of h2 = 1/m in region 2.
 The mapping brings the convective terms of (B.1)-(B.2); they are differenced as eq. (30)
 does, central in space and, for the mixed term v_xi_t, backward in time, so the scheme stays
-explicit. (Eq. (30) prints x1j^2 under the first convective term; (B.1) needs x1j: MODEL.md,
+explicit. (Eq. (30) prints x1j^2 under the first convective term; (B.1) needs x1j: docs/MODEL.md,
 slip 7.) Slope and curvature continuity (13e, f) fix the two ghost values beside the joint.
 
 State layout, one array: region 1 nodes 0..n at 1..n+1 with ghosts u_{-1} at 0 and u_{n+1}

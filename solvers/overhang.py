@@ -1,7 +1,7 @@
 """Closed-form results for the overhanging beam: pinned at O (x = 0), pinned at the joint
 x1, free (or carrying a point mass M) at L.
 
-These are the references of MODEL.md's independent checks: the frozen-joint natural
+These are the references of the independent checks (docs/MODEL.md, section 8): the natural
 frequencies, and the quasi-static deflection under the inertial load -rhoA x phi_tt; the
 mode shapes are the Galerkin basis (Beale and Scott's pinned-pinned overhanging beam modes).
 Region 1 is 0 <= x <= x1, region 2 is x1 <= x <= L with s = x - x1 and b = L - x1.

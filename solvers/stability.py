@@ -1,7 +1,7 @@
 """The paper's sufficient stability conditions (section 4) as plain functions.
 
 Every number is dimensionless; ``k`` is the time step [s]. The variable-grid criteria use
-the shortest lengths each region takes, H - r and L - H - r (MODEL.md, slip 1: eq. (34)
+the shortest lengths each region takes, H - r and L - H - r (docs/MODEL.md, slip 1: eq. (34)
 prints L - H + r, but Table 2 is reproduced only with L - H - r).
 """
 

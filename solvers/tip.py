@@ -6,7 +6,7 @@ delta W of eq. (10), together with the beam's boundary term, gives
     EI v'''(L) = M v_L_tt + C v_L_t + K v_L + P                      (13h, corrected)
 
 with coefficients that depend on time only through the kinematics. Corrections against the
-print (MODEL.md, slips 2, 3, 5): the elastic term is the shear EI v'''(L), not EI v_L'';
+print (docs/MODEL.md, slips 2, 3, 5): the elastic term is the shear EI v'''(L), not EI v_L'';
 the Coriolis coefficient in the m_C bracket is 2, not 3; u_L = 0. With m_BC = m_C = F = 0
 the tip is free: v''(L) = v'''(L) = 0. ``tests/test_tip.py`` re-derives every coefficient
 with sympy from T_BC, T_C and delta W.

@@ -29,7 +29,7 @@ def write_case(tmp_path, **changes):
 def test_builtin_cases_match_the_paper():
     S0, S1, L0 = (load_case(n) for n in BUILTIN)
     assert S0.EI == pytest.approx(0.7e11 * 0.5208e-6)
-    assert S0.a == pytest.approx(71.4055, abs=5e-5)  # MODEL.md
+    assert S0.a == pytest.approx(71.4055, abs=5e-5)  # docs/MODEL.md
     assert S0.r / S0.H == pytest.approx(0.01)
     assert (S0.m_BC, S0.m_C, S1.m_BC, S1.m_C) == (0.0, 0.0, 8.58, 0.5)
     assert L0.rhoA == pytest.approx(0.000725 * 0.4531)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,8 +19,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_the_distribution_installs_only_the_qrbench_package(tmp_path):
     target = tmp_path / "site"
+    src = tmp_path / "src"  # a copy, so that the build writes nothing into the checkout
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "out",
+                                                             "*.egg-info", "__pycache__"))
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
-                    "--target", str(target), str(ROOT)], check=True, timeout=900,
+                    "--target", str(target), str(src)], check=True, timeout=900,
                    capture_output=True)  # fmt: skip
     top = sorted(p.name for p in target.iterdir()
                  if not p.name.endswith(".dist-info") and p.name != "bin")  # fmt: skip
@@ -48,3 +52,21 @@ def test_the_readme_python_example_runs(tmp_path, monkeypatch):
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     exec(compile(code, "README.md", "exec"), {})  # noqa: S102 - the README's own example
     assert (tmp_path / "s0_fem.png").stat().st_size > 10_000
+
+
+def test_every_cited_document_exists():
+    """Code, tests and docs cite the model document by its path in this repository
+    (docs/MODEL.md), and every docs/ file they cite exists."""
+    tracked = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
+                             check=True).stdout.split()  # fmt: skip
+    missing, bare = [], []
+    for name in tracked:
+        if not name.endswith((".py", ".md", ".toml")):
+            continue
+        text = (ROOT / name).read_text()
+        missing += [f"{name}: {c}" for c in re.findall(r"docs/[\w./-]*\w\.md", text)
+                    if not (ROOT / c).exists()]  # fmt: skip
+        bare += [name for _ in re.findall(r"(?<![\w/])MODEL\.md", text)]
+    assert (ROOT / "docs/MODEL.md").exists()
+    assert not missing, missing
+    assert not bare, bare

@@ -34,7 +34,7 @@ TABLE_2 = [
     (2e-6, 36, 24, 0.5246, 0.5298, False),
 ]  # fmt: skip
 
-# Section 5.1, plus 35 (MODEL.md, slip 4); every N_f >= 67 violates too
+# Section 5.1, plus 35 (docs/MODEL.md, slip 4); every N_f >= 67 violates too
 VIOLATE_51 = {5, 10, 15, 20, 25, 30, 35, 37, 38, 40, 42, 43, 45, 47, 48, 50, 52, 53, 55, 57,
               58, 60, 62, 63, 65}  # fmt: skip
 
