@@ -35,8 +35,12 @@ bench: $(PEERS)
 bench-quick: $(PEERS)
 	$(VENV)/bin/qrbench bench --quick --out reports/out/quick
 
+# the report of every results folder there is (make bench: reports/out; bench-quick: .../quick)
 report: $(STAMP)
-	$(VENV)/bin/qrbench report --out reports/out
+	@found=0; for d in reports/out reports/out/quick; do \
+		if [ -f $$d/results.csv ]; then $(VENV)/bin/qrbench report --out $$d || exit $$?; found=1; fi; \
+	done; \
+	if [ $$found = 0 ]; then echo "make report: no results yet (make bench or make bench-quick)" >&2; exit 2; fi
 
 # the README's generated blocks (tables, conclusions, figures) from the rows in reports/out
 readme: $(STAMP)

@@ -1,4 +1,5 @@
-"""``qrbench``: the command-line tool over cases, the planner and every registered solver.
+"""qrbench: the command line over the cases, the planner, every registered solver and the
+benchmark harness.
 
 Exit codes: 0 success, 2 bad input or a run refused as predicted unstable, 3 a run that
 diverged (its output up to the divergence is still written).
@@ -20,7 +21,7 @@ from .core import base, planner
 from .core.base import SolverError
 from .core.mechanism import Mechanism, MechanismError
 from .core.signal import spectrum
-from .io import atomic_write, atomic_write_csv
+from .io import atomic_write, atomic_write_table
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -30,9 +31,29 @@ class UsageError(Exception):
     """Bad command-line input; reported as one line with exit code 2."""
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help shows its default, unless there is none to show."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, [], argparse.SUPPRESS):
+            return action.help
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, never the usage block
         raise UsageError(message)
+
+
+def _table_file(text: str) -> str:
+    """An output table: FILE.csv or FILE.parquet, nothing else."""
+    if Path(text).suffix not in (".csv", ".parquet"):
+        raise argparse.ArgumentTypeError(f"{text!r}: a table is written as .csv or .parquet")
+    return text
 
 
 def _positive_float(text: str) -> float:
@@ -63,8 +84,12 @@ def _targets(text: str) -> tuple[float, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="qrbench", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    from . import __version__
+
+    parser = _Parser(prog="qrbench", description=__doc__.split("\n\n")[0].replace("\n", " "),
+                     epilog=__doc__.split("\n\n")[1].strip())
+    parser.add_argument("--version", action="version", version=f"qrbench {__version__}")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     sub.add_parser("cases", help="list the built-in cases")
     sub.add_parser("solvers", help="list the registered solvers")
@@ -80,17 +105,22 @@ def build_parser() -> argparse.ArgumentParser:
 
     plan = sub.add_parser("plan", help="stability of every grid up to a bound")
     common(plan)
-    plan.add_argument("--max-grid", type=_positive_int, help="largest grid integer to list")
+    plan.add_argument("--max-grid", type=_positive_int, help="largest grid integer to list "
+                      "(default: the solver's max_grid_default)")
     plan.add_argument("--grid", help="one grid: its verdict and largest stable dt")
     plan.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     run = sub.add_parser("run", help="run one simulation")
     common(run)
     run.add_argument("--grid", required=True, help="the solver's grid spec, e.g. 36 or 14,14")
-    run.add_argument("--revolutions", type=_positive_float, default=5.0)
-    run.add_argument("--samples", type=_positive_int, default=4001)
-    run.add_argument("--out", help="CSV of t, v_tip, x1")
-    run.add_argument("--spectrum", help="CSV of f_hz, amplitude of v_tip")
+    run.add_argument("--revolutions", type=_positive_float, default=5.0,
+                     help="crank revolutions to integrate, from rest at theta = 0")
+    run.add_argument("--samples", type=_positive_int, default=4001,
+                     help="about this many uniform tip samples, ending at the last step")
+    run.add_argument("--out", type=_table_file, help="table FILE.csv or FILE.parquet of "
+                     "t [s], v_tip and x1 [length unit]")  # fmt: skip
+    run.add_argument("--spectrum", type=_table_file,
+                     help="table FILE.csv or FILE.parquet of f_hz, amplitude of v_tip")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--force", action="store_true", help="run even if predicted unstable")
     bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "
@@ -108,7 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "benchmarks/matrix.toml, 1e-2,1e-3,1e-4; --quick 1e-2,1e-3)")
     bench.add_argument("--max-run-s", type=_positive_float, metavar="S",
                        help="CPU budget of one searched run [s] (default 2; --quick 0.05)")
-    bench.add_argument("--workers", type=_positive_int, help="worker processes (default: cores)")
+    bench.add_argument("--workers", type=_positive_int,
+                       help="worker processes (default: one per core)")
     bench.add_argument("--refresh", action="store_true",
                        help="measure everything again, references and studies included")
     bench.add_argument("--no-wait", action="store_true",
@@ -122,41 +153,46 @@ def build_parser() -> argparse.ArgumentParser:
                       help="a registered solver name (repeatable: every case x solver)")
     scan.add_argument("--export", metavar="FILE.md", help="also write the lines as Markdown")
     scan.add_argument("--target", type=_positive_float, default=1e-3,
-                      help="relative maximum error to reach (default 1e-3)")
+                      help="relative maximum error to reach")
     scan.add_argument("--out", default="reports/out", help="output folder (rows are shared "
                       "with qrbench bench)")  # fmt: skip
     scan.add_argument("--max-run-s", type=_positive_float, default=2.0,
-                      help="CPU budget of one run [s] (default 2)")
+                      help="CPU budget of one run [s]")
 
     comp = sub.add_parser("compare", help="CPU-time ratios and error changes between two "
                           "benches")  # fmt: skip
     comp.add_argument("old", help="output folder, results file, or commit in --history")
     comp.add_argument("new", help="output folder, results file, or commit in --history")
     comp.add_argument("--history", default="reports/out/history.parquet",
-                      help="history table for commits (default reports/out/history.parquet)")
+                      help="history table for commits")
     comp.add_argument("--factor", type=_positive_float, default=1.1,
-                      help="a ratio beyond this (or its inverse) is marked (default 1.1)")
+                      help="a ratio beyond this (or its inverse) is marked")
     comp.add_argument("--only-changed", action="store_true", help="list marked runs only")
 
     def study(p):
         p.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
-        p.add_argument("--solver", required=True)
-        p.add_argument("--grid", required=True)
+        p.add_argument("--solver", required=True, help="a registered solver name (floquet: "
+                       "galerkin or fem, whose step maps are affine)")  # fmt: skip
+        p.add_argument("--grid", required=True, help="the solver's grid spec, e.g. 4 or 6,4")
         p.add_argument("--param", action="append", required=True, metavar="FIELD=START:STOP:STEP",
                        help="a mechanism field to sweep (repeatable: a grid of points)")
 
     sweep = sub.add_parser("sweep", help="one simulation per parameter point, on Dask")
     study(sweep)
-    sweep.add_argument("--dt", type=_positive_float, required=True)
-    sweep.add_argument("--revolutions", type=_positive_float, default=5.0)
-    sweep.add_argument("--out", required=True, help="results FILE.parquet (resumed if present)")
+    sweep.add_argument("--dt", type=_positive_float, required=True, help="time step [s]")
+    sweep.add_argument("--revolutions", type=_positive_float, default=5.0,
+                       help="crank revolutions per point, from rest at theta = 0")
+    sweep.add_argument("--out", required=True, type=_table_file,
+                       help="results FILE.parquet or FILE.csv (resumed if present)")
     sweep.add_argument("--scheduler", help="address of a running Dask scheduler "
                        "(default: DASK_SCHEDULER_ADDRESS, else a LocalCluster)")  # fmt: skip
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)
-    flo.add_argument("--steps", type=_positive_int, help="Newmark steps per crank period")
-    flo.add_argument("--out", required=True, help="results FILE.csv or FILE.parquet")
+    flo.add_argument("--steps", type=_positive_int, help="Newmark steps per crank period "
+                     "(default: enough to resolve the top retained mode, at least 200)")
+    flo.add_argument("--out", required=True, type=_table_file,
+                     help="results FILE.csv or FILE.parquet")
     flo.add_argument("--chart", help="stability chart FILE.png")
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
@@ -265,10 +301,10 @@ def cmd_run(args) -> int:
         raise UsageError("--revolutions needs theta_dot > 0")
     sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples)
     if args.out:
-        atomic_write_csv(args.out, {"t": sol.t, "v_tip": sol.v_tip, "x1": sol.x1})
+        atomic_write_table(args.out, {"t": sol.t, "v_tip": sol.v_tip, "x1": sol.x1})
     if args.spectrum:
         f_hz, amp = spectrum(sol.t, sol.v_tip)
-        atomic_write_csv(args.spectrum, {"f_hz": f_hz, "amplitude": amp})
+        atomic_write_table(args.spectrum, {"f_hz": f_hz, "amplitude": amp})
     max_abs = float(np.max(np.abs(sol.v_tip))) if sol.v_tip.size else 0.0
     summary = {
         "case": mech.name or args.case,
@@ -279,7 +315,8 @@ def cmd_run(args) -> int:
         "t_diverged": sol.t_diverged,
         "steps": sol.steps,
         "max_abs_v_tip": max_abs,
-        "units": mech.length_unit,
+        "units": mech.units,
+        "length_unit": mech.length_unit,
         "cpu_s": sol.cpu_s,
         "compile_s": sol.compile_s,
         "predicted_stable": verdict.stable,
@@ -342,8 +379,6 @@ def cmd_sweep(args) -> int:
     from .sweep import run_sweep
 
     out = Path(args.out)
-    if out.suffix != ".parquet":
-        raise UsageError(f"--out: a sweep writes Parquet, got {args.out!r}")
     load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler)  # fmt: skip
@@ -362,10 +397,7 @@ def cmd_floquet(args) -> int:
         raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
     frame = floquet_chart(args.case, args.solver, args.grid, args.param, args.steps)
     out = Path(args.out)
-    if out.suffix == ".parquet":
-        atomic_write(out, lambda tmp: frame.to_parquet(tmp, index=False))
-    else:
-        atomic_write_csv(out, {c: frame[c].to_numpy() for c in frame.columns})
+    atomic_write_table(out, frame)
     if args.chart:
         title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
         draw_chart(frame, Path(args.chart), title, mech.length_unit)
@@ -397,7 +429,11 @@ COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run":
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:  # bare qrbench: what it can do
+            parser.print_help()
+            return 0
         return COMMANDS[args.command](args)
     except (UsageError, MechanismError, SolverError) as exc:
         print(f"qrbench: error: {exc}", file=sys.stderr)

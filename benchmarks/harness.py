@@ -166,7 +166,8 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
            "case_source": case.source, "solver": run.solver,
            "code_digest": code_digest(run.solver), "grid": solver.grid_str(grid), "dt": run.dt,
            "divisor": round(case.sample_dt / run.dt), "sample_dt": case.sample_dt,
-           "revolutions": REVOLUTIONS, "options": run.options_text, "units": mech.length_unit,
+           "revolutions": REVOLUTIONS, "options": run.options_text, "units": mech.units,
+           "length_unit": mech.length_unit,
            "predicted_stable": verdict.stable, "measured_at": time.time(),
            **{f"crit_{k}": v for k, v in verdict.criteria.items()},
            **{f"check_{k}": v for k, v in verdict.checks.items()}, **provenance()}  # fmt: skip

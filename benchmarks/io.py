@@ -24,9 +24,12 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     return path
 
 
-def atomic_write_csv(path: str | Path, columns: dict) -> Path:
-    """A CSV whose columns are the dict's keys, in order."""
+def atomic_write_table(path: str | Path, columns) -> Path:
+    """A table (a DataFrame, or a dict of columns in order) as CSV or Parquet, by the
+    file's suffix (.csv or .parquet)."""
     import pandas as pd  # imported here: the CLI starts faster
 
-    frame = pd.DataFrame(columns)
+    frame = columns if isinstance(columns, pd.DataFrame) else pd.DataFrame(columns)
+    if Path(path).suffix == ".parquet":
+        return atomic_write(path, lambda tmp: frame.to_parquet(tmp, index=False))
     return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.10g"))

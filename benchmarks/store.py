@@ -27,8 +27,9 @@ import pandas as pd
 from .io import atomic_write
 
 TEXT_COLUMNS = ("key", "run", "case", "case_digest", "case_source", "solver", "code_digest",
-                "grid", "options", "tags", "units", "status", "reason", "history", "commit",
-                "machine", "version", "bench_label", "error_key")  # fmt: skip
+                "grid", "options", "tags", "units", "length_unit", "status", "reason",
+                "history", "commit", "machine", "version", "bench_label",
+                "error_key")  # fmt: skip
 
 
 class BusyError(RuntimeError):

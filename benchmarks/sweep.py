@@ -26,7 +26,7 @@ from .core import base, floquet
 from .core.base import SolverError
 from .core.mechanism import Mechanism
 from .core.signal import spectrum
-from .io import atomic_write
+from .io import atomic_write, atomic_write_table
 
 PEAKS = 3  # dominant spectral peaks recorded per point
 
@@ -75,6 +75,7 @@ def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
                  "grid": grid, "dt": dt, "revolutions": revolutions}  # fmt: skip
     try:
         mech = load_case(case).with_(**point)
+        row.update(units=mech.units, length_unit=mech.length_unit)
         s = base.get(solver)()
         T = mech.period
         sol = s.solve(mech, grid, dt, revolutions * T, samples=int(2000 * revolutions) + 1)
@@ -96,12 +97,16 @@ def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
 
 
 def read_rows(out: Path) -> pd.DataFrame:
-    return pd.read_parquet(out) if out.exists() else pd.DataFrame()
+    """The sweep's rows so far (.parquet or .csv by suffix; none when absent)."""
+    if not out.exists():
+        return pd.DataFrame()
+    if out.suffix == ".csv":
+        return pd.read_csv(out, dtype={"key": str, "grid": str, "reason": str})
+    return pd.read_parquet(out)
 
 
 def write_rows(out: Path, rows: list[dict]) -> None:
-    frame = pd.DataFrame(rows)
-    atomic_write(out, lambda tmp: frame.to_parquet(tmp, index=False))
+    atomic_write_table(out, pd.DataFrame(rows))
 
 
 def client_for(scheduler: str | None):
@@ -160,6 +165,11 @@ def default_steps(solver, mech: Mechanism, grid) -> int:
     return max(200, int(math.ceil(mech.period * w_max / 0.5)))
 
 
+# a Floquet study's columns besides the swept parameters
+FLOQUET_COLUMNS = ("case", "solver", "grid", "dt", "steps_per_period", "units", "length_unit",
+                   "spectral_radius", "periodic_max_abs_v_tip", "status", "reason")  # fmt: skip
+
+
 def floquet_chart(case: str, solver: str, grid: str, params: list[str],
                   steps: int | None = None) -> pd.DataFrame:  # fmt: skip
     """Spectral radius and periodic-response amplitude at every parameter point."""
@@ -168,12 +178,14 @@ def floquet_chart(case: str, solver: str, grid: str, params: list[str],
     for point in grid_points(params):
         mech = load_case(case).with_(**point)
         n = steps or default_steps(s, mech, grid)
-        row = {**point, "steps_per_period": n}
+        row = {"case": mech.name or case, "solver": solver, "grid": grid,
+               "dt": mech.period / n, **point, "steps_per_period": n, "units": mech.units,
+               "length_unit": mech.length_unit}  # fmt: skip
         try:
             pm = floquet.period_map(s, mech, grid, n)
             _, tip = floquet.periodic_tip(s, mech, grid, pm)
             row.update(spectral_radius=pm.spectral_radius,
-                       periodic_max_abs_v_tip=float(np.max(np.abs(tip))), status="ok",
+                       periodic_max_abs_v_tip=float(np.max(np.abs(tip))), status="completed",
                        reason="")  # fmt: skip
         except Exception as exc:  # noqa: BLE001 - a failed point is recorded
             row.update(spectral_radius=np.nan, periodic_max_abs_v_tip=np.nan, status="failed",
@@ -202,8 +214,7 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    params = [c for c in frame.columns if c not in ("steps_per_period", "spectral_radius",
-              "periodic_max_abs_v_tip", "status", "reason")]  # fmt: skip
+    params = [c for c in frame.columns if c not in FLOQUET_COLUMNS]
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=len(params) == 1)
     if len(params) == 1:
         x = frame[params[0]]
@@ -262,9 +273,6 @@ def studies(out: Path, quick: bool, fresh_after: float = 0.0) -> dict[str, Path]
         path = out / f"floquet_{case}_{study_key(case, solver, grid, param)}.csv"
         if not path.exists() or path.stat().st_mtime < fresh_after:
             frame = floquet_chart(case, solver, grid, [param])
-            frame.insert(0, "case", case)
-            frame.insert(1, "solver", solver)
-            frame.insert(2, "grid", grid)
             atomic_write(path, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
         paths[case] = path
     text = json.dumps({case: p.name for case, p in paths.items()}, indent=1)

@@ -232,7 +232,7 @@ def histories(out: Path, frame: pd.DataFrame) -> str:
             data, row = _history(out, frame, run)
             if data is None:
                 continue
-            unit = row["units"]
+            unit = matrix.bench_case(run.case).mech.length_unit
             label = f"{run.solver} {run.grid} k={run.dt:g}"
             if run.options:
                 label += " (as printed)"
@@ -273,7 +273,7 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
         ax.set_xlim(0, 160)  # the paper's Fig. 11 reaches 140 times the crank frequency
         ax.set_ylim(max(amp.max() * 1e-7, 1e-12), amp.max() * 2)
         ax.set_xlabel("frequency / crank frequency")
-        ax.set_ylabel(f"amplitude [{row['units']}]")
+        ax.set_ylabel(f"amplitude [{matrix.bench_case(run.case).mech.length_unit}]")
         ax.set_title(f"{title}: {run.solver} {run.grid}, FFT over 5 revolutions")
         ax.grid(alpha=0.3)
         parts.append(_png(fig))
@@ -416,7 +416,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     if study is not None:
         from ..sweep import draw_chart
 
-        chart = pd.read_csv(study).drop(columns=["case", "solver", "grid"])
+        chart = pd.read_csv(study)
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
 
 
@@ -428,7 +428,7 @@ def crank_speed(out: Path) -> str:
     for case, path in _latest_studies(out).items():
         frame = pd.read_csv(path)
         solver, grid = frame["solver"].iloc[0], frame["grid"].iloc[0]
-        chart = frame.drop(columns=["case", "solver", "grid"])
+        chart = frame
         unit = matrix.bench_case(case).mech.length_unit
         worst = chart["spectral_radius"].max()
         parts.append(f"<h3>{case}: {solver} {grid}, {len(chart)} crank speeds, largest spectral "

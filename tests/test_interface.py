@@ -140,3 +140,47 @@ def test_snapshots_are_over_physical_x(S1, solver, grid):
         x1 = kinematics(S1, sol.t_snap).x1
         np.testing.assert_allclose(sol.x_snap[:, 8], x1, rtol=1e-12)
         np.testing.assert_allclose(sol.v_snap[:, 8], 0.0, atol=1e-15)
+
+
+def test_cli_version_bare_help_and_defaults(capsys):
+    import qrbench
+
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"qrbench {qrbench.__version__}"
+    assert main([]) == 0
+    shown = capsys.readouterr().out
+    for command in ("cases", "solvers", "plan", "run", "bench", "scan", "compare", "sweep",
+                    "floquet", "report"):  # fmt: skip
+        assert f"    {command} " in shown, command
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    helptext = capsys.readouterr().out
+    assert "(default: 5.0)" in helptext and "(default: 4001)" in helptext
+    with pytest.raises(SystemExit):
+        main(["sweep", "--help"])
+    helptext = " ".join(capsys.readouterr().out.split())
+    for option in ("--solver SOLVER a registered", "--grid GRID the solver's", "--dt DT time"):
+        assert option in helptext, option
+
+
+def test_tables_are_csv_or_parquet_and_one_units_vocabulary(tmp_path, capsys):
+    args = ["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
+            "--revolutions", "1"]  # fmt: skip
+    assert main([*args, "--out", str(tmp_path / "x.txt")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and ".csv or .parquet" in err
+    assert not (tmp_path / "x.txt").exists()
+    assert main([*args, "--out", str(tmp_path / "x.parquet"), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["units"] == "SI" and summary["length_unit"] == "m"
+    frame = pd.read_parquet(tmp_path / "x.parquet")
+    assert list(frame.columns) == ["t", "v_tip", "x1"]
+    assert frame["t"].iloc[-1] == pytest.approx(summary["steps"] * 1e-4)  # ends at the last step
+    out = tmp_path / "f.csv"
+    assert main(["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+                 "theta_dot=100:200:100", "--out", str(out)]) == 0  # fmt: skip
+    study = pd.read_csv(out)
+    assert {"case", "solver", "grid", "dt", "units", "length_unit"} <= set(study.columns)
+    assert set(study["status"]) == {"completed"} and set(study["units"]) == {"SI"}
