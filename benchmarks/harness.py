@@ -25,7 +25,6 @@ import math
 import multiprocessing as mp
 import os
 import resource
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -52,6 +51,7 @@ from .matrix import (
     normal_options,
     search_spec,
 )
+from .progress import Progress
 from .search import FrontierSearch, Point
 
 MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3, 15, 0.5
@@ -228,17 +228,7 @@ def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> 
             store.save_row(out, row)
     row["tags"] = " ".join(run.tags)
     row["measured"] = measured
-    _log(row)
     return row
-
-
-def _log(row: dict) -> None:
-    if not row["measured"]:
-        return
-    what = row["status"] if row["status"] != "completed" else f"err {row['err_max_rel']:.2e}"
-    sys.stderr.write(f"  {row['run']:42} {what:22} {row['cpu_s_min'] * 1e3:10.2f} ms  "
-                     f"[{row['tags']}]\n")  # fmt: skip
-    sys.stderr.flush()
 
 
 # ---- the search -------------------------------------------------------------------------
@@ -312,6 +302,12 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
                         if divs else "",
             "sample_dt": case.sample_dt, "max_run_s": max_run_s})  # fmt: skip
     return rows, found
+
+
+def _task_name(fn, args) -> str:
+    if fn is search_task:
+        return f"search {args[0].label} {args[1]}" + "".join(f" {k}={v}" for k, v in args[2])
+    return args[1].setting
 
 
 def fixed_task(case: BenchCase, run: Run, out: Path, fresh_after: float):
@@ -415,11 +411,14 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
                                  initargs=(cores, lock_fd)) as pool:  # fmt: skip
             for case in chosen:
                 reference(case, out, fresh_after, pool)
-            futures = [pool.submit(fn, *args) for fn, args in tasks]
+            futures = {pool.submit(fn, *args): _task_name(fn, args) for fn, args in tasks}
+            progress = Progress(len(futures), f"bench {out}", unit="task")
             for fut in as_completed(futures):
                 r, f = fut.result()
                 rows += r
                 found += f
+                progress.update(f"{futures[fut]} ({len(rows)} rows)")
+            progress.close()
         frame = _merge(rows)
         counts = {"measured": int(frame["measured"].sum()), "runs": len(frame)}
         frame = _with_previous(out, frame.drop(columns="measured"), chosen, names)

@@ -13,8 +13,6 @@ import itertools
 import json
 import math
 import os
-import sys
-import time
 from dataclasses import fields
 from pathlib import Path
 
@@ -27,6 +25,7 @@ from .core.base import SolverError
 from .core.mechanism import Mechanism
 from .core.signal import spectrum
 from .io import atomic_write, atomic_write_table
+from .progress import Progress
 
 PEAKS = 3  # dominant spectral peaks recorded per point
 
@@ -141,15 +140,13 @@ def run_sweep(out: Path, case: str, solver: str, grid: str, dt: float, revolutio
         futures = client.map(run_point, [case] * len(todo), [solver] * len(todo),
                              [grid] * len(todo), [dt] * len(todo), [revolutions] * len(todo),
                              todo, pure=False)  # fmt: skip
-        t0 = time.time()
-        for k, fut in enumerate(as_completed(futures), start=1):
+        progress = Progress(len(todo), f"sweep {out.name}", unit="point")
+        for fut in as_completed(futures):
             row = fut.result()
             rows.append(row)
             write_rows(out, rows)
-            sys.stderr.write(f"\r{k}/{len(todo)} points ({len(rows)}/{len(pts)} in {out.name}),"
-                             f" {time.time() - t0:.0f} s, last {row['key']} {row['status']}   ")
-            sys.stderr.flush()
-        sys.stderr.write("\n")
+            progress.update(f"{row['key']} {row['status']}")
+        progress.close()
     finally:
         cluster = getattr(client, "cluster", None)
         client.close()

@@ -1,0 +1,41 @@
+"""Progress of long jobs (bench, sweep): a tqdm bar with rate and ETA on a terminal, plain
+lines at most every ``every`` seconds (and at the end) when stderr is a log."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    def __init__(self, total: int, what: str, unit: str = "run", every: float = 30.0,
+                 stream=None):  # fmt: skip
+        self.stream = stream or sys.stderr
+        self.total, self.what, self.unit, self.every = total, what, unit, every
+        self.done, self.t0, self.last = 0, time.monotonic(), time.monotonic()
+        self.bar = None
+        if self.stream.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=what, unit=unit, file=self.stream, leave=True,
+                            dynamic_ncols=True)  # fmt: skip
+
+    def update(self, label: str = "") -> None:
+        """One more finished; ``label`` says which."""
+        self.done += 1
+        if self.bar is not None:
+            self.bar.set_postfix_str(label[:50], refresh=False)
+            self.bar.update(1)
+            return
+        now = time.monotonic()
+        if now - self.last >= self.every or self.done == self.total:
+            self.last = now
+            elapsed = now - self.t0
+            eta = elapsed / self.done * (self.total - self.done)
+            self.stream.write(f"{self.what}: {self.done}/{self.total} {self.unit}s, "
+                              f"{elapsed:.0f} s, about {eta:.0f} s to go; last {label}\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
