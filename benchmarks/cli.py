@@ -49,6 +49,15 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _suffixed(suffix: str):
+    def check(text: str) -> str:
+        if Path(text).suffix.lower() != suffix:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a {suffix} file")
+        return text
+
+    return check
+
+
 def _table_file(text: str) -> str:
     """An output table: FILE.csv or FILE.parquet, nothing else."""
     if Path(text).suffix not in (".csv", ".parquet"):
@@ -121,6 +130,15 @@ def build_parser() -> argparse.ArgumentParser:
                      "t [s], v_tip and x1 [length unit]")  # fmt: skip
     run.add_argument("--spectrum", type=_table_file,
                      help="table FILE.csv or FILE.parquet of f_hz, amplitude of v_tip")
+    run.add_argument("--plot", type=_suffixed(".png"), metavar="FILE.png",
+                     help="a figure: tip history, x1(t) and snapshots of the deflected rod")
+    run.add_argument("--animate", type=_suffixed(".gif"), metavar="FILE.gif",
+                     help="an animation of the mechanism: crank, pin, rod (deflection "
+                     "magnified), link and slider")  # fmt: skip
+    run.add_argument("--frames", type=_positive_int, default=100,
+                     help="animation frames (whole-rod snapshots) over the run")
+    run.add_argument("--magnify", type=_positive_float, help="deflection magnification of "
+                     "the animation (default: the largest deflection drawn at 5 %% of L)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
     run.add_argument("--force", action="store_true", help="run even if predicted unstable")
     bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "
@@ -286,6 +304,17 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def _fewer_snapshots(sol, count: int):
+    """The solution with at most ``count`` of its snapshots, evenly chosen."""
+    import dataclasses
+
+    if sol.t_snap is None or sol.t_snap.size <= count:
+        return sol
+    pick = np.unique(np.linspace(0, sol.t_snap.size - 1, count).round().astype(int))
+    return dataclasses.replace(sol, t_snap=sol.t_snap[pick], x_snap=sol.x_snap[pick],
+                               v_snap=sol.v_snap[pick])  # fmt: skip
+
+
 def cmd_run(args) -> int:
     mech, solver = _setup(args)
     grid = solver.parse_grid(args.grid)
@@ -299,7 +328,20 @@ def cmd_run(args) -> int:
         )
     if mech.theta_dot == 0.0:
         raise UsageError("--revolutions needs theta_dot > 0")
-    sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples)
+    snapshots = args.frames if args.animate else (8 if args.plot else 0)
+    sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
+                       snapshots=snapshots)  # fmt: skip
+    title = f"{mech.name or args.case} {solver.name} {solver.grid_str(grid)}, dt = {args.dt:g} s"
+    if args.plot or args.animate:
+        from . import pictures
+
+        if args.plot:
+            pictures.save_figure(pictures.run_figure(mech, _fewer_snapshots(sol, 8), title),
+                                 args.plot)  # fmt: skip
+        if args.animate:
+            if sol.t_snap is None or not sol.t_snap.size:
+                raise UsageError(f"--animate: {solver.name} returns no whole-rod snapshots")
+            pictures.animate(mech, sol, args.animate, title, args.magnify)
     if args.out:
         atomic_write_table(args.out, {"t": sol.t, "v_tip": sol.v_tip, "x1": sol.x1})
     if args.spectrum:

@@ -184,3 +184,19 @@ def test_tables_are_csv_or_parquet_and_one_units_vocabulary(tmp_path, capsys):
     study = pd.read_csv(out)
     assert {"case", "solver", "grid", "dt", "units", "length_unit"} <= set(study.columns)
     assert set(study["status"]) == {"completed"} and set(study["units"]) == {"SI"}
+
+
+def test_run_plot_and_animation(tmp_path, capsys):
+    from PIL import Image
+
+    png, gif = tmp_path / "run.png", tmp_path / "run.gif"
+    assert main(["run", "--case", "S1", "--solver", "fem", "--grid", "4,3", "--dt", "1e-4",
+                 "--revolutions", "1", "--plot", str(png), "--animate", str(gif),
+                 "--frames", "24", "--magnify", "30"]) == 0  # fmt: skip
+    with Image.open(png) as im:
+        assert im.format == "PNG" and im.size[0] >= 800 and im.size[1] >= 800
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == 24 and im.size[0] >= 600
+    assert main(["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
+                 "--animate", str(tmp_path / "x.mp4")]) == 2  # fmt: skip
+    assert "expected a .gif file" in capsys.readouterr().err
