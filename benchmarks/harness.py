@@ -75,7 +75,6 @@ def _timed_solves(solver, mech, grid, dt, t_end, sample_dt):
     return sol, cpu, compile_s
 
 
-PROTOCOL = digest(inspect.getsource(_timed_solves), MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S)
 METRIC = digest(inspect.getsource(relative_errors), GROWTH, FLOOR)
 
 _SOLVERS: dict[tuple, base.Solver] = {}  # one instance per process: tables and warm-up reused
@@ -180,7 +179,12 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
                    history="")  # fmt: skip
         return row
     hist = store.history_path(out, key)
-    store.save_npz(hist, t=sol.t, v=sol.v_tip, completed=np.bool_(sol.completed))
+    t, v = sol.t, sol.v_tip
+    if not sol.completed:  # drawn, not compared: a dense history up to the divergence
+        dense = solver.solve(mech, grid, run.dt, min(case.t_end, 1.2 * sol.t_diverged),
+                             samples=1001)  # fmt: skip
+        t, v = dense.t, dense.v_tip
+    store.save_npz(hist, t=t, v=v, completed=np.bool_(sol.completed))
     row.update({
         "steps": sol.steps, "status": sol.status, "reason": "" if sol.completed else
         f"diverged at t = {sol.t_diverged:.6g} s", "t_diverged": sol.t_diverged,
@@ -190,6 +194,11 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
         "history": str(hist.relative_to(out)),
         **judge(sol.t, sol.v_tip, sol.completed, ref)})  # fmt: skip
     return row
+
+
+# what a row's measurement depends on besides the run: the timing and recording protocol
+PROTOCOL = digest(inspect.getsource(_timed_solves), inspect.getsource(measure), MIN_REPEATS,
+                  MAX_REPEATS, MIN_TOTAL_S)  # fmt: skip
 
 
 @contextmanager

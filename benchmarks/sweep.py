@@ -212,15 +212,17 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
     import matplotlib.pyplot as plt
 
     params = [c for c in frame.columns if c not in FLOQUET_COLUMNS]
-    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=len(params) == 1)
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=len(params) == 1)
     if len(params) == 1:
         x = frame[params[0]]
-        axes[0].plot(x, frame["spectral_radius"], "-", lw=1)
+        axes[0].plot(x, frame["spectral_radius"], "-", lw=1, label="spectral radius")
         unstable = frame["spectral_radius"] > 1.0 + 1e-6
-        axes[0].fill_between(x, 1.0, frame["spectral_radius"], where=unstable, color="r",
-                             alpha=0.3, label="parametric resonance")  # fmt: skip
+        if unstable.any():  # a legend entry only for what is drawn
+            axes[0].fill_between(x, 1.0, frame["spectral_radius"], where=unstable, color="r",
+                                 alpha=0.3, label="parametric resonance (> 1)")  # fmt: skip
         axes[0].axhline(1.0, color="k", lw=0.6)
         axes[0].set_ylabel("spectral radius")
+        axes[0].ticklabel_format(axis="y", useOffset=False)
         axes[0].legend(fontsize=8)
         axes[1].semilogy(x, frame["periodic_max_abs_v_tip"], "-", lw=1)
         axes[1].set_ylabel(f"periodic max |v_tip| [{unit}]")

@@ -19,6 +19,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
@@ -43,27 +44,80 @@ def tagged(frame: pd.DataFrame, tag: str) -> pd.Series:
 
 
 def _png(fig) -> str:
+    """The figure as an embedded PNG, drawn at the page's full width."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     data = base64.b64encode(buf.getvalue()).decode()
-    return f'<img alt="figure" src="data:image/png;base64,{data}">'
+    return f'<img class="fig" alt="figure" src="data:image/png;base64,{data}">'
+
+
+def _svg(fig, titles: dict[str, str]) -> str:
+    """The figure as inline SVG; each artist whose gid is a key of ``titles`` gets that
+    text as its SVG title, which a browser shows on hover."""
+    buf = io.StringIO()
+    fig.savefig(buf, format="svg", bbox_inches="tight")
+    plt.close(fig)
+    text = buf.getvalue()
+    text = text[text.index("<svg"):]  # no XML declaration or DOCTYPE inside HTML
+    for gid, title in titles.items():
+        text = text.replace(f'<g id="{gid}">', f'<g id="{gid}"><title>{html.escape(title)}'
+                            "</title>", 1)  # fmt: skip
+    return f'<div class="fig">{text}</div>'
+
+
+NAMES = {"cpu_s_min": "CPU [s] (min)", "cpu_s_median": "CPU [s] (median)",
+         "err_claim": "max error (rel.)", "err_max_rel": "max error (rel.)",
+         "x_fastest": "x fastest", "searched_runs": "runs searched", "dt_range": "dt range [s]",
+         "max_run_s": "budget per run [s]", "paper_cpu_s": "paper CPU [s]",
+         "our_cpu_s": "our CPU [s]", "our_err_max_rel": "our max error (rel.)",
+         "speedup": "speed-up", "predicted_stable": "predicted stable",
+         "observed_stable": "observed stable", "paper_says_stable": "paper: stable",
+         "t_diverged": "diverged at [s]", "estimated_error": "estimated error (rel.)",
+         "sample_dt": "sample interval [s]", "dt": "dt [s]", "fitted_exponent": "exponent",
+         "crit_mu_f": "mu_f", "crit_mu_v1": "mu_v1", "crit_mu_v2": "mu_v2",
+         "check_geometry_ok": "geometry (29) ok"}  # fmt: skip
+
+
+def _column_format(values: pd.Series):
+    """One number format per column: thousands separators for large numbers, plain
+    significant digits for values of one or two decades, scientific notation otherwise, so
+    no column mixes notations."""
+    nums = pd.to_numeric(values, errors="coerce")
+    finite = nums[np.isfinite(nums)].abs()
+    finite = finite[finite > 0]
+    wide = finite.size and (finite.min() < 1e-3 or finite.max() / finite.min() > 1e3)
+    big = finite.size and finite.min() >= 1e3
+
+    def fmt(x) -> str:
+        if x is None or (isinstance(x, float) and not np.isfinite(x)):
+            return ""
+        if isinstance(x, str):
+            return x
+        if isinstance(x, (bool, np.bool_)):
+            return "yes" if x else "no"
+        if isinstance(x, (int, np.integer)) or big:
+            return f"{x:,.0f}"
+        return f"{x:.3e}" if wide else f"{x:.4g}"
+
+    return fmt
 
 
 def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
+    """A pandas Styler table with readable headers and formatted numbers; rows flagged in
+    ``highlight`` are shaded."""
     if frame.empty:
         return "<p>(no rows)</p>"
-    styled = frame.copy()
-    body = styled.to_html(index=False, float_format=lambda x: f"{x:.4g}", na_rep="",
-                          escape=True, border=0, classes="t")  # fmt: skip
+    frame = frame.reset_index(drop=True)
+    formats = {c: _column_format(frame[c]) for c in frame.columns}
+    styler = frame.style.format(formats, escape="html").hide(axis="index")
     if highlight is not None:
-        rows = body.split("<tr>")
-        # the header row carries a style attribute, so rows[1:] are the data rows in order
-        for i, flag in enumerate(highlight.tolist()):
-            if flag:
-                rows[i + 1] = rows[i + 1].replace("<td>", '<td class="bad">')
-        body = "<tr>".join(rows)
-    return body
+        flags = highlight.reset_index(drop=True).tolist()
+        styler = styler.apply(lambda row: ["background:#fdd" if flags[row.name] else ""
+                                           for _ in row], axis=1)  # fmt: skip
+    styler = styler.relabel_index([NAMES.get(c, c.replace("_", " ")) for c in frame.columns],
+                                  axis=1)  # fmt: skip
+    return styler.set_table_attributes('class="t"').to_html()
 
 
 def _floor(frame: pd.DataFrame) -> pd.Series:
@@ -84,37 +138,53 @@ def pareto(s: pd.DataFrame) -> pd.DataFrame:
     return s[s["err_claim"] < s["err_claim"].cummin().shift(fill_value=np.inf)]
 
 
-def work_precision_figure(ok: pd.DataFrame, case: str):
+def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = None):
     """Every search point of the case (dots) and the paper's settings (crosses); lines join
-    each solver's Pareto front of the search points."""
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    each solver's Pareto front of the search points. Each point's gid is entered in
+    ``titles`` with its run, for hover labels."""
+    fig, ax = plt.subplots(figsize=(11, 6.5))
     sub = ok[ok["case"] == case]
-    for solver in solvers_in(sub):
+    for k, solver in enumerate(solvers_in(sub)):
+        color = f"C{k}"
         s = sub[sub["solver"] == solver]
         found = s[tagged(s, "search")]
-        line = ax.loglog([], [], "-", label=solver)[0]
+        paper = s[tagged(s, "paper") & (s["options"] == "")]
+        if found.empty and paper.empty:
+            continue
         if not found.empty:
             front = pareto(found)
-            ax.loglog(front["cpu_s_min"], front["err_claim"], "-", color=line.get_color())
-            ax.loglog(found["cpu_s_min"], found["err_claim"], "o", color=line.get_color(),
-                      ms=2.5, alpha=0.5)  # fmt: skip
-        paper = s[tagged(s, "paper") & (s["options"] == "")]
-        ax.loglog(paper["cpu_s_min"], paper["err_claim"], "x", color=line.get_color(), ms=6)
+            ax.loglog(front["cpu_s_min"], front["err_claim"], "-", color=color, label=solver)
+        for kind, rows, style in (("search", found, dict(marker="o", ms=3.5, alpha=0.55)),
+                                  ("paper", paper, dict(marker="x", ms=7))):  # fmt: skip
+            for r in rows.itertuples():
+                gid = f"pt-{case}-{len(titles or {})}"
+                ax.loglog([r.cpu_s_min], [r.err_claim], ls="none", color=color, gid=gid,
+                          **style)  # fmt: skip
+                if titles is not None:
+                    titles[gid] = (f"{r.run} ({kind}): error {r.err_claim:.3g}, "
+                                   f"{r.cpu_s_min * 1e3:.3g} ms")
+        if found.empty:
+            ax.plot([], [], "x", color=color, label=f"{solver} (paper's settings)")
     if not sub.empty:
         ax.axhline(_floor(sub).min(), color="grey", lw=0.8, ls=":",
                    label="reference error floor")  # fmt: skip
+    ax.margins(0.06)
     ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
     ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
-    ax.set_title(f"{case}: work-precision, 5 revolutions (dots: search, x: paper's settings)")
+    ax.set_title(f"{case}: work-precision over 5 revolutions")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=9)
     return fig
 
 
 def work_precision(frame: pd.DataFrame) -> str:
     ok = completed(frame)
-    return "".join(f"<h3>{case}</h3>" + _png(work_precision_figure(ok, case))
-                   for case in sorted(ok["case"].unique()))  # fmt: skip
+    parts = []
+    for case in sorted(ok["case"].unique()):
+        titles: dict[str, str] = {}
+        fig = work_precision_figure(ok, case, titles)
+        parts.append(f"<h3>{case}</h3>" + _svg(fig, titles))
+    return "".join(parts)
 
 
 def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
@@ -226,7 +296,7 @@ def _history(out: Path, frame: pd.DataFrame, run: Run):
 def histories(out: Path, frame: pd.DataFrame) -> str:
     parts = []
     for title, runs in matrix.figures().items():
-        fig, ax = plt.subplots(figsize=(7, 3.2))
+        fig, ax = plt.subplots(figsize=(11, 3.8))
         drawn, unit = 0, ""
         for run in runs:
             data, row = _history(out, frame, run)
@@ -260,7 +330,7 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
             continue
         f, amp = spectrum(data["t"], data["v"])
         crank_hz = matrix.bench_case(run.case).mech.theta_dot / (2 * np.pi)
-        fig, ax = plt.subplots(figsize=(7, 3.2))
+        fig, ax = plt.subplots(figsize=(11, 3.8))
         ax.semilogy(f / crank_hz, np.maximum(amp, 1e-12), lw=0.8,
                     label=f"{run.solver} {run.grid}, k = {run.dt:g} s (the paper's setting)")
         ref_file = refs.get(run.case, {}).get("file")
@@ -270,7 +340,8 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
             ax.semilogy(f_ref / crank_hz, np.maximum(amp_ref, 1e-12), lw=0.6, alpha=0.7,
                         label="converged reference (fem)")  # fmt: skip
         ax.legend(fontsize=7)
-        ax.set_xlim(0, 160)  # the paper's Fig. 11 reaches 140 times the crank frequency
+        # the paper's Fig. 11 reaches 140 times the crank frequency; no further than Nyquist
+        ax.set_xlim(0, min(160.0, float(f.max()) / crank_hz))
         ax.set_ylim(max(amp.max() * 1e-7, 1e-12), amp.max() * 2)
         ax.set_xlabel("frequency / crank frequency")
         ax.set_ylabel(f"amplitude [{matrix.bench_case(run.case).mech.length_unit}]")
@@ -294,7 +365,7 @@ def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
         return "<p>(no S0 runs in this folder)</p>", pd.DataFrame()
     ok["unknowns"] = [unknowns(s, g) for s, g in zip(ok["solver"], ok["grid"], strict=True)]
     ok["cpu_per_step_us"] = ok["cpu_s_min"] / ok["steps"] * 1e6
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(11, 5))
     rows = []
     for solver in solvers_in(ok):
         s = ok[ok["solver"] == solver].groupby("unknowns")["cpu_per_step_us"].min()
@@ -307,16 +378,19 @@ def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     ax.set_xlabel("unknowns")
     ax.set_ylabel("CPU time per step [us]")
     ax.set_title("S0: cost per step against size")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # no crowded minor labels
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(True, which="both", alpha=0.3)
     if rows:
         ax.legend(fontsize=8)
     return _png(fig), pd.DataFrame(rows)
 
 
-CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
+CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
 table.t{border-collapse:collapse;font-size:12px;margin:0.5em 0}
 table.t td,table.t th{border:1px solid #ccc;padding:2px 6px;text-align:right}
-td.bad{background:#fdd}img{max-width:100%}h2{border-bottom:1px solid #ccc}"""
+.fig{width:100%;margin:0.5em 0}.fig svg{width:100%;height:auto}
+h2{border-bottom:1px solid #ccc}"""
 
 
 def _markdown(table: pd.DataFrame) -> str:
@@ -444,7 +518,7 @@ def over_commits(out: Path) -> str:
     if hist.empty:
         return "<p>(no history in this output folder)</p>"
     order = hist.groupby("bench_label")["bench_time"].min().sort_values().index.tolist()
-    fig, ax = plt.subplots(figsize=(7.5, 3.5))
+    fig, ax = plt.subplots(figsize=(11, 4))
     drawn = 0
     for solver, run in matrix.representative().items():
         s = hist[hist["run"] == run.setting].sort_values("bench_time", kind="stable")
@@ -491,7 +565,9 @@ def build(out: Path, export_to: Path | None = None) -> Path:
              "cost more than the best so far or than the budget per run. The table says how "
              "many runs each search evaluated, over which grids and steps.</p>")
     sections = {
-        "work-precision": ("1. Work-precision", "<p>Maximum error of v(L, t) over 5 revolutions "
+        "work-precision": ("1. Work-precision", "<p>Dots: the search's points; crosses: the "
+                           "paper's settings; lines: each solver's Pareto front. Hover a point "
+                           "for its run. Maximum error of v(L, t) over 5 revolutions "
                            "against the reference, relative to max |v_ref|, against the solve's "
                            "CPU time (minimum of repeats). Errors below the floor (a multiple of "
                            "the reference's estimated error) are drawn at the floor.</p>"

@@ -31,7 +31,7 @@ PLUGIN = '''
 """A solver outside the repository: the quasi-static response, registered by entry point."""
 import math
 import numpy as np
-from qrbench.core.base import Raw, Solver, Verdict
+from qrbench import Raw, Solver, Verdict
 from qrbench.core.kinematics import kinematics
 from qrbench.core.overhang import quasi_static
 

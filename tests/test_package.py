@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import matplotlib
@@ -18,31 +19,43 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def test_the_distribution_installs_only_the_qrbench_package(tmp_path):
-    target = tmp_path / "site"
+    """Into a fresh virtual environment (third-party packages borrowed from this one by a
+    .pth entry, so nothing is downloaded but the build backend): one package, qrbench, and
+    from a neutral folder only qrbench imports, not solvers, benchmarks or reports."""
     src = tmp_path / "src"  # a copy, so that the build writes nothing into the checkout
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".venv", ".git", "build", "out",
                                                              "*.egg-info", "__pycache__"))
-    subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
-                    "--target", str(target), str(src)], check=True, timeout=900,
-                   capture_output=True)  # fmt: skip
-    top = sorted(p.name for p in target.iterdir()
-                 if not p.name.endswith(".dist-info") and p.name != "bin")  # fmt: skip
-    assert top == ["qrbench"]
-    files = [p.relative_to(target).as_posix() for p in (target / "qrbench").rglob("*.py")]
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    py = venv / "bin" / "python"
+    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
+                           "['purelib'])"], check=True, capture_output=True,
+                          text=True).stdout.strip()  # fmt: skip
+    ours = sysconfig.get_paths()["purelib"]
+    Path(site, "borrowed_dependencies.pth").write_text(ours + "\n")
+    subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--no-deps", str(src)],
+                   check=True, timeout=900, capture_output=True)  # fmt: skip
+    record = next(Path(site).glob("qrbench-*.dist-info")) / "RECORD"
+    top = {line.split(",")[0].split("/")[0] for line in record.read_text().splitlines()}
+    top = {t for t in top if not t.endswith(".dist-info") and t not in ("..", "__pycache__")}
+    assert top == {"qrbench"}, top
+    files = [line.split(",")[0] for line in record.read_text().splitlines()]
     assert not [f for f in files if Path(f).name.startswith("test_")], files
-    assert {"qrbench/core/fem.py", "qrbench/harness.py", "qrbench/reports/build.py"} <= set(files)
-    assert (target / "qrbench" / "cases" / "S0.toml").exists()
-    assert (target / "qrbench" / "matrix.toml").exists()
-    neutral = tmp_path / "elsewhere"
-    (neutral / "benchmarks").mkdir(parents=True)  # a folder of the user's with such a name
+    assert {"qrbench/core/fem.py", "qrbench/harness.py", "qrbench/reports/build.py",
+            "qrbench/cases/S0.toml", "qrbench/matrix.toml"} <= set(files)  # fmt: skip
     code = ("import importlib.util as u, qrbench; print(qrbench.__file__); "
             "print(qrbench.load_case('S0').L); "
-            "print([u.find_spec(n) is None for n in ('solvers', 'reports')])")  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": str(target)}
-    out = subprocess.run([sys.executable, "-c", code], cwd=neutral, env=env, check=True,
-                         capture_output=True, text=True).stdout.split("\n")  # fmt: skip
-    assert out[0].startswith(str(target)), out
-    assert out[1] == "1.0" and out[2] == "[True, True]", out
+            "print([u.find_spec(n) is None for n in ('solvers', 'benchmarks', 'reports')])")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    neutral = tmp_path / "neutral"
+    mine = tmp_path / "project"
+    (mine / "benchmarks").mkdir(parents=True)  # a user's folder with a benchmarks/ of its own
+    neutral.mkdir()
+    for where, hidden in ((neutral, "[True, True, True]"), (mine, "[True, False, True]")):
+        out = subprocess.run([str(py), "-c", code], cwd=where, env=env, check=True,
+                             capture_output=True, text=True).stdout.split("\n")  # fmt: skip
+        assert out[0].startswith(site), out
+        assert out[1] == "1.0" and out[2] == hidden, out
 
 
 def test_the_readme_python_example_runs(tmp_path, monkeypatch):
