@@ -29,8 +29,8 @@ $(PEERS): $(STAMP)
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
-	$(PY) -m pytest -q -s benchmarks/suites --benchmark-only --benchmark-columns=min,median,max,rounds \
-		--benchmark-json=reports/out/speed.json
+	$(PY) -m pytest -q -s benchmarks/suites -p no:cacheprovider --benchmark-only \
+		--benchmark-columns=min,median,max,rounds --benchmark-json=reports/out/speed.json
 
 bench-quick: $(PEERS)
 	$(VENV)/bin/qrbench bench --quick --out reports/out/quick

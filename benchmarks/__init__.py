@@ -9,9 +9,11 @@ equation the code implements are in docs/MODEL.md of the repository.
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .api import Result, load_case, run, solvers
-from .core.base import Raw, Solution, Solver, SolverError, Verdict
-from .core.mechanism import Mechanism, MechanismError
+# absolute imports: pytest imports this file as "benchmarks" when it collects the speed
+# suites in benchmarks/suites/, and these must resolve to the installed qrbench all the same
+from qrbench.api import Result, load_case, run, solvers
+from qrbench.core.base import Raw, Solution, Solver, SolverError, Verdict
+from qrbench.core.mechanism import Mechanism, MechanismError
 
 try:
     __version__ = version("qrbench")
