@@ -21,7 +21,7 @@ from .core import base, planner
 from .core.base import SolverError
 from .core.mechanism import Mechanism, MechanismError
 from .core.signal import spectrum
-from .io import atomic_write, atomic_write_table
+from .io import DamagedFile, atomic_write, atomic_write_table, check_writable
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -49,6 +49,16 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _at_least(low: int):
+    def check(text: str) -> int:
+        value = _positive_int(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {text!r}")
+        return value
+
+    return check
+
+
 def _suffixed(suffix: str):
     def check(text: str) -> str:
         if Path(text).suffix.lower() != suffix:
@@ -59,7 +69,12 @@ def _suffixed(suffix: str):
 
 
 def _table_file(text: str) -> str:
-    """An output table: FILE.csv or FILE.parquet, nothing else."""
+    """An output table: FILE.csv or FILE.parquet, nothing else (a device or pipe such as
+    /dev/stdout gets CSV)."""
+    from .io import is_special
+
+    if text and is_special(Path(text)):
+        return text
     if Path(text).suffix not in (".csv", ".parquet"):
         raise argparse.ArgumentTypeError(f"{text!r}: a table is written as .csv or .parquet")
     return text
@@ -140,7 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--magnify", type=_positive_float, help="deflection magnification of "
                      "the animation (default: the largest deflection drawn at 5 %% of L)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
-    run.add_argument("--force", action="store_true", help="run even if predicted unstable")
+    run.add_argument("--force", action="store_true", help="run even if predicted unstable or "
+                     "longer than the work limit (steps x unknowns)")  # fmt: skip
     bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "
                            "the report")  # fmt: skip
     bench.add_argument("--out", default="reports/out", help="output folder")
@@ -207,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)
-    flo.add_argument("--steps", type=_positive_int, help="Newmark steps per crank period "
+    flo.add_argument("--steps", type=_at_least(32), help="Newmark steps per crank period "
                      "(default: enough to resolve the top retained mode, at least 200)")
     flo.add_argument("--out", required=True, type=_table_file,
                      help="results FILE.csv or FILE.parquet")
@@ -231,6 +247,10 @@ def _split_settings(pairs: list[str], solver_cls) -> tuple[dict, dict]:
         key = key.strip()
         if not sep or not key:
             raise UsageError(f"--set: expected KEY=VALUE, got {pair!r}")
+        if key == "units":
+            raise UsageError("--set units: changing the unit system would relabel the "
+                             "numbers without converting them; write a case file in those "
+                             "units")  # fmt: skip
         if key in mech_fields:
             if key in ("units", "name"):
                 mech[key] = value
@@ -315,7 +335,20 @@ def _fewer_snapshots(sol, count: int):
                                v_snap=sol.v_snap[pick])  # fmt: skip
 
 
+def _check_outputs(*paths: str | None) -> None:
+    """Every output path writable and distinct, before any work is done."""
+    seen: dict[str, str] = {}
+    for path in paths:
+        if path is None:
+            continue
+        real = str(check_writable(path))
+        if real in seen:
+            raise UsageError(f"{path}: named for two outputs (also as {seen[real]})")
+        seen[real] = path
+
+
 def cmd_run(args) -> int:
+    _check_outputs(args.out, args.spectrum, args.plot, args.animate)
     mech, solver = _setup(args)
     grid = solver.parse_grid(args.grid)
     verdict = solver.stability(mech, grid, args.dt)
@@ -330,7 +363,8 @@ def cmd_run(args) -> int:
         raise UsageError("--revolutions needs theta_dot > 0")
     snapshots = args.frames if args.animate else (8 if args.plot else 0)
     sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
-                       snapshots=snapshots)  # fmt: skip
+                       snapshots=snapshots,
+                       max_work=None if args.force else base.WORK_LIMIT)  # fmt: skip
     title = f"{mech.name or args.case} {solver.name} {solver.grid_str(grid)}, dt = {args.dt:g} s"
     if args.plot or args.animate:
         from . import pictures
@@ -344,9 +378,12 @@ def cmd_run(args) -> int:
             pictures.animate(mech, sol, args.animate, title, args.magnify)
     if args.out:
         atomic_write_table(args.out, {"t": sol.t, "v_tip": sol.v_tip, "x1": sol.x1})
-    if args.spectrum:
+    if args.spectrum and sol.t.size >= 4:
         f_hz, amp = spectrum(sol.t, sol.v_tip)
         atomic_write_table(args.spectrum, {"f_hz": f_hz, "amplitude": amp})
+    elif args.spectrum:
+        print(f"qrbench: {args.spectrum} not written: {sol.t.size} finite samples are too "
+              "few for a spectrum", file=sys.stderr)  # fmt: skip
     max_abs = float(np.max(np.abs(sol.v_tip))) if sol.v_tip.size else 0.0
     summary = {
         "case": mech.name or args.case,
@@ -421,6 +458,7 @@ def cmd_sweep(args) -> int:
     from .sweep import run_sweep
 
     out = Path(args.out)
+    _check_outputs(args.out)
     load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler)  # fmt: skip
@@ -432,6 +470,7 @@ def cmd_sweep(args) -> int:
 def cmd_floquet(args) -> int:
     from .sweep import draw_chart, floquet_chart
 
+    _check_outputs(args.out, args.chart)
     mech = load_case(args.case)
     solver = base.get(args.solver)()
     solver.parse_grid(args.grid)
@@ -477,14 +516,15 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return 0
         return COMMANDS[args.command](args)
-    except (UsageError, MechanismError, SolverError) as exc:
+    except (UsageError, MechanismError, SolverError, DamagedFile) as exc:
         print(f"qrbench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:
         sys.stderr.close()  # the reader went away (e.g. `| head`): nothing left to report
         return 0
     except OSError as exc:
-        print(f"qrbench: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"qrbench: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 

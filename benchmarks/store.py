@@ -18,18 +18,68 @@ import json
 import os
 import sys
 import time
+import zipfile
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .io import atomic_write
+from .io import DamagedFile, atomic_write
 
 TEXT_COLUMNS = ("key", "run", "case", "case_digest", "case_source", "solver", "code_digest",
                 "grid", "options", "tags", "units", "length_unit", "status", "reason",
                 "history", "commit", "machine", "version", "bench_label",
                 "error_key")  # fmt: skip
+
+
+def _damaged(path: Path, why: str) -> DamagedFile:
+    return DamagedFile(f"{path}: damaged ({why}); move it aside and rerun the command "
+                       "that makes it")  # fmt: skip
+
+
+def check_csv(path: Path) -> None:
+    """A CSV is read only whole: it ends with a newline and every row has the header's
+    number of fields (a row cut short would otherwise be read with blanks)."""
+    import csv
+
+    data = path.read_bytes()
+    if not data.strip():
+        raise _damaged(path, "empty")
+    if not data.endswith(b"\n"):
+        raise _damaged(path, "its last line is cut short")
+    try:
+        rows = list(csv.reader(data.decode().splitlines()))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise _damaged(path, f"not CSV: {exc}") from None
+    width = len(rows[0])
+    short = next((i + 1 for i, r in enumerate(rows) if len(r) != width), None)
+    if short is not None:
+        raise _damaged(path, f"line {short} has {len(rows[short - 1])} fields, not {width}")
+
+
+def read_table(path: Path, **csv_options) -> pd.DataFrame:
+    """A CSV or Parquet table read whole, or ``DamagedFile`` naming it."""
+    if path.suffix == ".csv":
+        check_csv(path)
+        try:
+            return pd.read_csv(path, **csv_options)
+        except (ValueError, pd.errors.ParserError) as exc:
+            raise _damaged(path, f"{type(exc).__name__}: {exc}") from None
+    try:
+        return pd.read_parquet(path)
+    except Exception as exc:  # noqa: BLE001 - pyarrow's errors name no file
+        raise _damaged(path, f"{type(exc).__name__}: {str(exc)[:80]}") from None
+
+
+def read_json(path: Path) -> dict:
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise _damaged(path, f"{type(exc).__name__}: {exc}") from None
+    if not isinstance(value, dict):
+        raise _damaged(path, "not a JSON object")
+    return value
 
 
 class BusyError(RuntimeError):
@@ -81,14 +131,22 @@ def save_row(out: Path, row: dict) -> None:
     atomic_write(row_path(out, row["key"]), lambda tmp: tmp.write_text(text))
 
 
+def cache_miss(path: Path) -> None:
+    """Say that a damaged cache entry is being made again."""
+    sys.stderr.write(f"qrbench: {path}: damaged cache entry, computing it again\n")
+
+
 def load_row(out: Path, key: str) -> dict | None:
     """The stored row, or None when absent or damaged (then it is measured again)."""
     path = row_path(out, key)
+    if not path.exists():
+        return None
     try:
         row = json.loads(path.read_text())
     except (OSError, ValueError):
-        return None
+        row = None
     if not isinstance(row, dict) or row.get("key") != key:
+        cache_miss(path)
         return None
     return {k: (np.nan if v is None else v) for k, v in row.items()}
 
@@ -102,11 +160,14 @@ def save_npz(path: Path, **arrays) -> None:
 
 
 def load_npz(path: Path) -> dict | None:
-    """The arrays of an npz file, or None when absent or damaged."""
+    """The arrays of an npz file, or None when absent or damaged (said on stderr)."""
+    if not path.exists():
+        return None
     try:
         with np.load(path) as data:
             return {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, KeyError):
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+        cache_miss(path)
         return None
 
 
@@ -127,9 +188,7 @@ def read_results(path: Path) -> pd.DataFrame:
     """A results table (CSV or Parquet) with its text columns as text ('36' stays '36')."""
     if not path.exists():
         return pd.DataFrame()
-    if path.suffix == ".parquet":
-        return _typed(pd.read_parquet(path))
-    return _typed(pd.read_csv(path, dtype={c: str for c in TEXT_COLUMNS}))
+    return _typed(read_table(path, dtype={c: str for c in TEXT_COLUMNS}))
 
 
 def load_results(out: Path) -> pd.DataFrame:

@@ -28,6 +28,8 @@ from .io import atomic_write, atomic_write_table
 from .progress import Progress
 
 PEAKS = 3  # dominant spectral peaks recorded per point
+MAX_POINTS = 100_000  # per swept parameter
+CONNECT_TIMEOUT = "5s"  # to an existing Dask scheduler
 
 
 class SweepError(SolverError):
@@ -45,13 +47,22 @@ def parse_param(spec: str) -> tuple[str, np.ndarray]:
         parts = [float(p) for p in rng.split(":")]
     except ValueError:
         raise SweepError(f"--param {name}: {rng!r} is not START:STOP:STEP") from None
+    if not all(math.isfinite(p) for p in parts):
+        raise SweepError(f"--param {name}: values must be finite numbers, got {rng!r}")
     if len(parts) == 1:
-        return name, np.array(parts)
-    if len(parts) != 3 or not parts[2] > 0 or parts[1] < parts[0]:
-        raise SweepError(f"--param {name}: need START <= STOP and STEP > 0, got {rng!r}")
-    start, stop, step = parts
-    count = int(math.floor((stop - start) / step + 1e-9)) + 1
-    return name, start + step * np.arange(count)
+        values = np.array(parts)
+    else:
+        if len(parts) != 3 or not parts[2] > 0 or parts[1] < parts[0]:
+            raise SweepError(f"--param {name}: need START <= STOP and STEP > 0, got {rng!r}")
+        start, stop, step = parts
+        count = math.floor((stop - start) / step + 1e-9) + 1
+        if count > MAX_POINTS:
+            raise SweepError(f"--param {name}: {count} values, more than {MAX_POINTS}")
+        values = start + step * np.arange(count)
+    if name == "theta_dot" and values.min() <= 0.0:
+        raise SweepError(f"--param theta_dot: every value must be > 0 (a crank revolution "
+                         f"is the unit of a run), got {values.min():g}")  # fmt: skip
+    return name, values
 
 
 def grid_points(specs: list[str]) -> list[dict[str, float]]:
@@ -97,11 +108,11 @@ def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
 
 def read_rows(out: Path) -> pd.DataFrame:
     """The sweep's rows so far (.parquet or .csv by suffix; none when absent)."""
+    from .store import read_table
+
     if not out.exists():
         return pd.DataFrame()
-    if out.suffix == ".csv":
-        return pd.read_csv(out, dtype={"key": str, "grid": str, "reason": str})
-    return pd.read_parquet(out)
+    return read_table(out, dtype={"key": str, "grid": str, "reason": str})
 
 
 def write_rows(out: Path, rows: list[dict]) -> None:
@@ -115,7 +126,11 @@ def client_for(scheduler: str | None):
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
-        return Client(address, timeout="30s")
+        try:
+            return Client(address, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise SweepError(f"--scheduler: cannot connect to {address!r} within "
+                             f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
     cluster = LocalCluster(n_workers=cores, threads_per_worker=1, processes=True,
                            dashboard_address=None)  # fmt: skip

@@ -490,7 +490,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     if study is not None:
         from ..sweep import draw_chart
 
-        chart = pd.read_csv(study)
+        chart = store.read_table(study)
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
 
 
@@ -500,7 +500,7 @@ def crank_speed(out: Path) -> str:
 
     parts = []
     for case, path in _latest_studies(out).items():
-        frame = pd.read_csv(path)
+        frame = store.read_table(path, dtype={"grid": str})
         solver, grid = frame["solver"].iloc[0], frame["grid"].iloc[0]
         chart = frame
         unit = matrix.bench_case(case).mech.length_unit
@@ -549,7 +549,7 @@ def build(out: Path, export_to: Path | None = None) -> Path:
     if export_to is not None:
         export(frame, out, export_to)
     ref_path = out / "references.json"
-    refs = json.loads(ref_path.read_text()) if ref_path.exists() else {}
+    refs = store.read_json(ref_path) if ref_path.exists() else {}
     peer_rows = frame[frame["solver"] == "exudyn"]
     stab, flags = stability(frame)
     scale_fig, scale_table = scaling(frame)

@@ -28,6 +28,9 @@ from .mechanism import Mechanism
 ENTRY_POINT_GROUP = "qrbench.solvers"
 
 Grid = tuple[int, ...]
+MAX_STEPS = 2e9  # no run takes more steps than this
+MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
+WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
 
 
 class SolverError(ValueError):
@@ -142,10 +145,22 @@ class Solver(ABC):
 
     @classmethod
     def candidate_grids(cls, max_grid: int | None = None):
-        """Every grid from ``min_grid`` up to ``max_grid`` in each integer, for the planner."""
+        """Every grid from ``min_grid`` up to ``max_grid`` in each integer, for the planner;
+        a bound below ``min_grid`` or one listing more than 100 000 grids is refused."""
         top = max_grid or cls.max_grid_default
-        ranges = [range(low, max(low, top) + 1) for low in cls.min_grid]
+        if top < max(cls.min_grid):
+            raise SolverError(f"max-grid: {top} is below the smallest grid of {cls.name} "
+                              f"({cls.grid_str(cls.min_grid)})")  # fmt: skip
+        ranges = [range(low, top + 1) for low in cls.min_grid]
+        count = math.prod(len(r) for r in ranges)
+        if count > 100_000:
+            raise SolverError(f"max-grid: {top} lists {count:.3g} grids of {cls.name}, more "
+                              "than 100000")  # fmt: skip
         return itertools.product(*ranges)
+
+    def size(self, grid: Grid) -> int:
+        """Unknowns of the grid, for cost estimates (default: the sum of its integers)."""
+        return max(1, sum(grid))
 
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         """Relative sizes of the grid integers along the search ladder (default: equal).
@@ -210,13 +225,15 @@ class Solver(ABC):
         snapshots: int = 0,
         sample_dt: float | None = None,
         t_eval: np.ndarray | None = None,
+        max_work: float | None = None,
     ) -> Solution:
         """Run from rest at theta = 0 to t_end [s] with step dt [s]; about ``samples`` tip
         values and ``snapshots`` whole-rod profiles, uniform in time and ending at the last
         step (n dt with n = round(t_end / dt)). ``sample_dt`` [s], a whole multiple of dt,
         fixes the sample interval instead, so runs with different steps share their sample
         times exactly; ``t_eval`` [s] asks for samples at these times (each a whole number
-        of steps, within t_end)."""
+        of steps, within t_end). ``max_work`` refuses a run of more steps x unknowns (the
+        CLI's guard against runs of hours; None: no limit)."""
         grid = self.parse_grid(grid)
         if not (math.isfinite(dt) and dt > 0.0):
             raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
@@ -224,7 +241,17 @@ class Solver(ABC):
             raise SolverError(f"t_end: must be a positive finite number, got {t_end!r}")
         if samples < 2:
             raise SolverError(f"samples: must be >= 2, got {samples}")
+        if t_end / dt > MAX_STEPS:
+            raise SolverError(f"dt: {dt!r} s takes {t_end / dt:.3g} steps to t_end = "
+                              f"{t_end:.6g} s, more than {MAX_STEPS:.0e}")  # fmt: skip
+        if math.isfinite(mech.period) and mech.period / dt < MIN_STEPS_PER_REV:
+            raise SolverError(f"dt: {dt!r} s leaves {mech.period / dt:.3g} steps per crank "
+                              f"revolution (at least {MIN_STEPS_PER_REV} are needed)")
         n_steps = max(1, round(t_end / dt))
+        if max_work is not None and n_steps * self.size(grid) > max_work:
+            raise SolverError(f"{n_steps} steps x {self.size(grid)} unknowns = "
+                              f"{n_steps * self.size(grid):.3g}, more than {max_work:.0e} "
+                              "(a run of many minutes; force it to run anyway)")  # fmt: skip
         if t_eval is not None:
             sample_steps = _steps_at(np.asarray(t_eval, float), dt, n_steps)
         elif sample_dt is None:
@@ -266,7 +293,10 @@ class Solver(ABC):
             # the last sample may hold the non-finite value that stopped the run
             t, v_tip = t[keep], v_tip[keep]
         t_snap = x_snap = v_snap = None
-        if snap_steps.size:
+        given = raw.v_snap is not None and raw.v_snap.shape[0] == snap_steps.size
+        if snap_steps.size and not given:  # a solver without whole-rod profiles
+            t_snap, x_snap, v_snap = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0))
+        elif snap_steps.size:
             ok = snap_steps <= raw.steps_done
             ok &= np.all(np.isfinite(raw.v_snap), axis=1)
             t_snap, x_snap, v_snap = snap_steps[ok] * dt, raw.x_snap[ok], raw.v_snap[ok]

@@ -251,7 +251,7 @@ class ModalGalerkin(Solver):
         (n,) = grid
         tab = self.table(mech, n)
         out_tip = np.full(sample_steps.size, np.nan)
-        out_q = np.zeros((snap_steps.size, n))
+        out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
                                  np.zeros(n), np.zeros(n), sample_steps, out_tip, snap_steps,
                                  out_q, 0.0)  # fmt: skip

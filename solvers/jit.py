@@ -13,6 +13,9 @@ package's cached machine code is dropped before anything is compiled.
 from __future__ import annotations
 
 import hashlib
+import os
+import sys
+import tempfile
 from pathlib import Path
 
 JIT = {
@@ -44,4 +47,29 @@ def _guard_cache() -> None:
         pass  # a read-only install: numba then falls back to compiling in memory
 
 
+def _writable(folder: Path) -> bool:
+    """Can files be made in ``folder`` (or, where it does not exist, in its parent)?"""
+    while not folder.exists():
+        folder = folder.parent
+    return os.access(folder, os.W_OK | os.X_OK)
+
+
+def cache_location() -> None:
+    """Numba caches beside the sources, else under NUMBA_CACHE_DIR or the user's cache
+    folder; where none of them is writable (a read-only install, no home) it raises at
+    import. Then the cache goes to a temporary folder, with one warning."""
+    import numba
+
+    here = Path(__file__).parent / "__pycache__"
+    user = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else (
+        Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba")
+    if _writable(here) or _writable(user):
+        return
+    numba.config.CACHE_DIR = tempfile.mkdtemp(prefix="qrbench-numba-")
+    sys.stderr.write(f"qrbench: warning: no writable numba cache beside the sources or in "
+                     f"{user}; compiled code is cached in {numba.config.CACHE_DIR} for this "
+                     "process only\n")
+
+
 _guard_cache()
+cache_location()

@@ -135,6 +135,8 @@ class Mechanism:
             text = path.read_text()
         except OSError as exc:
             raise MechanismError(f"{path}: cannot read ({exc.strerror})") from None
+        except UnicodeDecodeError:
+            raise MechanismError(f"{path}: not a text file (a case file is UTF-8 TOML)") from None
         try:
             doc = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

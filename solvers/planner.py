@@ -3,7 +3,7 @@ largest stable time step for one grid, and the admissible grids nearest a refuse
 
 from __future__ import annotations
 
-from .base import Grid, Solver
+from .base import Grid, Solver, SolverError
 from .mechanism import Mechanism
 
 
@@ -30,7 +30,11 @@ def nearest_stable(
 ) -> list[str]:
     """The ``count`` stable grids closest to ``grid`` (L1 distance, then coarser first)."""
     top = max(max(grid) * 2, solver.max_grid_default)
-    stable = [g for g in solver.candidate_grids(top) if solver.stability(mech, g, dt).stable]
+    try:
+        candidates = list(solver.candidate_grids(top))
+    except SolverError:  # too many to list: no suggestion rather than a search of hours
+        return []
+    stable = [g for g in candidates if solver.stability(mech, g, dt).stable]
     stable.sort(key=lambda g: (sum(abs(a - b) for a, b in zip(g, grid, strict=True)), sum(g)))
     return [solver.grid_str(g) for g in stable[:count]]
 

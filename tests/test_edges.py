@@ -1,0 +1,183 @@
+"""The edges of the command line: files it must not clobber or write wrongly, inputs that
+get one line and exit 2 instead of a traceback, damaged stored files named with their path,
+and limits on runs that would take hours. Each case asserts the exit code, a single stderr
+line without a traceback, and that no existing file changed."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from qrbench.cases import case_path
+from qrbench.cli import main
+
+RUN = ["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
+       "--revolutions", "1"]  # fmt: skip
+
+
+def one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_a_read_only_file_is_refused_and_kept(tmp_path, capsys):
+    ro = tmp_path / "ro.csv"
+    ro.write_text("keep\n")
+    ro.chmod(0o444)
+    assert main([*RUN, "--out", str(ro)]) == 2
+    assert "read-only" in one_line(capsys) and ro.read_text() == "keep\n"
+
+
+def test_a_link_is_followed_and_stays_a_link(tmp_path, capsys):
+    target = tmp_path / "target.csv"
+    target.write_text("old\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    assert main([*RUN, "--out", str(link)]) == 0
+    assert link.is_symlink() and target.read_text().startswith("t,v_tip,x1")
+
+
+def test_a_device_is_written_in_place_not_replaced(tmp_path):
+    was_link = os.path.islink("/dev/stdout")
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", *RUN, "--out", "/dev/stdout"],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("t,v_tip,x1") and "completed" in done.stdout
+    assert os.path.islink("/dev/stdout") == was_link  # the device entry itself untouched
+
+
+def test_outputs_take_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        assert main([*RUN, "--out", str(tmp_path / "a.csv")]) == 0
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(tmp_path / "a.csv").st_mode) == 0o644
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--out", "{d}/x.csv", "--spectrum", "{d}/x.csv"], "named for two outputs"),
+    (["--out", ""], ".csv or .parquet"),
+    (["--out", "{d}/x.txt"], ".csv or .parquet"),
+    (["--out", "{d}/afolder.csv"], "afolder.csv: is a folder"),
+    (["--out", "{d}/plain.csv/x.csv"], "cannot create files in"),
+    (["--set", "units=in-lbf-s"], "--set units"),
+])  # fmt: skip
+def test_bad_outputs_are_refused_before_the_run(tmp_path, capsys, extra, fragment):
+    (tmp_path / "afolder.csv").mkdir()
+    (tmp_path / "plain.csv").write_text("keep\n")
+    args = [a.replace("{d}", str(tmp_path)) for a in extra]
+    assert main([*RUN, *args]) == 2
+    err = one_line(capsys)
+    assert fragment in err and ".tmp" not in err
+    assert (tmp_path / "plain.csv").read_text() == "keep\n"
+    assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-300"], "steps"),
+    (["run", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "1e300"],
+     "steps per crank revolution"),
+    (["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
+      "--revolutions", "1e9"], "more than"),
+    (["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+      "theta_dot=0", "--out", "{d}/f.csv"], "must be > 0"),
+    (["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+      "theta_dot=nan:nan:1", "--out", "{d}/f.csv"], "finite"),
+    (["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+      "theta_dot=100", "--steps", "1", "--out", "{d}/f.csv"], "must be >= 32"),
+    (["sweep", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
+      "--param", "theta_dot=100", "--out", "{d}/s.parquet", "--scheduler", "notanaddress"],
+     "cannot connect to 'notanaddress'"),
+    (["plan", "--case", "S0", "--solver", "fdm-fixed", "--dt", "5e-6", "--max-grid", "3"],
+     "below the smallest grid"),
+    (["plan", "--case", "S0", "--solver", "fdm-variable", "--dt", "5e-6", "--max-grid",
+      "100000"], "more than 100000"),
+])  # fmt: skip
+def test_inputs_that_once_gave_tracebacks_get_one_line(tmp_path, capsys, args, fragment):
+    assert main([a.replace("{d}", str(tmp_path)) for a in args]) == 2
+    assert fragment in one_line(capsys)
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_a_binary_case_file_is_one_line(tmp_path, capsys):
+    case = tmp_path / "bin.toml"
+    case.write_bytes(bytes(range(256)))
+    assert main(["run", "--case", str(case), "--solver", "fem", "--grid", "2,2", "--dt",
+                 "1e-4"]) == 2  # fmt: skip
+    assert "not a text file" in one_line(capsys)
+
+
+def test_a_spectrum_of_too_few_samples_is_skipped_and_the_run_reported(tmp_path, capsys):
+    out, spec = tmp_path / "h.csv", tmp_path / "s.csv"
+    rc = main(["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "38", "--dt", "5e-6",
+               "--force", "--samples", "2", "--out", str(out), "--spectrum", str(spec)])
+    assert rc == 3
+    captured = capsys.readouterr()
+    assert "diverged" in captured.out and "too few for a spectrum" in captured.err
+    assert out.exists() and not spec.exists()
+
+
+def test_damaged_stored_files_are_named_and_never_half_read(tmp_path, capsys):
+    results = tmp_path / "results.csv"
+    for text in ("", "garbage\x00\x01", "key,case\nabc,S0\ndef,S"):  # empty, binary, cut short
+        results.write_text(text)
+        assert main(["report", "--out", str(tmp_path)]) == 2
+        err = one_line(capsys)
+        assert str(results) in err and "damaged" in err
+    frame = pd.DataFrame({"key": ["a"], "case": ["S0"]})
+    frame.to_csv(results, index=False)
+    (tmp_path / "references.json").write_text("{not json")
+    assert main(["report", "--out", str(tmp_path)]) == 2
+    assert "references.json: damaged" in one_line(capsys)
+    sweep = tmp_path / "s.parquet"
+    pd.DataFrame({"key": ["x"], "status": ["completed"]}).to_parquet(sweep)
+    sweep.write_bytes(sweep.read_bytes()[:40])
+    assert main(["sweep", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt",
+                 "5e-5", "--param", "theta_dot=100", "--out", str(sweep)]) == 2  # fmt: skip
+    assert "s.parquet: damaged" in one_line(capsys)
+
+
+def test_a_damaged_cache_entry_is_made_again_and_said(tmp_path, capsys):
+    from qrbench import store
+
+    path = tmp_path / "cache" / "x.npz"
+    store.save_npz(path, a=np.arange(3))
+    path.write_bytes(path.read_bytes()[:20])
+    assert store.load_npz(path) is None
+    assert "damaged cache entry" in capsys.readouterr().err
+
+
+def test_no_writable_numba_cache_falls_back_with_one_warning(monkeypatch, capsys):
+    import numba
+
+    from qrbench.core import jit
+
+    monkeypatch.setattr(jit, "_writable", lambda folder: False)
+    monkeypatch.setattr(numba.config, "CACHE_DIR", "")
+    jit.cache_location()
+    assert numba.config.CACHE_DIR and os.access(numba.config.CACHE_DIR, os.W_OK)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "warning" in err
+
+
+def test_a_solver_without_profiles_asked_for_snapshots(plugin_solver, S0):
+    from qrbench.core import base
+
+    sol = base.get(plugin_solver)().solve(S0, "1", 1e-4, S0.period, snapshots=5)
+    assert sol.completed and sol.t_snap.size == 0
+
+
+def test_the_case_file_is_untouched_by_a_run(tmp_path, capsys):
+    before = case_path("S0").read_bytes()
+    assert main([*RUN, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "completed"
+    assert case_path("S0").read_bytes() == before
