@@ -132,7 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--max-grid", type=_positive_int, help="largest grid integer to list "
                       "(default: the solver's max_grid_default)")
     plan.add_argument("--grid", help="one grid: its verdict and largest stable dt")
-    plan.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    plan.add_argument("--json", action="store_true", help="print JSON instead of a table "
+                      "(dt_max null: the scheme has no step limit)")
 
     run = sub.add_parser("run", help="run one simulation")
     common(run)
@@ -297,8 +298,9 @@ def cmd_solvers(args) -> int:
 
 
 def _jsonable(value):
+    """JSON has no infinity: a number that is not finite is null (for dt_max: no limit)."""
     if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else "inf"
+        return None
     return value
 
 

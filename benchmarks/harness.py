@@ -69,10 +69,31 @@ def _timed_solves(solver, mech, grid, dt, t_end, sample_dt):
     slow = int(os.environ.get("QRBENCH_SLOWDOWN", "1"))
     while len(cpu) < MIN_REPEATS or (sum(cpu) < MIN_TOTAL_S and len(cpu) < MAX_REPEATS):
         sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
-        for _ in range(slow - 1):  # injected slowdown, for testing the regression check
-            sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
-        cpu.append(sol.cpu_s)
+        spent = sol.cpu_s
+        for _ in range(slow - 1):  # an injected slowdown counts in the timing it slows
+            spent += solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt).cpu_s
+        cpu.append(spent)
     return sol, cpu, compile_s
+
+
+def _reset_peak_rss() -> None:
+    """Start a run's peak resident memory afresh (Linux: VmHWM; elsewhere a no-op)."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+
+
+def _peak_rss_mb() -> float:
+    """Peak resident memory since the last reset [MB] (the process's lifetime peak where
+    the kernel cannot reset it)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 METRIC = digest(inspect.getsource(relative_errors), GROWTH, FLOOR)
@@ -170,6 +191,7 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
            "predicted_stable": verdict.stable, "measured_at": time.time(),
            **{f"crit_{k}": v for k, v in verdict.criteria.items()},
            **{f"check_{k}": v for k, v in verdict.checks.items()}, **provenance()}  # fmt: skip
+    _reset_peak_rss()
     try:
         sol, cpu, compile_s = _timed_solves(solver, mech, grid, run.dt, case.t_end,
                                             case.sample_dt)  # fmt: skip
@@ -190,7 +212,7 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
         f"diverged at t = {sol.t_diverged:.6g} s", "t_diverged": sol.t_diverged,
         "cpu_s_min": min(cpu), "cpu_s_median": float(np.median(cpu)), "cpu_s_max": max(cpu),
         "repeats": len(cpu), "compile_s": compile_s, "setup_s": sol.setup_s,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb": _peak_rss_mb(),
         "history": str(hist.relative_to(out)),
         **judge(sol.t, sol.v_tip, sol.completed, ref)})  # fmt: skip
     return row

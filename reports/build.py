@@ -353,7 +353,8 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
 
 def unknowns(solver: str, grid: str) -> int:
     g = [int(x) for x in str(grid).split(",")]
-    return {"fdm-fixed": g[0] - 1, "fdm-variable": sum(g) - 1, "fem": 2 * sum(g) - 1,
+    # free unknowns: interior nodes; nodal values and slopes less the two pinned values
+    return {"fdm-fixed": g[0] - 1, "fdm-variable": sum(g) - 1, "fem": 2 * sum(g),
             "galerkin": g[0]}.get(solver, sum(g))  # fmt: skip
 
 

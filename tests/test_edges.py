@@ -181,3 +181,25 @@ def test_the_case_file_is_untouched_by_a_run(tmp_path, capsys):
     assert main([*RUN, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["status"] == "completed"
     assert case_path("S0").read_bytes() == before
+
+
+def test_plan_json_is_valid_json_with_null_for_no_step_limit(capsys):
+    assert main(["plan", "--case", "S0", "--solver", "fem", "--dt", "5e-5", "--grid", "3,3",
+                 "--json"]) == 0  # fmt: skip
+    rows = json.loads(capsys.readouterr().out)
+    assert rows[0]["dt_max"] is None and rows[0]["stable"] is True
+
+
+def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
+    from qrbench import harness
+    from qrbench.matrix import bench_case
+
+    case = bench_case("S0")
+    solver = harness.solver_for("galerkin", ())
+    monkeypatch.setattr(harness, "MIN_TOTAL_S", 0.0)
+    _, plain, _ = harness._timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
+                                        case.sample_dt)  # fmt: skip
+    monkeypatch.setenv("QRBENCH_SLOWDOWN", "3")
+    _, slowed, _ = harness._timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
+                                         case.sample_dt)  # fmt: skip
+    assert min(slowed[1:]) > 2.0 * min(plain)
