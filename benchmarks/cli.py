@@ -2,7 +2,8 @@
 benchmark harness.
 
 Exit codes: 0 success, 2 bad input or a run refused as predicted unstable, 3 a run that
-diverged (its output up to the divergence is still written).
+diverged (its output up to the divergence is still written), 130 a run stopped by Ctrl-C
+(its output so far is written).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from .io import DamagedFile, atomic_write, atomic_write_table, check_writable
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a run stopped by Ctrl-C
 
 
 class UsageError(Exception):
@@ -365,8 +367,8 @@ def cmd_run(args) -> int:
         raise UsageError("--revolutions needs theta_dot > 0")
     snapshots = args.frames if args.animate else (8 if args.plot else 0)
     sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
-                       snapshots=snapshots,
-                       max_work=None if args.force else base.WORK_LIMIT)  # fmt: skip
+                       snapshots=snapshots, max_work=None if args.force else base.WORK_LIMIT,
+                       interruptible=True)  # fmt: skip
     title = f"{mech.name or args.case} {solver.name} {solver.grid_str(grid)}, dt = {args.dt:g} s"
     if args.plot or args.animate:
         from . import pictures
@@ -411,6 +413,8 @@ def cmd_run(args) -> int:
             f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
             f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu"
         )
+    if sol.status == "interrupted":
+        return EXIT_INTERRUPTED
     return EXIT_DIVERGED if sol.status == "diverged" else 0
 
 
@@ -524,6 +528,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         sys.stderr.close()  # the reader went away (e.g. `| head`): nothing left to report
         return 0
+    except KeyboardInterrupt:  # outside a run's loop, which keeps its output itself
+        print("qrbench: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"qrbench: error: {where}{exc.strerror or exc}", file=sys.stderr)

@@ -29,6 +29,10 @@ ENTRY_POINT_GROUP = "qrbench.solvers"
 
 Grid = tuple[int, ...]
 MAX_STEPS = 2e9  # no run takes more steps than this
+# the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
+# an interrupted run (Ctrl-C) stops within a moment and keeps what it computed
+STOP = np.zeros(1, np.int64)
+STOP_EVERY = 1024
 MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
 
@@ -65,7 +69,7 @@ class Solution:
     t: np.ndarray
     v_tip: np.ndarray
     x1: np.ndarray
-    status: str  # "completed" or "diverged"
+    status: str  # "completed", "diverged" or "interrupted"
     t_diverged: float | None
     steps: int
     cpu_s: float
@@ -226,6 +230,7 @@ class Solver(ABC):
         sample_dt: float | None = None,
         t_eval: np.ndarray | None = None,
         max_work: float | None = None,
+        interruptible: bool = False,
     ) -> Solution:
         """Run from rest at theta = 0 to t_end [s] with step dt [s]; about ``samples`` tip
         values and ``snapshots`` whole-rod profiles, uniform in time and ending at the last
@@ -233,7 +238,9 @@ class Solver(ABC):
         fixes the sample interval instead, so runs with different steps share their sample
         times exactly; ``t_eval`` [s] asks for samples at these times (each a whole number
         of steps, within t_end). ``max_work`` refuses a run of more steps x unknowns (the
-        CLI's guard against runs of hours; None: no limit)."""
+        CLI's guard against runs of hours; None: no limit). ``interruptible`` runs the time
+        loop in a worker thread, so that Ctrl-C ends it within a moment with the samples so
+        far (status ``interrupted``)."""
         grid = self.parse_grid(grid)
         if not (math.isfinite(dt) and dt > 0.0):
             raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
@@ -273,10 +280,14 @@ class Solver(ABC):
             self.integrate(mech, grid, dt, 2, _even_steps(2, 2), np.zeros(0, np.int64), v_bound)
             compile_s = time.perf_counter() - w0
             self._warm = True
+        args = (mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
         c0 = time.process_time()
-        raw = self.integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
+        raw, interrupted = (_interruptibly(self.integrate, args) if interruptible
+                            else (self.integrate(*args), False))  # fmt: skip
         cpu_s = time.process_time() - c0
         sol = self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s)
+        if interrupted and not raw.diverged and raw.steps_done < n_steps:
+            sol.status = "interrupted"
         sol.setup_s = setup_s
         return sol
 
@@ -314,6 +325,43 @@ class Solver(ABC):
             x_snap=x_snap,
             v_snap=v_snap,
         )
+
+
+def _interruptibly(integrate, args) -> tuple[Raw, bool]:
+    """Run ``integrate(*args)`` in a worker thread (the compiled loops release the GIL);
+    on KeyboardInterrupt in this thread, raise STOP, wait for the loop to return what it
+    has, and report it as interrupted."""
+    import threading
+
+    box: dict = {}
+    # an Event, not Thread.join: a join interrupted by Ctrl-C can leave the thread marked
+    # as finished while it still runs (CPython before 3.13)
+    finished = threading.Event()
+
+    def work() -> None:
+        try:
+            box["raw"] = integrate(*args)
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+            box["error"] = exc
+        finally:
+            finished.set()
+
+    interrupted = False
+    STOP[0] = 0
+    threading.Thread(target=work, name="qrbench-solve", daemon=True).start()
+    try:
+        while not finished.wait(0.1):
+            pass
+    except KeyboardInterrupt:
+        interrupted = True
+        STOP[0] = 1
+        while not finished.wait(0.1):
+            pass
+    finally:
+        STOP[0] = 0
+    if "error" in box:
+        raise box["error"]
+    return box["raw"], interrupted
 
 
 def _even_steps(n_steps: int, count: int) -> np.ndarray:

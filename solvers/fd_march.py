@@ -13,7 +13,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .base import Raw
+from .base import STOP, STOP_EVERY, Raw
 from .fd import X1, frame, frame_sc, kin_params, out_of_bounds
 from .jit import JIT
 
@@ -25,9 +25,10 @@ RESYNC = 256
 @numba.njit(**{**JIT, "cache": False})
 def march(
     step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
-    out_tip, out_x, out_v,
+    out_tip, out_x, out_v, stop,
 ):  # fmt: skip
-    """Run ``n_steps`` steps from rest at t = 0; returns (steps done, diverged).
+    """Run ``n_steps`` steps from rest at t = 0; returns (steps done, diverged). A nonzero
+    ``stop[0]`` (``base.STOP``) ends the run early, seen every ``STOP_EVERY`` steps.
 
     ``step(v, vp, vn, ipar, kin, k, frame_j, frame_j1)`` writes level j+1 into vn from
     levels j (v) and j-1 (vp); ``snapshot(v, x1, ipar, kin, x_row, v_row)`` writes the
@@ -43,6 +44,8 @@ def march(
         out_tip[0] = 0.0
         s_i = 1
     for j in range(n_steps):
+        if j % STOP_EVERY == 0 and stop[0] != 0:
+            return j, False
         if (j + 1) % RESYNC == 0:
             s_th, c_th = np.sin(kin[0] * (j + 1) * k), np.cos(kin[0] * (j + 1) * k)
         else:
@@ -79,6 +82,6 @@ def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sampl
     out_v = np.full((snap_steps.size, n_nodes), np.nan)
     done, diverged = march(
         step, snapshot, size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps,
-        v_bound, out_tip, out_x, out_v,
+        v_bound, out_tip, out_x, out_v, STOP,
     )  # fmt: skip
     return Raw(out_tip, out_x, out_v, done, diverged)

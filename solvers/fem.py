@@ -30,7 +30,7 @@ import math
 import numba
 import numpy as np
 
-from .base import Raw, Solver, Verdict
+from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
 from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
 from .jit import JIT
 from .mechanism import Mechanism
@@ -209,7 +209,7 @@ def _constrain(band, rhs, c):
 
 @numba.njit(**JIT)
 def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
-            out_v, frozen_x1):  # fmt: skip
+            out_v, frozen_x1, stop):  # fmt: skip
     """Average-acceleration Newmark from the state (d, v) at t = 0, updated in place; tip
     samples at ``sample_steps``, nodal deflections over physical x at ``snap_steps``.
     ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
@@ -255,6 +255,8 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
     h2 = 0.25 * dt * dt
     h1 = 0.5 * dt
     for j in range(n_steps):
+        if j % STOP_EVERY == 0 and stop[0] != 0:  # base.STOP: the run was asked to end
+            return j, False
         assemble(c1, c2, n1, n2, kin, frame_at((j + 1) * dt), Mb, Db, Kb, f)
         predict(d, v, acc, dt, dp, vp)
         band_matvec(Db, vp, tmp)
@@ -333,7 +335,7 @@ class MovingNodeFEM(Solver):
         tip = np.full(steps.size, np.nan)
         none = np.zeros((0, n1 + n2 + 1))
         _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, n_steps, d, v, steps, tip,
-                              np.zeros(0, np.int64), none, none, 0.0)  # fmt: skip
+                              np.zeros(0, np.int64), none, none, 0.0, STOP)  # fmt: skip
         return np.r_[d[free], v[free]], tip, diverged
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
@@ -345,7 +347,7 @@ class MovingNodeFEM(Solver):
         out_v = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
         done, diverged = newmark(
             c1, c2, n1, n2, kin_params(mech), dt, n_steps, np.zeros(nd), np.zeros(nd),
-            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0,
+            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, STOP,
         )  # fmt: skip
         return Raw(out_tip, out_x, out_v, done, diverged)
 

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import Raw, Solver, Verdict
+from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
 from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
 from .jit import JIT
 from .kinematics import kinematics
@@ -147,7 +147,7 @@ def _assemble(n, val, der, fr, M, D, K, f):
 
 @numba.njit(**JIT)
 def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, snap_steps, out_q,
-            frozen_x1):  # fmt: skip
+            frozen_x1, stop):  # fmt: skip
     """Average-acceleration Newmark from the modal state (q, qd) at theta = 0, updated in
     place; tip samples at ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0
     freezes the joint there with every rate and the tip load zero (for frequency checks).
@@ -178,6 +178,8 @@ def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, sna
         p_i = 1
     h1, h2 = 0.5 * dt, 0.25 * dt * dt
     for j in range(n_steps):
+        if j % STOP_EVERY == 0 and stop[0] != 0:  # base.STOP: the run was asked to end
+            return j, False
         fr = frame_at((j + 1) * dt)
         _interp(coef, lo, dx, fr[X1], val, der)
         _assemble(n, val, der, fr, M, D, K, f)
@@ -241,7 +243,7 @@ class ModalGalerkin(Solver):
         tip = np.full(steps.size, np.nan)
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
                                  q, qd, steps, tip, np.zeros(0, np.int64), np.zeros((0, n)),
-                                 frozen_x1)  # fmt: skip
+                                 frozen_x1, STOP)  # fmt: skip
         return np.r_[q, qd], tip, diverged
 
     def state_size(self, grid) -> int:
@@ -254,7 +256,7 @@ class ModalGalerkin(Solver):
         out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
                                  np.zeros(n), np.zeros(n), sample_steps, out_tip, snap_steps,
-                                 out_q, 0.0)  # fmt: skip
+                                 out_q, 0.0, STOP)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
         out_x = np.tile(x, (snap_steps.size, 1))
         out_v = np.full((snap_steps.size, x.size), np.nan)

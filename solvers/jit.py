@@ -20,6 +20,7 @@ from pathlib import Path
 
 JIT = {
     "cache": True,
+    "nogil": True,  # a run can go on in a worker thread while the main one handles Ctrl-C
     "error_model": "numpy",
     "fastmath": {"nsz", "arcp", "contract", "reassoc"},
 }

@@ -203,3 +203,27 @@ def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
     _, slowed, _ = harness._timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
                                          case.sample_dt)  # fmt: skip
     assert min(slowed[1:]) > 2.0 * min(plain)
+
+
+def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path):
+    """A run of about a minute (fixed grid, 400 revolutions at a tiny step) gets SIGINT
+    after it has started; it ends within 2 s, exit 130, with a valid partial CSV."""
+    import signal
+    import time
+
+    out = tmp_path / "part.csv"
+    cmd = [sys.executable, "-m", "qrbench.cli", "run", "--case", "S0", "--solver",
+           "fdm-fixed", "--grid", "200", "--dt", "1e-7", "--revolutions", "400", "--force",
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(5.0)  # past start-up and compilation, into the loop
+    assert proc.poll() is None
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert time.monotonic() - sent < 2.0
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stdout and "Traceback" not in stderr
+    frame = pd.read_csv(out)
+    assert list(frame.columns) == ["t", "v_tip", "x1"] and len(frame) > 10
+    assert np.isfinite(frame.to_numpy()).all() and frame["t"].is_monotonic_increasing
