@@ -388,7 +388,7 @@ def cmd_run(args) -> int:
     elif args.spectrum:
         print(f"qrbench: {args.spectrum} not written: {sol.t.size} finite samples are too "
               "few for a spectrum", file=sys.stderr)  # fmt: skip
-    max_abs = float(np.max(np.abs(sol.v_tip))) if sol.v_tip.size else 0.0
+    max_abs = sol.max_abs_v_tip
     summary = {
         "case": mech.name or args.case,
         "solver": solver.name,

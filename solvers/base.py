@@ -76,6 +76,7 @@ class Solution:
     compile_s: float
     units: str
     setup_s: float = 0.0  # one-off work before the time loop (e.g. modal tables), untimed
+    max_abs_v_tip: float = math.nan  # over every step taken, not only the samples
     t_snap: np.ndarray | None = None
     x_snap: np.ndarray | None = None
     v_snap: np.ndarray | None = None
@@ -94,6 +95,7 @@ class Raw:
     v_snap: np.ndarray | None
     steps_done: int
     diverged: bool
+    peak: float = math.nan  # max |v(L)| over every step taken (nan: the samples' is used)
 
 
 class Solver(ABC):
@@ -104,6 +106,9 @@ class Solver(ABC):
     grid_help: ClassVar[str]
     min_grid: ClassVar[Grid]
     max_grid_default: ClassVar[int] = 40  # planner bound per grid integer
+    # the largest grid the method resolves (None: no limit), with the reason for refusing
+    max_grid: ClassVar[Grid | None] = None
+    max_grid_reason: ClassVar[str] = ""
     options: ClassVar[dict[str, object]] = {}  # option name -> default (its type is enforced)
     # the cost-frontier search: option values it tries as a further axis (name -> values),
     # the largest grid integer its ladder reaches (default max_grid_default), and
@@ -141,6 +146,10 @@ class Solver(ABC):
         for name, value, low in zip(cls.grid_fields, grid, cls.min_grid, strict=True):
             if value < low:
                 raise SolverError(f"grid: {name} must be >= {low} for {cls.name}, got {value}")
+        for name, value, high in zip(cls.grid_fields, grid, cls.max_grid or (), strict=False):
+            if value > high:
+                raise SolverError(f"grid: {name} must be <= {high} for {cls.name}, got "
+                                  f"{value} ({cls.max_grid_reason})")  # fmt: skip
         return grid
 
     @staticmethod
@@ -324,6 +333,8 @@ class Solver(ABC):
             t_snap=t_snap,
             x_snap=x_snap,
             v_snap=v_snap,
+            max_abs_v_tip=raw.peak if math.isfinite(raw.peak) else (
+                float(np.max(np.abs(v_tip))) if v_tip.size else 0.0),
         )
 
 

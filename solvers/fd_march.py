@@ -25,10 +25,11 @@ RESYNC = 256
 @numba.njit(**{**JIT, "cache": False})
 def march(
     step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
-    out_tip, out_x, out_v, stop,
+    out_tip, out_x, out_v, peak, stop,
 ):  # fmt: skip
     """Run ``n_steps`` steps from rest at t = 0; returns (steps done, diverged). A nonzero
-    ``stop[0]`` (``base.STOP``) ends the run early, seen every ``STOP_EVERY`` steps.
+    ``stop[0]`` (``base.STOP``) ends the run early, seen every ``STOP_EVERY`` steps; ``peak[0]``
+is raised to the largest |v(L)| of every step.
 
     ``step(v, vp, vn, ipar, kin, k, frame_j, frame_j1)`` writes level j+1 into vn from
     levels j (v) and j-1 (vp); ``snapshot(v, x1, ipar, kin, x_row, v_row)`` writes the
@@ -63,6 +64,7 @@ def march(
         f0 = f1
         if out_of_bounds(v[tip], v_bound):
             return j + 1, True
+        peak[0] = max(peak[0], abs(v[tip]))
         if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
             out_tip[s_i] = v[tip]
             s_i += 1
@@ -80,8 +82,9 @@ def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sampl
     out_tip = np.full(sample_steps.size, np.nan)
     out_x = np.full((snap_steps.size, n_nodes), np.nan)
     out_v = np.full((snap_steps.size, n_nodes), np.nan)
+    peak = np.zeros(1)
     done, diverged = march(
         step, snapshot, size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps,
-        v_bound, out_tip, out_x, out_v, STOP,
+        v_bound, out_tip, out_x, out_v, peak, STOP,
     )  # fmt: skip
-    return Raw(out_tip, out_x, out_v, done, diverged)
+    return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))

@@ -209,11 +209,14 @@ def _constrain(band, rhs, c):
 
 @numba.njit(**JIT)
 def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
-            out_v, frozen_x1, stop):  # fmt: skip
+            out_v, frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark from the state (d, v) at t = 0, updated in place; tip
     samples at ``sample_steps``, nodal deflections over physical x at ``snap_steps``.
     ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
-    frequency checks). Returns (steps done, diverged)."""
+    frequency checks). The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite
+    at a step, or any nodal deflection does at a sample step (the finite differences' rule);
+    ``peak[0]`` is raised to the largest |v(L)| of every step. Returns (steps done,
+    diverged)."""
     nd = d.size
     Mb = np.zeros((nd, 2 * BW + 1))
     Db = np.zeros_like(Mb)
@@ -227,7 +230,6 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
     acc = np.zeros(nd)
     fixed = (0, 2 * n1)
     tip = 2 * (n1 + n2)
-    bound = kin[3]
 
     def frame_at(t):
         if frozen_x1 > 0.0:
@@ -271,11 +273,15 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
         band_solve(S, rhs)
         acc[:] = rhs
         correct(dp, vp, acc, dt, d, v)
-        if not (abs(d[tip]) <= bound):
+        if not (abs(d[tip]) <= v_bound):
             return j + 1, True
+        peak[0] = max(peak[0], abs(d[tip]))
         if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
             out_tip[s_i] = d[tip]
             s_i += 1
+            for i in range(0, nd, 2):
+                if not (abs(d[i]) <= v_bound):
+                    return j + 1, True
         if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
             _snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[3], out_x[p_i], out_v[p_i])
             p_i += 1
@@ -335,7 +341,8 @@ class MovingNodeFEM(Solver):
         tip = np.full(steps.size, np.nan)
         none = np.zeros((0, n1 + n2 + 1))
         _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, n_steps, d, v, steps, tip,
-                              np.zeros(0, np.int64), none, none, 0.0, STOP)  # fmt: skip
+                              np.zeros(0, np.int64), none, none, 0.0,
+                              self.divergence_bound(mech), np.zeros(1), STOP)  # fmt: skip
         return np.r_[d[free], v[free]], tip, diverged
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
@@ -345,11 +352,12 @@ class MovingNodeFEM(Solver):
         out_tip = np.full(sample_steps.size, np.nan)
         out_x = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
         out_v = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
+        peak = np.zeros(1)
         done, diverged = newmark(
             c1, c2, n1, n2, kin_params(mech), dt, n_steps, np.zeros(nd), np.zeros(nd),
-            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, STOP,
+            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, v_bound, peak, STOP,
         )  # fmt: skip
-        return Raw(out_tip, out_x, out_v, done, diverged)
+        return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))
 
 
 def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:

@@ -147,18 +147,19 @@ def _assemble(n, val, der, fr, M, D, K, f):
 
 @numba.njit(**JIT)
 def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, snap_steps, out_q,
-            frozen_x1, stop):  # fmt: skip
+            frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark from the modal state (q, qd) at theta = 0, updated in
     place; tip samples at ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0
     freezes the joint there with every rate and the tip load zero (for frequency checks).
-    Returns (steps done, diverged)."""
+    The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any
+    modal coordinate is non-finite at a sample step; ``peak[0]`` is raised to the largest
+    |v(L)| of every step. Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
     M, D, K = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
     f = np.zeros(n)
     acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
     oy = 2 * n + 2 * n * n
-    bound = kin[3]
 
     def frame_at(t):
         if frozen_x1 > 0.0:
@@ -190,11 +191,15 @@ def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, sna
         tip = 0.0
         for i in range(n):
             tip += val[oy + i] * q[i]
-        if not (abs(tip) <= bound):
+        if not (abs(tip) <= v_bound):
             return j + 1, True
+        peak[0] = max(peak[0], abs(tip))
         if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
             out_tip[s_i] = tip
             s_i += 1
+            for i in range(n):
+                if not np.isfinite(q[i]):
+                    return j + 1, True
         if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
             out_q[p_i, :] = q
             p_i += 1
@@ -209,6 +214,9 @@ class ModalGalerkin(Solver):
     grid_help = "'N' (number of modes, e.g. '6')"
     min_grid = (1,)
     max_grid_default = 12
+    max_grid = (15,)
+    max_grid_reason = ("the modal tables do not resolve more modes: 16 diverge on L0 and 27 "
+                       "on S0 though Newmark is unconditionally stable")
     snapshot_points = 101
 
     def __init__(self, **options):
@@ -243,7 +251,8 @@ class ModalGalerkin(Solver):
         tip = np.full(steps.size, np.nan)
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
                                  q, qd, steps, tip, np.zeros(0, np.int64), np.zeros((0, n)),
-                                 frozen_x1, STOP)  # fmt: skip
+                                 frozen_x1, self.divergence_bound(mech), np.zeros(1),
+                                 STOP)  # fmt: skip
         return np.r_[q, qd], tip, diverged
 
     def state_size(self, grid) -> int:
@@ -254,9 +263,10 @@ class ModalGalerkin(Solver):
         tab = self.table(mech, n)
         out_tip = np.full(sample_steps.size, np.nan)
         out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
+        peak = np.zeros(1)
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
                                  np.zeros(n), np.zeros(n), sample_steps, out_tip, snap_steps,
-                                 out_q, 0.0, STOP)  # fmt: skip
+                                 out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
         out_x = np.tile(x, (snap_steps.size, 1))
         out_v = np.full((snap_steps.size, x.size), np.nan)
@@ -266,4 +276,4 @@ class ModalGalerkin(Solver):
                 xq, wq = quadrature(mech, x1s[p])
                 _, Y = modes(mech, x1s[p], n, np.r_[xq, x], np.r_[wq, np.zeros(x.size)])
                 out_v[p] = out_q[p] @ Y[:, xq.size :]
-        return Raw(out_tip, out_x, out_v, done, diverged)
+        return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))

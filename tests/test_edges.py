@@ -227,3 +227,43 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path):
     frame = pd.read_csv(out)
     assert list(frame.columns) == ["t", "v_tip", "x1"] and len(frame) > 10
     assert np.isfinite(frame.to_numpy()).all() and frame["t"].is_monotonic_increasing
+
+
+def test_the_peak_is_taken_over_every_step_not_the_samples(S0):
+    from qrbench.core import base
+
+    for name, grid, dt in (("fem", "3,3", 5e-5), ("galerkin", "2", 5e-5),
+                           ("fdm-fixed", "36", 5e-6)):  # fmt: skip
+        solver = base.get(name)()
+        dense = solver.solve(S0, grid, dt, 5 * S0.period, samples=4001)
+        two = solver.solve(S0, grid, dt, 5 * S0.period, samples=2)
+        assert two.t.size <= 3
+        assert two.max_abs_v_tip == pytest.approx(dense.max_abs_v_tip, rel=1e-12)
+        assert two.max_abs_v_tip >= np.max(np.abs(dense.v_tip))
+
+
+@pytest.mark.parametrize("name, grid", [("fem", (3, 3)), ("galerkin", (2,))])
+def test_one_divergence_rule_the_solvers_bound(S0, name, grid):
+    """fem and galerkin stop where the finite differences do: at |v(L)| beyond the solver's
+    divergence bound (they once compared with L whatever the bound)."""
+    from qrbench.core import base
+
+    solver = base.get(name)()
+
+    class Tight(type(solver)):
+        def divergence_bound(self, mech):
+            return 1e-5  # below the S0 response's 1.6e-4
+
+    sol = Tight().solve(S0, grid, 5e-5, S0.period)
+    assert sol.status == "diverged" and sol.t_diverged < 0.5 * S0.period
+
+
+def test_galerkin_refuses_more_modes_than_its_tables_resolve(capsys, L0):
+    """16 modes diverge on L0 (27 on S0) although the scheme is predicted stable; 15 and
+    fewer stay bounded, so 16 and more are refused."""
+    from qrbench.core import base
+
+    assert main(["run", "--case", "L0", "--solver", "galerkin", "--grid", "16", "--dt",
+                 "1e-6"]) == 2  # fmt: skip
+    assert "must be <= 15" in one_line(capsys)
+    assert base.get("galerkin")().solve(L0, "15", 1e-6, 5 * L0.period).completed

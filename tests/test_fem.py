@@ -99,7 +99,8 @@ def test_energy_is_conserved_with_the_joint_frozen(S0):
     e0 = energy(frozen, grid, S0.H, d, v)
     none, rows = np.zeros(0, np.int64), np.zeros((0, 7))
     done, diverged = fem.newmark(c1, c2, *grid, kin_params(frozen), 1e-5, 100_000, d, v, none,
-                                 np.zeros(0), none, rows, rows, S0.H, STOP)  # fmt: skip
+                                 np.zeros(0), none, rows, rows, S0.H, S0.L, np.zeros(1),
+                                 STOP)  # fmt: skip
     assert done == 100_000 and not diverged
     drift = abs(energy(frozen, grid, S0.H, d, v) / e0 - 1.0)
     print(f"energy drift over 1e5 steps: {drift:.2e}")

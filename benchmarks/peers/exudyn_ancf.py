@@ -100,10 +100,11 @@ class ExudynANCF(Solver):
         sims.show.statistics = False
         out_tip = np.full(sample_steps.size, np.nan)
         try:
-            exu.SolveDynamic(mbs, sims)
-            ok = True
-        except Exception:  # noqa: BLE001 - a failed solve is a divergent run, not a crash
-            ok = False
+            ok = exu.SolveDynamic(mbs, sims) is not False  # False: DYNAMIC SOLVER FAILED
+        except Exception as exc:  # noqa: BLE001 - exudyn raises its own kinds
+            raise SolverError(f"exudyn: the dynamic solver failed ({exc})") from None
+        if not ok:  # its Newton iterations gave up: a failure of the tool, not a divergence
+            raise SolverError("exudyn: the dynamic solver failed (DYNAMIC SOLVER FAILED)")
         data = mbs.GetSensorStoredData(sensor)
         t, x, y = data[:, 0], data[:, 1], data[:, 2]
         phi = kinematics(mech, t).phi
@@ -114,7 +115,7 @@ class ExudynANCF(Solver):
         done = int(np.floor(t[last] / dt + 1e-6)) if last >= 0 else 0
         reached = sample_steps <= done
         out_tip[reached] = np.interp(sample_steps[reached] * dt, t[: last + 1], v[: last + 1])
-        diverged = not ok or done < n_steps
+        diverged = done < n_steps
         empty = np.zeros((0, 1))
         return Raw(out_tip, empty, empty, min(done, n_steps), diverged)
 
