@@ -353,6 +353,8 @@ def _check_outputs(*paths: str | None) -> None:
 
 def cmd_run(args) -> int:
     _check_outputs(args.out, args.spectrum, args.plot, args.animate)
+    if args.out or args.spectrum:
+        import pandas  # noqa: F401 - loaded before the run, so a Ctrl-C'd run ends at once
     mech, solver = _setup(args)
     grid = solver.parse_grid(args.grid)
     verdict = solver.stability(mech, grid, args.dt)

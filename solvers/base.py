@@ -30,8 +30,9 @@ ENTRY_POINT_GROUP = "qrbench.solvers"
 Grid = tuple[int, ...]
 MAX_STEPS = 2e9  # no run takes more steps than this
 # the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
-# an interrupted run (Ctrl-C) stops within a moment and keeps what it computed
-STOP = np.zeros(1, np.int64)
+# an interrupted run (Ctrl-C) stops within a moment and keeps what it computed; there they
+# also write the step they are at into STOP[1], for the progress of a long run
+STOP = np.zeros(2, np.int64)
 STOP_EVERY = 1024
 MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
@@ -291,7 +292,7 @@ class Solver(ABC):
             self._warm = True
         args = (mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
         c0 = time.process_time()
-        raw, interrupted = (_interruptibly(self.integrate, args) if interruptible
+        raw, interrupted = (_interruptibly(self.integrate, args, n_steps) if interruptible
                             else (self.integrate(*args), False))  # fmt: skip
         cpu_s = time.process_time() - c0
         sol = self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s)
@@ -338,11 +339,25 @@ class Solver(ABC):
         )
 
 
-def _interruptibly(integrate, args) -> tuple[Raw, bool]:
+def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     """Run ``integrate(*args)`` in a worker thread (the compiled loops release the GIL);
     on KeyboardInterrupt in this thread, raise STOP, wait for the loop to return what it
-    has, and report it as interrupted."""
+    has, and report it as interrupted. A run still going after 2 s shows its progress on
+    stderr (a bar on a terminal, a line every 30 s in a log)."""
+    import sys
     import threading
+
+    def progress():
+        if not hasattr(progress, "bar"):
+            from tqdm import tqdm
+
+            progress.bar = tqdm(total=n_steps, unit="step", unit_scale=True, desc="run",
+                                file=sys.stderr, disable=not sys.stderr.isatty())
+            progress.line = started
+        progress.bar.update(int(STOP[1]) - progress.bar.n)
+        if not sys.stderr.isatty() and time.monotonic() - progress.line >= 30.0:
+            progress.line = time.monotonic()
+            sys.stderr.write(f"run: step {int(STOP[1])} of {n_steps}\n")
 
     box: dict = {}
     # an Event, not Thread.join: a join interrupted by Ctrl-C can leave the thread marked
@@ -358,11 +373,13 @@ def _interruptibly(integrate, args) -> tuple[Raw, bool]:
             finished.set()
 
     interrupted = False
-    STOP[0] = 0
+    STOP[:] = 0
+    started = time.monotonic()
     threading.Thread(target=work, name="qrbench-solve", daemon=True).start()
     try:
         while not finished.wait(0.1):
-            pass
+            if time.monotonic() - started > 2.0:
+                progress()
     except KeyboardInterrupt:
         interrupted = True
         STOP[0] = 1
@@ -370,6 +387,8 @@ def _interruptibly(integrate, args) -> tuple[Raw, bool]:
             pass
     finally:
         STOP[0] = 0
+        if hasattr(progress, "bar"):
+            progress.bar.close()
     if "error" in box:
         raise box["error"]
     return box["raw"], interrupted

@@ -45,8 +45,10 @@ is raised to the largest |v(L)| of every step.
         out_tip[0] = 0.0
         s_i = 1
     for j in range(n_steps):
-        if j % STOP_EVERY == 0 and stop[0] != 0:
-            return j, False
+        if j % STOP_EVERY == 0:
+            stop[1] = j
+            if stop[0] != 0:
+                return j, False
         if (j + 1) % RESYNC == 0:
             s_th, c_th = np.sin(kin[0] * (j + 1) * k), np.cos(kin[0] * (j + 1) * k)
         else:

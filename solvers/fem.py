@@ -257,8 +257,10 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
     h2 = 0.25 * dt * dt
     h1 = 0.5 * dt
     for j in range(n_steps):
-        if j % STOP_EVERY == 0 and stop[0] != 0:  # base.STOP: the run was asked to end
-            return j, False
+        if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
+            stop[1] = j
+            if stop[0] != 0:
+                return j, False
         assemble(c1, c2, n1, n2, kin, frame_at((j + 1) * dt), Mb, Db, Kb, f)
         predict(d, v, acc, dt, dp, vp)
         band_matvec(Db, vp, tmp)

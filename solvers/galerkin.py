@@ -179,8 +179,10 @@ def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, sna
         p_i = 1
     h1, h2 = 0.5 * dt, 0.25 * dt * dt
     for j in range(n_steps):
-        if j % STOP_EVERY == 0 and stop[0] != 0:  # base.STOP: the run was asked to end
-            return j, False
+        if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
+            stop[1] = j
+            if stop[0] != 0:
+                return j, False
         fr = frame_at((j + 1) * dt)
         _interp(coef, lo, dx, fr[X1], val, der)
         _assemble(n, val, der, fr, M, D, K, f)
