@@ -13,8 +13,8 @@ run's samples fall on the case's sample interval. For each grid, coarsest first:
    interval (an implicit one: steps that leave modes of the grid unresolved) and the next
    finer grid at the same step has the same error (within 5 %): then the error is temporal
    (a mode the step does not yet resolve, a plateau shared by every grid) and the halving
-   goes on. A scheme whose stable step is shorter resolves every mode it carries at that
-   step, so its stalls are spatial;
+   goes on, for at most ``PLATEAU`` halvings without gain. A scheme whose stable step is
+   shorter resolves every mode it carries at that step, so its stalls are spatial;
    When a halving makes the error grow after the one before made it fall, the spatial and
    temporal errors have opposite signs and cancel in between: the valley between those
    steps is searched for its lowest point (ternary search on the ladder), which counts if
@@ -44,6 +44,7 @@ import numpy as np
 
 SATURATED = 0.8  # a halving that keeps more than this fraction of the error gains nothing
 SAME = 0.05  # errors of two grids this close (relative) are one temporal error
+PLATEAU = 8  # halvings a temporal plateau may last (the large crank's lasts about five)
 
 
 @dataclass(frozen=True)
@@ -149,13 +150,21 @@ class FrontierSearch:
             if not math.isfinite(p.cost):
                 break  # the solver cannot run this: no finer grid will do better
             failed = before = None
+            plateau = 0
             while not p.err <= target:
                 failed, j = i, self.halved(i)
                 if j > top or self._too_dear(grid, j, best):
                     p = None
                     break
                 q = self.point(grid, j)
+                if not math.isfinite(q.cost):  # refused (e.g. too many steps): grid done
+                    p = None
+                    break
                 stalled = math.isfinite(p.err) and q.err > SATURATED * p.err
+                plateau = plateau + 1 if stalled else 0
+                if not q.err <= target and plateau > PLATEAU:
+                    p = None  # no step helps: an error neither grid nor step moves
+                    break
                 if not q.err <= target and stalled:
                     if before is not None and q.err > p.err < self.memo[(grid, before)].err:
                         low = self._valley(grid, before, j, best)

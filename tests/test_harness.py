@@ -87,8 +87,10 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     module.write_text(module.read_text().replace("GAIN = 1.0", "GAIN = 1.01"))
     edited = bench(out, user_case)
     now = results(out)
-    assert counts(edited.stdout) == (total, len(plug))
     new_plug = now[now["solver"] == "quasi-static"]
+    # measured: the plug-in's rows, all of them new (which points its search visits may
+    # differ with measured times); reused: every fem row
+    assert counts(edited.stdout) == (len(now), len(new_plug))
     assert not set(new_plug["key"]) & set(rows["key"])  # none of the old rows reported
     assert new_plug["max_abs_v_tip"].max() == pytest.approx(1.01 * plug["max_abs_v_tip"].max())
     fem_rows = now[now["solver"] == "fem"].set_index("key")
@@ -128,7 +130,10 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     bench(other, user_case)
     cmp = qrbench("compare", str(out), str(other))
     assert cmp.returncode == 0, cmp.stderr
-    assert re.search(rf"{len(final)} runs in both: \d+ slower and \d+ faster", cmp.stdout)
+    # the search's path depends on measured times, so two benches may evaluate different points
+    both = len(set(final["run"]) & set(results(other)["run"]))
+    assert both > 0
+    assert re.search(rf"{both} runs in both: \d+ slower and \d+ faster", cmp.stdout)
     assert "mine quasi-static" in cmp.stdout
     label = hist["bench_label"].iloc[-1]
     by_commit = qrbench("compare", label, str(other), "--history", str(out / "history.parquet"))

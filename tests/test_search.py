@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from qrbench.matrix import DIVISORS
-from qrbench.search import FrontierSearch, Point
+from qrbench.search import PLATEAU, FrontierSearch, Point
 
 GRIDS = list(range(1, 25))
 
@@ -141,3 +141,10 @@ def test_a_valley_where_spatial_and_temporal_errors_cancel_is_found():
     truth = brute(cancel, lambda g: 0, 1e-3)
     assert found.point.err <= 1e-3
     assert found.point.cost <= 1.5 * truth
+
+
+def test_an_error_no_grid_or_step_moves_ends_the_walk_soon():
+    """A model error (the quasi-static plug-in's): the same on every grid at every step."""
+    fs, calls = make(lambda g, d: (0.3, 1e-6 * g * d), lambda g: 0)
+    assert fs.cheapest(1e-2) is None
+    assert len(calls) <= len(GRIDS) * (PLATEAU + 3)
