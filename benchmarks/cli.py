@@ -188,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="S0, S1, L0 or a case FILE.toml (repeatable)")
     scan.add_argument("--solver", action="append", required=True,
                       help="a registered solver name (repeatable: every case x solver)")
-    scan.add_argument("--export", metavar="FILE.md", help="also write the lines as Markdown")
+    scan.add_argument("--export", metavar="FILE", help="also write the lines as a Markdown "
+                      "list into FILE")
     scan.add_argument("--target", type=_positive_float, default=1e-3,
                       help="relative maximum error to reach")
     scan.add_argument("--out", default="reports/out", help="output folder (rows are shared "

@@ -433,7 +433,8 @@ def conclusions(table: pd.DataFrame) -> str:
 
 def splice_readme(readme: Path, folder: Path) -> int:
     """Replace each block ``<!-- qrbench:NAME -->`` ... ``<!-- /qrbench:NAME -->`` of the
-    README by ``folder/NAME.md``; returns how many blocks were replaced."""
+    README by the Markdown file of that name (plus its suffix) in ``folder``; returns how
+    many blocks were replaced."""
     import re
 
     text = readme.read_text()
