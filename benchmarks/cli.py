@@ -22,7 +22,7 @@ from .core import base, planner
 from .core.base import SolverError
 from .core.mechanism import Mechanism, MechanismError
 from .core.signal import spectrum
-from .io import DamagedFile, atomic_write, atomic_write_table, check_writable
+from .io import DamagedFile, atomic_write, atomic_write_table, check_writable, is_special
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -73,8 +73,6 @@ def _suffixed(suffix: str):
 def _table_file(text: str) -> str:
     """An output table: FILE.csv or FILE.parquet, nothing else (a device or pipe such as
     /dev/stdout gets CSV)."""
-    from .io import is_special
-
     if text and is_special(Path(text)):
         return text
     if Path(text).suffix not in (".csv", ".parquet"):

@@ -65,9 +65,9 @@ def _commit_label(rows: pd.DataFrame) -> str | None:
 
 
 def _git_rev(spec: str) -> str | None:
-    from .identity import _git
+    from .identity import git
 
-    return _git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
+    return git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
 
 
 def with_run_names(frame: pd.DataFrame) -> pd.DataFrame:

@@ -36,6 +36,7 @@ import pandas as pd
 from . import store
 from .core import base
 from .core.base import SolverError
+from .core.progress import Progress
 from .core.signal import relative_errors
 from .identity import code_digest, commit, digest, env_digest, provenance
 from .io import atomic_write
@@ -51,7 +52,6 @@ from .matrix import (
     normal_options,
     search_spec,
 )
-from .progress import Progress
 from .search import FrontierSearch, Point
 
 MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3, 15, 0.5

@@ -150,7 +150,7 @@ def env_digest() -> str:
     return digest(environment())
 
 
-def _git(*args: str) -> str | None:
+def git(*args: str) -> str | None:
     try:
         done = subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True,
                               timeout=10, check=True)  # fmt: skip
@@ -162,13 +162,13 @@ def _git(*args: str) -> str | None:
 @cache
 def commit() -> dict:
     """The checkout's commit and whether its project source differs from it."""
-    head = _git("rev-parse", "HEAD")
+    head = git("rev-parse", "HEAD")
     if head is None:
         return {"commit": "unknown", "dirty": False, "label": "unknown"}
     paths = ("--", *SOURCE_DIRS)
-    dirty = bool(_git("status", "--porcelain", "--untracked-files=no", *paths))
+    dirty = bool(git("status", "--porcelain", "--untracked-files=no", *paths))
     # two different sets of uncommitted changes are two labels, so neither replaces the other
-    label = head[:10] + (f"+dirty.{digest(_git('diff', 'HEAD', *paths))[:6]}" if dirty else "")
+    label = head[:10] + (f"+dirty.{digest(git('diff', 'HEAD', *paths))[:6]}" if dirty else "")
     return {"commit": head, "dirty": dirty, "label": label}
 
 

@@ -23,9 +23,9 @@ from .cases import load_case
 from .core import base, floquet
 from .core.base import SolverError
 from .core.mechanism import Mechanism
+from .core.progress import Progress
 from .core.signal import spectrum
 from .io import atomic_write, atomic_write_table
-from .progress import Progress
 
 PEAKS = 3  # dominant spectral peaks recorded per point
 MAX_POINTS = 100_000  # per swept parameter

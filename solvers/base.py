@@ -344,20 +344,9 @@ def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     on KeyboardInterrupt in this thread, raise STOP, wait for the loop to return what it
     has, and report it as interrupted. A run still going after 2 s shows its progress on
     stderr (a bar on a terminal, a line every 30 s in a log)."""
-    import sys
     import threading
 
-    def progress():
-        if not hasattr(progress, "bar"):
-            from tqdm import tqdm
-
-            progress.bar = tqdm(total=n_steps, unit="step", unit_scale=True, desc="run",
-                                file=sys.stderr, disable=not sys.stderr.isatty())
-            progress.line = started
-        progress.bar.update(int(STOP[1]) - progress.bar.n)
-        if not sys.stderr.isatty() and time.monotonic() - progress.line >= 30.0:
-            progress.line = time.monotonic()
-            sys.stderr.write(f"run: step {int(STOP[1])} of {n_steps}\n")
+    from .progress import Progress
 
     box: dict = {}
     # an Event, not Thread.join: a join interrupted by Ctrl-C can leave the thread marked
@@ -374,12 +363,14 @@ def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
 
     interrupted = False
     STOP[:] = 0
-    started = time.monotonic()
+    started, bar = time.monotonic(), None
     threading.Thread(target=work, name="qrbench-solve", daemon=True).start()
     try:
         while not finished.wait(0.1):
-            if time.monotonic() - started > 2.0:
-                progress()
+            if bar is None and time.monotonic() - started > 2.0:
+                bar = Progress(n_steps, "run", unit="step")
+            if bar is not None:
+                bar.update(done=int(STOP[1]))
     except KeyboardInterrupt:
         interrupted = True
         STOP[0] = 1
@@ -387,8 +378,8 @@ def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
             pass
     finally:
         STOP[0] = 0
-        if hasattr(progress, "bar"):
-            progress.bar.close()
+        if bar is not None:
+            bar.close()
     if "error" in box:
         raise box["error"]
     return box["raw"], interrupted

@@ -216,7 +216,7 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path):
            "fdm-fixed", "--grid", "200", "--dt", "1e-7", "--revolutions", "400", "--force",
            "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(5.0)  # past start-up and compilation, into the loop
+    time.sleep(8.0)  # past start-up and any compilation, into the loop
     assert proc.poll() is None
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)

@@ -1,5 +1,6 @@
-"""Progress of long jobs (bench, sweep): a tqdm bar with rate and ETA on a terminal, plain
-lines at most every ``every`` seconds (and at the end) when stderr is a log."""
+"""Progress of long jobs (a run's steps, a bench's tasks, a sweep's points): a tqdm bar with
+rate and ETA on a terminal, plain lines at most every ``every`` seconds (and at the end)
+when stderr is a log."""
 
 from __future__ import annotations
 
@@ -20,20 +21,23 @@ class Progress:
             self.bar = tqdm(total=total, desc=what, unit=unit, file=self.stream, leave=True,
                             dynamic_ncols=True)  # fmt: skip
 
-    def update(self, label: str = "") -> None:
-        """One more finished; ``label`` says which."""
-        self.done += 1
+    def update(self, label: str = "", done: int | None = None) -> None:
+        """One more finished (or ``done`` in all); ``label`` says which."""
+        step = 1 if done is None else done - self.done
+        self.done += step
         if self.bar is not None:
-            self.bar.set_postfix_str(label[:50], refresh=False)
-            self.bar.update(1)
+            if label:
+                self.bar.set_postfix_str(label[:50], refresh=False)
+            self.bar.update(step)
             return
         now = time.monotonic()
         if now - self.last >= self.every or self.done == self.total:
             self.last = now
             elapsed = now - self.t0
             eta = elapsed / self.done * (self.total - self.done)
+            last = f"; last {label}" if label else ""
             self.stream.write(f"{self.what}: {self.done}/{self.total} {self.unit}s, "
-                              f"{elapsed:.0f} s, about {eta:.0f} s to go; last {label}\n")
+                              f"{elapsed:.0f} s, about {eta:.0f} s to go{last}\n")
             self.stream.flush()
 
     def close(self) -> None:
