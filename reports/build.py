@@ -13,6 +13,7 @@ import base64
 import html
 import io
 import json
+from functools import cache
 from pathlib import Path
 
 import matplotlib
@@ -24,6 +25,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from .. import matrix, store  # noqa: E402
+from ..core import base  # noqa: E402
+from ..core.base import SolverError  # noqa: E402
 from ..core.signal import spectrum  # noqa: E402
 from ..io import atomic_write  # noqa: E402
 from ..matrix import Run  # noqa: E402
@@ -351,11 +354,15 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
     return "".join(parts)
 
 
+@cache
 def unknowns(solver: str, grid: str) -> int:
-    g = [int(x) for x in str(grid).split(",")]
-    # free unknowns: interior nodes; nodal values and slopes less the two pinned values
-    return {"fdm-fixed": g[0] - 1, "fdm-variable": sum(g) - 1, "fem": 2 * sum(g),
-            "galerkin": g[0]}.get(solver, sum(g))  # fmt: skip
+    """The run's unknowns (``Solver.size``); the sum of the grid's integers for a solver
+    no longer installed."""
+    g = tuple(int(x) for x in str(grid).split(","))
+    try:
+        return base.get(solver)().size(g)
+    except SolverError:
+        return sum(g)
 
 
 def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:

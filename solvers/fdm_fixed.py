@@ -189,6 +189,9 @@ class FixedGrid(Solver):
     search_max = 300
     options = {"strict_geometry": False}
 
+    def size(self, grid) -> int:
+        return grid[0] - 1  # interior nodes
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Eq. (28) mu_f < 0.5; eq. (29) in the paper's strict scheme; and room for the
         joint stencils (nodes s-3 .. s+4 with s the slave pair) in either scheme."""

@@ -156,6 +156,9 @@ class VariableGrid(Solver):
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         return mech.mean_regions
 
+    def size(self, grid) -> int:
+        return sum(grid) - 1  # interior nodes of both regions
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths."""
         n, m = grid

@@ -311,6 +311,9 @@ class MovingNodeFEM(Solver):
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         return mech.mean_regions
 
+    def size(self, grid) -> int:
+        return 2 * sum(grid)  # nodal values and slopes, less the two pinned values
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Average acceleration is unconditionally stable for frozen coefficients; the
         coefficients here vary with the crank, slowly against the rod's periods, and a long

@@ -235,6 +235,9 @@ class ModalGalerkin(Solver):
     def setup(self, mech: Mechanism, grid) -> None:
         self.table(mech, grid[0])
 
+    def size(self, grid) -> int:
+        return grid[0]  # modal coordinates
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Average acceleration: unconditionally stable for frozen coefficients, so dt is an
         accuracy choice; ``omega_max_dt`` says how coarsely the highest mode is resolved."""
