@@ -41,7 +41,12 @@ from .jit import JIT
 from .mechanism import Mechanism
 from .stability import MU_LIMIT, geometry_ok, i_r, k_max_for_mu, mu_f
 
-BAND = 0.05  # hysteresis of the slave pair [cells]; the stencils stay within mu_f < 0.5 (test)
+# Hysteresis of the slave pair [cells]. Past the pair (p < 0 or p > 1) the joint stencils
+# extrapolate, and from about 0.033 cell out a mode localized at the joint (it decays over
+# about 27 cells) rises above the interior's 16 a^2/h^4: the band of 0.05 used before put it
+# at 16.0105 a^2/h^4, so grids just below mu_f = 0.5 diverged (N_f = 2646 at k = 1e-9 s).
+# Within 0.025 the spectrum stays below 16 a^2/h^4 (tests/test_fdm.py).
+BAND = 0.025
 
 
 @numba.njit(**JIT)

@@ -81,22 +81,31 @@ def test_closed_form_with_tip_mass_matches_the_variable_grid(S1):
     assert w[0] < overhang.frequencies(S1, S1.H, 1)[0]  # the mass lowers the fundamental
 
 
+def fixed_grid_spectrum(mech, N, s, p) -> np.ndarray:
+    """The eigenvalues of -v_tt = A v on grid N_f with the slave pair s and the joint frozen
+    at (s + p) h, in units of a^2/h^4 (the interior stencil's supremum is 16)."""
+    h = mech.L / N
+    unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
+    A = fd.frozen_operator(
+        ff.step, ff.state_size(N), unknowns, np.array([N, s, 0], np.int64), mech, (s + p) * h,
+        prepare=lambda v: ff.set_slaves(v, s, p, True),
+    )  # fmt: skip
+    return -np.linalg.eigvals(A) * h**4 / mech.a**2
+
+
 def test_fixed_grid_stencils_stay_within_the_mu_f_bound(S0):
-    """With the slave pair's hysteresis band the joint stencils never raise the operator's
-    spectral radius past the interior's 16 a^2/h^4, so mu_f < 0.5 remains the criterion."""
-    N = 40
-    h = S0.L / N
-    for p in (-ff.BAND, 0.0, 0.3, 0.7, 1.0, 1.0 + ff.BAND):
-        s = 24
-        x1 = (s + p) * h
-        unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
-        A = fd.frozen_operator(
-            ff.step, ff.state_size(N), unknowns, np.array([N, s, 0], np.int64), S0, x1,
-            prepare=lambda v, s=s, p=p: ff.set_slaves(v, s, p, True),
-        )  # fmt: skip
-        lam = -np.linalg.eigvals(A)
-        assert np.abs(lam.imag).max() < 1e-6 * np.abs(lam.real).max()
-        assert lam.real.max() * h**4 / S0.a**2 < 16.0
+    """Over the slave pair's hysteresis band the joint stencils keep the spectrum real and
+    below the interior's 16 a^2/h^4, so mu_f < 0.5 remains the criterion. The joint's own
+    mode decays over about 27 cells, so the grid must be fine enough to hold it (at N_f = 40
+    a band of 0.05 passed; at 240 it gives 16.0105). The edge itself is approached, not met:
+    at p = -BAND the step moves the pair, which is not the frozen operator."""
+    N = 240
+    edge = 0.999 * ff.BAND
+    for s in range(40, 220, 9):
+        for p in (-edge, -edge / 2, 0.0, 0.5, 1.0, 1.0 + edge / 2, 1.0 + edge):
+            lam = fixed_grid_spectrum(S0, N, s, p)
+            assert np.abs(lam.imag).max() <= 1e-9 * 16.0, (s, p)
+            assert lam.real.max() < 16.0, (s, p)
 
 
 T5 = 5 * 2 * math.pi / 100.0  # five revolutions of S0/S1

@@ -94,3 +94,25 @@ def test_largest_stable_step_and_nearest_grids(S0):
     strict = get("fdm-fixed")(strict_geometry=True)
     assert largest_dt(strict, S0, (37,)) == 0.0  # no step cures a geometry violation
     assert nearest_stable(strict, S0, (37,), 5e-6) == ["36", "34", "33"]
+
+
+@pytest.mark.parametrize("case", ["S0", "S1"])
+@pytest.mark.parametrize("solver, limit_grid", [("fdm-fixed", (200,)), ("fdm-variable", (40, 40))])
+def test_the_planners_suggestions_run(request, case, solver, limit_grid):
+    """At a step 1e-4 under the limit of ``limit_grid``, the grids the planner names as
+    nearest admissible to the next finer one run a revolution bounded; the fixed grid's
+    criterion is sharp (its joint stencils stay inside it), so that finer grid, forced,
+    diverges within the revolution."""
+    mech = request.getfixturevalue(case)
+    s = get(solver)()
+    dt = (1.0 - 1e-4) * largest_dt(s, mech, limit_grid)
+    refused = tuple(g + 1 for g in limit_grid)
+    assert not s.stability(mech, refused, dt).stable
+    near = nearest_stable(s, mech, refused, dt)
+    assert s.grid_str(limit_grid) in near
+    for spec in near:
+        sol = s.solve(mech, spec, dt, mech.period, samples=101)
+        assert sol.completed and sol.max_abs_v_tip < 0.01 * mech.L, spec
+    if solver == "fdm-fixed":
+        sol = s.solve(mech, refused, dt, mech.period, samples=101)
+        assert not sol.completed and sol.t_diverged < mech.period
