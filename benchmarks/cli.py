@@ -100,6 +100,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+MAX_FRAMES = 1000  # a GIF of more is tens of megabytes and minutes of drawing
+
+
+def _frames(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_FRAMES:
+        raise argparse.ArgumentTypeError(f"at most {MAX_FRAMES} frames, got {text!r}")
+    return value
+
+
 def _targets(text: str) -> tuple[float, ...]:
     values = tuple(_positive_float(t) for t in text.split(",") if t.strip())
     if not values or any(v >= 1.0 for v in values):
@@ -151,8 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--animate", type=_suffixed(".gif"), metavar="FILE.gif",
                      help="an animation of the mechanism: crank, pin, rod (deflection "
                      "magnified), link and slider")  # fmt: skip
-    run.add_argument("--frames", type=_positive_int, default=100,
-                     help="animation frames (whole-rod snapshots) over the run")
+    run.add_argument("--frames", type=_frames, default=100,
+                     help=f"animation frames (whole-rod snapshots) over the run, at most "
+                          f"{MAX_FRAMES}")
     run.add_argument("--magnify", type=_positive_float, help="deflection magnification of "
                      "the animation (default: the largest deflection drawn at 5 %% of L)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -36,6 +37,7 @@ STOP = np.zeros(2, np.int64)
 STOP_EVERY = 1024
 MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
+MEMORY_FRACTION = 0.5  # of the machine's memory a run may plan to hold without --force
 
 
 class SolverError(ValueError):
@@ -247,10 +249,11 @@ class Solver(ABC):
         step (n dt with n = round(t_end / dt)). ``sample_dt`` [s], a whole multiple of dt,
         fixes the sample interval instead, so runs with different steps share their sample
         times exactly; ``t_eval`` [s] asks for samples at these times (each a whole number
-        of steps, within t_end). ``max_work`` refuses a run of more steps x unknowns (the
-        CLI's guard against runs of hours; None: no limit). ``interruptible`` runs the time
-        loop in a worker thread, so that Ctrl-C ends it within a moment with the samples so
-        far (status ``interrupted``)."""
+        of steps, within t_end). ``max_work`` refuses a run of more steps x unknowns, and
+        one that plans to hold more than MEMORY_FRACTION of the machine's memory (the CLI's
+        guard against runs of hours or an out-of-memory kill; None: no limit).
+        ``interruptible`` runs the time loop in a worker thread, so that Ctrl-C ends it
+        within a moment with the samples so far (status ``interrupted``)."""
         grid = self.parse_grid(grid)
         if not (math.isfinite(dt) and dt > 0.0):
             raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
@@ -269,14 +272,21 @@ class Solver(ABC):
             raise SolverError(f"{n_steps} steps x {self.size(grid)} unknowns = "
                               f"{n_steps * self.size(grid):.3g}, more than {max_work:.0e} "
                               "(a run of many minutes; force it to run anyway)")  # fmt: skip
+        stride = 1
+        if t_eval is None and sample_dt is not None:
+            stride = round(sample_dt / dt)
+            if stride < 1 or abs(stride * dt - sample_dt) > 1e-9 * sample_dt:
+                raise SolverError(f"sample_dt: {sample_dt!r} is not a whole multiple of dt {dt!r}")
+        if max_work is not None:
+            n_samples = (np.size(t_eval) if t_eval is not None else
+                         n_steps // stride + 1 if sample_dt is not None else
+                         min(samples, n_steps + 1))  # fmt: skip
+            _check_memory(self.size(grid), n_samples, min(snapshots, n_steps + 1))
         if t_eval is not None:
             sample_steps = _steps_at(np.asarray(t_eval, float), dt, n_steps)
         elif sample_dt is None:
             sample_steps = _even_steps(n_steps, samples)
         else:
-            stride = round(sample_dt / dt)
-            if stride < 1 or abs(stride * dt - sample_dt) > 1e-9 * sample_dt:
-                raise SolverError(f"sample_dt: {sample_dt!r} is not a whole multiple of dt {dt!r}")
             sample_steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
         snap_steps = _even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
         v_bound = self.divergence_bound(mech)
@@ -391,10 +401,33 @@ def _even_steps(n_steps: int, count: int) -> np.ndarray:
     the samples are uniform and end at the last step; where no such divisor exists, the
     last step is added after the uniform ones (a shorter last interval)."""
     base = max(1, -(-n_steps // max(1, count - 1)))
-    near = [*range(base, 4 * base + 1), *range(base - 1, max(1, base // 2) - 1, -1)]
-    stride = next((s for s in near if s >= 1 and n_steps % s == 0), base)
+    divisors = _divisors(n_steps)
+    above = [d for d in divisors if base <= d <= 4 * base]
+    below = [d for d in divisors if max(1, base // 2) <= d < base]
+    stride = min(above) if above else max(below) if below else base
     steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
     return steps if steps[-1] == n_steps else np.append(steps, n_steps)
+
+
+def _check_memory(unknowns: int, n_samples: int, n_snapshots: int) -> None:
+    """Refuse a run that plans to hold more than MEMORY_FRACTION of the machine's memory:
+    four 8-byte numbers a sample (step, t, v_tip, x1), two rod profiles a snapshot (x and v
+    at about one point an unknown) and the solver's workspace (states and banded or modal
+    matrices, about 64 numbers an unknown)."""
+    need = 8 * (4 * n_samples + 2 * n_snapshots * (unknowns + 2) + 64 * unknowns)
+    have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > MEMORY_FRACTION * have:
+        raise SolverError(
+            f"the run would hold about {need / 1e9:.3g} GB ({n_samples} samples, {n_snapshots} "
+            f"snapshots of {unknowns} unknowns), more than {MEMORY_FRACTION:.0%} of this "
+            f"machine's {have / 1e9:.3g} GB (fewer samples or snapshots; force it to run anyway)"
+        )
+
+
+def _divisors(n: int) -> list[int]:
+    """Every divisor of n >= 1, by trial division up to sqrt(n) (4.5e4 for MAX_STEPS)."""
+    small = [d for d in range(1, math.isqrt(n) + 1) if n % d == 0]
+    return small + [n // d for d in reversed(small) if d * d != n]
 
 
 def _steps_at(t_eval: np.ndarray, dt: float, n_steps: int) -> np.ndarray:

@@ -97,6 +97,11 @@ def test_bad_outputs_are_refused_before_the_run(tmp_path, capsys, extra, fragmen
     (["sweep", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
       "--param", "theta_dot=100", "--out", "{d}/s.parquet", "--scheduler", "notanaddress"],
      "cannot connect to 'notanaddress'"),
+    (["run", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "1e-7",
+      "--revolutions", "3000", "--samples", "2000000000", "--out", "{d}/x.csv"],
+     "GB (1884955593 samples"),
+    (["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-5", "--frames",
+      "1001", "--animate", "{d}/x.gif"], "at most 1000 frames"),
     (["plan", "--case", "S0", "--solver", "fdm-fixed", "--dt", "5e-6", "--max-grid", "3"],
      "below the smallest grid"),
     (["plan", "--case", "S0", "--solver", "fdm-variable", "--dt", "5e-6", "--max-grid",
@@ -227,6 +232,19 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path):
     frame = pd.read_csv(out)
     assert list(frame.columns) == ["t", "v_tip", "x1"] and len(frame) > 10
     assert np.isfinite(frame.to_numpy()).all() and frame["t"].is_monotonic_increasing
+
+
+def test_few_samples_of_a_long_run_take_no_memory():
+    """The sample stride is a divisor of the step count found among its divisors: the list
+    of candidate strides it once built took 8 GB for 2 samples of 6e7 steps."""
+    code = (
+        "import resource; resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))\n"
+        "from qrbench.core.base import _even_steps\n"
+        "print(_even_steps(2_000_000_000, 2).tolist(), _even_steps(1_999_999_973, 11)[:2].tolist())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-300:]
+    assert out.stdout.split() == ["[0,", "2000000000]", "[0,", "199999998]"]
 
 
 def test_the_peak_is_taken_over_every_step_not_the_samples(S0):
