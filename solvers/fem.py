@@ -34,7 +34,7 @@ from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
 from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
 from .jit import JIT
 from .mechanism import Mechanism
-from .newmark import correct, predict
+from .newmark import correct, predict, substeps
 
 BW = 3  # half bandwidth: two DOFs per node, neighbours only
 GAUSS_X, GAUSS_W = np.polynomial.legendre.leggauss(5)  # exact for the degree-8 integrands
@@ -98,38 +98,52 @@ def band_to_dense(band: np.ndarray) -> np.ndarray:
 
 @numba.njit(**JIT)
 def _region(cst, off, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t, phi_tt,
-            Mb, Db, Kb, f):  # fmt: skip
+            Mb, Db, Kb, f, w):  # fmt: skip
     """Add one region's A, A_t + B - B^T, B_t - C + K (bands) and b - a_t (vector) at the
-    global offset ``off``. ``cst`` rows: A0, B1, C2, K4 bands; f0, f1, e1, e2 vectors."""
-    A0, B1, C2, K4 = cst[0], cst[1], cst[2], cst[3]
-    f0, f1, e1, e2 = cst[4][:, 0], cst[5][:, 0], cst[6][:, 0], cst[7][:, 0]
+    global offset ``off``. ``cst`` rows: A0, B1, B1^T, C2, K4 bands, then f0, f1, e1, e2
+    vectors (see ``constants``).
+
+    Entry (i, j) scales the constant integrals by s_i s_j with s_i = 1 for a value DOF and
+    s for a slope DOF, and by the slope indicators d_i, d_j; so every coefficient depends
+    on the class 2 d_i + d_j alone, and the four classes are formed once per call, into
+    the work array ``w`` (9, 4)."""
+    A0, B1, B1T, C2, K4 = cst[0], cst[1], cst[2], cst[3], cst[4]
+    f0, f1, e1, e2 = cst[5][:, 0], cst[6][:, 0], cst[7][:, 0], cst[8][:, 0]
     k_el = EI / s**3
+    cM, cDa, cDb, cDt, cKa = w[0], w[1], w[2], w[3], w[4]
+    cKb, cKt, cKc, cKk = w[5], w[6], w[7], w[8]
+    for c in range(4):
+        di, dj = float(c // 2), float(c % 2)
+        si, sj = 1.0 + (s - 1.0) * di, 1.0 + (s - 1.0) * dj
+        ss = si * sj
+        mixed = di * sj + si * dj
+        cM[c] = rho * s * ss
+        # D = A_t + B - B^T
+        cDa[c] = rho * (s_t * ss + s * s_t * mixed) + rho * s * s_t * (si * dj - sj * di)
+        cDb[c] = rho * s * g * ss
+        cDt[c] = -rho * s * g * ss
+        # K = B_t - C + K_el
+        cKa[c] = (rho * s_t * s_t * si * dj + rho * s * (s_tt * si * dj + s_t * s_t * di * dj)
+                  - rho * s * (s_t * s_t * di * dj + ss * phi_t * phi_t))  # fmt: skip
+        cKb[c] = (rho * s_t * g * ss + rho * s * (g_t * ss + g * s_t * mixed)
+                  - rho * s * g * s_t * di * sj)  # fmt: skip
+        cKt[c] = -rho * s * g * s_t * si * dj
+        cKc[c] = -rho * s * ss * g * g
+        cKk[c] = k_el * ss
     for i in range(nd):
-        di = float(i % 2)  # 1 for a slope DOF
+        # entries outside the matrix are zero in every constant band: no bounds to test;
+        # along a row the class alternates with o, so each parity of o has one class
+        for par in range(2):
+            c = 2 * (i % 2) + (i + par + BW) % 2
+            m, da, db, dt_, ka, kb, kt, kc, kk = (cM[c], cDa[c], cDb[c], cDt[c], cKa[c],
+                                                  cKb[c], cKt[c], cKc[c], cKk[c])  # fmt: skip
+            for o in range(par, 2 * BW + 1, 2):
+                a0, b1, b1t = A0[i, o], B1[i, o], B1T[i, o]
+                Mb[off + i, o] += m * a0
+                Db[off + i, o] += da * a0 + db * b1 + dt_ * b1t
+                Kb[off + i, o] += ka * a0 + kb * b1 + kt * b1t + kc * C2[i, o] + kk * K4[i, o]
+        di = float(i % 2)
         si = 1.0 + (s - 1.0) * di
-        for o in range(2 * BW + 1):
-            j = i + o - BW
-            if j < 0 or j >= nd:
-                continue
-            dj = float(j % 2)
-            sj = 1.0 + (s - 1.0) * dj
-            a0 = A0[i, o]
-            b1 = B1[i, o]
-            b1t = B1[j, 2 * BW - o]  # B1[j, i]
-            ss = si * sj
-            A = rho * s * ss * a0
-            A_t = rho * (s_t * ss + s * s_t * (di * sj + si * dj)) * a0
-            B = rho * s * (s_t * si * dj * a0 + g * ss * b1)
-            BT = rho * s * (s_t * sj * di * a0 + g * ss * b1t)
-            Cq = rho * s * (s_t * s_t * di * dj * a0 + g * s_t * (di * sj * b1 + si * dj * b1t)
-                            + ss * (g * g * C2[i, o] + phi_t * phi_t * a0))  # fmt: skip
-            B_t = rho * s_t * (s_t * si * dj * a0 + g * ss * b1) + rho * s * (
-                s_tt * si * dj * a0 + s_t * s_t * di * dj * a0 + g_t * ss * b1
-                + g * s_t * (di * sj + si * dj) * b1
-            )  # fmt: skip
-            Mb[off + i, o] += A
-            Db[off + i, o] += A_t + B - BT
-            Kb[off + i, o] += B_t - Cq + k_el * ss * K4[i, o]
         F = a * f0[i] + b * f1[i]
         F_t = a_t * f0[i] + b_t * f1[i]
         E = a * e1[i] + b * e2[i]
@@ -140,8 +154,9 @@ def _region(cst, off, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t, 
 
 
 @numba.njit(**JIT)
-def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f):
-    """Global bands of mass, damping and stiffness and the load at one frame."""
+def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f, w):
+    """Global bands of mass, damping and stiffness and the load at one frame (``w``: a
+    (9, 4) work array)."""
     L, EI, rhoA = kin[3], kin[5], kin[6]
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     Mb[:] = 0.0
@@ -152,11 +167,11 @@ def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f):
     # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
     _region(c1, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
             -(x1_tt * x1 - x1_t * x1_t) / (x1 * x1), 0.0, x1, 0.0, x1_t, phi_t, phi_tt,
-            Mb, Db, Kb, f)  # fmt: skip
+            Mb, Db, Kb, f, w)  # fmt: skip
     # region 2: s = L - x1, xi_t = (xi - 1) x1_t/(L - x1), x = x1 + xi (L - x1)
     _region(c2, 2 * n1, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
             (x1_tt * ell + x1_t * x1_t) / (ell * ell), x1, ell, x1_t, -x1_t, phi_t, phi_tt,
-            Mb, Db, Kb, f)  # fmt: skip
+            Mb, Db, Kb, f, w)  # fmt: skip
     # the tip balance (13h): M v_tt + C v_t + K v + P joins the equation of v(L)
     tip = 2 * (n1 + n2)
     Mb[tip, BW] += fr[TIP_M]
@@ -166,35 +181,39 @@ def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f):
 
 
 @numba.njit(**JIT)
-def band_matvec(band, x, out):
-    nd = x.size
+def newmark_system(Mb, Db, Kb, f, h1, h2, dp, vp, S, rhs):
+    """S = M + h1 D + h2 K and rhs = f - D vp - K dp in one pass over the bands (h1 = h2 = 0
+    gives the mass matrix and the equilibrium residual)."""
+    nd = f.size
     for i in range(nd):
-        acc = 0.0
+        r = f[i]
         for o in range(2 * BW + 1):
             j = i + o - BW
+            m, c, k = Mb[i, o], Db[i, o], Kb[i, o]
+            S[i, o] = m + h1 * c + h2 * k
             if 0 <= j < nd:
-                acc += band[i, o] * x[j]
-        out[i] = acc
+                r -= c * vp[j] + k * dp[j]
+        rhs[i] = r
 
 
 @numba.njit(**JIT)
 def band_solve(band, rhs):
     """Solve in place by banded Gaussian elimination without pivoting (the Newmark matrix is
-    dominated by the symmetric positive definite M + dt^2/4 K). Overwrites both."""
+    dominated by the symmetric positive definite M + dt^2/4 K). Overwrites both; entries
+    outside the matrix must be zero (every band here keeps them so)."""
     nd = rhs.size
     for kk in range(nd):
-        piv = band[kk, BW]
-        for i in range(kk + 1, min(nd, kk + BW + 1)):
-            fac = band[i, BW + kk - i] / piv
-            if fac == 0.0:
-                continue
-            for j in range(kk, min(nd, kk + BW + 1)):
-                band[i, BW + j - i] -= fac * band[kk, BW + j - kk]
+        inv = 1.0 / band[kk, BW]
+        for r in range(1, min(nd - kk - 1, BW) + 1):
+            i = kk + r
+            fac = band[i, BW - r] * inv
+            for c in range(BW + 1):
+                band[i, BW - r + c] -= fac * band[kk, BW + c]
             rhs[i] -= fac * rhs[kk]
     for i in range(nd - 1, -1, -1):
         acc = rhs[i]
-        for j in range(i + 1, min(nd, i + BW + 1)):
-            acc -= band[i, BW + j - i] * rhs[j]
+        for c in range(1, min(BW, nd - 1 - i) + 1):
+            acc -= band[i, BW + c] * rhs[i + c]
         rhs[i] = acc / band[i, BW]
 
 
@@ -208,10 +227,11 @@ def _constrain(band, rhs, c):
 
 
 @numba.njit(**JIT)
-def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
+def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
             out_v, frozen_x1, v_bound, peak, stop):  # fmt: skip
-    """Average-acceleration Newmark from the state (d, v) at t = 0, updated in place; tip
-    samples at ``sample_steps``, nodal deflections over physical x at ``snap_steps``.
+    """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
+    from the state (d, v) at t = 0, updated in place; tip samples at ``sample_steps``,
+    nodal deflections over physical x at ``snap_steps``. Every work array is made once.
     ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
     frequency checks). The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite
     at a step, or any nodal deflection does at a sample step (the finite differences' rule);
@@ -224,10 +244,10 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
     S = np.zeros_like(Mb)
     f = np.zeros(nd)
     rhs = np.zeros(nd)
-    tmp = np.zeros(nd)
     dp = np.zeros(nd)
     vp = np.zeros(nd)
     acc = np.zeros(nd)
+    w = np.zeros((9, 4))
     fixed = (0, 2 * n1)
     tip = 2 * (n1 + n2)
 
@@ -237,12 +257,8 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
         return frame(t, kin)
 
     # a_0 from M a_0 = f - D v - K d at t = 0
-    assemble(c1, c2, n1, n2, kin, frame_at(0.0), Mb, Db, Kb, f)
-    band_matvec(Db, v, tmp)
-    rhs[:] = f - tmp
-    band_matvec(Kb, d, tmp)
-    rhs -= tmp
-    S[:] = Mb
+    assemble(c1, c2, n1, n2, kin, frame_at(0.0), Mb, Db, Kb, f, w)
+    newmark_system(Mb, Db, Kb, f, 0.0, 0.0, d, v, S, rhs)
     for c in fixed:
         _constrain(S, rhs, c)
     band_solve(S, rhs)
@@ -254,27 +270,24 @@ def newmark(c1, c2, n1, n2, kin, dt, n_steps, d, v, sample_steps, out_tip, snap_
     if snap_steps.size and snap_steps[0] == 0:
         _snapshot(d, n1, n2, frame_at(0.0)[X1], kin[3], out_x[0], out_v[0])
         p_i = 1
-    h2 = 0.25 * dt * dt
-    h1 = 0.5 * dt
     for j in range(n_steps):
         if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
             stop[1] = j
             if stop[0] != 0:
                 return j, False
-        assemble(c1, c2, n1, n2, kin, frame_at((j + 1) * dt), Mb, Db, Kb, f)
-        predict(d, v, acc, dt, dp, vp)
-        band_matvec(Db, vp, tmp)
-        band_matvec(Kb, dp, rhs)
-        for i in range(nd):
-            rhs[i] = f[i] - tmp[i] - rhs[i]
-        for i in range(nd):
-            for o in range(2 * BW + 1):
-                S[i, o] = Mb[i, o] + h1 * Db[i, o] + h2 * Kb[i, o]
-        for c in fixed:
-            _constrain(S, rhs, c)
-        band_solve(S, rhs)
-        acc[:] = rhs
-        correct(dp, vp, acc, dt, d, v)
+        prev = 0.0
+        for end in ends:
+            h = (end - prev) * dt
+            prev = end
+            h1, h2 = 0.5 * h, 0.25 * h * h
+            assemble(c1, c2, n1, n2, kin, frame_at((j + end) * dt), Mb, Db, Kb, f, w)
+            predict(d, v, acc, h, dp, vp)
+            newmark_system(Mb, Db, Kb, f, h1, h2, dp, vp, S, rhs)
+            for c in fixed:
+                _constrain(S, rhs, c)
+            band_solve(S, rhs)
+            acc[:] = rhs
+            correct(dp, vp, acc, h, d, v)
         if not (abs(d[tip]) <= v_bound):
             return j + 1, True
         peak[0] = max(peak[0], abs(d[tip]))
@@ -307,6 +320,12 @@ class MovingNodeFEM(Solver):
     min_grid = (1, 1)
     max_grid_default = 12
     search_max = 48
+    options = {"time_order": 2}
+    search_options = {"time_order": (2, 4)}
+
+    def __init__(self, **options):
+        super().__init__(**options)
+        self.ends = substeps(self.opts["time_order"])
 
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         return mech.mean_regions
@@ -333,9 +352,10 @@ class MovingNodeFEM(Solver):
         return 2 * self.free_dofs(grid).size
 
     def advance(self, mech: Mechanism, grid, dt: float, n_steps: int, state: np.ndarray,
-                sample_steps: np.ndarray | None = None):  # fmt: skip
+                sample_steps: np.ndarray | None = None, frozen_x1: float = 0.0):  # fmt: skip
         """From (d, v) over the free DOFs at theta = 0, n_steps steps on: (state, tip
-        samples, diverged). Affine in the state, which ``solvers.floquet`` relies on."""
+        samples, diverged). Affine in the state, which ``solvers.floquet`` relies on;
+        ``frozen_x1`` > 0 freezes the joint there (every rate zero)."""
         n1, n2 = self.parse_grid(grid)
         c1, c2 = constants(n1, n2)
         free = self.free_dofs(grid)
@@ -345,8 +365,8 @@ class MovingNodeFEM(Solver):
         steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
         tip = np.full(steps.size, np.nan)
         none = np.zeros((0, n1 + n2 + 1))
-        _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, n_steps, d, v, steps, tip,
-                              np.zeros(0, np.int64), none, none, 0.0,
+        _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, d, v,
+                              steps, tip, np.zeros(0, np.int64), none, none, frozen_x1,
                               self.divergence_bound(mech), np.zeros(1), STOP)  # fmt: skip
         return np.r_[d[free], v[free]], tip, diverged
 
@@ -359,24 +379,24 @@ class MovingNodeFEM(Solver):
         out_v = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
         peak = np.zeros(1)
         done, diverged = newmark(
-            c1, c2, n1, n2, kin_params(mech), dt, n_steps, np.zeros(nd), np.zeros(nd),
+            c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, np.zeros(nd), np.zeros(nd),
             sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, v_bound, peak, STOP,
         )  # fmt: skip
         return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))
 
 
 def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
-    """Both regions' constant integrals, stacked as (8, nd, 2 BW + 1) arrays for the loop
-    (bands first, then the four vectors in column 0)."""
+    """Both regions' constant integrals, stacked as (9, nd, 2 BW + 1) arrays for the loop:
+    the bands of A0, B1, B1^T, C2 and K4, then the four vectors in column 0."""
     out = []
     for n, xi0 in ((n1, 0.0), (n2, 1.0)):
         A0, B1, C2, K4, f0, f1, e1, e2 = region_integrals(n, xi0)
         nd = A0.shape[0]
-        stack = np.zeros((8, nd, 2 * BW + 1))
-        for k, M in enumerate((A0, B1, C2, K4)):
+        stack = np.zeros((9, nd, 2 * BW + 1))
+        for k, M in enumerate((A0, B1, B1.T, C2, K4)):
             stack[k] = to_band(M)
         for k, vec in enumerate((f0, f1, e1, e2)):
-            stack[4 + k, :, 0] = vec
+            stack[5 + k, :, 0] = vec
         out.append(stack)
     return out[0], out[1]
 
@@ -389,7 +409,7 @@ def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
     Mb, Db, Kb = (np.zeros((nd, 2 * BW + 1)) for _ in range(3))
     f = np.zeros(nd)
     fr = (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
-    assemble(c1, c2, n1, n2, kin_params(mech), fr, Mb, Db, Kb, f)
+    assemble(c1, c2, n1, n2, kin_params(mech), fr, Mb, Db, Kb, f, np.zeros((9, 4)))
     free = np.setdiff1d(np.arange(nd), [0, 2 * n1])
     M, K = band_to_dense(Mb), band_to_dense(Kb)
     return M[np.ix_(free, free)], K[np.ix_(free, free)]

@@ -36,7 +36,7 @@ from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, fram
 from .jit import JIT
 from .kinematics import kinematics
 from .mechanism import Mechanism
-from .newmark import correct, predict
+from .newmark import correct, predict, substeps
 from .overhang import modes
 
 QUAD = 48  # Gauss-Legendre points per region for the modal integrals
@@ -146,17 +146,60 @@ def _assemble(n, val, der, fr, M, D, K, f):
 
 
 @numba.njit(**JIT)
-def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, snap_steps, out_q,
-            frozen_x1, v_bound, peak, stop):  # fmt: skip
-    """Average-acceleration Newmark from the modal state (q, qd) at theta = 0, updated in
-    place; tip samples at ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0
-    freezes the joint there with every rate and the tip load zero (for frequency checks).
-    The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any
-    modal coordinate is non-finite at a sample step; ``peak[0]`` is raised to the largest
-    |v(L)| of every step. Returns (steps done, diverged)."""
+def _residual(f, D, qd, K, q, out):
+    """out = f - D qd - K q, in place."""
+    n = f.size
+    for i in range(n):
+        r = f[i]
+        for j in range(n):
+            r -= D[i, j] * qd[j] + K[i, j] * q[j]
+        out[i] = r
+
+
+@numba.njit(**JIT)
+def lu_solve(A, b):
+    """Solve A x = b for the small dense modal system by Gaussian elimination with partial
+    pivoting: x into b, A overwritten, nothing allocated (a LAPACK call and its temporaries
+    cost more than the arithmetic of a 16 x 16 system)."""
+    n = b.size
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        if p != k:
+            for j in range(k, n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+            b[k], b[p] = b[p], b[k]
+        inv = 1.0 / A[k, k]
+        for i in range(k + 1, n):
+            fac = A[i, k] * inv
+            if fac != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= fac * A[k, j]
+                b[i] -= fac * b[k]
+    for i in range(n - 1, -1, -1):
+        r = b[i]
+        for j in range(i + 1, n):
+            r -= A[i, j] * b[j]
+        b[i] = r / A[i, i]
+
+
+@numba.njit(**JIT)
+def newmark(coef, lo, dx, n, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip, snap_steps,
+            out_q, frozen_x1, v_bound, peak, stop):  # fmt: skip
+    """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
+    from the modal state (q, qd) at theta = 0, updated in place; tip samples at
+    ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint
+    there with every rate and the tip load zero (for frequency checks). The run diverges
+    when |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any modal coordinate
+    is non-finite at a sample step; ``peak[0]`` is raised to the largest |v(L)| of every
+    step. Every work array is made once, before the loop. Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
-    M, D, K = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    M, D, K, S = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
     f = np.zeros(n)
     acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
     oy = 2 * n + 2 * n * n
@@ -169,7 +212,9 @@ def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, sna
     fr = frame_at(0.0)
     _interp(coef, lo, dx, fr[X1], val, der)
     _assemble(n, val, der, fr, M, D, K, f)
-    acc[:] = np.linalg.solve(M, f - D @ qd - K @ q)
+    _residual(f, D, qd, K, q, acc)
+    S[:, :] = M
+    lu_solve(S, acc)
     s_i, p_i = 0, 0
     if sample_steps.size and sample_steps[0] == 0:
         out_tip[0] = np.dot(val[oy : oy + n], q)
@@ -177,19 +222,26 @@ def newmark(coef, lo, dx, n, kin, dt, n_steps, q, qd, sample_steps, out_tip, sna
     if snap_steps.size and snap_steps[0] == 0:
         out_q[0, :] = q
         p_i = 1
-    h1, h2 = 0.5 * dt, 0.25 * dt * dt
     for j in range(n_steps):
         if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
             stop[1] = j
             if stop[0] != 0:
                 return j, False
-        fr = frame_at((j + 1) * dt)
-        _interp(coef, lo, dx, fr[X1], val, der)
-        _assemble(n, val, der, fr, M, D, K, f)
-        predict(q, qd, acc, dt, qp, qdp)
-        rhs = f - D @ qdp - K @ qp
-        acc[:] = np.linalg.solve(M + h1 * D + h2 * K, rhs)
-        correct(qp, qdp, acc, dt, q, qd)
+        prev = 0.0
+        for end in ends:
+            h = (end - prev) * dt
+            prev = end
+            fr = frame_at((j + end) * dt)
+            _interp(coef, lo, dx, fr[X1], val, der)
+            _assemble(n, val, der, fr, M, D, K, f)
+            predict(q, qd, acc, h, qp, qdp)
+            _residual(f, D, qdp, K, qp, acc)
+            h1, h2 = 0.5 * h, 0.25 * h * h
+            for i in range(n):
+                for k in range(n):
+                    S[i, k] = M[i, k] + h1 * D[i, k] + h2 * K[i, k]
+            lu_solve(S, acc)
+            correct(qp, qdp, acc, h, q, qd)
         tip = 0.0
         for i in range(n):
             tip += val[oy + i] * q[i]
@@ -220,9 +272,12 @@ class ModalGalerkin(Solver):
     max_grid_reason = ("the modal tables do not resolve more modes: 16 diverge on L0 and 27 "
                        "on S0 though Newmark is unconditionally stable")
     snapshot_points = 101
+    options = {"time_order": 2}
+    search_options = {"time_order": (2, 4)}
 
     def __init__(self, **options):
         super().__init__(**options)
+        self.ends = substeps(self.opts["time_order"])
         self._tables: dict[tuple, ModalTable] = {}
 
     def table(self, mech: Mechanism, count: int) -> ModalTable:
@@ -254,10 +309,10 @@ class ModalGalerkin(Solver):
         q, qd = state[:n].copy(), state[n:].copy()
         steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
         tip = np.full(steps.size, np.nan)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
-                                 q, qd, steps, tip, np.zeros(0, np.int64), np.zeros((0, n)),
-                                 frozen_x1, self.divergence_bound(mech), np.zeros(1),
-                                 STOP)  # fmt: skip
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, self.ends,
+                                 n_steps, q, qd, steps, tip, np.zeros(0, np.int64),
+                                 np.zeros((0, n)), frozen_x1, self.divergence_bound(mech),
+                                 np.zeros(1), STOP)  # fmt: skip
         return np.r_[q, qd], tip, diverged
 
     def state_size(self, grid) -> int:
@@ -269,9 +324,9 @@ class ModalGalerkin(Solver):
         out_tip = np.full(sample_steps.size, np.nan)
         out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
         peak = np.zeros(1)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, n_steps,
-                                 np.zeros(n), np.zeros(n), sample_steps, out_tip, snap_steps,
-                                 out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, self.ends,
+                                 n_steps, np.zeros(n), np.zeros(n), sample_steps, out_tip,
+                                 snap_steps, out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
         out_x = np.tile(x, (snap_steps.size, 1))
         out_v = np.full((snap_steps.size, x.size), np.nan)

@@ -1,12 +1,45 @@
 """Newmark's average-acceleration step (beta = 1/4, gamma = 1/2), shared by the implicit
-methods: predict, solve the method's own (M + dt/2 D + dt^2/4 K) a = f - D v~ - K d~, correct.
-Unconditionally stable and energy-conserving for constant coefficients."""
+methods: predict, solve the method's own (M + h/2 D + h^2/4 K) a = f - D v~ - K d~, correct.
+Unconditionally stable and energy-conserving for constant coefficients.
+
+The step is the trapezoidal rule on (d, v) with the acceleration from equilibrium at both
+ends, a symmetric one-step method of order 2 (``time_order=2``). Its symmetric composition
+with substeps g, 1 - 2 g, g of the step, g = 1 / (2 - 2^(1/3)) (the "triple jump", Yoshida,
+Phys. Lett. A 150 (1990) 262), is of order 4 (``time_order=4``): each substep is the same
+average-acceleration step, so the composition keeps its properties with frozen coefficients
+(every substep is a Cayley transform: undamped modes keep |multiplier| = 1 whatever the
+substep's sign, and the energy is conserved), and the map over a step stays affine in the
+state, which ``solvers.floquet`` and shooting rely on. A frozen mode of frequency omega
+turns by 2 arctan(omega h / 2) per substep of length h.
+"""
 
 from __future__ import annotations
 
 import numba
+import numpy as np
 
+from .base import SolverError
 from .jit import JIT
+
+TRIPLE_JUMP = 1.0 / (2.0 - 2.0 ** (1.0 / 3.0))  # g of the composition; 1 - 2 g < 0
+
+
+def substeps(time_order: int) -> np.ndarray:
+    """Ends of one step's substeps as fractions of the step: (1,) for order 2,
+    (g, 1 - g, 1) for order 4 (the last exactly 1, so steps end on the sample times)."""
+    if time_order == 2:
+        return np.array([1.0])
+    if time_order == 4:
+        return np.array([TRIPLE_JUMP, 1.0 - TRIPLE_JUMP, 1.0])
+    raise SolverError(f"time_order: must be 2 or 4, got {time_order!r}")
+
+
+def rotation(omega: np.ndarray, dt: float, time_order: int) -> np.ndarray:
+    """The angle [rad] a frozen undamped mode of frequency omega [rad/s] turns over one step
+    dt [s]: the sum of 2 arctan(omega h / 2) over the substeps h."""
+    ends = substeps(time_order)
+    lengths = np.diff(np.r_[0.0, ends]) * dt
+    return sum(2.0 * np.arctan(np.asarray(omega) * h / 2.0) for h in lengths)
 
 
 @numba.njit(**JIT)

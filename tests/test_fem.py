@@ -11,8 +11,7 @@ import scipy.linalg as sl
 from orders import FrozenJointOrder
 
 from qrbench.core import fem, overhang
-from qrbench.core.base import STOP, get
-from qrbench.core.fd import kin_params
+from qrbench.core.base import get
 from qrbench.core.kinematics import kinematics
 from qrbench.core.signal import relative_errors
 
@@ -79,32 +78,6 @@ def test_the_papers_fem_setting(S0):
     err = relative_errors(paper.t, paper.v_tip, fine.t, fine.v_tip)[0]
     print(f"paper's FEM setting (3,3 elements, 5e-5 s): max error {err:.4f}")
     assert paper.completed and err < 0.02
-
-
-def energy(mech, grid, x1, d, v):
-    M, K = fem.frozen_matrices(mech, grid, x1)
-    free = np.setdiff1d(np.arange(d.size), [0, 2 * grid[0]])
-    return 0.5 * v[free] @ M @ v[free] + 0.5 * d[free] @ K @ d[free]
-
-
-def test_energy_is_conserved_with_the_joint_frozen(S0):
-    grid = (3, 3)
-    frozen = S0.with_(theta_dot=0.0)
-    c1, c2 = fem.constants(*grid)
-    nd = 2 * (sum(grid) + 1)
-    x = np.linspace(0, 1, nd)
-    d = 1e-4 * np.sin(3 * x) * x  # any deflection with v = 0 at O and at the joint
-    d[[0, 2 * grid[0]]] = 0.0
-    v = np.zeros(nd)
-    e0 = energy(frozen, grid, S0.H, d, v)
-    none, rows = np.zeros(0, np.int64), np.zeros((0, 7))
-    done, diverged = fem.newmark(c1, c2, *grid, kin_params(frozen), 1e-5, 100_000, d, v, none,
-                                 np.zeros(0), none, rows, rows, S0.H, S0.L, np.zeros(1),
-                                 STOP)  # fmt: skip
-    assert done == 100_000 and not diverged
-    drift = abs(energy(frozen, grid, S0.H, d, v) / e0 - 1.0)
-    print(f"energy drift over 1e5 steps: {drift:.2e}")
-    assert drift < 1e-10
 
 
 def test_long_run_shows_no_numerical_growth(S0):

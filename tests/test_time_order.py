@@ -1,0 +1,126 @@
+"""The implicit methods' time integrators (``solvers.newmark``): average acceleration
+(time_order 2) and its triple-jump composition (time_order 4), for galerkin and fem alike.
+
+Frozen joint: the exact solution of M q'' + K q = 0 from the method's own M and K, the
+energy, and the Floquet multipliers against the closed-form rotation of each substep.
+Moving joint: the observed order against a fine run of the same grid. Orders are fitted
+with the pattern of ``tests/orders.py``; the step ladders keep omega dt below about 0.3 for
+every mode the initial state or the crank excites, where the asymptotic order shows."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+from orders import observed_order
+
+from qrbench.core import fem, floquet, newmark
+from qrbench.core.base import SolverError, get
+
+ORDERS = (2, 4)
+
+
+def frozen_system(name, mech, grid, x1):
+    """M and K of the frozen semi-discrete system over the state's coordinates."""
+    if name == "fem":
+        return fem.frozen_matrices(mech, fem.MovingNodeFEM.parse_grid(grid), x1)
+    (n,) = get("galerkin").parse_grid(grid)
+    table = get("galerkin")().table(mech, n)
+    return np.eye(n), np.diag(table.at(x1)["Omega2"])
+
+
+def two_mode_state(M, K):
+    """Unit amplitude of the two lowest modes, at rest; with the modes and frequencies."""
+    w2, V = sl.eigh(K, M)
+    q0 = 1e-4 * (V[:, 0] / np.abs(V[:, 0]).max() + V[:, 1] / np.abs(V[:, 1]).max())
+    return q0, V, np.sqrt(w2)
+
+
+class TemporalOrder:
+    """Frozen joint: error of the state at T against the exact modal solution."""
+
+    solver: str
+    grid: str
+    dts = (1e-4, 5e-5, 2.5e-5, 1.25e-5)
+    T = 0.02
+    tolerance = 0.3
+
+    @pytest.mark.parametrize("time_order", ORDERS)
+    def test_frozen_order(self, S0, time_order):
+        M, K = frozen_system(self.solver, S0, self.grid, S0.H)
+        q0, V, w = two_mode_state(M, K)
+        exact = V @ (np.cos(w * self.T) * (V.T @ M @ q0))
+        s = get(self.solver)(time_order=time_order)
+        errs = []
+        for dt in self.dts:
+            state, _, _ = s.advance(S0, self.grid, dt, round(self.T / dt),
+                                    np.r_[q0, np.zeros_like(q0)], frozen_x1=S0.H)  # fmt: skip
+            errs.append(np.abs(state[: q0.size] - exact).max() / np.abs(exact).max())
+        order = observed_order(self.dts, errs)
+        print(f"{self.solver} time_order {time_order}: frozen order {order:.2f}, {errs}")
+        assert abs(order - time_order) < self.tolerance
+
+    @pytest.mark.parametrize("time_order", ORDERS)
+    def test_moving_joint_order(self, S0, time_order):
+        s = get(self.solver)(time_order=time_order)
+        ref = get(self.solver)(time_order=4).solve(S0, self.grid, self.moving_dts[-1] / 8,
+                                                   S0.period, sample_dt=5e-4)  # fmt: skip
+        errs = []
+        for dt in self.moving_dts:
+            sol = s.solve(S0, self.grid, dt, S0.period, sample_dt=5e-4)
+            errs.append(np.abs(sol.v_tip - ref.v_tip).max() / np.abs(ref.v_tip).max())
+        order = observed_order(self.moving_dts, errs)
+        print(f"{self.solver} time_order {time_order}: moving-joint order {order:.2f}, {errs}")
+        assert abs(order - time_order) < self.tolerance
+
+    @pytest.mark.parametrize("time_order", ORDERS)
+    def test_energy_is_conserved_with_the_joint_frozen(self, S0, time_order):
+        M, K = frozen_system(self.solver, S0, self.grid, S0.H)
+        q0, _, _ = two_mode_state(M, K)
+        s = get(self.solver)(time_order=time_order)
+        state, _, diverged = s.advance(S0, self.grid, 1e-5, 100_000,
+                                       np.r_[q0, np.zeros_like(q0)], frozen_x1=S0.H)  # fmt: skip
+        q, qd = state[: q0.size], state[q0.size :]
+        e0 = 0.5 * q0 @ K @ q0
+        drift = abs((0.5 * qd @ M @ qd + 0.5 * q @ K @ q) / e0 - 1.0)
+        print(f"{self.solver} time_order {time_order}: energy drift over 1e5 steps {drift:.1e}")
+        assert not diverged and drift < 1e-10
+
+    @pytest.mark.parametrize("time_order", ORDERS)
+    def test_frozen_multipliers_are_the_discrete_rotations(self, S0, time_order):
+        """Each mode turns by sum 2 arctan(omega h / 2) over the substeps of every step."""
+        steps = 400
+        s = get(self.solver)(time_order=time_order)
+        pm = floquet.period_map(s, S0, self.grid, steps, frozen_x1=S0.H)
+        _, _, w = two_mode_state(*frozen_system(self.solver, S0, self.grid, S0.H))
+        assert np.allclose(np.abs(pm.multipliers), 1.0, atol=1e-9)  # conservative
+        angles = np.sort(np.abs(np.angle(pm.multipliers)))[::2]  # one of each conjugate pair
+        turn = steps * newmark.rotation(w, pm.dt, time_order)
+        np.testing.assert_allclose(angles, np.sort(np.abs(np.angle(np.exp(1j * turn)))),
+                                   atol=1e-7)  # fmt: skip
+
+
+class TestGalerkin(TemporalOrder):
+    solver, grid = "galerkin", "2"  # omega_2 = 2630 rad/s
+    moving_dts = (1e-4, 5e-5, 2.5e-5, 1.25e-5)
+
+
+class TestFEM(TemporalOrder):
+    solver, grid = "fem", "1,1"  # omega_2 = 3136, omega_max = 19844 rad/s
+    dts = (5e-5, 2.5e-5, 1.25e-5, 6.25e-6)
+    moving_dts = (2e-5, 1e-5, 5e-6, 2.5e-6)
+
+
+@pytest.mark.parametrize("name", ["galerkin", "fem"])
+def test_only_orders_2_and_4(name):
+    with pytest.raises(SolverError, match="time_order: must be 2 or 4"):
+        get(name)(time_order=3)
+
+
+def test_the_triple_jump_is_the_symmetric_fourth_order_composition():
+    """g, 1 - 2 g, g with 2 g^3 + (1 - 2 g)^3 = 0 (Yoshida): the order-3 error cancels."""
+    g = newmark.TRIPLE_JUMP
+    assert 2 * g + (1 - 2 * g) == pytest.approx(1.0)
+    assert 2 * g**3 + (1 - 2 * g) ** 3 == pytest.approx(0.0, abs=1e-15)
+    ends = newmark.substeps(4)
+    assert ends[-1] == 1.0 and np.diff(np.r_[0.0, ends])[1] < 0.0
