@@ -1,22 +1,27 @@
 """galerkin: assumed modes that move with the joint (Beale and Scott's pinned-pinned
 overhanging-beam modes, the paper's refs [2, 3]).
 
-v(x, t) = sum_i q_i(t) Y_i(x; x1(t)), with Y_i the free-tip modes of the rod pinned at O and
-at x1, mass-normalized (int rhoA Y_i Y_j dx = delta_ij, int EI Y_i'' Y_j'' dx = omega_i^2
-delta_ij). The material velocity carries the modes' own rate, v_t = Y q_t + x1_t Y_x1 q, so
-with T of eq. (4), U of eq. (9) and the tip's T_BC, T_C, delta W, Lagrange's equations give
+v(x, t) = sum_i q_i(t) Y_i(x; x1(t)), with Y_i the modes of the rod pinned at O and at x1
+carrying at L the reference tip mass M_0 = m_BC + m_C (the tip's inertia at phi = 0; zero
+for a free tip), normalized with it (int rhoA Y_i Y_j dx + M_0 y_i y_j = delta_ij,
+int EI Y_i'' Y_j'' dx = omega_i^2 delta_ij). With a mass each mode carries the tip shear
+EI Y_xxx(L) = -omega^2 M_0 Y(L), which the tip balance needs; free-tip modes (Y_xxx(L) = 0)
+converged only as N^-2.3 on S1. The material velocity carries the modes' own rate,
+v_t = Y q_t + x1_t Y_x1 q, so with T of eq. (4), U of eq. (9) and the tip's T_BC, T_C,
+delta W, Lagrange's equations give
 
     M q_tt + D q_t + K q = f,
-    M = I + M_tip y y^T,
+    M = I + (M_tip - M_0) y y^T,
     D = 2 x1_t G + y (2 M_tip x1_t y1 + C_tip y)^T,
-    K = Omega^2 + x1_tt G + x1_t^2 (dG/dx1 - H) - phi_t^2 I
+    K = Omega^2 + x1_tt G + x1_t^2 (dG/dx1 - H) - phi_t^2 (I - M_0 y y^T)
         + y (M_tip (x1_tt y1 + x1_t^2 dy1/dx1) + C_tip x1_t y1 + K_tip y)^T,
     f = -phi_tt a - P_tip y,
 
-with G_ij = int rhoA Y_i dY_j/dx1 (antisymmetric, since the modes stay orthonormal),
-H_ij = int rhoA dY_i/dx1 dY_j/dx1, a_i = int rhoA x Y_i, y = Y(L), y1 = dY(L)/dx1, and the
-tip coefficients of ``solvers.tip``. (The x1_t phi_t terms cancel: d a/d x1 equals the
-coefficient int rhoA x dY/dx1 they carry.) Every x1-dependent quantity is tabulated once
+with G_ij = int rhoA Y_i dY_j/dx1 (G + G^T = -M_0 (y y1^T + y1 y^T), since the modes stay
+orthonormal; antisymmetric for a free tip), H_ij = int rhoA dY_i/dx1 dY_j/dx1,
+a_i = int rhoA x Y_i, y = Y(L), y1 = dY(L)/dx1, and the tip coefficients of
+``solvers.tip``. (The x1_t phi_t terms cancel: d a/d x1 equals the coefficient
+int rhoA x dY/dx1 they carry.) Every x1-dependent quantity is tabulated once
 per case over [H - r, H + r] and interpolated by cubic splines, whose derivatives give
 dG/dx1 and dy1/dx1; dY/dx1 itself comes from central differences of the closed-form modes
 at fixed x. Time integration: Newmark average acceleration, so the stiffness of the highest
@@ -38,6 +43,7 @@ from .kinematics import kinematics
 from .mechanism import Mechanism
 from .newmark import correct, predict, substeps
 from .overhang import modes
+from .tip import reference_mass
 
 QUAD = 48  # Gauss-Legendre points per region for the modal integrals
 KNOTS = 41  # table knots over a joint range that is short against L, and more for a long one
@@ -56,13 +62,14 @@ def quadrature(mech: Mechanism, x1: float):
 def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.ndarray]:
     """Omega^2, G, H, a, y, y1 at one joint position (see the module docstring)."""
     x, w = quadrature(mech, x1)
-    omega, Y = modes(mech, x1, count, x, w)
+    m0 = reference_mass(mech)
+    omega, Y = modes(mech, x1, count, x, w, m0)
     h = DX1 * mech.L
     # the shapes at x1 +- h, evaluated at the same physical points x, normalized with the
     # quadrature of their own regions
     def shifted(x1s):
         xs, ws = quadrature(mech, x1s)
-        _, Ys = modes(mech, x1s, count, np.r_[xs, x], np.r_[ws, np.zeros(x.size)])
+        _, Ys = modes(mech, x1s, count, np.r_[xs, x], np.r_[ws, np.zeros(x.size)], m0)
         return Ys[:, xs.size :]
 
     dY = (shifted(x1 + h) - shifted(x1 - h)) / (2.0 * h)
@@ -90,6 +97,7 @@ class ModalTable:
             # spline error ~ (knot spacing)^4: keep the spacing near 0.4 % of L or finer
             knots = KNOTS + int(200 * (hi - lo) / mech.L)
         self.count = count
+        self.tip_mass = reference_mass(mech)
         self.knots = np.linspace(lo, hi, knots)
         rows = [modal_quantities(mech, x1, count) for x1 in self.knots]
         self.flat = np.array([np.concatenate([r[k].ravel() for k in NAMES]) for r in rows])
@@ -120,7 +128,7 @@ def _interp(coef, lo, dx, x1, val, der):
 
 
 @numba.njit(**JIT)
-def _assemble(n, val, der, fr, M, D, K, f):
+def _assemble(n, m0, val, der, fr, M, D, K, f):
     x1_t, x1_tt, phi_t, phi_tt = fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     Mt, Ct, Kt, Pt = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
     oG, oH = n, n + n * n
@@ -134,10 +142,11 @@ def _assemble(n, val, der, fr, M, D, K, f):
             dG = der[oG + i * n + j]
             H = val[oH + i * n + j]
             yj, y1j, dy1j = val[oy + j], val[oy1 + j], der[oy1 + j]
-            M[i, j] = Mt * yi * yj
+            M[i, j] = (Mt - m0) * yi * yj
             D[i, j] = 2.0 * x1_t * G + yi * (2.0 * Mt * x1_t * y1j + Ct * yj)
             K[i, j] = (
-                x1_tt * G
+                phi_t * phi_t * m0 * yi * yj
+                + x1_tt * G
                 + x1_t * x1_t * (dG - H)
                 + yi * (Mt * (x1_tt * y1j + x1_t * x1_t * dy1j) + Ct * x1_t * y1j + Kt * yj)
             )
@@ -188,10 +197,11 @@ def lu_solve(A, b):
 
 
 @numba.njit(**JIT)
-def newmark(coef, lo, dx, n, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip, snap_steps,
+def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip, snap_steps,
             out_q, frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
-    from the modal state (q, qd) at theta = 0, updated in place; tip samples at
+    from the modal state (q, qd) at theta = 0, updated in place (``m0``: the modes'
+    reference tip mass); tip samples at
     ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint
     there with every rate and the tip load zero (for frequency checks). The run diverges
     when |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any modal coordinate
@@ -211,7 +221,7 @@ def newmark(coef, lo, dx, n, kin, dt, ends, n_steps, q, qd, sample_steps, out_ti
 
     fr = frame_at(0.0)
     _interp(coef, lo, dx, fr[X1], val, der)
-    _assemble(n, val, der, fr, M, D, K, f)
+    _assemble(n, m0, val, der, fr, M, D, K, f)
     _residual(f, D, qd, K, q, acc)
     S[:, :] = M
     lu_solve(S, acc)
@@ -233,7 +243,7 @@ def newmark(coef, lo, dx, n, kin, dt, ends, n_steps, q, qd, sample_steps, out_ti
             prev = end
             fr = frame_at((j + end) * dt)
             _interp(coef, lo, dx, fr[X1], val, der)
-            _assemble(n, val, der, fr, M, D, K, f)
+            _assemble(n, m0, val, der, fr, M, D, K, f)
             predict(q, qd, acc, h, qp, qdp)
             _residual(f, D, qdp, K, qp, acc)
             h1, h2 = 0.5 * h, 0.25 * h * h
@@ -281,8 +291,9 @@ class ModalGalerkin(Solver):
         self._tables: dict[tuple, ModalTable] = {}
 
     def table(self, mech: Mechanism, count: int) -> ModalTable:
-        # the modes depend on the rod and the joint's range, not on the crank speed
-        key = (mech.L, mech.H, mech.r, mech.EI, mech.rhoA, count)
+        # the modes depend on the rod, the joint's range and the tip's inertia, not on the
+        # crank speed
+        key = (mech.L, mech.H, mech.r, mech.EI, mech.rhoA, reference_mass(mech), count)
         if key not in self._tables:
             self._tables[key] = ModalTable(mech, count)
         return self._tables[key]
@@ -309,7 +320,8 @@ class ModalGalerkin(Solver):
         q, qd = state[:n].copy(), state[n:].copy()
         steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
         tip = np.full(steps.size, np.nan)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, self.ends,
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
+                                 dt, self.ends,
                                  n_steps, q, qd, steps, tip, np.zeros(0, np.int64),
                                  np.zeros((0, n)), frozen_x1, self.divergence_bound(mech),
                                  np.zeros(1), STOP)  # fmt: skip
@@ -324,7 +336,8 @@ class ModalGalerkin(Solver):
         out_tip = np.full(sample_steps.size, np.nan)
         out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
         peak = np.zeros(1)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, kin_params(mech), dt, self.ends,
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
+                                 dt, self.ends,
                                  n_steps, np.zeros(n), np.zeros(n), sample_steps, out_tip,
                                  snap_steps, out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
@@ -334,6 +347,7 @@ class ModalGalerkin(Solver):
         for p in range(snap_steps.size):
             if snap_steps[p] <= done:
                 xq, wq = quadrature(mech, x1s[p])
-                _, Y = modes(mech, x1s[p], n, np.r_[xq, x], np.r_[wq, np.zeros(x.size)])
+                _, Y = modes(mech, x1s[p], n, np.r_[xq, x], np.r_[wq, np.zeros(x.size)],
+                             tab.tip_mass)  # fmt: skip
                 out_v[p] = out_q[p] @ Y[:, xq.size :]
         return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))

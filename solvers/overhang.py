@@ -64,11 +64,14 @@ def frequencies(mech: Mechanism, x1: float, count: int = 4, tip_mass: float = 0.
     return mech.a * _roots(mech, x1, count, tip_mass) ** 2
 
 
-def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.ndarray):
-    """(omega [rad/s], Y) of the free-tip overhanging beam: Y[i] is mode i at the points x,
-    scaled so that sum(weights * rhoA * Y_i^2) = 1 (``weights`` a quadrature over [0, L])
-    and signed so that its slope at O is positive."""
-    beta = _roots(mech, x1, count, 0.0)
+def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.ndarray,
+          tip_mass: float = 0.0):  # fmt: skip
+    """(omega [rad/s], Y) of the overhanging beam with a point mass ``tip_mass`` [mass] at L
+    (0: the free tip): Y[i] is mode i at the points x, scaled so that
+    sum(weights * rhoA * Y_i^2) + tip_mass Y_i(L)^2 = 1 (``weights`` a quadrature over
+    [0, L]) and signed so that its slope at O is positive. With a mass the modes carry the
+    tip shear, EI Y_i'''(L) = -omega_i^2 tip_mass Y_i(L)."""
+    beta = _roots(mech, x1, count, tip_mass)
     b = mech.L - x1
     x = np.asarray(x, dtype=float)
     Y = np.zeros((count, x.size))
@@ -76,13 +79,17 @@ def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.nda
     s = x[~left] - x1
     for i, bt in enumerate(beta):
         # the null vector of the 5 x 5 system gives (A, B', C, D', E')
-        _, _, vt = np.linalg.svd(_frequency_matrix(bt, x1, b, 0.0))
+        _, _, vt = np.linalg.svd(_frequency_matrix(bt, x1, b, tip_mass * bt / mech.rhoA))
         A, B, C, D, E = vt[-1]
+
+        def right(s, bt=bt, C=C, D=D, E=E):
+            return C * np.sin(bt * s) + (
+                D * np.sinh(bt * s) + E * (np.cos(bt * s) - np.cosh(bt * s))
+            ) / np.cosh(bt * b)
+
         Y[i, left] = A * np.sin(bt * x[left]) + B * np.sinh(bt * x[left]) / np.cosh(bt * x1)
-        Y[i, ~left] = C * np.sin(bt * s) + (
-            D * np.sinh(bt * s) + E * (np.cos(bt * s) - np.cosh(bt * s))
-        ) / np.cosh(bt * b)
-        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2))
+        Y[i, ~left] = right(s)
+        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * right(b) ** 2)
         Y[i] *= np.sign(A + B / np.cosh(bt * x1)) / norm
     return mech.a * beta**2, Y
 

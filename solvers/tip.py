@@ -42,3 +42,9 @@ def tip_coefficients(m_BC, m_C, F, L, D, sp, cp, phi_t, phi_tt, beta, beta_t, be
         + F * cp
     )
     return M, C, K, P
+
+
+def reference_mass(mech) -> float:
+    """M of (13h) with the rod at phi = 0, m_BC + m_C [mass]: the tip inertia the Galerkin
+    modes carry (``solvers.galerkin``)."""
+    return mech.m_BC + mech.m_C

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from orders import observed_order
 
 from qrbench.core import fem, galerkin, overhang
 from qrbench.core.base import get
@@ -57,28 +58,55 @@ def test_tables_interpolate_to_tolerance(request, case):
             assert np.abs(interp[k] - direct[k]).max() < tol[k] * scale, (case, x1, k)
 
 
-CONVERGENCE = {
-    # case, fine FEM reference (grid, dt), Galerkin dt, modes, smallest rate
-    "S0": (("8,6", 5e-6), 5e-6, (1, 2, 3, 4), 2.5),
-    "S1": (("8,6", 5e-6), 5e-6, (1, 2, 3, 4, 6, 8, 10), 1.8),
-    "L0": (("6,8", 1e-6), 2e-6, (1, 2, 3, 4), 2.5),
-}
+class ModeConvergence:
+    """Error of the tip history against a fine fem run, fitted in the number of modes N
+    (the pattern of ``tests/orders.py``); the error must fall at least as N^-min_rate."""
+
+    case: str
+    overrides: dict = {}
+    reference = (("8,6", 5e-6), 2)  # fem grid and dt, time_order
+    dt = 5e-6
+    counts = (1, 2, 3, 4)
+    min_rate: float
+
+    def test_rate(self, request):
+        mech = request.getfixturevalue(self.case).with_(**self.overrides)
+        T = 5 * mech.period
+        (grid, fdt), order = self.reference
+        ref = get("fem")(time_order=order).solve(mech, grid, fdt, T, samples=4001)
+        g = get("galerkin")(time_order=4)
+        errs = []
+        for n in self.counts:
+            sol = g.solve(mech, str(n), self.dt, T, samples=4001)
+            errs.append(relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0])
+        rate = -observed_order(self.counts, errs)
+        print(f"{type(self).__name__}: error ~ N^-{rate:.2f}, errors {errs}")
+        assert rate > self.min_rate and errs[-1] < 0.01
 
 
-@pytest.mark.parametrize("case", list(CONVERGENCE))
-def test_convergence_with_the_number_of_modes(request, case):
-    mech = request.getfixturevalue(case)
-    (fgrid, fdt), dt, counts, rate_min = CONVERGENCE[case]
-    T = 5 * mech.period
-    ref = get("fem")().solve(mech, fgrid, fdt, T, samples=4001)
-    g = get("galerkin")()
-    errs = []
-    for n in counts:
-        sol = g.solve(mech, str(n), dt, T, samples=4001)
-        errs.append(relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0])
-    rate = -np.polyfit(np.log(counts), np.log(errs), 1)[0]
-    print(f"{case}: error ~ N^-{rate:.2f}, errors {np.round(errs, 5)}")
-    assert rate > rate_min and errs[-1] < 0.01
+class TestS0Modes(ModeConvergence):
+    case, min_rate = "S0", 2.5
+
+
+class TestS1Modes(ModeConvergence):
+    """The modes carry the tip mass, so the tip shear the link and slider need (free-tip
+    modes converged here as N^-2.3, 0.35 % at 8 modes)."""
+
+    case, min_rate = "S1", 3.0
+    reference = (("16,12", 5e-6), 4)  # within 3e-8 of 24,18 at 2.5e-6 s
+    counts = (1, 2, 3, 4, 6)
+
+
+class TestS1LoadedModes(TestS1Modes):
+    """A load on the slider (free-tip modes: 0.34 % at 8 modes)."""
+
+    overrides = {"F": 100.0}
+
+
+class TestL0Modes(ModeConvergence):
+    case, min_rate = "L0", 2.5
+    reference = (("6,8", 1e-6), 2)
+    dt = 2e-6
 
 
 @pytest.mark.parametrize("case, modes", [("S0", 6), ("S1", 10), ("L0", 6)])
