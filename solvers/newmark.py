@@ -3,14 +3,22 @@ methods: predict, solve the method's own (M + h/2 D + h^2/4 K) a = f - D v~ - K 
 Unconditionally stable and energy-conserving for constant coefficients.
 
 The step is the trapezoidal rule on (d, v) with the acceleration from equilibrium at both
-ends, a symmetric one-step method of order 2 (``time_order=2``). Its symmetric composition
-with substeps g, 1 - 2 g, g of the step, g = 1 / (2 - 2^(1/3)) (the "triple jump", Yoshida,
-Phys. Lett. A 150 (1990) 262), is of order 4 (``time_order=4``): each substep is the same
-average-acceleration step, so the composition keeps its properties with frozen coefficients
-(every substep is a Cayley transform: undamped modes keep |multiplier| = 1 whatever the
-substep's sign, and the energy is conserved), and the map over a step stays affine in the
-state, which ``solvers.floquet`` and shooting rely on. A frozen mode of frequency omega
-turns by 2 arctan(omega h / 2) per substep of length h.
+ends, a symmetric one-step method of order 2 (``time_order=2``). A symmetric composition of
+it is of order 4 (``time_order=4``): Suzuki's five substeps s, s, 1 - 4 s, s, s of the step
+with s = 1 / (4 - 4^(1/3)) (Phys. Lett. A 146 (1990) 319), where 4 s^3 + (1 - 4 s)^3 = 0
+cancels the third-order error. Each substep is the same average-acceleration step, so the
+composition keeps its properties with frozen coefficients (every substep is a Cayley
+transform: undamped modes keep |multiplier| = 1 whatever the substep's sign, and the energy
+is conserved), and the map over a step stays affine in the state, which ``solvers.floquet``
+and shooting rely on. A frozen mode of frequency omega turns by 2 arctan(omega h / 2) per
+substep of length h.
+
+Why five substeps and not Yoshida's three (g, 1 - 2 g, g, g = 1 / (2 - 2^(1/3))): per unit
+of work Suzuki's phase error is about 9 times smaller (error constants 9.2e-4 against
+0.063 per step in (omega h)^5, at 5/3 the work), the triple jump being no better than three
+plain substeps once omega h > 0.35; measured on the cost frontier (``qrbench bench``), the
+cheapest run within 1e-4 on L0 took 10 ms with five substeps (galerkin 5 at 5e-5 s) and
+16 ms with three (at 2e-5 s); on S0 within 1e-3, 2.4 against 3.7 ms (galerkin 4).
 """
 
 from __future__ import annotations
@@ -21,16 +29,19 @@ import numpy as np
 from .base import SolverError
 from .jit import JIT
 
-TRIPLE_JUMP = 1.0 / (2.0 - 2.0 ** (1.0 / 3.0))  # g of the composition; 1 - 2 g < 0
+SUZUKI = 1.0 / (4.0 - 4.0 ** (1.0 / 3.0))  # s of the composition; the middle 1 - 4 s < 0
 
 
 def substeps(time_order: int) -> np.ndarray:
-    """Ends of one step's substeps as fractions of the step: (1,) for order 2,
-    (g, 1 - g, 1) for order 4 (the last exactly 1, so steps end on the sample times)."""
+    """Ends of one step's substeps as fractions of the step: (1,) for order 2, the partial
+    sums of (s, s, 1 - 4 s, s, s) for order 4 (the last exactly 1, so steps end on the
+    sample times)."""
     if time_order == 2:
         return np.array([1.0])
     if time_order == 4:
-        return np.array([TRIPLE_JUMP, 1.0 - TRIPLE_JUMP, 1.0])
+        ends = np.cumsum([SUZUKI, SUZUKI, 1.0 - 4.0 * SUZUKI, SUZUKI, SUZUKI])
+        ends[-1] = 1.0
+        return ends
     raise SolverError(f"time_order: must be 2 or 4, got {time_order!r}")
 
 

@@ -1,5 +1,6 @@
 """The implicit methods' time integrators (``solvers.newmark``): average acceleration
-(time_order 2) and its triple-jump composition (time_order 4), for galerkin and fem alike.
+(time_order 2) and its five-substep symmetric composition (time_order 4), for galerkin and
+fem alike.
 
 Frozen joint: the exact solution of M q'' + K q = 0 from the method's own M and K, the
 energy, and the Floquet multipliers against the closed-form rotation of each substep.
@@ -117,10 +118,11 @@ def test_only_orders_2_and_4(name):
         get(name)(time_order=3)
 
 
-def test_the_triple_jump_is_the_symmetric_fourth_order_composition():
-    """g, 1 - 2 g, g with 2 g^3 + (1 - 2 g)^3 = 0 (Yoshida): the order-3 error cancels."""
-    g = newmark.TRIPLE_JUMP
-    assert 2 * g + (1 - 2 * g) == pytest.approx(1.0)
-    assert 2 * g**3 + (1 - 2 * g) ** 3 == pytest.approx(0.0, abs=1e-15)
+def test_the_composition_is_symmetric_and_fourth_order():
+    """s, s, 1 - 4 s, s, s with 4 s^3 + (1 - 4 s)^3 = 0 (Suzuki): the order-3 error cancels."""
+    s = newmark.SUZUKI
+    assert 4 * s**3 + (1 - 4 * s) ** 3 == pytest.approx(0.0, abs=1e-15)
     ends = newmark.substeps(4)
-    assert ends[-1] == 1.0 and np.diff(np.r_[0.0, ends])[1] < 0.0
+    lengths = np.diff(np.r_[0.0, ends])
+    np.testing.assert_allclose(lengths, lengths[::-1], atol=1e-15)  # symmetric
+    assert ends[-1] == 1.0 and lengths[2] < 0.0
