@@ -25,6 +25,7 @@ stable and energy-conserving for frozen coefficients, so dt is chosen by accurac
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -97,60 +98,65 @@ def band_to_dense(band: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(**JIT)
-def _region(cst, off, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t, phi_tt,
-            Mb, Db, Kb, f, w):  # fmt: skip
-    """Add one region's A, A_t + B - B^T, B_t - C + K (bands) and b - a_t (vector) at the
-    global offset ``off``. ``cst`` rows: A0, B1, B1^T, C2, K4 bands, then f0, f1, e1, e2
-    vectors (see ``constants``).
+def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t,
+            phi_tt, Mb, Db, Kb, f, w):  # fmt: skip
+    """Write one region's A, A_t + B - B^T, B_t - C + K (bands) and b - a_t (vector) at the
+    global offset ``off``, adding to what is there in its first ``shared`` rows (the joint
+    node, shared with the region before) and overwriting the rest. ``cst``: the region's
+    constant integrals (see ``constants``).
 
     Entry (i, j) scales the constant integrals by s_i s_j with s_i = 1 for a value DOF and
     s for a slope DOF, and by the slope indicators d_i, d_j; so every coefficient depends
     on the class 2 d_i + d_j alone, and the four classes are formed once per call, into
     the work array ``w`` (9, 4)."""
-    A0, B1, B1T, C2, K4 = cst[0], cst[1], cst[2], cst[3], cst[4]
-    f0, f1, e1, e2 = cst[5][:, 0], cst[6][:, 0], cst[7][:, 0], cst[8][:, 0]
     k_el = EI / s**3
-    cM, cDa, cDb, cDt, cKa = w[0], w[1], w[2], w[3], w[4]
-    cKb, cKt, cKc, cKk = w[5], w[6], w[7], w[8]
+    # no views of cst or w here: each view costs a reference count in the loop
     for c in range(4):
         di, dj = float(c // 2), float(c % 2)
         si, sj = 1.0 + (s - 1.0) * di, 1.0 + (s - 1.0) * dj
         ss = si * sj
         mixed = di * sj + si * dj
-        cM[c] = rho * s * ss
-        # D = A_t + B - B^T
-        cDa[c] = rho * (s_t * ss + s * s_t * mixed) + rho * s * s_t * (si * dj - sj * di)
-        cDb[c] = rho * s * g * ss
-        cDt[c] = -rho * s * g * ss
-        # K = B_t - C + K_el
-        cKa[c] = (rho * s_t * s_t * si * dj + rho * s * (s_tt * si * dj + s_t * s_t * di * dj)
-                  - rho * s * (s_t * s_t * di * dj + ss * phi_t * phi_t))  # fmt: skip
-        cKb[c] = (rho * s_t * g * ss + rho * s * (g_t * ss + g * s_t * mixed)
-                  - rho * s * g * s_t * di * sj)  # fmt: skip
-        cKt[c] = -rho * s * g * s_t * si * dj
-        cKc[c] = -rho * s * ss * g * g
-        cKk[c] = k_el * ss
+        w[0, c] = rho * s * ss  # M
+        # D = A_t + B - B^T: coefficients of A0, B1, B1^T
+        w[1, c] = rho * (s_t * ss + s * s_t * mixed) + rho * s * s_t * (si * dj - sj * di)
+        w[2, c] = rho * s * g * ss
+        w[3, c] = -rho * s * g * ss
+        # K = B_t - C + K_el: coefficients of A0, B1, B1^T, C2, K4
+        w[4, c] = (rho * s_t * s_t * si * dj + rho * s * (s_tt * si * dj + s_t * s_t * di * dj)
+                   - rho * s * (s_t * s_t * di * dj + ss * phi_t * phi_t))  # fmt: skip
+        w[5, c] = (rho * s_t * g * ss + rho * s * (g_t * ss + g * s_t * mixed)
+                   - rho * s * g * s_t * di * sj)  # fmt: skip
+        w[6, c] = -rho * s * g * s_t * si * dj
+        w[7, c] = -rho * s * ss * g * g
+        w[8, c] = k_el * ss
     for i in range(nd):
         # entries outside the matrix are zero in every constant band: no bounds to test;
         # along a row the class alternates with o, so each parity of o has one class
         for par in range(2):
             c = 2 * (i % 2) + (i + par + BW) % 2
-            m, da, db, dt_, ka, kb, kt, kc, kk = (cM[c], cDa[c], cDb[c], cDt[c], cKa[c],
-                                                  cKb[c], cKt[c], cKc[c], cKk[c])  # fmt: skip
+            m, da, db, dt_, ka = w[0, c], w[1, c], w[2, c], w[3, c], w[4, c]
+            kb, kt, kc, kk = w[5, c], w[6, c], w[7, c], w[8, c]
             for o in range(par, 2 * BW + 1, 2):
-                a0, b1, b1t = A0[i, o], B1[i, o], B1T[i, o]
-                Mb[off + i, o] += m * a0
-                Db[off + i, o] += da * a0 + db * b1 + dt_ * b1t
-                Kb[off + i, o] += ka * a0 + kb * b1 + kt * b1t + kc * C2[i, o] + kk * K4[i, o]
+                a0, b1, b1t = cst[i, o, 0], cst[i, o, 1], cst[i, o, 2]
+                mm = m * a0
+                dd = da * a0 + db * b1 + dt_ * b1t
+                kk_ = ka * a0 + kb * b1 + kt * b1t + kc * cst[i, o, 3] + kk * cst[i, o, 4]
+                if i < shared:
+                    mm += Mb[off + i, o]
+                    dd += Db[off + i, o]
+                    kk_ += Kb[off + i, o]
+                Mb[off + i, o] = mm
+                Db[off + i, o] = dd
+                Kb[off + i, o] = kk_
         di = float(i % 2)
         si = 1.0 + (s - 1.0) * di
-        F = a * f0[i] + b * f1[i]
-        F_t = a_t * f0[i] + b_t * f1[i]
-        E = a * e1[i] + b * e2[i]
+        F = a * cst[i, 0, 5] + b * cst[i, 0, 6]
+        F_t = a_t * cst[i, 0, 5] + b_t * cst[i, 0, 6]
+        E = a * cst[i, 0, 7] + b * cst[i, 0, 8]
         vec_b = rho * s * phi_t * (s_t * di * F + g * si * E)
         vec_a_t = rho * (s_t * phi_t * si * F + s * phi_tt * si * F + s * phi_t * s_t * di * F
                          + s * phi_t * si * F_t)  # fmt: skip
-        f[off + i] += vec_b - vec_a_t
+        f[off + i] = vec_b - vec_a_t + (f[off + i] if i < shared else 0.0)
 
 
 @numba.njit(**JIT)
@@ -159,17 +165,13 @@ def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f, w):
     (9, 4) work array)."""
     L, EI, rhoA = kin[3], kin[5], kin[6]
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
-    Mb[:] = 0.0
-    Db[:] = 0.0
-    Kb[:] = 0.0
-    f[:] = 0.0
     ell = L - x1
     # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
-    _region(c1, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
+    _region(c1, 0, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
             -(x1_tt * x1 - x1_t * x1_t) / (x1 * x1), 0.0, x1, 0.0, x1_t, phi_t, phi_tt,
             Mb, Db, Kb, f, w)  # fmt: skip
     # region 2: s = L - x1, xi_t = (xi - 1) x1_t/(L - x1), x = x1 + xi (L - x1)
-    _region(c2, 2 * n1, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
+    _region(c2, 2 * n1, 2, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
             (x1_tt * ell + x1_t * x1_t) / (ell * ell), x1, ell, x1_t, -x1_t, phi_t, phi_tt,
             Mb, Db, Kb, f, w)  # fmt: skip
     # the tip balance (13h): M v_tt + C v_t + K v + P joins the equation of v(L)
@@ -198,23 +200,43 @@ def newmark_system(Mb, Db, Kb, f, h1, h2, dp, vp, S, rhs):
 
 @numba.njit(**JIT)
 def band_solve(band, rhs):
-    """Solve in place by banded Gaussian elimination without pivoting (the Newmark matrix is
-    dominated by the symmetric positive definite M + dt^2/4 K). Overwrites both; entries
-    outside the matrix must be zero (every band here keeps them so)."""
-    nd = rhs.size
-    for kk in range(nd):
-        inv = 1.0 / band[kk, BW]
-        for r in range(1, min(nd - kk - 1, BW) + 1):
-            i = kk + r
-            fac = band[i, BW - r] * inv
-            for c in range(BW + 1):
-                band[i, BW - r + c] -= fac * band[kk, BW + c]
-            rhs[i] -= fac * rhs[kk]
-    for i in range(nd - 1, -1, -1):
-        acc = rhs[i]
-        for c in range(1, min(BW, nd - 1 - i) + 1):
-            acc -= band[i, BW + c] * rhs[i + c]
-        rhs[i] = acc / band[i, BW]
+    """Solve in place (both overwritten) by block elimination over the nodes: the band couples
+    each node's pair of DOFs (value, slope) with its neighbours' only, so the matrix is
+    block tridiagonal with 2 x 2 blocks, and each pivot block is inverted in closed form (no
+    pivoting across nodes: the Newmark matrix is dominated by the symmetric positive definite
+    M + dt^2/4 K)."""
+    nb = rhs.size // 2
+    for k in range(nb):
+        i = 2 * k
+        a, b, c, d = band[i, BW], band[i, BW + 1], band[i + 1, BW - 1], band[i + 1, BW]
+        det = a * d - b * c
+        p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det
+        r0, r1 = rhs[i], rhs[i + 1]
+        x0, x1 = p00 * r0 + p01 * r1, p10 * r0 + p11 * r1
+        rhs[i], rhs[i + 1] = x0, x1
+        if k + 1 == nb:
+            break
+        # the upper block becomes P^-1 U, then the next pivot block and rhs are updated
+        u00, u01 = band[i, BW + 2], band[i, BW + 3]
+        u10, u11 = band[i + 1, BW + 1], band[i + 1, BW + 2]
+        w00, w01 = p00 * u00 + p01 * u10, p00 * u01 + p01 * u11
+        w10, w11 = p10 * u00 + p11 * u10, p10 * u01 + p11 * u11
+        band[i, BW + 2], band[i, BW + 3] = w00, w01
+        band[i + 1, BW + 1], band[i + 1, BW + 2] = w10, w11
+        j = i + 2
+        l00, l01 = band[j, BW - 2], band[j, BW - 1]
+        l10, l11 = band[j + 1, BW - 3], band[j + 1, BW - 2]
+        band[j, BW] -= l00 * w00 + l01 * w10
+        band[j, BW + 1] -= l00 * w01 + l01 * w11
+        band[j + 1, BW - 1] -= l10 * w00 + l11 * w10
+        band[j + 1, BW] -= l10 * w01 + l11 * w11
+        rhs[j] -= l00 * x0 + l01 * x1
+        rhs[j + 1] -= l10 * x0 + l11 * x1
+    for k in range(nb - 2, -1, -1):
+        i = 2 * k
+        x0, x1 = rhs[i + 2], rhs[i + 3]
+        rhs[i] -= band[i, BW + 2] * x0 + band[i, BW + 3] * x1
+        rhs[i + 1] -= band[i + 1, BW + 1] * x0 + band[i + 1, BW + 2] * x1
 
 
 @numba.njit(**JIT)
@@ -330,6 +352,9 @@ class MovingNodeFEM(Solver):
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         return mech.mean_regions
 
+    def setup(self, mech: Mechanism, grid) -> None:
+        constants(*grid)  # the constant integrals, outside the timed solve
+
     def size(self, grid) -> int:
         return 2 * sum(grid)  # nodal values and slopes, less the two pinned values
 
@@ -385,18 +410,21 @@ class MovingNodeFEM(Solver):
         return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))
 
 
+@functools.lru_cache(maxsize=64)
 def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
-    """Both regions' constant integrals, stacked as (9, nd, 2 BW + 1) arrays for the loop:
-    the bands of A0, B1, B1^T, C2 and K4, then the four vectors in column 0."""
+    """Both regions' constant integrals (made once per grid and shared: not to be written)
+    for the loop, as (nd, 2 BW + 1, 9) arrays: at each
+    band entry the values of A0, B1, B1^T, C2 and K4 side by side, then the four vectors
+    f0, f1, e1, e2 in column 0."""
     out = []
     for n, xi0 in ((n1, 0.0), (n2, 1.0)):
         A0, B1, C2, K4, f0, f1, e1, e2 = region_integrals(n, xi0)
         nd = A0.shape[0]
-        stack = np.zeros((9, nd, 2 * BW + 1))
+        stack = np.zeros((nd, 2 * BW + 1, 9))
         for k, M in enumerate((A0, B1, B1.T, C2, K4)):
-            stack[k] = to_band(M)
+            stack[:, :, k] = to_band(M)
         for k, vec in enumerate((f0, f1, e1, e2)):
-            stack[5 + k, :, 0] = vec
+            stack[:, 0, 5 + k] = vec
         out.append(stack)
     return out[0], out[1]
 
