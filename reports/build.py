@@ -202,12 +202,15 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
     rows = []
     for (case, target), group in searched.groupby(["case", "target"], sort=True):
         for solver in solvers_in(group):
-            space = group[group["solver"] == solver].iloc[0]
+            spaces = group[group["solver"] == solver]  # one search per option combination
+            space = spaces.iloc[0]
             s = ok[(ok["case"] == case) & (ok["solver"] == solver) & (ok["err_claim"] <= target)]
             row = {"case": case, "target": target, "solver": solver, "grid": "not reached",
                    "dt": np.nan, "options": "", "err_claim": np.nan, "cpu_s_min": np.nan,
-                   "searched_runs": space["points"], "grids": space["grids_evaluated"],
-                   "dt_range": space["dt_range"], "max_run_s": space["max_run_s"],
+                   "searched_runs": int(spaces["points"].sum()),
+                   "grids": " / ".join(dict.fromkeys(spaces["grids_evaluated"])),
+                   "dt_range": " / ".join(dict.fromkeys(spaces["dt_range"])),
+                   "max_run_s": space["max_run_s"],
                    "robust": np.nan}  # fmt: skip
             mine = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)]
             if s.empty and not mine.empty and (mine["status"] == "failed").all():
@@ -402,15 +405,15 @@ h2{border-bottom:1px solid #ccc}"""
 
 
 def _markdown(table: pd.DataFrame) -> str:
-    lines = ["| case | target | solver | grid | dt [s] | error | CPU [ms] | x fastest | searched |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| case | target | solver | grid | options | dt [s] | error | CPU [ms] | x fastest "
+             "| searched |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in table.itertuples():
         space = f"{r.searched_runs} runs, grids {r.grids}, dt {r.dt_range} s"
         if r.grid in ("not reached", "cannot run this case"):
-            cells = f"{r.grid} | | | | | {space}"
+            cells = f"{r.grid} | | | | | | {space}"
         else:
             mark = "" if r.robust else " (valley)"
-            cells = (f"{r.grid}{mark} | {r.dt:.3g} | {r.err_claim:.2g} | "
+            cells = (f"{r.grid}{mark} | {r.options} | {r.dt:.3g} | {r.err_claim:.2g} | "
                      f"{r.cpu_s_min * 1e3:.3g} | {r.x_fastest:.2f} | {space}")
         lines.append(f"| {r.case} | {r.target:.2%} | {r.solver} | {cells} |")
     return "\n".join(lines) + "\n"
@@ -431,7 +434,9 @@ def conclusions(table: pd.DataFrame) -> str:
         first = ok.iloc[0]
         rest = "; ".join(f"{r.solver} x{r.x_fastest:.1f}" for r in ok.iloc[1:].itertuples())
         valley = "" if first.robust else ", in a valley where spatial and temporal errors cancel"
-        out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid} at "
+        options = f", {first.options}" if first.options else ""
+        out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid}{options} "
+                   f"at "
                    f"dt = {first['dt']:.3g} s, {first.cpu_s_min * 1e3:.3g} ms{valley}); "
                    f"{rest or 'no other solver reached it'}"
                    + "".join(f"; {x}" for x in left) + ".")

@@ -109,26 +109,29 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
     s for a slope DOF, and by the slope indicators d_i, d_j; so every coefficient depends
     on the class 2 d_i + d_j alone, and the four classes are formed once per call, into
     the work array ``w`` (9, 4)."""
-    k_el = EI / s**3
-    # no views of cst or w here: each view costs a reference count in the loop
+    # no views of cst or w here: each view costs a reference count in the loop. Per class,
+    # ss = s_i s_j and sd = s_i d_j take (1, 0), (s, 1), (s, 0), (s^2, s); with rs = rho s:
+    # M: rs ss; D: (rho s_t ss + 2 rs s_t sd) A0 + rs g ss (B1 - B1^T);
+    # K: (sd (rho s_t^2 + rs s_tt) - rs phi_t^2 ss) A0 + (ss (rho s_t g + rs g_t)
+    #    + rs g s_t sd) B1 - rs g s_t sd B1^T - rs g^2 ss C2 + EI / s^3 ss K4
+    rs = rho * s
+    da1, da2 = rho * s_t, 2.0 * rs * s_t
+    db = rs * g
+    ka1, ka2 = rho * s_t * s_t + rs * s_tt, rs * phi_t * phi_t
+    kb1, kb2 = rho * s_t * g + rs * g_t, rs * g * s_t
+    kc, kk = rs * g * g, EI / s**3
     for c in range(4):
-        di, dj = float(c // 2), float(c % 2)
-        si, sj = 1.0 + (s - 1.0) * di, 1.0 + (s - 1.0) * dj
-        ss = si * sj
-        mixed = di * sj + si * dj
-        w[0, c] = rho * s * ss  # M
-        # D = A_t + B - B^T: coefficients of A0, B1, B1^T
-        w[1, c] = rho * (s_t * ss + s * s_t * mixed) + rho * s * s_t * (si * dj - sj * di)
-        w[2, c] = rho * s * g * ss
-        w[3, c] = -rho * s * g * ss
-        # K = B_t - C + K_el: coefficients of A0, B1, B1^T, C2, K4
-        w[4, c] = (rho * s_t * s_t * si * dj + rho * s * (s_tt * si * dj + s_t * s_t * di * dj)
-                   - rho * s * (s_t * s_t * di * dj + ss * phi_t * phi_t))  # fmt: skip
-        w[5, c] = (rho * s_t * g * ss + rho * s * (g_t * ss + g * s_t * mixed)
-                   - rho * s * g * s_t * di * sj)  # fmt: skip
-        w[6, c] = -rho * s * g * s_t * si * dj
-        w[7, c] = -rho * s * ss * g * g
-        w[8, c] = k_el * ss
+        ss = (1.0, s, s, s * s)[c]
+        sd = (0.0, 1.0, 0.0, s)[c]
+        w[0, c] = rs * ss
+        w[1, c] = da1 * ss + da2 * sd
+        w[2, c] = db * ss
+        w[3, c] = -db * ss
+        w[4, c] = ka1 * sd - ka2 * ss
+        w[5, c] = kb1 * ss + kb2 * sd
+        w[6, c] = -kb2 * sd
+        w[7, c] = -kc * ss
+        w[8, c] = kk * ss
     for i in range(nd):
         # entries outside the matrix are zero in every constant band: no bounds to test;
         # along a row the class alternates with o, so each parity of o has one class

@@ -1,14 +1,25 @@
 """Solve-time benchmarks (pytest-benchmark): the paper's CPU-time settings of section 5.1,
-five revolutions of S0 after compilation, and the FEM's cost per step against its size.
-Run with ``make bench``; not part of ``make test``."""
+five revolutions of S0 after compilation; the implicit methods' cost per step over their
+grids and the cheapest runs the frontier search found, each beside the yardstick
+(``yardstick.c``, compiled and timed in the same run). Run with ``make bench``; not part
+of ``make test``."""
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
 import numpy as np
+import pandas as pd
 import pytest
 
 from qrbench.cases import load_case
 from qrbench.core import base
+
+YARDSTICK_STEPS = 62_832  # five revolutions of S0 at 5e-6 s
 
 PAPER = [
     # solver, grid, dt [s], the paper's CPU time for the same run [s]
@@ -35,20 +46,119 @@ def test_s0_five_revolutions(benchmark, solver, grid, dt, paper_s):
     print(f"\n{solver} {grid}: one-off setup {fresh.setup_s:.3f} s cpu (galerkin: its tables)")
 
 
-def test_fem_cost_per_step_scaling(benchmark):
-    """CPU seconds per step (minimum of 5) for n,n elements; the fitted exponent in n goes
-    to extra_info and is printed."""
+def _yardstick_step_s(exe: Path, repeats: int) -> float:
+    """Seconds per step of the compiled yardstick: minimum over ``repeats`` runs."""
+    best = np.inf
+    for _ in range(repeats):
+        out = subprocess.run([str(exe), "36", str(YARDSTICK_STEPS), "5e-6"], capture_output=True,
+                             text=True, check=True).stdout  # fmt: skip
+        best = min(best, float(re.search(r"seconds=(\S+)", out).group(1)))
+    return best / YARDSTICK_STEPS
+
+
+@pytest.fixture(scope="module")
+def yardstick(tmp_path_factory):
+    """The bare C loop of the fixed grid's interior stencil (``yardstick.c``: N_f = 36,
+    62 832 steps of 5e-6 s), compiled here and timed in this run; a callable that times it
+    again, so each ratio is taken against a measurement beside it."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is needed to compile the yardstick")
+    exe = tmp_path_factory.mktemp("yardstick") / "stencil_loop"
+    subprocess.run(["gcc", "-O3", "-march=native", "-o", str(exe),
+                    str(Path(__file__).with_name("yardstick.c")), "-lm"], check=True)  # fmt: skip
+    return lambda repeats=9: _yardstick_step_s(exe, repeats)
+
+
+def _per_step_s(solver, mech, grid, dt, yardstick, revolutions=2.0, repeats=15):
+    """(solver's, yardstick's) seconds per step, each the minimum over ``repeats`` runs
+    taken in turn, so that both see the same state of a shared machine."""
+    solver.solve(mech, grid, dt, 0.1 * mech.period)  # compile, tables, constants
+    mine = ys = np.inf
+    for _ in range(repeats):
+        ys = min(ys, yardstick(1))
+        run = solver.solve(mech, grid, dt, revolutions * mech.period)
+        mine = min(mine, run.cpu_s / run.steps)
+    return mine, ys
+
+
+# grids whose cost per step is printed, and the one held against the yardstick's target
+COST_GRIDS = {"galerkin": (("2", "4", "6", "8", "12"), "4", 8.0),
+              "fem": (("2,2", "3,3", "4,4", "8,8", "16,16", "32,32"), "3,3", 16.0)}
+
+
+@pytest.mark.parametrize("name", list(COST_GRIDS))
+def test_cost_per_step_against_the_yardstick(benchmark, yardstick, name):
+    """CPU seconds per step (minimum of 15 two-revolution runs of S0 at 2e-5 s) over the
+    grids, at both time orders, as multiples of the yardstick's cost per step timed in turn
+    with them; the fitted exponent in the unknowns goes to extra_info. The target for the
+    marked grid at time_order 2 is printed beside it."""
     mech = load_case("S0")
-    s = base.get("fem")()
-    sizes = (4, 8, 16, 32, 64)
-    per_step = []
-    for n in sizes:
-        s.solve(mech, f"{n},{n}", 5e-5, 0.1 * mech.period)
-        runs = [s.solve(mech, f"{n},{n}", 5e-5, mech.period) for _ in range(5)]
-        per_step.append(min(r.cpu_s for r in runs) / runs[0].steps)
-    exponent = float(np.polyfit(np.log(sizes), np.log(per_step), 1)[0])
-    benchmark.pedantic(s.solve, args=(mech, "64,64", 5e-5, mech.period), rounds=5)
-    benchmark.extra_info.update({"elements_per_region": list(sizes),
-                                 "cpu_s_per_step": per_step, "exponent": exponent})  # fmt: skip
-    table = ", ".join(f"{n}: {t * 1e6:.2f}" for n, t in zip(sizes, per_step, strict=True))
-    print(f"\nfem cost per step [us] by elements per region: {table}; exponent {exponent:.2f}")
+    grids, marked, target = COST_GRIDS[name]
+    table, ratios = {}, {}
+    for order in (2, 4):
+        s = base.get(name)(time_order=order)
+        pairs = [_per_step_s(s, mech, g, 2e-5, yardstick) for g in grids]
+        table[order] = [m for m, _ in pairs]
+        ratios[order] = [m / y for m, y in pairs]
+    y = min(y for m, y in pairs)
+    sizes = [base.get(name)().size(base.get(name).parse_grid(g)) for g in grids]
+    exponent = float(np.polyfit(np.log(sizes), np.log(table[2]), 1)[0])
+    benchmark.pedantic(base.get(name)().solve, args=(mech, marked, 2e-5, mech.period), rounds=5,
+                       warmup_rounds=1)  # fmt: skip
+    benchmark.extra_info.update({"grids": list(grids), "yardstick_s_per_step": y,
+                                 "s_per_step": {str(k): v for k, v in table.items()},
+                                 "x_yardstick": {str(k): v for k, v in ratios.items()},
+                                 "exponent": exponent})  # fmt: skip
+    print(f"\n{name} cost per step, S0 at 2e-5 s (yardstick {y * 1e9:.1f} ns per step):")
+    for order in (2, 4):
+        cells = ", ".join(f"{g}: {t * 1e9:.0f} ns = x{r:.1f}"
+                          for g, t, r in zip(grids, table[order], ratios[order], strict=True))
+        print(f"  time_order {order}: {cells}")
+    mine = ratios[2][grids.index(marked)]
+    print(f"  {name} {marked} at time_order 2: x{mine:.1f} the yardstick (target x{target:g}); "
+          f"exponent in the unknowns {exponent:.2f}")
+
+
+def _results_folder() -> Path:
+    return Path(os.environ.get("QRBENCH_RESULTS", Path(__file__).parents[2] / "reports" / "out"))
+
+
+# (case, target, the ratio to the yardstick's whole run the issue set)
+CHEAPEST = (("S0", 1e-3, 1.5), ("S0", 1e-4, 4.0), ("L0", 1e-4, 4.0))
+
+
+def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
+    """The cheapest run the frontier search of ``qrbench bench`` found within each target
+    (over every solver, grid, step and option it searched; ``search.csv`` of the results
+    folder), timed again here beside the yardstick: 5 revolutions, minimum of 9 solves,
+    against the yardstick's whole run (62 832 steps)."""
+    path = _results_folder() / "search.csv"
+    if not path.exists():
+        pytest.skip(f"{path} does not exist: run qrbench bench first")
+    searched = pd.read_csv(path, keep_default_na=False)
+    found = searched[searched["found"].astype(str) == "True"]
+    lines, info = [], {}
+    for case, target, goal in CHEAPEST:
+        rows = found[(found["case"] == case) & (found["target"] == target)]
+        if rows.empty:
+            lines.append(f"  {case} within {target:.2%}: no run found")
+            continue
+        best = rows.sort_values("cpu_s_min").iloc[0]
+        options = dict(kv.split("=") for kv in best["options"].split(",") if kv)
+        s = base.get(best["solver"])(**options)
+        mech = load_case(case)
+        t_end = 5 * mech.period
+        s.solve(mech, best["grid"], best["dt"], t_end, sample_dt=best["sample_dt"])
+        cpu = min(s.solve(mech, best["grid"], best["dt"], t_end, sample_dt=best["sample_dt"]).cpu_s
+                  for _ in range(9))  # fmt: skip
+        whole = yardstick() * YARDSTICK_STEPS
+        info[f"{case} {target:g}"] = {"solver": best["solver"], "grid": best["grid"],
+                                      "dt": best["dt"], "options": best["options"],
+                                      "cpu_s": cpu, "yardstick_s": whole}  # fmt: skip
+        lines.append(f"  {case} within {target:.2%}: {best['solver']} {best['grid']} "
+                     f"{best['options'] or 'defaults'} at {best['dt']:.3g} s, {cpu * 1e3:.2f} ms "
+                     f"= x{cpu / whole:.2f} the yardstick's {whole * 1e3:.2f} ms "
+                     f"(target x{goal:g}; error {best['err_claim']:.2g})")  # fmt: skip
+    benchmark.pedantic(yardstick, rounds=1)
+    benchmark.extra_info.update(info)
+    print("\ncheapest runs found by the search, timed beside the yardstick:\n" + "\n".join(lines))
