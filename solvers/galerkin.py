@@ -128,7 +128,10 @@ def _interp(coef, lo, dx, x1, val, der):
 
 
 @numba.njit(**JIT)
-def _assemble(n, m0, val, der, fr, M, D, K, f):
+def _system(n, m0, val, der, fr, h1, h2, qd, q, S, r):
+    """S = M + h1 D + h2 K and r = f - D qd - K q at one frame, entry by entry (M, D, K and
+    f of the module docstring; h1 = h/2, h2 = h^2/4 for a Newmark step h, 0 and 0 for the
+    mass matrix and the equilibrium residual)."""
     x1_t, x1_tt, phi_t, phi_tt = fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     Mt, Ct, Kt, Pt = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
     oG, oH = n, n + n * n
@@ -136,33 +139,26 @@ def _assemble(n, m0, val, der, fr, M, D, K, f):
     oy1 = oy + n
     for i in range(n):
         yi = val[oy + i]
-        f[i] = -phi_tt * val[oa + i] - Pt * yi
+        ri = -phi_tt * val[oa + i] - Pt * yi
         for j in range(n):
             G = val[oG + i * n + j]
             dG = der[oG + i * n + j]
             H = val[oH + i * n + j]
             yj, y1j, dy1j = val[oy + j], val[oy1 + j], der[oy1 + j]
-            M[i, j] = (Mt - m0) * yi * yj
-            D[i, j] = 2.0 * x1_t * G + yi * (2.0 * Mt * x1_t * y1j + Ct * yj)
-            K[i, j] = (
+            m = (Mt - m0) * yi * yj
+            d = 2.0 * x1_t * G + yi * (2.0 * Mt * x1_t * y1j + Ct * yj)
+            k = (
                 phi_t * phi_t * m0 * yi * yj
                 + x1_tt * G
                 + x1_t * x1_t * (dG - H)
                 + yi * (Mt * (x1_tt * y1j + x1_t * x1_t * dy1j) + Ct * x1_t * y1j + Kt * yj)
             )
-        M[i, i] += 1.0
-        K[i, i] += val[i] - phi_t * phi_t
-
-
-@numba.njit(**JIT)
-def _residual(f, D, qd, K, q, out):
-    """out = f - D qd - K q, in place."""
-    n = f.size
-    for i in range(n):
-        r = f[i]
-        for j in range(n):
-            r -= D[i, j] * qd[j] + K[i, j] * q[j]
-        out[i] = r
+            if i == j:
+                m += 1.0
+                k += val[i] - phi_t * phi_t
+            S[i, j] = m + h1 * d + h2 * k
+            ri -= d * qd[j] + k * q[j]
+        r[i] = ri
 
 
 @numba.njit(**JIT)
@@ -209,8 +205,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     step. Every work array is made once, before the loop. Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
-    M, D, K, S = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
-    f = np.zeros(n)
+    S = np.zeros((n, n))
     acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
     oy = 2 * n + 2 * n * n
 
@@ -221,9 +216,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
 
     fr = frame_at(0.0)
     _interp(coef, lo, dx, fr[X1], val, der)
-    _assemble(n, m0, val, der, fr, M, D, K, f)
-    _residual(f, D, qd, K, q, acc)
-    S[:, :] = M
+    _system(n, m0, val, der, fr, 0.0, 0.0, qd, q, S, acc)
     lu_solve(S, acc)
     s_i, p_i = 0, 0
     if sample_steps.size and sample_steps[0] == 0:
@@ -243,13 +236,8 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
             prev = end
             fr = frame_at((j + end) * dt)
             _interp(coef, lo, dx, fr[X1], val, der)
-            _assemble(n, m0, val, der, fr, M, D, K, f)
             predict(q, qd, acc, h, qp, qdp)
-            _residual(f, D, qdp, K, qp, acc)
-            h1, h2 = 0.5 * h, 0.25 * h * h
-            for i in range(n):
-                for k in range(n):
-                    S[i, k] = M[i, k] + h1 * D[i, k] + h2 * K[i, k]
+            _system(n, m0, val, der, fr, 0.5 * h, 0.25 * h * h, qdp, qp, S, acc)
             lu_solve(S, acc)
             correct(qp, qdp, acc, h, q, qd)
         tip = 0.0

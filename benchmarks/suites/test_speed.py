@@ -69,16 +69,24 @@ def yardstick(tmp_path_factory):
     return lambda repeats=9: _yardstick_step_s(exe, repeats)
 
 
-def _per_step_s(solver, mech, grid, dt, yardstick, revolutions=2.0, repeats=15):
-    """(solver's, yardstick's) seconds per step, each the minimum over ``repeats`` runs
-    taken in turn, so that both see the same state of a shared machine."""
-    solver.solve(mech, grid, dt, 0.1 * mech.period)  # compile, tables, constants
+def _in_turn(solve, yardstick, repeats: int):
+    """(the solve's smallest CPU seconds, the yardstick's smallest seconds per step), the
+    two timed in turn ``repeats`` times, so that both see the same state of a shared
+    machine; returns also the last solution."""
     mine = ys = np.inf
     for _ in range(repeats):
         ys = min(ys, yardstick(1))
-        run = solver.solve(mech, grid, dt, revolutions * mech.period)
-        mine = min(mine, run.cpu_s / run.steps)
-    return mine, ys
+        sol = solve()
+        mine = min(mine, sol.cpu_s)
+    return mine, ys, sol
+
+
+def _per_step_s(solver, mech, grid, dt, yardstick, revolutions=1.0, repeats=31):
+    """(solver's, yardstick's) seconds per step."""
+    solver.solve(mech, grid, dt, 0.1 * mech.period)  # compile, tables, constants
+    cpu, ys, sol = _in_turn(lambda: solver.solve(mech, grid, dt, revolutions * mech.period),
+                            yardstick, repeats)  # fmt: skip
+    return cpu / sol.steps, ys
 
 
 # grids whose cost per step is printed, and the one held against the yardstick's target
@@ -88,7 +96,7 @@ COST_GRIDS = {"galerkin": (("2", "4", "6", "8", "12"), "4", 8.0),
 
 @pytest.mark.parametrize("name", list(COST_GRIDS))
 def test_cost_per_step_against_the_yardstick(benchmark, yardstick, name):
-    """CPU seconds per step (minimum of 15 two-revolution runs of S0 at 2e-5 s) over the
+    """CPU seconds per step (minimum of 31 one-revolution runs of S0 at 2e-5 s) over the
     grids, at both time orders, as multiples of the yardstick's cost per step timed in turn
     with them; the fitted exponent in the unknowns goes to extra_info. The target for the
     marked grid at time_order 2 is printed beside it."""
@@ -130,12 +138,12 @@ CHEAPEST = (("S0", 1e-3, 1.5), ("S0", 1e-4, 4.0), ("L0", 1e-4, 4.0))
 def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
     """The cheapest run the frontier search of ``qrbench bench`` found within each target
     (over every solver, grid, step and option it searched; ``search.csv`` of the results
-    folder), timed again here beside the yardstick: 5 revolutions, minimum of 9 solves,
-    against the yardstick's whole run (62 832 steps)."""
+    folder), timed again here in turn with the yardstick: 5 revolutions, minimum of 15
+    solves, against the yardstick's whole run (62 832 steps)."""
     path = _results_folder() / "search.csv"
     if not path.exists():
         pytest.skip(f"{path} does not exist: run qrbench bench first")
-    searched = pd.read_csv(path, keep_default_na=False)
+    searched = pd.read_csv(path).fillna({"options": ""})
     found = searched[searched["found"].astype(str) == "True"]
     lines, info = [], {}
     for case, target, goal in CHEAPEST:
@@ -147,11 +155,14 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
         options = dict(kv.split("=") for kv in best["options"].split(",") if kv)
         s = base.get(best["solver"])(**options)
         mech = load_case(case)
-        t_end = 5 * mech.period
-        s.solve(mech, best["grid"], best["dt"], t_end, sample_dt=best["sample_dt"])
-        cpu = min(s.solve(mech, best["grid"], best["dt"], t_end, sample_dt=best["sample_dt"]).cpu_s
-                  for _ in range(9))  # fmt: skip
-        whole = yardstick() * YARDSTICK_STEPS
+        dt, sample_dt = float(best["dt"]), float(best["sample_dt"])
+
+        def solve(s=s, mech=mech, grid=best["grid"], dt=dt, sample_dt=sample_dt):
+            return s.solve(mech, grid, dt, 5 * mech.period, sample_dt=sample_dt)
+
+        solve()  # compile, tables
+        cpu, ys, _ = _in_turn(solve, yardstick, 15)
+        whole = ys * YARDSTICK_STEPS
         info[f"{case} {target:g}"] = {"solver": best["solver"], "grid": best["grid"],
                                       "dt": best["dt"], "options": best["options"],
                                       "cpu_s": cpu, "yardstick_s": whole}  # fmt: skip
@@ -159,6 +170,6 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
                      f"{best['options'] or 'defaults'} at {best['dt']:.3g} s, {cpu * 1e3:.2f} ms "
                      f"= x{cpu / whole:.2f} the yardstick's {whole * 1e3:.2f} ms "
                      f"(target x{goal:g}; error {best['err_claim']:.2g})")  # fmt: skip
-    benchmark.pedantic(yardstick, rounds=1)
+    benchmark.pedantic(yardstick, args=(1,), rounds=5)
     benchmark.extra_info.update(info)
     print("\ncheapest runs found by the search, timed beside the yardstick:\n" + "\n".join(lines))
