@@ -99,11 +99,12 @@ def band_to_dense(band: np.ndarray) -> np.ndarray:
 
 @numba.njit(**JIT)
 def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t,
-            phi_tt, Mb, Db, Kb, f, w):  # fmt: skip
-    """Write one region's A, A_t + B - B^T, B_t - C + K (bands) and b - a_t (vector) at the
-    global offset ``off``, adding to what is there in its first ``shared`` rows (the joint
-    node, shared with the region before) and overwriting the rest. ``cst``: the region's
-    constant integrals (see ``constants``).
+            phi_tt, wm, wd, wk, dpp, vpp, S, rhs, w):  # fmt: skip
+    """Write one region at the global offset ``off``: wm A + wd D + wk K into the band S
+    (D = A_t + B - B^T, K = B_t - C + K_el) and b - a_t - D v - K d into rhs, with d, v
+    the vectors ``dpp``, ``vpp`` padded by BW zeros at each end; the first ``shared`` rows
+    (the joint node, shared with the region before) add to what is there, the rest are
+    overwritten. ``cst``: the region's constant integrals (see ``constants``).
 
     Entry (i, j) scales the constant integrals by s_i s_j with s_i = 1 for a value DOF and
     s for a slope DOF, and by the slope indicators d_i, d_j; so every coefficient depends
@@ -133,24 +134,22 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
         w[7, c] = -kc * ss
         w[8, c] = kk * ss
     for i in range(nd):
-        # entries outside the matrix are zero in every constant band: no bounds to test;
-        # along a row the class alternates with o, so each parity of o has one class
+        # entries outside the matrix are zero in every constant band and meet the padding
+        # of d and v: no bounds to test; along a row the class alternates with o, so each
+        # parity of o has one class
+        row = off + i
+        r = 0.0
         for par in range(2):
             c = 2 * (i % 2) + (i + par + BW) % 2
             m, da, db, dt_, ka = w[0, c], w[1, c], w[2, c], w[3, c], w[4, c]
             kb, kt, kc, kk = w[5, c], w[6, c], w[7, c], w[8, c]
             for o in range(par, 2 * BW + 1, 2):
                 a0, b1, b1t = cst[i, o, 0], cst[i, o, 1], cst[i, o, 2]
-                mm = m * a0
                 dd = da * a0 + db * b1 + dt_ * b1t
                 kk_ = ka * a0 + kb * b1 + kt * b1t + kc * cst[i, o, 3] + kk * cst[i, o, 4]
-                if i < shared:
-                    mm += Mb[off + i, o]
-                    dd += Db[off + i, o]
-                    kk_ += Kb[off + i, o]
-                Mb[off + i, o] = mm
-                Db[off + i, o] = dd
-                Kb[off + i, o] = kk_
+                value = wm * m * a0 + wd * dd + wk * kk_
+                S[row, o] = value + S[row, o] if i < shared else value
+                r += dd * vpp[row + o] + kk_ * dpp[row + o]
         di = float(i % 2)
         si = 1.0 + (s - 1.0) * di
         F = a * cst[i, 0, 5] + b * cst[i, 0, 6]
@@ -159,46 +158,31 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
         vec_b = rho * s * phi_t * (s_t * di * F + g * si * E)
         vec_a_t = rho * (s_t * phi_t * si * F + s * phi_tt * si * F + s * phi_t * s_t * di * F
                          + s * phi_t * si * F_t)  # fmt: skip
-        f[off + i] = vec_b - vec_a_t + (f[off + i] if i < shared else 0.0)
+        r = vec_b - vec_a_t - r
+        rhs[row] = r + rhs[row] if i < shared else r
 
 
 @numba.njit(**JIT)
-def assemble(c1, c2, n1, n2, kin, fr, Mb, Db, Kb, f, w):
-    """Global bands of mass, damping and stiffness and the load at one frame (``w``: a
-    (9, 4) work array)."""
+def assemble(c1, c2, n1, n2, kin, fr, wm, wd, wk, dpp, vpp, S, rhs, w):
+    """At one frame: the band S = wm M + wd D + wk K ((1, h/2, h^2/4): the Newmark matrix of
+    a step h; (1, 0, 0): the mass matrix) and rhs = f - D v - K d, with d and v padded by BW
+    zeros at each end (``dpp``, ``vpp``); ``w``: a (9, 4) work array. Nothing of M, D, K
+    is stored but this sum."""
     L, EI, rhoA = kin[3], kin[5], kin[6]
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
     # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
     _region(c1, 0, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
             -(x1_tt * x1 - x1_t * x1_t) / (x1 * x1), 0.0, x1, 0.0, x1_t, phi_t, phi_tt,
-            Mb, Db, Kb, f, w)  # fmt: skip
+            wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
     # region 2: s = L - x1, xi_t = (xi - 1) x1_t/(L - x1), x = x1 + xi (L - x1)
     _region(c2, 2 * n1, 2, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
             (x1_tt * ell + x1_t * x1_t) / (ell * ell), x1, ell, x1_t, -x1_t, phi_t, phi_tt,
-            Mb, Db, Kb, f, w)  # fmt: skip
+            wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
     # the tip balance (13h): M v_tt + C v_t + K v + P joins the equation of v(L)
     tip = 2 * (n1 + n2)
-    Mb[tip, BW] += fr[TIP_M]
-    Db[tip, BW] += fr[TIP_C]
-    Kb[tip, BW] += fr[TIP_K]
-    f[tip] -= fr[TIP_P]
-
-
-@numba.njit(**JIT)
-def newmark_system(Mb, Db, Kb, f, h1, h2, dp, vp, S, rhs):
-    """S = M + h1 D + h2 K and rhs = f - D vp - K dp in one pass over the bands (h1 = h2 = 0
-    gives the mass matrix and the equilibrium residual)."""
-    nd = f.size
-    for i in range(nd):
-        r = f[i]
-        for o in range(2 * BW + 1):
-            j = i + o - BW
-            m, c, k = Mb[i, o], Db[i, o], Kb[i, o]
-            S[i, o] = m + h1 * c + h2 * k
-            if 0 <= j < nd:
-                r -= c * vp[j] + k * dp[j]
-        rhs[i] = r
+    S[tip, BW] += wm * fr[TIP_M] + wd * fr[TIP_C] + wk * fr[TIP_K]
+    rhs[tip] -= fr[TIP_P] + fr[TIP_C] * vpp[tip + BW] + fr[TIP_K] * dpp[tip + BW]
 
 
 @numba.njit(**JIT)
@@ -263,14 +247,11 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
     ``peak[0]`` is raised to the largest |v(L)| of every step. Returns (steps done,
     diverged)."""
     nd = d.size
-    Mb = np.zeros((nd, 2 * BW + 1))
-    Db = np.zeros_like(Mb)
-    Kb = np.zeros_like(Mb)
-    S = np.zeros_like(Mb)
-    f = np.zeros(nd)
+    S = np.zeros((nd, 2 * BW + 1))
     rhs = np.zeros(nd)
-    dp = np.zeros(nd)
-    vp = np.zeros(nd)
+    # the predicted state, padded by BW zeros at each end for the assembly's residual
+    dpp, vpp = np.zeros(nd + 2 * BW), np.zeros(nd + 2 * BW)
+    dp, vp = dpp[BW : BW + nd], vpp[BW : BW + nd]
     acc = np.zeros(nd)
     w = np.zeros((9, 4))
     fixed = (0, 2 * n1)
@@ -282,8 +263,9 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
         return frame(t, kin)
 
     # a_0 from M a_0 = f - D v - K d at t = 0
-    assemble(c1, c2, n1, n2, kin, frame_at(0.0), Mb, Db, Kb, f, w)
-    newmark_system(Mb, Db, Kb, f, 0.0, 0.0, d, v, S, rhs)
+    dp[:] = d
+    vp[:] = v
+    assemble(c1, c2, n1, n2, kin, frame_at(0.0), 1.0, 0.0, 0.0, dpp, vpp, S, rhs, w)
     for c in fixed:
         _constrain(S, rhs, c)
     band_solve(S, rhs)
@@ -304,10 +286,9 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
         for end in ends:
             h = (end - prev) * dt
             prev = end
-            h1, h2 = 0.5 * h, 0.25 * h * h
-            assemble(c1, c2, n1, n2, kin, frame_at((j + end) * dt), Mb, Db, Kb, f, w)
             predict(d, v, acc, h, dp, vp)
-            newmark_system(Mb, Db, Kb, f, h1, h2, dp, vp, S, rhs)
+            assemble(c1, c2, n1, n2, kin, frame_at((j + end) * dt), 1.0, 0.5 * h, 0.25 * h * h,
+                     dpp, vpp, S, rhs, w)  # fmt: skip
             for c in fixed:
                 _constrain(S, rhs, c)
             band_solve(S, rhs)
@@ -437,10 +418,13 @@ def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
     n1, n2 = grid
     c1, c2 = constants(n1, n2)
     nd = 2 * (n1 + n2 + 1)
-    Mb, Db, Kb = (np.zeros((nd, 2 * BW + 1)) for _ in range(3))
-    f = np.zeros(nd)
     fr = (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
-    assemble(c1, c2, n1, n2, kin_params(mech), fr, Mb, Db, Kb, f, np.zeros((9, 4)))
     free = np.setdiff1d(np.arange(nd), [0, 2 * n1])
-    M, K = band_to_dense(Mb), band_to_dense(Kb)
-    return M[np.ix_(free, free)], K[np.ix_(free, free)]
+    zero = np.zeros(nd + 2 * BW)
+    out = []
+    for wm, wk in ((1.0, 0.0), (0.0, 1.0)):
+        S = np.zeros((nd, 2 * BW + 1))
+        assemble(c1, c2, n1, n2, kin_params(mech), fr, wm, 0.0, wk, zero, zero, S, np.zeros(nd),
+                 np.zeros((9, 4)))  # fmt: skip
+        out.append(band_to_dense(S)[np.ix_(free, free)])
+    return out[0], out[1]
