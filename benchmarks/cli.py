@@ -223,23 +223,26 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--grid", required=True, help="the solver's grid spec, e.g. 4 or 6,4")
         p.add_argument("--param", action="append", required=True, metavar="FIELD=START:STOP:STEP",
                        help="a mechanism field to sweep (repeatable: a grid of points)")
+        p.add_argument("--out", required=True, type=_table_file,
+                       help="results FILE.parquet or FILE.csv (resumed if it holds the same "
+                            "study)")  # fmt: skip
+        p.add_argument("--restart", action="store_true",
+                       help="drop the rows of another study in --out and start over")
+        p.add_argument("--scheduler", help="address of a running Dask scheduler "
+                       "(default: DASK_SCHEDULER_ADDRESS, else a LocalCluster)")  # fmt: skip
+        p.add_argument("--workers", type=_positive_int,
+                       help="worker processes of the LocalCluster (default: one per core)")
 
     sweep = sub.add_parser("sweep", help="one simulation per parameter point, on Dask")
     study(sweep)
     sweep.add_argument("--dt", type=_positive_float, required=True, help="time step [s]")
     sweep.add_argument("--revolutions", type=_positive_float, default=5.0,
                        help="crank revolutions per point, from rest at theta = 0")
-    sweep.add_argument("--out", required=True, type=_table_file,
-                       help="results FILE.parquet or FILE.csv (resumed if present)")
-    sweep.add_argument("--scheduler", help="address of a running Dask scheduler "
-                       "(default: DASK_SCHEDULER_ADDRESS, else a LocalCluster)")  # fmt: skip
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)
     flo.add_argument("--steps", type=_at_least(32), help="Newmark steps per crank period "
                      "(default: enough to resolve the top retained mode, at least 200)")
-    flo.add_argument("--out", required=True, type=_table_file,
-                     help="results FILE.csv or FILE.parquet")
     flo.add_argument("--chart", help="stability chart FILE.png")
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
@@ -479,14 +482,14 @@ def cmd_sweep(args) -> int:
     _check_outputs(args.out)
     load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
-                      args.param, args.scheduler)  # fmt: skip
+                      args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
     failed = int((frame["status"] != "completed").sum()) if not frame.empty else 0
     print(f"{len(frame)} points in {out} ({failed} failed or diverged)")
     return 0
 
 
 def cmd_floquet(args) -> int:
-    from .sweep import draw_chart, floquet_chart
+    from .sweep import draw_chart, grid_points, run_floquet
 
     _check_outputs(args.out, args.chart)
     mech = load_case(args.case)
@@ -494,9 +497,10 @@ def cmd_floquet(args) -> int:
     solver.parse_grid(args.grid)
     if not hasattr(solver, "advance"):
         raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
-    frame = floquet_chart(args.case, args.solver, args.grid, args.param, args.steps)
+    grid_points(args.param)  # bad values fail here, before any cluster starts
     out = Path(args.out)
-    atomic_write_table(out, frame)
+    frame = run_floquet(out, args.case, args.solver, args.grid, args.param, args.steps,
+                        args.scheduler, args.restart, args.workers)  # fmt: skip
     if args.chart:
         title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
         draw_chart(frame, Path(args.chart), title, mech.length_unit)

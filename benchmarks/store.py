@@ -87,20 +87,22 @@ class BusyError(RuntimeError):
 
 
 @contextmanager
-def exclusive(out: Path, wait: bool = True):
-    """Hold ``out/.lock`` for the duration; wait for (or refuse, with ``wait=False``)
-    another holder, saying so in one line. Yields the lock's file descriptor."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / ".lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+def exclusive(out: Path, wait: bool = True, lock: Path | None = None, what: str = "bench"):
+    """Hold ``out/.lock`` (or ``lock``) for the duration; wait for (or refuse, with
+    ``wait=False``) another holder, saying so in one line. Yields the lock's file
+    descriptor. ``what`` names the kind of writer in the messages."""
+    if lock is None:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = out / ".lock"
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = path.read_text().strip() or "another process"
+            holder = lock.read_text().strip() or "another process"
             if not wait:
-                raise BusyError(f"{out}: another qrbench bench is writing it ({holder})") from None
-            print(f"qrbench: {out}: waiting for another qrbench bench ({holder})",
+                raise BusyError(f"{out}: another qrbench {what} is writing it ({holder})") from None
+            print(f"qrbench: {out}: waiting for another qrbench {what} ({holder})",
                   file=sys.stderr, flush=True)  # fmt: skip
             fcntl.flock(fd, fcntl.LOCK_EX)
         os.ftruncate(fd, 0)

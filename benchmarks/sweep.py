@@ -5,14 +5,22 @@ of worker processes on this machine, or an existing cluster at ``--scheduler`` (
 DASK_SCHEDULER_ADDRESS environment variable), unchanged. Results land in the output Parquet
 file as points finish, rewritten atomically each time; an interrupted sweep resumes and
 recomputes nothing that finished; a point that fails or diverges is a row with its reason.
+
+Every row carries its study (``study_of``: the case's values, the solver and its code,
+grid, dt, revolutions, the swept fields and the sampling; ``floquet_study_of`` likewise),
+and a file is resumed only by the same study: another is refused with one line naming the
+difference (``restart`` starts over). One study writes a file at a time (a lock beside
+it); a second waits, then resumes. Floquet studies run on the same engine (``run_study``).
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 import math
 import os
+import sys
 from dataclasses import fields
 from pathlib import Path
 
@@ -30,6 +38,7 @@ from .io import atomic_write, atomic_write_table
 PEAKS = 3  # dominant spectral peaks recorded per point
 MAX_POINTS = 100_000  # per swept parameter
 CONNECT_TIMEOUT = "5s"  # to an existing Dask scheduler
+SWEEPABLE = {f.name for f in fields(Mechanism) if f.name not in ("units", "name")}
 
 
 class SweepError(SolverError):
@@ -39,10 +48,9 @@ class SweepError(SolverError):
 def parse_param(spec: str) -> tuple[str, np.ndarray]:
     """'theta_dot=20:400:2' -> ('theta_dot', [20, 22, ..., 400]); 'r=0.01' -> one value."""
     name, sep, rng = spec.partition("=")
-    numeric = {f.name for f in fields(Mechanism) if f.name not in ("units", "name")}
-    if not sep or name not in numeric:
+    if not sep or name not in SWEEPABLE:
         raise SweepError(f"--param: expected FIELD=START:STOP:STEP with FIELD one of "
-                         f"{', '.join(sorted(numeric))}, got {spec!r}")  # fmt: skip
+                         f"{', '.join(sorted(SWEEPABLE))}, got {spec!r}")  # fmt: skip
     try:
         parts = [float(p) for p in rng.split(":")]
     except ValueError:
@@ -78,19 +86,59 @@ def point_key(point: dict[str, float]) -> str:
     return json.dumps({k: round(v, 12) for k, v in sorted(point.items())})
 
 
+SAMPLES_PER_REV = 2000  # tip samples per crank revolution of each point
+def study_of(case: str, solver: str, grid: str, dt: float, revolutions: float,
+             params: list[str]) -> dict:  # fmt: skip
+    """The identity of a sweep, in every row: what determines each of them."""
+    from .identity import case_digest, code_digest
+
+    return {"case_digest": case_digest(load_case(case)), "solver": solver,
+            "code_digest": code_digest(solver), "grid": grid, "dt": float(dt),
+            "revolutions": float(revolutions),
+            "swept": ",".join(sorted(parse_param(p)[0] for p in params)),
+            "samples_per_rev": SAMPLES_PER_REV}  # fmt: skip
+
+
+def _difference(done: pd.DataFrame, study: dict) -> str | None:
+    """The first study field in which the file's rows differ from ``study``."""
+    for name in study:
+        if name not in done.columns:
+            return f"{name}: not recorded in the file"
+        held = sorted({str(v) for v in done[name]})
+        if held != [str(study[name])]:
+            return f"{name}: {', '.join(held)} in the file, {study[name]} now"
+    return None
+
+
+_SOLVERS: dict[str, base.Solver] = {}  # one instance per solver in each worker process
+
+
+def _solver(name: str) -> base.Solver:
+    """The worker's instance of ``name``: its tables are built and its loop compiled once
+    per worker, not once per point."""
+    if name not in _SOLVERS:
+        _SOLVERS[name] = base.get(name)()
+    return _SOLVERS[name]
+
+
 def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
-              point: dict[str, float]) -> dict:  # fmt: skip
-    """One simulation; every outcome, a failure included, is a row."""
+              point: dict[str, float], study: dict | None = None) -> dict:  # fmt: skip
+    """One simulation; every outcome, a failure included, is a row (with the seconds of
+    setup, such as table building, and of compilation it cost, zero once the worker has
+    paid them)."""
     row: dict = {"key": point_key(point), **point, "case": case, "solver": solver,
-                 "grid": grid, "dt": dt, "revolutions": revolutions}  # fmt: skip
+                 "grid": grid, "dt": dt, "revolutions": revolutions,
+                 **(study or {})}  # fmt: skip
     try:
         mech = load_case(case).with_(**point)
         row.update(units=mech.units, length_unit=mech.length_unit)
-        s = base.get(solver)()
+        s = _solver(solver)
         T = mech.period
-        sol = s.solve(mech, grid, dt, revolutions * T, samples=int(2000 * revolutions) + 1)
+        sol = s.solve(mech, grid, dt, revolutions * T,
+                      samples=int(SAMPLES_PER_REV * revolutions) + 1)  # fmt: skip
         row.update(status=sol.status, reason="" if sol.completed else
-                   f"diverged at t = {sol.t_diverged:.6g} s", cpu_s=sol.cpu_s)  # fmt: skip
+                   f"diverged at t = {sol.t_diverged:.6g} s", cpu_s=sol.cpu_s,
+                   setup_s=sol.setup_s, compile_s=sol.compile_s)  # fmt: skip
         last = sol.t >= sol.t[-1] - T
         v_last = sol.v_tip[last]
         row["max_abs_v_tip_last_rev"] = float(np.max(np.abs(v_last))) if v_last.size else np.nan
@@ -106,6 +154,11 @@ def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
     return row
 
 
+def run_points(case, solver, grid, dt, revolutions, points, study) -> list[dict]:
+    """A batch of points in one task, so the scheduler's overhead per point stays small."""
+    return [run_point(case, solver, grid, dt, revolutions, p, study) for p in points]
+
+
 def read_rows(out: Path) -> pd.DataFrame:
     """The sweep's rows so far (.parquet or .csv by suffix; none when absent)."""
     from .store import read_table
@@ -119,9 +172,10 @@ def write_rows(out: Path, rows: list[dict]) -> None:
     atomic_write_table(out, pd.DataFrame(rows))
 
 
-def client_for(scheduler: str | None):
-    """A Dask client: the given scheduler, DASK_SCHEDULER_ADDRESS, or a LocalCluster with
-    one single-threaded worker process per core."""
+def client_for(scheduler: str | None, workers: int | None = None):
+    """A Dask client: the given scheduler, DASK_SCHEDULER_ADDRESS, or a LocalCluster of
+    ``workers`` single-threaded worker processes (default: one per core) whose dashboard
+    listens on loopback, its link printed."""
     from dask.distributed import Client, LocalCluster
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
@@ -132,41 +186,101 @@ def client_for(scheduler: str | None):
             raise SweepError(f"--scheduler: cannot connect to {address!r} within "
                              f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
-    cluster = LocalCluster(n_workers=cores, threads_per_worker=1, processes=True,
-                           dashboard_address=None)  # fmt: skip
-    return Client(cluster)
+    cluster = LocalCluster(n_workers=workers or cores, threads_per_worker=1, processes=True,
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0")  # fmt: skip
+    client = Client(cluster)
+    if client.dashboard_link:
+        print(f"qrbench: Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)
+    return client
 
 
-def run_sweep(out: Path, case: str, solver: str, grid: str, dt: float, revolutions: float,
-              params: list[str], scheduler: str | None = None) -> pd.DataFrame:  # fmt: skip
-    """Run every point not yet in ``out``; rows land as points finish."""
-    from dask.distributed import as_completed
+def close_quietly(client) -> None:
+    """Close the client and a cluster it started; a heartbeat or comm error while the
+    workers shut down is no result of the sweep and prints nothing."""
+    import logging
 
-    pts = grid_points(params)
-    base.get(solver)().parse_grid(grid)  # bad input fails here, before any cluster starts
-    done = read_rows(out)
-    rows = done.to_dict("records") if not done.empty else []
-    have = set(done["key"]) if not done.empty else set()
-    todo = [p for p in pts if point_key(p) not in have]
-    if not todo:
-        return pd.DataFrame(rows)
-    client = client_for(scheduler)
+    cluster = getattr(client, "cluster", None)
+    quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [q.level for q in quiet]
+    for q in quiet:
+        q.setLevel(logging.CRITICAL)
     try:
-        futures = client.map(run_point, [case] * len(todo), [solver] * len(todo),
-                             [grid] * len(todo), [dt] * len(todo), [revolutions] * len(todo),
-                             todo, pure=False)  # fmt: skip
-        progress = Progress(len(todo), f"sweep {out.name}", unit="point")
-        for fut in as_completed(futures):
-            row = fut.result()
-            rows.append(row)
-            write_rows(out, rows)
-            progress.update(f"{row['key']} {row['status']}")
-        progress.close()
-    finally:
-        cluster = getattr(client, "cluster", None)
         client.close()
         if cluster is not None:
             cluster.close()
+    except Exception:  # noqa: BLE001, S110 - every row is written before shutdown
+        pass
+    finally:
+        for q, level in zip(quiet, levels, strict=True):
+            q.setLevel(level)
+
+
+def batches(points: list, workers: int) -> list[list]:
+    """Points in tasks of a few each: about four tasks per worker, at most 16 points, so
+    scheduling costs little and a killed sweep loses at most a batch per worker."""
+    size = max(1, min(16, math.ceil(len(points) / (4 * max(1, workers)))))
+    return [points[i : i + size] for i in range(0, len(points), size)]
+
+
+def run_sweep(out: Path, case: str, solver: str, grid: str, dt: float, revolutions: float,
+              params: list[str], scheduler: str | None = None, restart: bool = False,
+              workers: int | None = None) -> pd.DataFrame:  # fmt: skip
+    """Run every point of this sweep not yet in ``out`` (see ``run_study``)."""
+    pts = grid_points(params)
+    base.get(solver)().parse_grid(grid)  # bad input fails here, before any cluster starts
+    study = study_of(case, solver, grid, dt, revolutions, params)
+    task = functools.partial(run_points, case, solver, grid, dt, revolutions, study=study)
+    return run_study(out, task, pts, study, scheduler, restart, workers)
+
+
+def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str | None = None,
+              restart: bool = False, workers: int | None = None) -> pd.DataFrame:  # fmt: skip
+    """Every point not yet in ``out`` through ``task`` (points -> rows) on Dask; rows land
+    as batches finish. A file of another study is refused (``restart``: its rows are
+    dropped and the study starts over); a second writer of the same file waits for the
+    first, then resumes; a worker that dies fails its batch's points with the reason."""
+    from dask.distributed import as_completed
+
+    from .store import exclusive
+
+    def pending() -> tuple[list[dict], list[dict]]:
+        """(rows kept, points to run), refusing a file of another study."""
+        done = read_rows(out)
+        if not done.empty and not restart:
+            why = _difference(done, study)
+            if why is not None:
+                raise SweepError(f"{out}: holds another study ({why}); use --restart to start "
+                                 "over or another --out")  # fmt: skip
+        if restart or done.empty:
+            return [], list(points)
+        have = set(done["key"])
+        return done.to_dict("records"), [p for p in points if point_key(p) not in have]
+
+    rows, todo = pending()  # bad input is refused before a cluster starts or a lock is made
+    if not todo:
+        return pd.DataFrame(rows)
+    client = client_for(scheduler, workers)
+    try:
+        with exclusive(out, lock=out.with_name(out.name + ".lock"), what="study"):
+            rows, todo = pending()  # what another writer finished meanwhile is kept
+            count = len(client.scheduler_info().get("workers", {})) or 1
+            futures = {client.submit(task, batch, pure=False): batch
+                       for batch in batches(todo, count)}  # fmt: skip
+            progress = Progress(len(todo), out.name, unit="point", every=10.0)
+            for fut in as_completed(futures):
+                try:
+                    new = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a lost worker fails its points
+                    new = [{"key": point_key(p), **p, **study, "status": "failed",
+                            "reason": f"worker failed: {type(exc).__name__}: {exc}"}
+                           for p in futures[fut]]  # fmt: skip
+                rows.extend(new)
+                write_rows(out, rows)
+                progress.update(f"{new[-1]['key']} {new[-1]['status']}",
+                                done=progress.done + len(new))  # fmt: skip
+            progress.close()
+    finally:
+        close_quietly(client)
     return pd.DataFrame(rows)
 
 
@@ -177,33 +291,63 @@ def default_steps(solver, mech: Mechanism, grid) -> int:
     return max(200, int(math.ceil(mech.period * w_max / 0.5)))
 
 
-# a Floquet study's columns besides the swept parameters
-FLOQUET_COLUMNS = ("case", "solver", "grid", "dt", "steps_per_period", "units", "length_unit",
-                   "spectral_radius", "periodic_max_abs_v_tip", "status", "reason")  # fmt: skip
+def floquet_study_of(case: str, solver: str, grid: str, params: list[str],
+                     steps: int | None) -> dict:  # fmt: skip
+    """The identity of a Floquet study, as ``study_of`` for a sweep."""
+    from .identity import case_digest, code_digest
+
+    return {"case_digest": case_digest(load_case(case)), "solver": solver,
+            "code_digest": code_digest(solver), "grid": grid,
+            "steps": "default" if steps is None else int(steps),
+            "swept": ",".join(sorted(parse_param(p)[0] for p in params))}  # fmt: skip
+
+
+def floquet_point(case: str, solver: str, grid: str, steps: int | None, point: dict,
+                  study: dict) -> dict:  # fmt: skip
+    """Spectral radius and periodic-response amplitude at one parameter point; a failure is
+    a row with its reason."""
+    s = _solver(solver)
+    mech = load_case(case).with_(**point)
+    n = steps or default_steps(s, mech, grid)
+    row = {"key": point_key(point), **point, "case": mech.name or case, "solver": solver,
+           "grid": grid, "dt": mech.period / n, "steps_per_period": n, "units": mech.units,
+           "length_unit": mech.length_unit, **study}  # fmt: skip
+    try:
+        pm = floquet.period_map(s, mech, grid, n)
+        _, tip = floquet.periodic_tip(s, mech, grid, pm)
+        row.update(spectral_radius=pm.spectral_radius,
+                   periodic_max_abs_v_tip=float(np.max(np.abs(tip))), status="completed",
+                   reason="")  # fmt: skip
+    except Exception as exc:  # noqa: BLE001 - a failed point is recorded
+        row.update(spectral_radius=np.nan, periodic_max_abs_v_tip=np.nan, status="failed",
+                   reason=f"{type(exc).__name__}: {exc}")  # fmt: skip
+    return row
+
+
+def floquet_points(case, solver, grid, steps, points, study) -> list[dict]:
+    return [floquet_point(case, solver, grid, steps, p, study) for p in points]
 
 
 def floquet_chart(case: str, solver: str, grid: str, params: list[str],
                   steps: int | None = None) -> pd.DataFrame:  # fmt: skip
-    """Spectral radius and periodic-response amplitude at every parameter point."""
-    s = base.get(solver)()
-    rows = []
-    for point in grid_points(params):
-        mech = load_case(case).with_(**point)
-        n = steps or default_steps(s, mech, grid)
-        row = {"case": mech.name or case, "solver": solver, "grid": grid,
-               "dt": mech.period / n, **point, "steps_per_period": n, "units": mech.units,
-               "length_unit": mech.length_unit}  # fmt: skip
-        try:
-            pm = floquet.period_map(s, mech, grid, n)
-            _, tip = floquet.periodic_tip(s, mech, grid, pm)
-            row.update(spectral_radius=pm.spectral_radius,
-                       periodic_max_abs_v_tip=float(np.max(np.abs(tip))), status="completed",
-                       reason="")  # fmt: skip
-        except Exception as exc:  # noqa: BLE001 - a failed point is recorded
-            row.update(spectral_radius=np.nan, periodic_max_abs_v_tip=np.nan, status="failed",
-                       reason=f"{type(exc).__name__}: {exc}")  # fmt: skip
-        rows.append(row)
-    return pd.DataFrame(rows)
+    """Every point of a Floquet study in this process (the report's small studies)."""
+    study = floquet_study_of(case, solver, grid, params, steps)
+    return pd.DataFrame(floquet_points(case, solver, grid, steps, grid_points(params), study))
+
+
+def run_floquet(out: Path, case: str, solver: str, grid: str, params: list[str],
+                steps: int | None = None, scheduler: str | None = None, restart: bool = False,
+                workers: int | None = None) -> pd.DataFrame:  # fmt: skip
+    """A Floquet study on Dask, written and resumed as a sweep is (``run_study``)."""
+    pts = grid_points(params)
+    study = floquet_study_of(case, solver, grid, params, steps)
+    task = functools.partial(floquet_points, case, solver, grid, steps, study=study)
+    return run_study(out, task, pts, study, scheduler, restart, workers)
+
+
+def swept_fields(frame: pd.DataFrame) -> list[str]:
+    """The parameters a study swept (its mechanism-field columns), in the order given."""
+    return [c for c in frame.columns if c in SWEEPABLE]
 
 
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
@@ -226,7 +370,7 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    params = [c for c in frame.columns if c not in FLOQUET_COLUMNS]
+    params = swept_fields(frame)
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=len(params) == 1)
     if len(params) == 1:
         x = frame[params[0]]

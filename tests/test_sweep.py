@@ -98,3 +98,90 @@ def test_sweep_on_a_separately_started_cluster(tmp_path):
         for p in procs[::-1]:
             os.killpg(p.pid, signal.SIGTERM)
             p.wait(timeout=30)
+
+
+SMALL = ["--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
+         "--param", "theta_dot=80:120:20", "--revolutions", "1"]  # fmt: skip
+
+
+def _set(args, flag, value):
+    out = list(args)
+    out[out.index(flag) + 1] = value
+    return out
+
+
+@pytest.mark.parametrize("flag, value, field", [
+    ("--case", "S1", "case_digest"), ("--solver", "fem", "solver"), ("--grid", "3", "grid"),
+    ("--dt", "1e-4", "dt"), ("--revolutions", "2", "revolutions"),
+    ("--param", "r=0.005:0.006:0.001", "swept"),
+])  # fmt: skip
+def test_resuming_another_study_is_refused(tmp_path, capsys, flag, value, field):
+    from qrbench.cli import main
+
+    out = tmp_path / "s.parquet"
+    assert main(["sweep", *SMALL, "--out", str(out)]) == 0
+    before = out.read_bytes()
+    capsys.readouterr()
+    changed = _set(SMALL, flag, value)
+    if flag == "--solver":
+        changed = _set(changed, "--grid", "3,3")
+    assert main(["sweep", *changed, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "holds another study" in err and field in err, err
+    assert out.read_bytes() == before  # the file is untouched
+    if field == "dt":
+        assert main(["sweep", *changed, "--out", str(out), "--restart"]) == 0
+        frame = pd.read_parquet(out)
+        assert len(frame) == 3 and set(frame["dt"]) == {1e-4}
+
+
+def test_two_concurrent_sweeps_on_one_file_lose_no_row(tmp_path):
+    out = tmp_path / "both.parquet"
+    first = qrbench("sweep", *ARGS, "--out", str(out))
+    time.sleep(0.5)
+    second = qrbench("sweep", *ARGS, "--out", str(out))
+    results = [p.communicate(timeout=300) for p in (first, second)]
+    assert first.returncode == 0 and second.returncode == 0, results
+    frame = pd.read_parquet(out)
+    assert len(frame) == POINTS and frame["key"].is_unique
+    assert any("waiting for another qrbench study" in err for _, err in results)
+
+
+def test_a_worker_builds_its_tables_once(tmp_path):
+    """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
+    first point a worker runs, not by every point; setup and compile seconds are rows."""
+    from qrbench.cli import main
+
+    out = tmp_path / "once.parquet"
+    args = _set(_set(SMALL, "--param", "theta_dot=60:200:10"), "--revolutions", "0.5")
+    assert main(["sweep", *args, "--out", str(out), "--workers", "2"]) == 0
+    frame = pd.read_parquet(out)
+    assert len(frame) == 15 and frame["setup_s"].notna().all()
+    assert (frame["setup_s"] > 0.05).sum() <= 2  # at most once per worker
+    assert "compile_s" in frame
+
+
+FLOQUET = ["--case", "S0", "--solver", "fem", "--grid", "2,2", "--steps", "40000",
+           "--param", "theta_dot=60:170:10"]  # fmt: skip
+
+
+def test_killed_floquet_study_resumes_every_point_once(tmp_path):
+    out = tmp_path / "floquet.csv"
+    proc = qrbench("floquet", *FLOQUET, "--out", str(out))
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and len(pd.read_csv(out)) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first = pd.read_csv(out)
+    assert 1 <= len(first) < POINTS, "the study should have been stopped part-way"
+    done = qrbench("floquet", *FLOQUET, "--out", str(out))
+    _, err = done.communicate(timeout=300)
+    assert done.returncode == 0, err
+    frame = pd.read_csv(out)
+    assert len(frame) == POINTS and frame["key"].is_unique
+    assert set(frame["status"]) == {"completed"}
+    kept = frame.set_index("key").loc[first["key"], "spectral_radius"].to_numpy()
+    assert (kept == first["spectral_radius"].to_numpy()).all()

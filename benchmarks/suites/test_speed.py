@@ -173,3 +173,29 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
     benchmark.pedantic(yardstick, args=(1,), rounds=5)
     benchmark.extra_info.update(info)
     print("\ncheapest runs found by the search, timed beside the yardstick:\n" + "\n".join(lines))
+
+
+README_SWEEP = ["sweep", "--case", "S0", "--solver", "galerkin", "--grid", "4", "--dt", "2e-5",
+                "--param", "theta_dot=20:400:2", "--revolutions", "5"]  # fmt: skip
+
+
+def test_readme_sweep_wall_time(benchmark, tmp_path):
+    """The README's sweep (191 crank speeds, galerkin 4 modes) as a user runs it: a fresh
+    process, a LocalCluster of one worker per core, from start to exit. Wall time printed
+    with the sum of the points' CPU, setup and compile seconds."""
+    import sys
+    import time
+
+    def run():
+        out = tmp_path / f"sweep_{time.monotonic_ns()}.parquet"
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "qrbench.cli", *README_SWEEP, "--out", str(out)],
+                       check=True, capture_output=True)  # fmt: skip
+        return time.perf_counter() - t0, pd.read_parquet(out)
+
+    wall, frame = benchmark.pedantic(run, rounds=1, iterations=1)
+    sums = {c: float(frame[c].sum()) for c in ("cpu_s", "setup_s", "compile_s")}
+    benchmark.extra_info.update({"wall_s": wall, "points": len(frame), **sums})
+    print(f"\nREADME sweep, {len(frame)} points: {wall:.1f} s of wall time (target 15 s); "
+          f"points' CPU {sums['cpu_s']:.2f} s, setup {sums['setup_s']:.2f} s, compile "
+          f"{sums['compile_s']:.2f} s")
