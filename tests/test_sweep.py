@@ -41,27 +41,31 @@ def test_failed_point_is_a_row_with_its_reason():
     assert row["status"] == "failed" and "r: must be < H" in row["reason"]
 
 
-def test_killed_sweep_resumes_without_recomputing(tmp_path):
-    out = tmp_path / "sweep.parquet"
-    proc = qrbench("sweep", *ARGS, "--out", str(out))
+def killed_then_resumed(command: str, args: list[str], out: Path, read):
+    """Run ``qrbench command``, SIGKILL it once 2 rows are in ``out``, run it again to the
+    end: (the rows at the kill, the rows at the end), every point once, all completed."""
+    proc = qrbench(command, *args, "--out", str(out))
     deadline = time.time() + 120
-    rows = 0
     while time.time() < deadline and proc.poll() is None:
-        if out.exists():
-            rows = len(pd.read_parquet(out))
-            if rows >= 2:
-                break
+        if out.exists() and len(read(out)) >= 2:
+            break
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    first = pd.read_parquet(out)
-    assert 1 <= len(first) < POINTS, "the sweep should have been stopped part-way"
-    done = qrbench("sweep", *ARGS, "--out", str(out))
+    first = read(out)
+    assert 1 <= len(first) < POINTS, "the study should have been stopped part-way"
+    done = qrbench(command, *args, "--out", str(out))
     _, err = done.communicate(timeout=300)
     assert done.returncode == 0, err
-    frame = pd.read_parquet(out)
+    frame = read(out)
     assert len(frame) == POINTS and frame["key"].is_unique
     assert set(frame["status"]) == {"completed"}
+    return first, frame
+
+
+def test_killed_sweep_resumes_without_recomputing(tmp_path):
+    first, frame = killed_then_resumed("sweep", ARGS, tmp_path / "sweep.parquet",
+                                       pd.read_parquet)  # fmt: skip
     kept = frame.set_index("key").loc[first["key"], "cpu_s"].to_numpy()
     assert (kept == first["cpu_s"].to_numpy()).all()  # finished points were not rerun
     for col in ("theta_dot", "max_abs_v_tip_last_rev", "rms_v_tip_last_rev", "f1_hz", "a1"):
@@ -166,22 +170,7 @@ FLOQUET = ["--case", "S0", "--solver", "fem", "--grid", "2,2", "--steps", "40000
 
 
 def test_killed_floquet_study_resumes_every_point_once(tmp_path):
-    out = tmp_path / "floquet.csv"
-    proc = qrbench("floquet", *FLOQUET, "--out", str(out))
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if out.exists() and len(pd.read_csv(out)) >= 2:
-            break
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    first = pd.read_csv(out)
-    assert 1 <= len(first) < POINTS, "the study should have been stopped part-way"
-    done = qrbench("floquet", *FLOQUET, "--out", str(out))
-    _, err = done.communicate(timeout=300)
-    assert done.returncode == 0, err
-    frame = pd.read_csv(out)
-    assert len(frame) == POINTS and frame["key"].is_unique
-    assert set(frame["status"]) == {"completed"}
+    first, frame = killed_then_resumed("floquet", FLOQUET, tmp_path / "floquet.csv",
+                                       pd.read_csv)  # fmt: skip
     kept = frame.set_index("key").loc[first["key"], "spectral_radius"].to_numpy()
     assert (kept == first["spectral_radius"].to_numpy()).all()
