@@ -179,17 +179,17 @@ def lu_solve(A, b):
                 A[k, j], A[p, j] = A[p, j], A[k, j]
             b[k], b[p] = b[p], b[k]
         inv = 1.0 / A[k, k]
+        A[k, k] = inv  # kept for the back substitution: one division per row
         for i in range(k + 1, n):
             fac = A[i, k] * inv
-            if fac != 0.0:
-                for j in range(k + 1, n):
-                    A[i, j] -= fac * A[k, j]
-                b[i] -= fac * b[k]
+            for j in range(k + 1, n):
+                A[i, j] -= fac * A[k, j]
+            b[i] -= fac * b[k]
     for i in range(n - 1, -1, -1):
         r = b[i]
         for j in range(i + 1, n):
             r -= A[i, j] * b[j]
-        b[i] = r / A[i, i]
+        b[i] = r * A[i, i]
 
 
 @numba.njit(**JIT)
