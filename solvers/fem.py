@@ -196,8 +196,8 @@ def band_solve(band, rhs):
     for k in range(nb):
         i = 2 * k
         a, b, c, d = band[i, BW], band[i, BW + 1], band[i + 1, BW - 1], band[i + 1, BW]
-        det = a * d - b * c
-        p00, p01, p10, p11 = d / det, -b / det, -c / det, a / det
+        inv = 1.0 / (a * d - b * c)
+        p00, p01, p10, p11 = d * inv, -b * inv, -c * inv, a * inv
         r0, r1 = rhs[i], rhs[i + 1]
         x0, x1 = p00 * r0 + p01 * r1, p10 * r0 + p11 * r1
         rhs[i], rhs[i + 1] = x0, x1

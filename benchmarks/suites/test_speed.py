@@ -138,7 +138,7 @@ CHEAPEST = (("S0", 1e-3, 1.5), ("S0", 1e-4, 4.0), ("L0", 1e-4, 4.0))
 def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
     """The cheapest run the frontier search of ``qrbench bench`` found within each target
     (over every solver, grid, step and option it searched; ``search.csv`` of the results
-    folder), timed again here in turn with the yardstick: 5 revolutions, minimum of 15
+    folder), timed again here in turn with the yardstick: 5 revolutions, minimum of 31
     solves, against the yardstick's whole run (62 832 steps)."""
     path = _results_folder() / "search.csv"
     if not path.exists():
@@ -161,7 +161,7 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
             return s.solve(mech, grid, dt, 5 * mech.period, sample_dt=sample_dt)
 
         solve()  # compile, tables
-        cpu, ys, _ = _in_turn(solve, yardstick, 15)
+        cpu, ys, _ = _in_turn(solve, yardstick, 31)
         whole = ys * YARDSTICK_STEPS
         info[f"{case} {target:g}"] = {"solver": best["solver"], "grid": best["grid"],
                                       "dt": best["dt"], "options": best["options"],
