@@ -119,6 +119,13 @@ class Solver(ABC):
     search_options: ClassVar[dict[str, tuple]] = {}
     search_max: ClassVar[int | None] = None
     depends_on: ClassVar[tuple[str, ...]] = ()
+    models_damping: ClassVar[bool] = False  # structural damping (Mechanism eta, c) modelled
+
+    def check_model(self, mech: Mechanism) -> None:
+        """Refuse a mechanism this method would not model faithfully (damping it ignores)."""
+        if mech.damped and not self.models_damping:
+            raise SolverError(f"{self.name} does not model structural damping (eta = {mech.eta:g}"
+                              f", c = {mech.c:g}); use a solver that does, or set both to 0")
 
     def __init__(self, **options):
         unknown = sorted(set(options) - set(self.options))
@@ -255,6 +262,7 @@ class Solver(ABC):
         ``interruptible`` runs the time loop in a worker thread, so that Ctrl-C ends it
         within a moment with the samples so far (status ``interrupted``)."""
         grid = self.parse_grid(grid)
+        self.check_model(mech)
         if not (math.isfinite(dt) and dt > 0.0):
             raise SolverError(f"dt: must be a positive finite number, got {dt!r}")
         if not (math.isfinite(t_end) and t_end > 0.0):

@@ -48,6 +48,7 @@ def period_map(solver: Solver, mech: Mechanism, grid, steps: int, scale: float =
         raise SolverError(f"floquet: {solver.name} has no period map (use galerkin or fem)")
     if mech.theta_dot <= 0.0:
         raise SolverError("floquet: theta_dot must be > 0 (the coefficients' period)")
+    solver.check_model(mech)
     dt = mech.period / steps
     size = solver.state_size(grid)
     z_p, _, diverged = solver.advance(mech, grid, dt, steps, np.zeros(size), **advance_options)

@@ -60,19 +60,22 @@ def quadrature(mech: Mechanism, x1: float):
 
 
 def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.ndarray]:
-    """Omega^2, G, H, a, y, y1 at one joint position (see the module docstring)."""
+    """Omega^2, G, H, a, y, y1 and Gamma at one joint position (see the module
+    docstring)."""
     x, w = quadrature(mech, x1)
     m0 = reference_mass(mech)
-    omega, Y = modes(mech, x1, count, x, w, m0)
+    omega, Y, Yxx = modes(mech, x1, count, x, w, m0, curvature=True)
     h = DX1 * mech.L
     # the shapes at x1 +- h, evaluated at the same physical points x, normalized with the
     # quadrature of their own regions
     def shifted(x1s):
         xs, ws = quadrature(mech, x1s)
-        _, Ys = modes(mech, x1s, count, np.r_[xs, x], np.r_[ws, np.zeros(x.size)], m0)
-        return Ys[:, xs.size :]
+        _, Ys, Ysxx = modes(mech, x1s, count, np.r_[xs, x], np.r_[ws, np.zeros(x.size)], m0,
+                            curvature=True)  # fmt: skip
+        return Ys[:, xs.size :], Ysxx[:, xs.size :]
 
-    dY = (shifted(x1 + h) - shifted(x1 - h)) / (2.0 * h)
+    (Yp, Yp_xx), (Ym, Ym_xx) = shifted(x1 + h), shifted(x1 - h)
+    dY, dYxx = (Yp - Ym) / (2.0 * h), (Yp_xx - Ym_xx) / (2.0 * h)
     rw = mech.rhoA * w
     return {
         "Omega2": omega**2,
@@ -81,10 +84,11 @@ def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.nda
         "a": Y @ (rw * x),
         "y": Y[:, -1],
         "y1": dY[:, -1],
+        "Gamma": (Yxx * mech.EI * w) @ dYxx.T,
     }
 
 
-NAMES = ("Omega2", "G", "H", "a", "y", "y1")
+NAMES = ("Omega2", "G", "H", "a", "y", "y1", "Gamma")
 
 
 class ModalTable:
@@ -110,7 +114,7 @@ class ModalTable:
         values = self.spline(x1)
         out, i, n = {}, 0, self.count
         for k in NAMES:
-            size = n * n if k in ("G", "H") else n
+            size = n * n if k in ("G", "H", "Gamma") else n
             out[k] = values[i : i + size].reshape((n, n) if size == n * n else n)
             i += size
         return out
@@ -128,15 +132,18 @@ def _interp(coef, lo, dx, x1, val, der):
 
 
 @numba.njit(**JIT)
-def _system(n, m0, val, der, fr, h1, h2, qd, q, S, r):
+def _system(n, m0, damp, val, der, fr, h1, h2, qd, q, S, r):
     """S = M + h1 D + h2 K and r = f - D qd - K q at one frame, entry by entry (M, D, K and
-    f of the module docstring; h1 = h/2, h2 = h^2/4 for a Newmark step h, 0 and 0 for the
-    mass matrix and the equilibrium residual)."""
+    f of the module docstring, with the damping ``damp`` = (c / rhoA, eta); h1 = h/2,
+    h2 = h^2/4 for a Newmark step h, 0 and 0 for the mass matrix and the equilibrium
+    residual)."""
+    cr, eta = damp
     x1_t, x1_tt, phi_t, phi_tt = fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     Mt, Ct, Kt, Pt = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
     oG, oH = n, n + n * n
     oa, oy = n + 2 * n * n, 2 * n + 2 * n * n
     oy1 = oy + n
+    oGam = oy1 + n
     for i in range(n):
         yi = val[oy + i]
         ri = -phi_tt * val[oa + i] - Pt * yi
@@ -153,9 +160,13 @@ def _system(n, m0, val, der, fr, h1, h2, qd, q, S, r):
                 + x1_t * x1_t * (dG - H)
                 + yi * (Mt * (x1_tt * y1j + x1_t * x1_t * dy1j) + Ct * x1_t * y1j + Kt * yj)
             )
+            # external c v_t over the rod, and Kelvin-Voigt eta EI v_txx (with the modes' rate)
+            d -= cr * m0 * yi * yj
+            k += x1_t * (cr * G + eta * val[oGam + i * n + j])
             if i == j:
                 m += 1.0
                 k += val[i] - phi_t * phi_t
+                d += cr + eta * val[i]
             S[i, j] = m + h1 * d + h2 * k
             ri -= d * qd[j] + k * q[j]
         r[i] = ri
@@ -193,11 +204,11 @@ def lu_solve(A, b):
 
 
 @numba.njit(**JIT)
-def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip, snap_steps,
-            out_q, frozen_x1, v_bound, peak, stop):  # fmt: skip
+def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip,
+            snap_steps, out_q, frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
     from the modal state (q, qd) at theta = 0, updated in place (``m0``: the modes'
-    reference tip mass); tip samples at
+    reference tip mass; ``damp``: (c / rhoA, eta)); tip samples at
     ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint
     there with every rate and the tip load zero (for frequency checks). The run diverges
     when |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any modal coordinate
@@ -216,7 +227,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
 
     fr = frame_at(0.0)
     _interp(coef, lo, dx, fr[X1], val, der)
-    _system(n, m0, val, der, fr, 0.0, 0.0, qd, q, S, acc)
+    _system(n, m0, damp, val, der, fr, 0.0, 0.0, qd, q, S, acc)
     lu_solve(S, acc)
     s_i, p_i = 0, 0
     if sample_steps.size and sample_steps[0] == 0:
@@ -237,7 +248,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
             fr = frame_at((j + end) * dt)
             _interp(coef, lo, dx, fr[X1], val, der)
             predict(q, qd, acc, h, qp, qdp)
-            _system(n, m0, val, der, fr, 0.5 * h, 0.25 * h * h, qdp, qp, S, acc)
+            _system(n, m0, damp, val, der, fr, 0.5 * h, 0.25 * h * h, qdp, qp, S, acc)
             lu_solve(S, acc)
             correct(qp, qdp, acc, h, q, qd)
         tip = 0.0
@@ -258,6 +269,11 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     return n_steps, False
 
 
+def damping(mech: Mechanism) -> tuple[float, float]:
+    """(c / rhoA [1/s], eta [s]): the rod's damping as the modal equations use it."""
+    return mech.c / mech.rhoA, mech.eta
+
+
 class ModalGalerkin(Solver):
     """Time-dependent overhanging-beam modes; grid spec ``N`` (number of modes)."""
 
@@ -272,6 +288,7 @@ class ModalGalerkin(Solver):
     snapshot_points = 101
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}
+    models_damping = True
 
     def __init__(self, **options):
         super().__init__(**options)
@@ -308,9 +325,9 @@ class ModalGalerkin(Solver):
         q, qd = state[:n].copy(), state[n:].copy()
         steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
         tip = np.full(steps.size, np.nan)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
-                                 dt, self.ends,
-                                 n_steps, q, qd, steps, tip, np.zeros(0, np.int64),
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, damping(mech),
+                                 kin_params(mech), dt, self.ends, n_steps, q, qd, steps, tip,
+                                 np.zeros(0, np.int64),
                                  np.zeros((0, n)), frozen_x1, self.divergence_bound(mech),
                                  np.zeros(1), STOP)  # fmt: skip
         return np.r_[q, qd], tip, diverged
@@ -324,9 +341,9 @@ class ModalGalerkin(Solver):
         out_tip = np.full(sample_steps.size, np.nan)
         out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
         peak = np.zeros(1)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
-                                 dt, self.ends,
-                                 n_steps, np.zeros(n), np.zeros(n), sample_steps, out_tip,
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, damping(mech),
+                                 kin_params(mech), dt, self.ends, n_steps, np.zeros(n),
+                                 np.zeros(n), sample_steps, out_tip,
                                  snap_steps, out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
         out_x = np.tile(x, (snap_steps.size, 1))

@@ -38,6 +38,10 @@ class Mechanism:
     m_C: float = 0.0  # mass of the slider C
     F: float = 0.0  # load on the slider C, eq. (10)
     theta_dot: float = 100.0  # constant crank speed [rad/s]
+    # structural damping, none in the paper: Kelvin-Voigt EI (v_xxxx + eta v_txxxx) with the
+    # retardation time eta [s], and external viscous c v_t with c [mass/(length s)]
+    eta: float = 0.0
+    c: float = 0.0
     units: str = "SI"
     name: str = ""
 
@@ -58,7 +62,7 @@ class Mechanism:
         for name in ("L", "H", "r", "D", "EI", "rhoA"):
             if getattr(self, name) <= 0.0:
                 raise MechanismError(f"{name}: must be > 0, got {getattr(self, name)!r}")
-        for name in ("m_BC", "m_C"):
+        for name in ("m_BC", "m_C", "eta", "c"):
             if getattr(self, name) < 0.0:
                 raise MechanismError(f"{name}: must be >= 0, got {getattr(self, name)!r}")
         if self.theta_dot < 0.0:
@@ -83,6 +87,11 @@ class Mechanism:
     def length_unit(self) -> str:
         """The unit of lengths and deflections in this case."""
         return {"SI": "m", "in-lbf-s": "in"}[self.units]
+
+    @property
+    def damped(self) -> bool:
+        """Whether the rod carries structural damping (eta or c nonzero)."""
+        return self.eta > 0.0 or self.c > 0.0
 
     @property
     def a(self) -> float:

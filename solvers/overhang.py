@@ -65,16 +65,18 @@ def frequencies(mech: Mechanism, x1: float, count: int = 4, tip_mass: float = 0.
 
 
 def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.ndarray,
-          tip_mass: float = 0.0):  # fmt: skip
+          tip_mass: float = 0.0, curvature: bool = False):  # fmt: skip
     """(omega [rad/s], Y) of the overhanging beam with a point mass ``tip_mass`` [mass] at L
     (0: the free tip): Y[i] is mode i at the points x, scaled so that
     sum(weights * rhoA * Y_i^2) + tip_mass Y_i(L)^2 = 1 (``weights`` a quadrature over
     [0, L]) and signed so that its slope at O is positive. With a mass the modes carry the
-    tip shear, EI Y_i'''(L) = -omega_i^2 tip_mass Y_i(L)."""
+    tip shear, EI Y_i'''(L) = -omega_i^2 tip_mass Y_i(L). ``curvature``: also Y_xx at x,
+    (omega, Y, Y_xx)."""
     beta = _roots(mech, x1, count, tip_mass)
     b = mech.L - x1
     x = np.asarray(x, dtype=float)
     Y = np.zeros((count, x.size))
+    Yxx = np.zeros((count, x.size))
     left = x <= x1
     s = x[~left] - x1
     for i, bt in enumerate(beta):
@@ -87,11 +89,18 @@ def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.nda
                 D * np.sinh(bt * s) + E * (np.cos(bt * s) - np.cosh(bt * s))
             ) / np.cosh(bt * b)
 
-        Y[i, left] = A * np.sin(bt * x[left]) + B * np.sinh(bt * x[left]) / np.cosh(bt * x1)
+        xl = x[left]
+        Y[i, left] = A * np.sin(bt * xl) + B * np.sinh(bt * xl) / np.cosh(bt * x1)
         Y[i, ~left] = right(s)
+        Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * np.sinh(bt * xl) / np.cosh(bt * x1))
+        Yxx[i, ~left] = bt**2 * (-C * np.sin(bt * s) + (
+            D * np.sinh(bt * s) - E * (np.cos(bt * s) + np.cosh(bt * s))) / np.cosh(bt * b))
         norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * right(b) ** 2)
-        Y[i] *= np.sign(A + B / np.cosh(bt * x1)) / norm
-    return mech.a * beta**2, Y
+        scale = np.sign(A + B / np.cosh(bt * x1)) / norm
+        Y[i] *= scale
+        Yxx[i] *= scale
+    omega = mech.a * beta**2
+    return (omega, Y, Yxx) if curvature else (omega, Y)
 
 
 def quasi_static(

@@ -48,9 +48,10 @@ def test_tables_interpolate_to_tolerance(request, case):
     mech = request.getfixturevalue(case)
     tab = galerkin.ModalTable(mech, 4)
     mids = 0.5 * (tab.knots[:-1] + tab.knots[1:])
-    # H and y1 are built from the x1-rates of the modes and vary fastest; they only enter
+    # H, y1 and Gamma are built from the x1-rates of the modes and vary fastest; they only enter
     # multiplied by x1_t, so they get a looser bound
-    tol = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2e-4}
+    tol = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2e-4,
+           "Gamma": 2e-4}
     for x1 in mids[:: max(1, mids.size // 6)]:
         direct, interp = galerkin.modal_quantities(mech, x1, 4), tab.at(x1)
         for k in galerkin.NAMES:
