@@ -119,13 +119,17 @@ class Solver(ABC):
     search_options: ClassVar[dict[str, tuple]] = {}
     search_max: ClassVar[int | None] = None
     depends_on: ClassVar[tuple[str, ...]] = ()
-    models_damping: ClassVar[bool] = False  # structural damping (Mechanism eta, c) modelled
+    # the structural damping fields of Mechanism (eta, c) the method models
+    models_damping: ClassVar[tuple[str, ...]] = ()
 
     def check_model(self, mech: Mechanism) -> None:
         """Refuse a mechanism this method would not model faithfully (damping it ignores)."""
-        if mech.damped and not self.models_damping:
-            raise SolverError(f"{self.name} does not model structural damping (eta = {mech.eta:g}"
-                              f", c = {mech.c:g}); use a solver that does, or set both to 0")
+        for name in ("eta", "c"):
+            if getattr(mech, name) > 0.0 and name not in self.models_damping:
+                modelled = ", ".join(self.models_damping) or "none"
+                raise SolverError(f"{self.name} does not model structural damping {name} = "
+                                  f"{getattr(mech, name):g} (it models: {modelled}); use a "
+                                  f"solver that does, or set it to 0")
 
     def __init__(self, **options):
         unknown = sorted(set(options) - set(self.options))

@@ -68,10 +68,11 @@ def out_of_bounds(value, bound):
 
 
 def kin_params(mech) -> np.ndarray:
-    """The mechanism as the float vector ``frame`` reads."""
+    """The mechanism as the float vector the compiled loops read (``frame`` the first ten;
+    the damping eta, c last)."""
     return np.array(
         [mech.theta_dot, mech.r, mech.H, mech.L, mech.D, mech.EI, mech.rhoA,
-         mech.m_BC, mech.m_C, mech.F]
+         mech.m_BC, mech.m_C, mech.F, mech.eta, mech.c]
     )  # fmt: skip
 
 

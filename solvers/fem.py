@@ -99,7 +99,7 @@ def band_to_dense(band: np.ndarray) -> np.ndarray:
 
 @numba.njit(**JIT)
 def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t, phi_t,
-            phi_tt, wm, wd, wk, dpp, vpp, S, rhs, w):  # fmt: skip
+            phi_tt, cv, wm, wd, wk, dpp, vpp, S, rhs, w):  # fmt: skip
     """Write one region at the global offset ``off``: wm A + wd D + wk K into the band S
     (D = A_t + B - B^T, K = B_t - C + K_el) and b - a_t - D v - K d into rhs, with d, v
     the vectors ``dpp``, ``vpp`` padded by BW zeros at each end; the first ``shared`` rows
@@ -109,7 +109,9 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
     Entry (i, j) scales the constant integrals by s_i s_j with s_i = 1 for a value DOF and
     s for a slope DOF, and by the slope indicators d_i, d_j; so every coefficient depends
     on the class 2 d_i + d_j alone, and the four classes are formed once per call, into
-    the work array ``w`` (9, 4)."""
+    the work array ``w`` (9, 4). External damping ``cv`` [mass/(length s)] comes from the
+    Rayleigh function int cv v_t^2 / 2 with the material rate v_t: cv / rho times the
+    kinetic energy's A (into D) and B (into K)."""
     # no views of cst or w here: each view costs a reference count in the loop. Per class,
     # ss = s_i s_j and sd = s_i d_j take (1, 0), (s, 1), (s, 0), (s^2, s); with rs = rho s:
     # M: rs ss; D: (rho s_t ss + 2 rs s_t sd) A0 + rs g ss (B1 - B1^T);
@@ -133,6 +135,9 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
         w[6, c] = -kb2 * sd
         w[7, c] = -kc * ss
         w[8, c] = kk * ss
+        w[1, c] += cv * s * ss  # external damping: cv / rho (A into D, B into K)
+        w[4, c] += cv * s * s_t * sd
+        w[5, c] += cv * s * g * ss
     for i in range(nd):
         # entries outside the matrix are zero in every constant band and meet the padding
         # of d and v: no bounds to test; along a row the class alternates with o, so each
@@ -168,17 +173,17 @@ def assemble(c1, c2, n1, n2, kin, fr, wm, wd, wk, dpp, vpp, S, rhs, w):
     a step h; (1, 0, 0): the mass matrix) and rhs = f - D v - K d, with d and v padded by BW
     zeros at each end (``dpp``, ``vpp``); ``w``: a (9, 4) work array. Nothing of M, D, K
     is stored but this sum."""
-    L, EI, rhoA = kin[3], kin[5], kin[6]
+    L, EI, rhoA, cv = kin[3], kin[5], kin[6], kin[11]
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
     # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
     _region(c1, 0, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
             -(x1_tt * x1 - x1_t * x1_t) / (x1 * x1), 0.0, x1, 0.0, x1_t, phi_t, phi_tt,
-            wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
+            cv, wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
     # region 2: s = L - x1, xi_t = (xi - 1) x1_t/(L - x1), x = x1 + xi (L - x1)
     _region(c2, 2 * n1, 2, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
             (x1_tt * ell + x1_t * x1_t) / (ell * ell), x1, ell, x1_t, -x1_t, phi_t, phi_tt,
-            wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
+            cv, wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
     # the tip balance (13h): M v_tt + C v_t + K v + P joins the equation of v(L)
     tip = 2 * (n1 + n2)
     S[tip, BW] += wm * fr[TIP_M] + wd * fr[TIP_C] + wk * fr[TIP_K]
@@ -326,6 +331,9 @@ class MovingNodeFEM(Solver):
     min_grid = (1, 1)
     max_grid_default = 12
     search_max = 48
+    # external damping only: the material rate of the discrete curvature is not defined
+    # where element boundaries move (the Kelvin-Voigt term of the moving nodes diverged)
+    models_damping = ("c",)
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}
 

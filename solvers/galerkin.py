@@ -288,7 +288,7 @@ class ModalGalerkin(Solver):
     snapshot_points = 101
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}
-    models_damping = True
+    models_damping = ("eta", "c")
 
     def __init__(self, **options):
         super().__init__(**options)

@@ -89,11 +89,6 @@ class Mechanism:
         return {"SI": "m", "in-lbf-s": "in"}[self.units]
 
     @property
-    def damped(self) -> bool:
-        """Whether the rod carries structural damping (eta or c nonzero)."""
-        return self.eta > 0.0 or self.c > 0.0
-
-    @property
     def a(self) -> float:
         """sqrt(EI/rhoA) [length^2/s], the constant of eqs. (21) and (28)."""
         return math.sqrt(self.EI / self.rhoA)

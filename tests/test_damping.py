@@ -1,15 +1,18 @@
 """Structural damping (Mechanism eta, c: Kelvin-Voigt EI (v_xxxx + eta v_txxxx) and external
 c v_t): the free decay of each mode against zeta_k = eta omega_k / 2 + c / (2 rhoA omega_k),
-the Floquet map with damping, and one line for the methods that do not model it yet."""
+the Floquet map with damping, galerkin against fem, and one line for what a method does not
+model (fem: the Kelvin-Voigt term of moving nodes; the finite differences: both)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg as sl
 
 from qrbench.cli import main
-from qrbench.core import floquet
+from qrbench.core import fem, floquet
 from qrbench.core.base import SolverError, get
+from qrbench.core.signal import relative_errors
 
 ETA, C = 1e-5, 60.0  # about 1 % of critical on S0's first two modes
 
@@ -21,22 +24,53 @@ def decay_ratio(t, q, omega):
     return -slope / omega
 
 
+def frozen_modes(name, mech, n):
+    """(omega, mode shapes as states) of the frozen semi-discrete system, lowest first."""
+    if name == "galerkin":
+        omega = np.sqrt(get("galerkin")().table(mech, int(n)).at(mech.H)["Omega2"])
+        return omega, np.eye(int(n))
+    M, K = fem.frozen_matrices(mech, fem.MovingNodeFEM.parse_grid(n), mech.H)
+    w2, V = sl.eigh(K, M)
+    return np.sqrt(w2), V
+
+
 @pytest.mark.parametrize("mode", [0, 1])
-def test_galerkin_free_decay_is_the_closed_form(S0, mode):
-    mech = S0.with_(eta=ETA, c=C)
-    g = get("galerkin")(time_order=4)
-    n = 3
-    omega = np.sqrt(g.table(mech, n).at(mech.H)["Omega2"])[mode]
-    zeta = ETA * omega / 2 + C / (2 * mech.rhoA * omega)
+@pytest.mark.parametrize("name, grid, damping", [
+    ("galerkin", "3", {"eta": ETA, "c": C}), ("galerkin", "3", {"eta": ETA}),
+    ("fem", "6,4", {"c": C}),
+])  # fmt: skip
+def test_free_decay_is_the_closed_form(S0, name, grid, damping, mode):
+    mech = S0.with_(**damping)
+    omega, shapes = frozen_modes(name, mech, grid)
+    omega = omega[mode]
+    zeta = mech.eta * omega / 2 + mech.c / (2 * mech.rhoA * omega)
     dt = 2 * np.pi / omega / 200
     steps = round(30 * 2 * np.pi / omega / dt)  # 30 periods of the mode
-    state = np.zeros(2 * n)
-    state[mode] = 1e-4
+    state = np.r_[1e-4 * shapes[:, mode], np.zeros(shapes.shape[0])]
     samples = np.arange(steps + 1, dtype=np.int64)
-    _, tip, diverged = g.advance(mech, str(n), dt, steps, state, samples, frozen_x1=mech.H)
+    s = get(name)(time_order=4)
+    _, tip, diverged = s.advance(mech, grid, dt, steps, state, samples, frozen_x1=mech.H)
     found = decay_ratio(samples * dt, np.abs(tip), omega)
-    print(f"mode {mode + 1}: zeta {found:.5f} against {zeta:.5f}")
+    print(f"{name} {damping} mode {mode + 1}: zeta {found:.6f} against {zeta:.6f}")
     assert not diverged and abs(found / zeta - 1.0) < 0.01
+
+
+def test_galerkin_and_fem_agree_with_external_damping(S0):
+    """The moving basis' and the moving nodes' damping terms, against each other: as close
+    as without damping (about 1e-4 for these grids), while damping moves the response by
+    about 7 %."""
+    mech = S0.with_(c=C)
+    T = 5 * S0.period
+    runs = {(name, m.c): get(name)(time_order=4).solve(m, grid, 5e-6, T, samples=2001)
+            for name, grid in (("galerkin", "6"), ("fem", "8,6")) for m in (mech, S0)}
+
+    def err(a, b):
+        return relative_errors(a.t, a.v_tip, b.t, b.v_tip)[0]
+    damped = err(runs["galerkin", C], runs["fem", C])
+    plain = err(runs["galerkin", 0.0], runs["fem", 0.0])
+    moved = err(runs["galerkin", C], runs["galerkin", 0.0])
+    print(f"galerkin vs fem: {damped:.2e} damped, {plain:.2e} undamped; damping moves {moved:.3f}")
+    assert damped < 2 * plain and moved > 0.02
 
 
 def test_damping_makes_every_floquet_multiplier_decay_and_the_run_settle(S0):
@@ -56,13 +90,14 @@ def test_damping_makes_every_floquet_multiplier_decay_and_the_run_settle(S0):
     assert np.abs(tip - periodic).max() < 1e-3 * np.abs(periodic).max()
 
 
-@pytest.mark.parametrize("name, grid", [("fem", "3,3"), ("fdm-fixed", "36"),
-                                        ("fdm-variable", "14,14")])  # fmt: skip
-def test_methods_without_damping_refuse_it(S0, capsys, name, grid):
-    with pytest.raises(SolverError, match="does not model structural damping"):
-        get(name)().solve(S0.with_(c=C), grid, 5e-6, 0.01)
+@pytest.mark.parametrize("name, grid, field", [
+    ("fem", "3,3", "eta"), ("fdm-fixed", "36", "c"), ("fdm-variable", "14,14", "eta"),
+])  # fmt: skip
+def test_methods_refuse_the_damping_they_do_not_model(S0, capsys, name, grid, field):
+    with pytest.raises(SolverError, match=f"does not model structural damping {field}"):
+        get(name)().solve(S0.with_(**{field: 1e-5}), grid, 5e-6, 0.01)
     assert main(["run", "--case", "S0", "--solver", name, "--grid", grid, "--dt", "5e-6",
-                 "--set", f"eta={ETA}", "--revolutions", "0.1"]) == 2  # fmt: skip
+                 "--set", f"{field}=1e-5", "--revolutions", "0.1"]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "does not model structural damping" in err
 
