@@ -88,7 +88,20 @@ def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.nda
     }
 
 
-NAMES = ("Omega2", "G", "H", "a", "y", "y1", "Gamma")
+# the packed order of a table row: the two whose x1-derivative the equations use first
+NAMES = ("G", "y1", "Omega2", "H", "a", "y", "Gamma")
+
+
+@numba.njit(**JIT)
+def offsets(n):
+    """Where each of NAMES starts in a packed row for n modes (G, y1, Omega2, H, a, y,
+    Gamma); the first n^2 + n entries are those whose x1-derivative is needed."""
+    o_y1 = n * n
+    o_om = o_y1 + n
+    o_h = o_om + n
+    o_a = o_h + n * n
+    o_y = o_a + n
+    return 0, o_y1, o_om, o_h, o_a, o_y, o_y + n
 
 
 class ModalTable:
@@ -121,14 +134,16 @@ class ModalTable:
 
 
 @numba.njit(**JIT)
-def _interp(coef, lo, dx, x1, val, der):
-    """Value and x1-derivative of every packed spline at x1."""
+def _interp(coef, lo, dx, x1, n_val, n_der, val, der):
+    """The values at x1 of the first ``n_val`` packed splines, and the x1-derivatives of the
+    first ``n_der``."""
     i = min(max(int((x1 - lo) / dx), 0), coef.shape[1] - 1)
     u = x1 - (lo + i * dx)
-    for q in range(coef.shape[2]):
+    for q in range(n_val):
         c0, c1, c2, c3 = coef[0, i, q], coef[1, i, q], coef[2, i, q], coef[3, i, q]
         val[q] = ((c0 * u + c1) * u + c2) * u + c3
-        der[q] = (3.0 * c0 * u + 2.0 * c1) * u + c2
+        if q < n_der:
+            der[q] = (3.0 * c0 * u + 2.0 * c1) * u + c2
 
 
 @numba.njit(**JIT)
@@ -140,10 +155,8 @@ def _system(n, m0, damp, val, der, fr, h1, h2, qd, q, S, r):
     cr, eta = damp
     x1_t, x1_tt, phi_t, phi_tt = fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     Mt, Ct, Kt, Pt = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
-    oG, oH = n, n + n * n
-    oa, oy = n + 2 * n * n, 2 * n + 2 * n * n
-    oy1 = oy + n
-    oGam = oy1 + n
+    oG, oy1, oOm, oH, oa, oy, oGam = offsets(n)
+    damped = cr != 0.0 or eta != 0.0
     for i in range(n):
         yi = val[oy + i]
         ri = -phi_tt * val[oa + i] - Pt * yi
@@ -160,13 +173,14 @@ def _system(n, m0, damp, val, der, fr, h1, h2, qd, q, S, r):
                 + x1_t * x1_t * (dG - H)
                 + yi * (Mt * (x1_tt * y1j + x1_t * x1_t * dy1j) + Ct * x1_t * y1j + Kt * yj)
             )
-            # external c v_t over the rod, and Kelvin-Voigt eta EI v_txx (with the modes' rate)
-            d -= cr * m0 * yi * yj
-            k += x1_t * (cr * G + eta * val[oGam + i * n + j])
+            if damped:  # external c v_t, and Kelvin-Voigt eta EI v_txx with the modes' rate
+                d -= cr * m0 * yi * yj
+                k += x1_t * (cr * G + eta * val[oGam + i * n + j])
+                if i == j:
+                    d += cr + eta * val[oOm + i]
             if i == j:
                 m += 1.0
-                k += val[i] - phi_t * phi_t
-                d += cr + eta * val[i]
+                k += val[oOm + i] - phi_t * phi_t
             S[i, j] = m + h1 * d + h2 * k
             ri -= d * qd[j] + k * q[j]
         r[i] = ri
@@ -218,7 +232,9 @@ def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_ste
     val, der = np.zeros(Q), np.zeros(Q)
     S = np.zeros((n, n))
     acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
-    oy = 2 * n + 2 * n * n
+    oy, o_gamma = offsets(n)[5:]
+    n_der = n * n + n  # G and y1
+    n_val = Q if damp[0] != 0.0 or damp[1] != 0.0 else o_gamma  # Gamma only with damping
 
     def frame_at(t):
         if frozen_x1 > 0.0:
@@ -226,7 +242,7 @@ def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_ste
         return frame(t, kin)
 
     fr = frame_at(0.0)
-    _interp(coef, lo, dx, fr[X1], val, der)
+    _interp(coef, lo, dx, fr[X1], n_val, n_der, val, der)
     _system(n, m0, damp, val, der, fr, 0.0, 0.0, qd, q, S, acc)
     lu_solve(S, acc)
     s_i, p_i = 0, 0
@@ -246,7 +262,7 @@ def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_ste
             h = (end - prev) * dt
             prev = end
             fr = frame_at((j + end) * dt)
-            _interp(coef, lo, dx, fr[X1], val, der)
+            _interp(coef, lo, dx, fr[X1], n_val, n_der, val, der)
             predict(q, qd, acc, h, qp, qdp)
             _system(n, m0, damp, val, der, fr, 0.5 * h, 0.25 * h * h, qdp, qp, S, acc)
             lu_solve(S, acc)
@@ -312,7 +328,8 @@ class ModalGalerkin(Solver):
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Average acceleration: unconditionally stable for frozen coefficients, so dt is an
         accuracy choice; ``omega_max_dt`` says how coarsely the highest mode is resolved."""
-        w_max = math.sqrt(self.table(mech, grid[0]).flat[:, grid[0] - 1].max())
+        n = grid[0]
+        w_max = math.sqrt(self.table(mech, n).flat[:, offsets(n)[2] + n - 1].max())
         return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
 
     def advance(self, mech: Mechanism, grid, dt: float, n_steps: int, state: np.ndarray,
