@@ -50,6 +50,7 @@ from .matrix import (
     default_solvers,
     fixed_runs,
     normal_options,
+    options_from_text,
     search_spec,
 )
 from .search import FrontierSearch, Point
@@ -387,8 +388,8 @@ def still_valid(frame: pd.DataFrame) -> pd.Series:
     for row in frame.itertuples():
         try:
             case = bench_case(row.case_source)
-            opts = tuple(tuple(p.split("=", 1)) for p in row.options.split(",") if p)
-            run = Run(case.label, row.solver, row.grid, float(row.dt), opts)
+            run = Run(case.label, row.solver, row.grid, float(row.dt),
+                      options_from_text(row.options))
             ok.append(run_key(case, run) == row.key and row.error_key == error_key(case))
         except (SolverError, ValueError, OSError):
             ok.append(False)

@@ -70,6 +70,11 @@ def normal_options(options: dict) -> tuple[tuple[str, str], ...]:
     return tuple(sorted((str(k), _option_text(v)) for k, v in options.items()))
 
 
+def options_from_text(text: str) -> tuple[tuple[str, str], ...]:
+    """'time_order=4' (``Run.options_text``, the rows' options column) -> the options."""
+    return normal_options(dict(p.split("=", 1) for p in text.split(",") if p))
+
+
 def parse_run(text: str) -> Run:
     """'S0 fdm-fixed 36 5e-6 strict_geometry=true' -> Run."""
     parts = text.split()

@@ -33,6 +33,7 @@ from .core.base import SolverError
 from .core.mechanism import Mechanism
 from .core.progress import Progress
 from .core.signal import spectrum
+from .harness import solver_for
 from .io import atomic_write, atomic_write_table
 
 PEAKS = 3  # dominant spectral peaks recorded per point
@@ -87,16 +88,21 @@ def point_key(point: dict[str, float]) -> str:
 
 
 SAMPLES_PER_REV = 2000  # tip samples per crank revolution of each point
-def study_of(case: str, solver: str, grid: str, dt: float, revolutions: float,
-             params: list[str]) -> dict:  # fmt: skip
-    """The identity of a sweep, in every row: what determines each of them."""
+def _study(case: str, solver: str, grid: str, params: list[str], **settings) -> dict:
+    """A study's identity, in every row: the case's values, the solver and its code, the
+    grid, the swept fields and the study's own ``settings``."""
     from .identity import case_digest, code_digest
 
     return {"case_digest": case_digest(load_case(case)), "solver": solver,
-            "code_digest": code_digest(solver), "grid": grid, "dt": float(dt),
-            "revolutions": float(revolutions),
-            "swept": ",".join(sorted(parse_param(p)[0] for p in params)),
-            "samples_per_rev": SAMPLES_PER_REV}  # fmt: skip
+            "code_digest": code_digest(solver), "grid": grid,
+            "swept": ",".join(sorted(parse_param(p)[0] for p in params)), **settings}
+
+
+def study_of(case: str, solver: str, grid: str, dt: float, revolutions: float,
+             params: list[str]) -> dict:  # fmt: skip
+    """The identity of a sweep: ``_study`` with its step, length and sampling."""
+    return _study(case, solver, grid, params, dt=float(dt), revolutions=float(revolutions),
+                  samples_per_rev=SAMPLES_PER_REV)
 
 
 def _difference(done: pd.DataFrame, study: dict) -> str | None:
@@ -110,17 +116,6 @@ def _difference(done: pd.DataFrame, study: dict) -> str | None:
     return None
 
 
-_SOLVERS: dict[str, base.Solver] = {}  # one instance per solver in each worker process
-
-
-def _solver(name: str) -> base.Solver:
-    """The worker's instance of ``name``: its tables are built and its loop compiled once
-    per worker, not once per point."""
-    if name not in _SOLVERS:
-        _SOLVERS[name] = base.get(name)()
-    return _SOLVERS[name]
-
-
 def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
               point: dict[str, float], study: dict | None = None) -> dict:  # fmt: skip
     """One simulation; every outcome, a failure included, is a row (with the seconds of
@@ -132,7 +127,7 @@ def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
     try:
         mech = load_case(case).with_(**point)
         row.update(units=mech.units, length_unit=mech.length_unit)
-        s = _solver(solver)
+        s = solver_for(solver, ())  # the worker's instance: tables and compilation once
         T = mech.period
         sol = s.solve(mech, grid, dt, revolutions * T,
                       samples=int(SAMPLES_PER_REV * revolutions) + 1)  # fmt: skip
@@ -293,20 +288,15 @@ def default_steps(solver, mech: Mechanism, grid) -> int:
 
 def floquet_study_of(case: str, solver: str, grid: str, params: list[str],
                      steps: int | None) -> dict:  # fmt: skip
-    """The identity of a Floquet study, as ``study_of`` for a sweep."""
-    from .identity import case_digest, code_digest
-
-    return {"case_digest": case_digest(load_case(case)), "solver": solver,
-            "code_digest": code_digest(solver), "grid": grid,
-            "steps": "default" if steps is None else int(steps),
-            "swept": ",".join(sorted(parse_param(p)[0] for p in params))}  # fmt: skip
+    """The identity of a Floquet study: ``_study`` with its steps per period."""
+    return _study(case, solver, grid, params, steps="default" if steps is None else int(steps))
 
 
 def floquet_point(case: str, solver: str, grid: str, steps: int | None, point: dict,
                   study: dict) -> dict:  # fmt: skip
     """Spectral radius and periodic-response amplitude at one parameter point; a failure is
     a row with its reason."""
-    s = _solver(solver)
+    s = solver_for(solver, ())  # the worker's instance: tables and compilation once
     mech = load_case(case).with_(**point)
     n = steps or default_steps(s, mech, grid)
     row = {"key": point_key(point), **point, "case": mech.name or case, "solver": solver,

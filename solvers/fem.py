@@ -117,11 +117,13 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
     # M: rs ss; D: (rho s_t ss + 2 rs s_t sd) A0 + rs g ss (B1 - B1^T);
     # K: (sd (rho s_t^2 + rs s_tt) - rs phi_t^2 ss) A0 + (ss (rho s_t g + rs g_t)
     #    + rs g s_t sd) B1 - rs g s_t sd B1^T - rs g^2 ss C2 + EI / s^3 ss K4
-    rs = rho * s
-    da1, da2 = rho * s_t, 2.0 * rs * s_t
+    # external damping adds cv / rho times A to D and times B to K: cv s to da1, cv s s_t to
+    # ka1 and cv s g to kb1
+    rs, cs = rho * s, cv * s
+    da1, da2 = rho * s_t + cs, 2.0 * rs * s_t
     db = rs * g
-    ka1, ka2 = rho * s_t * s_t + rs * s_tt, rs * phi_t * phi_t
-    kb1, kb2 = rho * s_t * g + rs * g_t, rs * g * s_t
+    ka1, ka2 = rho * s_t * s_t + rs * s_tt + cs * s_t, rs * phi_t * phi_t
+    kb1, kb2 = rho * s_t * g + rs * g_t + cs * g, rs * g * s_t
     kc, kk = rs * g * g, EI / s**3
     for c in range(4):
         ss = (1.0, s, s, s * s)[c]
@@ -135,9 +137,6 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
         w[6, c] = -kb2 * sd
         w[7, c] = -kc * ss
         w[8, c] = kk * ss
-        w[1, c] += cv * s * ss  # external damping: cv / rho (A into D, B into K)
-        w[4, c] += cv * s * s_t * sd
-        w[5, c] += cv * s * g * ss
     for i in range(nd):
         # entries outside the matrix are zero in every constant band and meet the padding
         # of d and v: no bounds to test; along a row the class alternates with o, so each
@@ -405,9 +404,8 @@ class MovingNodeFEM(Solver):
 @functools.lru_cache(maxsize=64)
 def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     """Both regions' constant integrals (made once per grid and shared: not to be written)
-    for the loop, as (nd, 2 BW + 1, 9) arrays: at each
-    band entry the values of A0, B1, B1^T, C2 and K4 side by side, then the four vectors
-    f0, f1, e1, e2 in column 0."""
+    for the loop, as (nd, 2 BW + 1, 9) arrays: at each band entry the values of A0, B1,
+    B1^T, C2 and K4 side by side, then the four vectors f0, f1, e1, e2 in column 0."""
     out = []
     for n, xi0 in ((n1, 0.0), (n2, 1.0)):
         A0, B1, C2, K4, f0, f1, e1, e2 = region_integrals(n, xi0)

@@ -92,9 +92,11 @@ def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.nda
         xl = x[left]
         Y[i, left] = A * np.sin(bt * xl) + B * np.sinh(bt * xl) / np.cosh(bt * x1)
         Y[i, ~left] = right(s)
-        Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * np.sinh(bt * xl) / np.cosh(bt * x1))
-        Yxx[i, ~left] = bt**2 * (-C * np.sin(bt * s) + (
-            D * np.sinh(bt * s) - E * (np.cos(bt * s) + np.cosh(bt * s))) / np.cosh(bt * b))
+        if curvature:
+            Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * np.sinh(bt * xl)
+                                    / np.cosh(bt * x1))  # fmt: skip
+            Yxx[i, ~left] = bt**2 * (-C * np.sin(bt * s) + (
+                D * np.sinh(bt * s) - E * (np.cos(bt * s) + np.cosh(bt * s))) / np.cosh(bt * b))
         norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * right(b) ** 2)
         scale = np.sign(A + B / np.cosh(bt * x1)) / norm
         Y[i] *= scale

@@ -18,6 +18,8 @@ import pytest
 
 from qrbench.cases import load_case
 from qrbench.core import base
+from qrbench.harness import solver_for
+from qrbench.matrix import options_from_text
 
 YARDSTICK_STEPS = 62_832  # five revolutions of S0 at 5e-6 s
 
@@ -152,8 +154,7 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
             lines.append(f"  {case} within {target:.2%}: no run found")
             continue
         best = rows.sort_values("cpu_s_min").iloc[0]
-        options = dict(kv.split("=") for kv in best["options"].split(",") if kv)
-        s = base.get(best["solver"])(**options)
+        s = solver_for(best["solver"], options_from_text(best["options"]))
         mech = load_case(case)
         dt, sample_dt = float(best["dt"]), float(best["sample_dt"])
 
