@@ -1,6 +1,13 @@
 """Pieces both finite-difference grids share: the kinematic frame of a step, the tip node
-with the corrected tip balance (13h), the divergence test, and the frozen-joint operator.
-The shared time loop is ``solvers.fd_march``.
+with the corrected tip balance (13h), the damping terms, the divergence test, and the
+frozen-joint operator. The shared time loop is ``solvers.fd_march``.
+
+Damping (docs/MODEL.md, sections 3 and 5) stays explicit: the Kelvin-Voigt term
+EI eta v_txxxx is eta/k times the backward difference of each node's stiffness term, and the
+external c v_t is c times the backward difference of v; each grid adds them in a pass of its
+own after the undamped step (``with_damping``: a branch in the step's loop costs it a third
+of its speed), keeping each level's stiffness terms in the scratch entries of the next
+level's array. The price is a stricter step limit (``solvers.stability.damped_mu_limit``).
 """
 
 from __future__ import annotations
@@ -14,6 +21,8 @@ from .tip import tip_coefficients
 
 # indices into the frame tuple returned by ``frame``
 X1, X1_T, X1_TT, PHI_T, PHI_TT, TIP_M, TIP_C, TIP_K, TIP_P = range(9)
+# indices of the damping eta [s] and c [mass/(length s)] in ``kin_params``
+ETA, C_EXT = 10, 11
 
 
 @numba.njit(**JIT)
@@ -42,6 +51,19 @@ def frame_sc(s, c, kin):
 
 
 @numba.njit(**JIT)
+def damping_coefficients(kin, k):
+    """(eta / k, k c / rhoA) for a step of k [s]: the factors of the backward differences of
+    the stiffness term and of v (zeros for an undamped rod)."""
+    return kin[ETA] / k, k * kin[C_EXT] / kin[6]
+
+
+@numba.njit(**JIT)
+def d4(v, q):
+    """h^4 v'''' at index q: the five-point stencil of eq. (21a)."""
+    return v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
+
+
+@numba.njit(**JIT)
 def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
     """v(L) at the next level from the PDE at the tip node with ghost nodes from
     v''(L) = 0 and EI v'''(L) = M v_tt + C v_t + K v + P (see ``solvers.tip``).
@@ -49,7 +71,7 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
     With v''(L) = 0 and the shear ghost, the 5-point stencil at the tip reduces to
     2 (v_{m-2} - 2 v_{m-1} + v_m) / hp^4 + 2 v'''(L) / hp; the tip mass joins the half cell
     rhoA hp / 2, and v_t is the central difference, so the update stays explicit.
-    ``hp`` is the physical node spacing at the tip [length]."""
+    ``hp`` is the physical node spacing at the tip [length]. Damping: ``tip_damping``."""
     phi_t, phi_tt = fr[PHI_T], fr[PHI_TT]
     M, C, K, P = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
     inv_h = 1.0 / hp
@@ -59,6 +81,31 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
     c = C * inv_h * k
     rhs = rhoA * (-x_tip * phi_tt + phi_t**2 * v_m) - EI * d4_free - 2.0 * (K * v_m + P) * inv_h
     return (k * k * rhs + mu * (2.0 * v_m - v_prev) + c * v_prev) / (mu + c)
+
+
+@numba.njit(**JIT)
+def tip_damping(v_m2, v_m1, v_m, v_prev, hp, k, rhoA, EI, fr, eta_k, c_v, f_prev):
+    """(what damping adds to ``tip_step``'s v(L), the tip's stiffness term f). The balance
+    fixes the whole shear, so Kelvin-Voigt acts on the free part alone,
+    f = k^2 EI d4_free / rhoA, against the level before's ``f_prev``; external damping on
+    the half cell, with v_t backward as in the interior."""
+    inv_h = 1.0 / hp
+    f = k * k * EI / rhoA * 2.0 * (v_m2 - 2.0 * v_m1 + v_m) * inv_h**4
+    mu = rhoA + 2.0 * fr[TIP_M] * inv_h
+    c = fr[TIP_C] * inv_h * k
+    return -rhoA * (eta_k * (f - f_prev) + c_v * (v_m - v_prev)) / (mu + c), f
+
+
+def with_damping(step, damp):
+    """The step of a damped run: ``step``, then ``damp``'s backward-differenced damping
+    terms on the level it wrote (both with the step's signature)."""
+
+    @numba.njit(**{**JIT, "cache": False})  # a closure: numba cannot cache it
+    def damped_step(v, vp, vn, ipar, kin, k, fr, fr_next):
+        step(v, vp, vn, ipar, kin, k, fr, fr_next)
+        damp(v, vp, vn, ipar, kin, k, fr, fr_next)
+
+    return damped_step
 
 
 @numba.njit(**JIT)

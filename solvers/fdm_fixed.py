@@ -35,11 +35,11 @@ import numba
 import numpy as np
 
 from .base import Raw, Solver, SolverError, Verdict
-from .fd import PHI_T, PHI_TT, X1, tip_step
+from .fd import PHI_T, PHI_TT, X1, d4, damping_coefficients, tip_damping, tip_step, with_damping
 from .fd_march import run_march
 from .jit import JIT
 from .mechanism import Mechanism
-from .stability import MU_LIMIT, geometry_ok, i_r, k_max_for_mu, mu_f
+from .stability import DAMPED, MU_LIMIT, damped_mu_limit, geometry_ok, i_r, k_max, mu_f
 
 # Hysteresis of the slave pair [cells]. Past the pair (p < 0 or p > 1) the joint stencils
 # extrapolate, and from about 0.033 cell out a mode localized at the joint (it decays over
@@ -123,7 +123,8 @@ def set_slaves(v, s, p, cubic):
 @numba.njit(**JIT)
 def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     """Eq. (21a) at the regular nodes, (A.1)-(A.2) beside the joint, the tip balance at L;
-    then the slaves (A.3)-(A.4) at level j+1. ``ipar`` = (N_f, s, strict), s updated here."""
+    then the slaves (A.3)-(A.4) at level j+1. ``ipar`` = (N_f, s, strict, s of this level,
+    s of the level before), s moved here, the last two kept for ``damp``."""
     N, s, strict = ipar[0], ipar[1], ipar[2] != 0
     L, EI, rhoA = kin[3], kin[5], kin[6]
     h = L / N
@@ -140,27 +141,67 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
         x += 1.0
         q = i + 1
         if i == s - 1:
-            d4 = d4_a
+            d4_i = d4_a
         elif i == s + 2:
-            d4 = d4_b
+            d4_i = d4_b
         elif i == s or i == s + 1:
             continue
-        else:
-            d4 = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
-        vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - c_4 * d4
+        else:  # ``fd.d4`` written out: the call is not inlined and costs a third of the speed
+            d4_i = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
+        vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - c_4 * d4_i
     vn[N + 1] = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr)
-    # slaves at level j+1: the printed scheme still uses p_j, the default p_{j+1}
+    ipar[3] = s
+    ipar[1] = next_slaves(vn, s, p, h, strict, fr_next)
+
+
+@numba.njit(**JIT)
+def next_slaves(vn, s, p, h, strict, fr_next):
+    """Write the slaves at level j+1 and return their pair: the printed scheme still uses
+    p_j (and moves the pair to floor(x1/h) at every step), the default p_{j+1} (and moves
+    the pair once the joint leaves it by more than BAND)."""
     if strict:
         set_slaves(vn, s, p, False)
-        s_next = int(math.floor(fr_next[X1] / h))
-    else:
-        p_next = fr_next[X1] / h - s
-        set_slaves(vn, s, p_next, True)
-        s_next = s
-        if p_next < -BAND or p_next > 1.0 + BAND:
-            s_next = int(math.floor(fr_next[X1] / h))
-            set_slaves(vn, s_next, fr_next[X1] / h - s_next, True)
-    ipar[1] = s_next
+        return int(math.floor(fr_next[X1] / h))
+    p_next = fr_next[X1] / h - s
+    set_slaves(vn, s, p_next, True)
+    if -BAND <= p_next <= 1.0 + BAND:
+        return s
+    # the node leaving the pair starts its equation of motion from these interpolated values
+    s_next = int(math.floor(fr_next[X1] / h))
+    set_slaves(vn, s_next, fr_next[X1] / h - s_next, True)
+    return s_next
+
+
+@numba.njit(**JIT)
+def damp(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """The damping terms (``solvers.fd``) on the level ``step`` just wrote, then its slaves
+    again: the stiffness term of each dynamic node of level j, stored at index N_f + 3 + node
+    of vn for the next step, against the one the array of level j holds. A node that was a
+    slave at level j-1 has none stored: it goes without the Kelvin-Voigt rate for one step."""
+    N, strict, s, s_prev = ipar[0], ipar[2] != 0, ipar[3], ipar[4]
+    ipar[4] = s
+    L, EI, rhoA = kin[3], kin[5], kin[6]
+    eta_k, c_v = damping_coefficients(kin, k)
+    scr = N + 3
+    h = L / N
+    c_4 = k * k * EI / (rhoA * h**4)
+    p = fr[X1] / h - s
+    d4_a, d4_b = joint_d4(v, s, p, strict)
+    for i in range(1, N):
+        if i == s or i == s + 1:
+            continue
+        q = i + 1
+        f = c_4 * (d4_a if i == s - 1 else d4_b if i == s + 2 else d4(v, q))
+        vn[scr + i] = f
+        f_prev = f if i == s_prev or i == s_prev + 1 else v[scr + i]
+        vn[q] -= eta_k * (f - f_prev) + c_v * (v[q] - vp[q])
+    dv, vn[scr + N] = tip_damping(v[N - 1], v[N], v[N + 1], vp[N + 1], h, k, rhoA, EI, fr,
+                                  eta_k, c_v, v[scr + N])  # fmt: skip
+    vn[N + 1] += dv
+    next_slaves(vn, s, p, h, strict, fr_next)
+
+
+damped_step = with_damping(step, damp)
 
 
 @numba.njit(**JIT)
@@ -171,9 +212,16 @@ def snapshot(v, x1, ipar, kin, x_row, v_row):
         v_row[i] = v[i + 1]
 
 
-def state_size(N_f: int) -> int:
-    """Nodes 0..N_f at 1..N_f+1, ghosts at 0 and N_f+2, then the two slave ratios."""
-    return N_f + 5
+def state_size(N_f: int, damped: bool = False) -> int:
+    """Nodes 0..N_f at 1..N_f+1, ghosts at 0 and N_f+2, in a damped run the scratch of
+    nodes 0..N_f at N_f+3..2 N_f+3 (``scratch``), then the two slave ratios. (Undamped runs
+    go without: the longer arrays alone cost the step a third of its speed.)"""
+    return 2 * N_f + 6 if damped else N_f + 5
+
+
+def scratch(N_f: int) -> slice:
+    """Where a level's array keeps the stiffness terms of the level before (``damp``)."""
+    return slice(N_f + 3, 2 * N_f + 4)
 
 
 def slave_range(mech: Mechanism, N_f: int) -> tuple[int, int]:
@@ -193,21 +241,25 @@ class FixedGrid(Solver):
     max_grid_default = 70
     search_max = 300
     options = {"strict_geometry": False}
+    models_damping = ("eta", "c")
 
     def size(self, grid) -> int:
         return grid[0] - 1  # interior nodes
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
-        """Eq. (28) mu_f < 0.5; eq. (29) in the paper's strict scheme; and room for the
-        joint stencils (nodes s-3 .. s+4 with s the slave pair) in either scheme."""
+        """Eq. (28) mu_f < 0.5 (less with damping, ``damped_mu_limit``); eq. (29) in the
+        paper's strict scheme; and room for the joint stencils (nodes s-3 .. s+4 with s the
+        slave pair) in either scheme."""
         (N,) = grid
         mu = mu_f(mech, N, dt)
+        limit = damped_mu_limit(mech, dt)
         geo = geometry_ok(mech, N)
         lo, hi = slave_range(mech, N)
         fits = lo >= 2 and hi <= N - 3
         violated = []
-        if mu >= MU_LIMIT:
-            violated.append(f"mu_f = {mu:.4f} >= {MU_LIMIT} (eq. 28)")
+        if mu >= limit:
+            note = DAMPED if limit < MU_LIMIT else ""
+            violated.append(f"mu_f = {mu:.4f} >= {limit:.4g} (eq. 28{note})")
         if self.opts["strict_geometry"] and not geo:
             violated.append(f"geometry constraint (29) fails: the joint reaches a node (i_r = "
                             f"{i_r(mech, N)})")  # fmt: skip
@@ -219,7 +271,7 @@ class FixedGrid(Solver):
             criteria={"mu_f": mu},
             checks={"geometry_ok": geo, "stencil_fits": fits},
             violated=tuple(violated),
-            dt_max=0.0 if structural else k_max_for_mu(mu, dt),
+            dt_max=0.0 if structural else k_max(mech, mech.L / N),
         )
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
@@ -228,10 +280,10 @@ class FixedGrid(Solver):
         if lo < 2 or hi > N - 3:
             raise SolverError(f"grid: N_f = {N} leaves no room for the joint stencils")
         x1_0 = mech.H + mech.r  # theta = 0
-        ipar = np.array(
-            [N, math.floor(x1_0 * N / mech.L), int(self.opts["strict_geometry"])], np.int64
-        )
+        s = math.floor(x1_0 * N / mech.L)
+        ipar = np.array([N, s, int(self.opts["strict_geometry"]), s, s], np.int64)
+        damped = mech.eta > 0.0 or mech.c > 0.0
         return run_march(
-            step, snapshot, state_size(N), N + 1, N + 1, ipar, mech, dt, n_steps, sample_steps,
-            snap_steps, v_bound,
+            damped_step if damped else step, snapshot, state_size(N, damped), N + 1, N + 1, ipar,
+            mech, dt, n_steps, sample_steps, snap_steps, v_bound,
         )  # fmt: skip

@@ -8,7 +8,9 @@ explicit. (Eq. (30) prints x1j^2 under the first convective term; (B.1) needs x1
 slip 7.) Slope and curvature continuity (13e, f) fix the two ghost values beside the joint.
 
 State layout, one array: region 1 nodes 0..n at 1..n+1 with ghosts u_{-1} at 0 and u_{n+1}
-at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} at n+m+5.
+at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} at n+m+5;
+then the scratch of a damped run (``damp``), each node's stiffness term at the level before:
+region 1 at n+m+6..2n+m+6, region 2 at 2n+m+7..2n+2m+7.
 """
 
 from __future__ import annotations
@@ -17,11 +19,22 @@ import numba
 import numpy as np
 
 from .base import Raw, Solver, Verdict
-from .fd import PHI_T, PHI_TT, X1, X1_T, X1_TT, tip_step
+from .fd import (
+    PHI_T,
+    PHI_TT,
+    X1,
+    X1_T,
+    X1_TT,
+    d4,
+    damping_coefficients,
+    tip_damping,
+    tip_step,
+    with_damping,
+)
 from .fd_march import run_march
 from .jit import JIT
 from .mechanism import Mechanism
-from .stability import MU_LIMIT, k_max_for_mu, mu_v1, mu_v2
+from .stability import DAMPED, MU_LIMIT, damped_mu_limit, k_max, mu_v1, mu_v2
 
 
 @numba.njit(**JIT)
@@ -125,6 +138,64 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
 
 
 @numba.njit(**JIT)
+def slope(q, base, i, lo, hi):
+    """Twice the xi-derivative, in units of 1/h, of the stored terms q[base + lo .. base + hi]
+    at node i: central inside, second-order one-sided at the ends (first order or zero on the
+    smallest regions)."""
+    if lo < i < hi:
+        return q[base + i + 1] - q[base + i - 1]
+    d = 1 if i == lo else -1  # one-sided, into the region
+    if lo <= i + 2 * d <= hi:
+        return -d * (3.0 * q[base + i] - 4.0 * q[base + i + d] + q[base + i + 2 * d])
+    if lo <= i + d <= hi:
+        return 2.0 * d * (q[base + i + d] - q[base + i])
+    return 0.0
+
+
+@numba.njit(**JIT)
+def damp(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """The damping terms (``solvers.fd``) on the level ``step`` just wrote, with the material
+    rate at fixed x (v_t|x = v_t|xi + xi_t v_xi, xi_t = -xi x1_t/x1 in region 1 and
+    (1 - xi2) x1_t/(L - x1) in region 2): c v_t|x takes v_xi central; the Kelvin-Voigt term
+    eta (v_xxxx)_t|x takes the stiffness terms q of level j, stored in vn's scratch for the
+    next step, against those the array of level j holds, and their xi-derivative (``slope``;
+    region 1 from q(0) = 0, the scratch of node 0 that stays zero; region 2 short of the tip,
+    whose term is its own)."""
+    n, m = ipar[0], ipar[1]
+    L, EI, rhoA = kin[3], kin[5], kin[6]
+    eta_k, c_v = damping_coefficients(kin, k)
+    eta = eta_k * k
+    x1, x1_t = fr[X1], fr[X1_T]
+    ell = L - x1
+    o = n + 4
+    sc1, sc2 = n + m + 6, 2 * n + m + 7  # scratch of node 0 of each region
+    kk_aa = k * k * EI / rhoA
+    c4_1, c4_2 = kk_aa * (n / x1) ** 4, kk_aa * (m / ell) ** 4
+    for i in range(1, n):
+        vn[sc1 + i] = c4_1 * d4(v, i + 1)
+    for i in range(1, m):
+        vn[sc2 + i] = c4_2 * d4(v, o + i)
+    u1, u2 = x1_t / x1, x1_t / ell
+    for i in range(1, n):
+        q = i + 1
+        convective = k * c_v * (v[q + 1] - v[q - 1]) + eta * slope(vn, sc1, i, 0, n - 1)
+        vn[q] -= (eta_k * (vn[sc1 + i] - v[sc1 + i]) + c_v * (v[q] - vp[q])
+                  - 0.5 * i * u1 * convective)  # fmt: skip
+    for i in range(1, m):
+        q = o + i
+        convective = k * c_v * (v[q + 1] - v[q - 1]) + eta * slope(vn, sc2, i, 1, m - 1)
+        vn[q] -= (eta_k * (vn[sc2 + i] - v[sc2 + i]) + c_v * (v[q] - vp[q])
+                  + 0.5 * (i - m) * u2 * convective)  # fmt: skip
+    q = o + m
+    dv, vn[sc2 + m] = tip_damping(v[q - 2], v[q - 1], v[q], vp[q], ell / m, k, rhoA, EI, fr,
+                                  eta_k, c_v, v[sc2 + m])  # fmt: skip
+    vn[q] += dv
+
+
+damped_step = with_damping(step, damp)
+
+
+@numba.njit(**JIT)
 def snapshot(v, x1, ipar, kin, x_row, v_row):
     n, m = ipar[0], ipar[1]
     ell = kin[3] - x1
@@ -136,9 +207,11 @@ def snapshot(v, x1, ipar, kin, x_row, v_row):
         v_row[n + i] = v[n + 4 + i]
 
 
-def layout(n: int, m: int) -> tuple[int, int, np.ndarray]:
-    """(array size, index of v(L), indices of the unknowns) of the state array."""
-    size = n + m + 6
+def layout(n: int, m: int, damped: bool = False) -> tuple[int, int, np.ndarray]:
+    """(array size, index of v(L), indices of the unknowns) of the state array; a damped
+    run's has the scratch from n + m + 6 on. (Undamped runs go without: the longer arrays
+    alone cost the step a third of its speed.)"""
+    size = 2 * (n + m) + 8 if damped else n + m + 6
     unknowns = np.r_[np.arange(2, n + 1), np.arange(n + 5, n + m + 5)]
     return size, n + m + 4, unknowns
 
@@ -152,6 +225,7 @@ class VariableGrid(Solver):
     min_grid = (2, 2)
     max_grid_default = 40
     search_max = 200
+    models_damping = ("eta", "c")
 
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         return mech.mean_regions
@@ -160,26 +234,31 @@ class VariableGrid(Solver):
         return sum(grid) - 1  # interior nodes of both regions
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
-        """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths."""
+        """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths (less
+        with damping, ``damped_mu_limit``)."""
         n, m = grid
         mv1, mv2 = mu_v1(mech, n, dt), mu_v2(mech, m, dt)
+        limit = damped_mu_limit(mech, dt)
+        note = DAMPED if limit < MU_LIMIT else ""
         violated = tuple(
-            f"{name} = {value:.4f} >= {MU_LIMIT} (eq. {eq})"
+            f"{name} = {value:.4f} >= {limit:.4g} (eq. {eq}{note})"
             for name, value, eq in (("mu_v1", mv1, 33), ("mu_v2", mv2, 34))
-            if value >= MU_LIMIT
+            if value >= limit
         )
+        shortest = min((mech.H - mech.r) / n, (mech.L - mech.H - mech.r) / m)
         return Verdict(
             stable=not violated,
             criteria={"mu_v1": mv1, "mu_v2": mv2},
             violated=violated,
-            dt_max=min(k_max_for_mu(mv1, dt), k_max_for_mu(mv2, dt)),
+            dt_max=k_max(mech, shortest),
         )
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
         n, m = grid
-        size, tip, _ = layout(n, m)
+        damped = mech.eta > 0.0 or mech.c > 0.0
+        size, tip, _ = layout(n, m, damped)
         ipar = np.array([n, m], dtype=np.int64)
         return run_march(
-            step, snapshot, size, tip, n + m + 1, ipar, mech, dt, n_steps, sample_steps, snap_steps,
-            v_bound,
+            damped_step if damped else step, snapshot, size, tip, n + m + 1, ipar, mech, dt,
+            n_steps, sample_steps, snap_steps, v_bound,
         )  # fmt: skip

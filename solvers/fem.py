@@ -54,15 +54,17 @@ def _hermite(eta: np.ndarray, he: float):
 def region_integrals(n: int, xi0: float):
     """Constant xi-integrals of one region with n elements, local DOFs (w_i, w_xi_i) per node:
     dense A0 = int N^T N, B1 = int (xi-xi0) N^T N', C2 = int (xi-xi0)^2 N'^T N',
-    K4 = int N''^T N'', and vectors f0 = int N, f1 = int xi N, e1 = int (xi-xi0) N',
+    K4 = int N''^T N'', K3 = int (xi-xi0) N''^T N''' (the Kelvin-Voigt term's convective
+    part), and vectors f0 = int N, f1 = int xi N, e1 = int (xi-xi0) N',
     e2 = int (xi-xi0) xi N'."""
     nd = 2 * (n + 1)
     he = 1.0 / n
-    A0, B1, C2, K4 = (np.zeros((nd, nd)) for _ in range(4))
+    A0, B1, C2, K4, K3 = (np.zeros((nd, nd)) for _ in range(5))
     f0, f1, e1, e2 = (np.zeros(nd) for _ in range(4))
     eta = 0.5 * (GAUSS_X + 1.0)
     w = 0.5 * GAUSS_W * he
     N, dN, d2N = _hermite(eta, he)
+    d3N = np.array([12.0, 6.0 * he, -12.0, 6.0 * he])[:, None] / he**3 * np.ones_like(eta)
     for e in range(n):
         xi = (e + eta) * he
         c = xi - xi0
@@ -71,11 +73,12 @@ def region_integrals(n: int, xi0: float):
         B1[sl, sl] += (N * w * c) @ dN.T
         C2[sl, sl] += (dN * w * c * c) @ dN.T
         K4[sl, sl] += (d2N * w) @ d2N.T
+        K3[sl, sl] += (d2N * w * c) @ d3N.T
         f0[sl] += N @ w
         f1[sl] += N @ (w * xi)
         e1[sl] += dN @ (w * c)
         e2[sl] += dN @ (w * c * xi)
-    return A0, B1, C2, K4, f0, f1, e1, e2
+    return A0, B1, C2, K4, K3, f0, f1, e1, e2
 
 
 def to_band(A: np.ndarray) -> np.ndarray:
@@ -111,7 +114,7 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
     on the class 2 d_i + d_j alone, and the four classes are formed once per call, into
     the work array ``w`` (9, 4). External damping ``cv`` [mass/(length s)] comes from the
     Rayleigh function int cv v_t^2 / 2 with the material rate v_t: cv / rho times the
-    kinetic energy's A (into D) and B (into K)."""
+    kinetic energy's A (into D) and B (into K). Kelvin-Voigt damping: ``_kelvin_voigt``."""
     # no views of cst or w here: each view costs a reference count in the loop. Per class,
     # ss = s_i s_j and sd = s_i d_j take (1, 0), (s, 1), (s, 0), (s^2, s); with rs = rho s:
     # M: rs ss; D: (rho s_t ss + 2 rs s_t sd) A0 + rs g ss (B1 - B1^T);
@@ -167,22 +170,54 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
 
 
 @numba.njit(**JIT)
+def _kelvin_voigt(cst, off, nd, EI, eta, s, s_t, g, wd, wk, dpp, vpp, S, rhs):
+    """Add one region's Kelvin-Voigt terms to S and rhs as ``_region`` adds the rest (a
+    pass of its own: undamped runs do not pay for it). They come from the Rayleigh function
+    int eta EI v_txx^2 / 2 with the material rate of each element's curvature,
+    s^2 v_txx = N'' (S z_t + S_t z) + g (2 N'' + (xi - xi0) N''') S z: eta EI / s^3 times
+    S K4 S into D and S K4 S_t + g S (2 K4 + K3) S into K. (Where element boundaries move,
+    the jump of the discrete curvature sweeps past fixed points; the elementwise rate leaves
+    that out, as the elastic joint conditions leave out the moment's rate: docs/MODEL.md 3.)"""
+    kv = eta * EI / s**3
+    for i in range(nd):
+        row = off + i
+        r = 0.0
+        for par in range(2):
+            c = 2 * (i % 2) + (i + par + BW) % 2
+            ss = (1.0, s, s, s * s)[c]
+            sd = (0.0, 1.0, 0.0, s)[c]
+            dk, k4, k3 = kv * ss, kv * (s_t * sd + 2.0 * g * ss), kv * g * ss
+            for o in range(par, 2 * BW + 1, 2):
+                dd = dk * cst[i, o, 4]
+                kk_ = k4 * cst[i, o, 4] + k3 * cst[i, o, 9]
+                S[row, o] += wd * dd + wk * kk_
+                r += dd * vpp[row + o] + kk_ * dpp[row + o]
+        rhs[row] -= r
+
+
+@numba.njit(**JIT)
 def assemble(c1, c2, n1, n2, kin, fr, wm, wd, wk, dpp, vpp, S, rhs, w):
     """At one frame: the band S = wm M + wd D + wk K ((1, h/2, h^2/4): the Newmark matrix of
     a step h; (1, 0, 0): the mass matrix) and rhs = f - D v - K d, with d and v padded by BW
     zeros at each end (``dpp``, ``vpp``); ``w``: a (9, 4) work array. Nothing of M, D, K
     is stored but this sum."""
-    L, EI, rhoA, cv = kin[3], kin[5], kin[6], kin[11]
+    L, EI, rhoA, eta, cv = kin[3], kin[5], kin[6], kin[10], kin[11]
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
     # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
     _region(c1, 0, 0, 2 * (n1 + 1), rhoA, EI, x1, x1_t, x1_tt, -x1_t / x1,
             -(x1_tt * x1 - x1_t * x1_t) / (x1 * x1), 0.0, x1, 0.0, x1_t, phi_t, phi_tt,
             cv, wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
+    if eta > 0.0:
+        _kelvin_voigt(c1, 0, 2 * (n1 + 1), EI, eta, x1, x1_t, -x1_t / x1, wd, wk, dpp, vpp, S,
+                      rhs)  # fmt: skip
     # region 2: s = L - x1, xi_t = (xi - 1) x1_t/(L - x1), x = x1 + xi (L - x1)
     _region(c2, 2 * n1, 2, 2 * (n2 + 1), rhoA, EI, ell, -x1_t, -x1_tt, x1_t / ell,
             (x1_tt * ell + x1_t * x1_t) / (ell * ell), x1, ell, x1_t, -x1_t, phi_t, phi_tt,
             cv, wm, wd, wk, dpp, vpp, S, rhs, w)  # fmt: skip
+    if eta > 0.0:
+        _kelvin_voigt(c2, 2 * n1, 2 * (n2 + 1), EI, eta, ell, -x1_t, x1_t / ell, wd, wk, dpp,
+                      vpp, S, rhs)  # fmt: skip
     # the tip balance (13h): M v_tt + C v_t + K v + P joins the equation of v(L)
     tip = 2 * (n1 + n2)
     S[tip, BW] += wm * fr[TIP_M] + wd * fr[TIP_C] + wk * fr[TIP_K]
@@ -330,9 +365,7 @@ class MovingNodeFEM(Solver):
     min_grid = (1, 1)
     max_grid_default = 12
     search_max = 48
-    # external damping only: the material rate of the discrete curvature is not defined
-    # where element boundaries move (the Kelvin-Voigt term of the moving nodes diverged)
-    models_damping = ("c",)
+    models_damping = ("eta", "c")
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}
 
@@ -404,13 +437,15 @@ class MovingNodeFEM(Solver):
 @functools.lru_cache(maxsize=64)
 def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     """Both regions' constant integrals (made once per grid and shared: not to be written)
-    for the loop, as (nd, 2 BW + 1, 9) arrays: at each band entry the values of A0, B1,
-    B1^T, C2 and K4 side by side, then the four vectors f0, f1, e1, e2 in column 0."""
+    for the loop, as (nd, 2 BW + 1, 10) arrays: at each band entry the values of A0, B1,
+    B1^T, C2 and K4 side by side, then the four vectors f0, f1, e1, e2 in column 0, then
+    K3."""
     out = []
     for n, xi0 in ((n1, 0.0), (n2, 1.0)):
-        A0, B1, C2, K4, f0, f1, e1, e2 = region_integrals(n, xi0)
+        A0, B1, C2, K4, K3, f0, f1, e1, e2 = region_integrals(n, xi0)
         nd = A0.shape[0]
-        stack = np.zeros((nd, 2 * BW + 1, 9))
+        stack = np.zeros((nd, 2 * BW + 1, 10))
+        stack[:, :, 9] = to_band(K3)
         for k, M in enumerate((A0, B1, B1.T, C2, K4)):
             stack[:, :, k] = to_band(M)
         for k, vec in enumerate((f0, f1, e1, e2)):

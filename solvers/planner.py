@@ -41,5 +41,5 @@ def nearest_stable(
 
 def largest_dt(solver: Solver, mech: Mechanism, grid: Grid) -> float:
     """The largest stable time step [s] for ``grid`` (inf: unconditionally stable)."""
-    # every criterion is linear in dt, so any trial step gives the same bound
+    # every verdict gives its dt_max in closed form, whatever the trial step
     return solver.stability(mech, grid, 1e-6).dt_max

@@ -1,4 +1,5 @@
-"""The paper's sufficient stability conditions (section 4) as plain functions.
+"""The paper's sufficient stability conditions (section 4) as plain functions, and their
+extension to the damped stencils.
 
 Every number is dimensionless; ``k`` is the time step [s]. The variable-grid criteria use
 the shortest lengths each region takes, H - r and L - H - r (docs/MODEL.md, slip 1: eq. (34)
@@ -12,6 +13,7 @@ import math
 from .mechanism import Mechanism
 
 MU_LIMIT = 0.5  # eqs. (28), (33), (34)
+DAMPED = ", damped: docs/MODEL.md section 5"  # how a verdict names the damped bound
 
 
 def mu_f(mech: Mechanism, N_f: int, k: float) -> float:
@@ -44,6 +46,21 @@ def mu_v2(mech: Mechanism, m: int, k: float) -> float:
     return mech.a * k * m**2 / (mech.L - mech.H - mech.r) ** 2
 
 
-def k_max_for_mu(mu: float, k: float) -> float:
-    """The time step at which a criterion that is linear in k reaches MU_LIMIT."""
-    return k * MU_LIMIT / mu
+def damped_mu_limit(mech: Mechanism, k: float) -> float:
+    """The bound on a k / h^2 for the damped explicit stencils (docs/MODEL.md, section 5).
+
+    For a mode with v_tt = -lam v, the backward-differenced damping gives the recurrence
+    z^2 - (2 - A - B) z + (1 - B) = 0 with A = k^2 lam and B = k lam eta + k c / rhoA; both
+    roots lie inside the unit circle iff A + 2 B < 4. With the stencil's largest
+    lam = 16 a^2 / h^4 this is 16 mu^2 (1 + 2 eta / k) + 2 k c / rhoA < 4, i.e.
+    mu < 0.5 sqrt((1 - k c / (2 rhoA)) / (1 + 2 eta / k)); MU_LIMIT without damping."""
+    room = 1.0 - k * mech.c / (2.0 * mech.rhoA)
+    return MU_LIMIT * math.sqrt(max(room, 0.0) / (1.0 + 2.0 * mech.eta / k))
+
+
+def k_max(mech: Mechanism, h: float) -> float:
+    """The largest step [s] with a k / h^2 below ``damped_mu_limit`` for spacing h [length]:
+    the positive root of 16 a^2 k^2 / h^4 + 2 k (16 a^2 eta / h^4 + c / rhoA) = 4."""
+    quad = 16.0 * mech.a**2 / h**4
+    lin = 2.0 * (quad * mech.eta + mech.c / mech.rhoA)
+    return 8.0 / (lin + math.sqrt(lin * lin + 16.0 * quad))

@@ -1,17 +1,24 @@
 """Structural damping (Mechanism eta, c: Kelvin-Voigt EI (v_xxxx + eta v_txxxx) and external
-c v_t): the free decay of each mode against zeta_k = eta omega_k / 2 + c / (2 rhoA omega_k),
-the Floquet map with damping, galerkin against fem, and one line for what a method does not
-model (fem: the Kelvin-Voigt term of moving nodes; the finite differences: both)."""
+c v_t): the free decay of each mode of every method against
+zeta_k = eta omega_k / 2 + c / (2 rhoA omega_k), the explicit grids' damped step limit, the
+four methods against each other with damping, the Floquet map with damping, and one line
+for a plug-in that does not model it."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from test_fdm import variable_operator
 
 from qrbench.cli import main
-from qrbench.core import fem, floquet
+from qrbench.core import fd, fem, floquet, overhang
+from qrbench.core import fdm_fixed as ff
+from qrbench.core import fdm_variable as fv
 from qrbench.core.base import SolverError, get
+from qrbench.core.planner import largest_dt
 from qrbench.core.signal import relative_errors
 
 ETA, C = 1e-5, 60.0  # about 1 % of critical on S0's first two modes
@@ -34,25 +41,153 @@ def frozen_modes(name, mech, n):
     return np.sqrt(w2), V
 
 
-@pytest.mark.parametrize("mode", [0, 1])
-@pytest.mark.parametrize("name, grid, damping", [
-    ("galerkin", "3", {"eta": ETA, "c": C}), ("galerkin", "3", {"eta": ETA}),
-    ("fem", "6,4", {"c": C}),
-])  # fmt: skip
-def test_free_decay_is_the_closed_form(S0, name, grid, damping, mode):
-    mech = S0.with_(**damping)
+def implicit_decay(name, mech, grid, mode, periods):
+    """(t, tip, omega, diverged) of a free decay from mode ``mode`` with the joint frozen."""
     omega, shapes = frozen_modes(name, mech, grid)
     omega = omega[mode]
-    zeta = mech.eta * omega / 2 + mech.c / (2 * mech.rhoA * omega)
     dt = 2 * np.pi / omega / 200
-    steps = round(30 * 2 * np.pi / omega / dt)  # 30 periods of the mode
+    steps = round(periods * 2 * np.pi / omega / dt)
     state = np.r_[1e-4 * shapes[:, mode], np.zeros(shapes.shape[0])]
     samples = np.arange(steps + 1, dtype=np.int64)
     s = get(name)(time_order=4)
     _, tip, diverged = s.advance(mech, grid, dt, steps, state, samples, frozen_x1=mech.H)
-    found = decay_ratio(samples * dt, np.abs(tip), omega)
+    return samples * dt, tip, omega, diverged
+
+
+def explicit_decay(name, mech, grid, mode, periods):
+    """The same for a finite-difference grid: its compiled step, run from the frozen
+    operator's mode at half the damped step limit (the loop in Python: one call per step)."""
+    x1 = mech.H
+    if name == "fdm-fixed":
+        N = int(grid)
+        s = math.floor(x1 * N / mech.L)
+        p = x1 * N / mech.L - s
+        module, size, tip_index, terms = ff, ff.state_size(N, True), N + 1, ff.scratch(N)
+        unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
+        ipar = np.array([N, s, 0, s, s], np.int64)
+
+        def prepare(v):
+            ff.set_slaves(v, s, p, True)
+    else:
+        n, m = map(int, grid.split(","))
+        module = fv
+        size, tip_index, unknowns = fv.layout(n, m, damped=True)
+        terms = slice(n + m + 6, None)
+        ipar = np.array([n, m], np.int64)
+        prepare = None
+    lam, V = np.linalg.eig(fd.frozen_operator(module.step, size, unknowns, ipar, mech, x1,
+                                              prepare))  # fmt: skip
+    step = module.damped_step
+    order = np.argsort(-lam.real)
+    omega = math.sqrt(-lam[order[mode]].real)
+    v = np.zeros(size)
+    v[unknowns] = 1e-4 * V[:, order[mode]].real / np.abs(V[:, order[mode]].real).max()
+    if prepare:
+        prepare(v)
+    solver = get(name)()
+    k = 0.5 * largest_dt(solver, mech, solver.parse_grid(grid))
+    kin = fd.kin_params(mech)
+    frozen = (x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    at_rest = np.zeros(size)  # level 0's stiffness terms stand for level -1's: v_t = 0
+    step(v, v.copy(), at_rest, ipar.copy(), kin, k, frozen, frozen)
+    v[terms] = at_rest[terms]
+    vp, vn = v.copy(), np.zeros(size)
+    tip = np.empty(round(periods * 2 * np.pi / omega / k))
+    for j in range(tip.size):
+        step(v, vp, vn, ipar, kin, k, frozen, frozen)
+        vp, v, vn = v, vn, vp
+        tip[j] = v[tip_index]
+    return k * np.arange(1, tip.size + 1), tip, omega, not np.isfinite(tip).all()
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+@pytest.mark.parametrize("name, grid, damping", [
+    ("galerkin", "3", {"eta": ETA, "c": C}), ("galerkin", "3", {"eta": ETA}),
+    ("fem", "6,4", {"c": C}), ("fem", "6,4", {"eta": ETA}), ("fem", "6,4", {"eta": ETA, "c": C}),
+    ("fdm-fixed", "36", {"eta": ETA}), ("fdm-fixed", "36", {"c": C}),
+    ("fdm-fixed", "36", {"eta": ETA, "c": C}),
+    ("fdm-variable", "14,14", {"eta": ETA}), ("fdm-variable", "14,14", {"c": C}),
+    ("fdm-variable", "14,14", {"eta": ETA, "c": C}),
+])  # fmt: skip
+def test_free_decay_is_the_closed_form(S0, name, grid, damping, mode):
+    """Over 30 periods of the mode, the envelope's decay rate against the closed form at the
+    method's own frequency, within 1 %."""
+    mech = S0.with_(**damping)
+    decay = explicit_decay if name.startswith("fdm") else implicit_decay
+    t, tip, omega, diverged = decay(name, mech, grid, mode, periods=30)
+    zeta = mech.eta * omega / 2 + mech.c / (2 * mech.rhoA * omega)
+    found = decay_ratio(t, np.abs(tip), omega)
     print(f"{name} {damping} mode {mode + 1}: zeta {found:.6f} against {zeta:.6f}")
     assert not diverged and abs(found / zeta - 1.0) < 0.01
+
+
+def exact_step_limit(mech, lam):
+    """The damped recurrence's limit for the largest eigenvalue lam [1/s^2] of a stencil:
+    k^2 lam + 2 k (lam eta + c / rhoA) = 4 (docs/MODEL.md, section 5)."""
+    lin = 2.0 * (lam * mech.eta + mech.c / mech.rhoA)
+    return 8.0 / (lin + math.sqrt(lin * lin + 16.0 * lam))
+
+
+@pytest.mark.parametrize("case", ["S0", "S1"])
+def test_the_damped_step_limit_is_where_the_grids_diverge(request, case):
+    """Just below the damped limit a run stays bounded, 1 % above it diverges. The fixed
+    grid's planner limit is sharp (its stencils' spectrum reaches 16 a^2/h^4 at N_f = 100
+    to 0.13 %); the variable grid's criterion is sufficient (its joint coupling keeps the
+    spectrum 13 % below), so there the limit of the same recurrence is taken with the
+    operator's own largest eigenvalue, at the joint position where region 2 is shortest."""
+    mech = request.getfixturevalue(case).with_(eta=2e-6, c=C)
+    fixed, variable = get("fdm-fixed")(), get("fdm-variable")()
+    lam = (-np.linalg.eigvals(variable_operator(mech, 14, 14, mech.H + mech.r)).real).max()
+    k_var = exact_step_limit(mech, lam)
+    assert largest_dt(variable, mech, (14, 14)) <= k_var  # sufficient
+    assert largest_dt(fixed, mech, (100,)) < 0.5 * (0.5 * (mech.L / 100) ** 2 / mech.a)
+    for solver, grid, k in ((fixed, "100", largest_dt(fixed, mech, (100,))),
+                            (variable, "14,14", k_var)):  # fmt: skip
+        below = solver.solve(mech, grid, 0.99 * k, 0.25 * mech.period, samples=101)
+        above = solver.solve(mech, grid, 1.01 * k, 0.25 * mech.period, samples=101)
+        assert below.completed and below.max_abs_v_tip < 0.01 * mech.L, grid
+        assert not above.completed and above.t_diverged < 0.25 * mech.period, grid
+
+
+def test_the_planner_names_the_damped_limit(S0):
+    mech = S0.with_(eta=ETA)
+    s = get("fdm-fixed")()
+    dt = 2e-6
+    verdict = s.stability(mech, (36,), dt)
+    assert not verdict.stable and verdict.criteria["mu_f"] < 0.5
+    assert "damped" in verdict.violated[0]
+    assert largest_dt(s, mech, (36,)) == pytest.approx(
+        exact_step_limit(mech, 16 * mech.a**2 / (mech.L / 36) ** 4), rel=1e-12)
+    assert largest_dt(s, S0, (36,)) == pytest.approx(0.5 * (S0.L / 36) ** 2 / S0.a, rel=1e-12)
+
+
+def test_all_four_methods_agree_with_damping(S0):
+    """With a loss factor of 2 % at the first mode (Kelvin-Voigt) and 1 % of external
+    damping, each method's tip history is as close to the Galerkin reference as without
+    damping (closer: the start-up's higher modes decay instead of dephasing), while damping
+    moves the response by several per cent."""
+    omega_1 = overhang.frequencies(S0, S0.H, 1)[0]
+    damped = S0.with_(eta=0.02 / omega_1, c=2 * 0.005 * omega_1 * S0.rhoA)
+    runs = {"galerkin": ("8", 5e-6, {"time_order": 4}), "fem": ("12,8", 5e-6, {"time_order": 4}),
+            "fdm-variable": ("24,16", None, {}), "fdm-fixed": ("60", None, {})}  # fmt: skip
+    T = 5 * S0.period
+    sols = {}
+    for label, mech in (("plain", S0), ("damped", damped)):
+        for name, (grid, dt, opts) in runs.items():
+            s = get(name)(**opts)
+            dt = dt or 0.9 * largest_dt(s, mech, s.parse_grid(grid))
+            sols[label, name] = s.solve(mech, grid, dt, T, samples=2001)
+            assert sols[label, name].completed, name
+
+    def err(a, b):
+        return relative_errors(a.t, a.v_tip, b.t, b.v_tip)[0]
+    found = {(label, name): err(sols[label, "galerkin"], sols[label, name])
+             for label, name in sols if name != "galerkin"}  # fmt: skip
+    moved = err(sols["plain", "galerkin"], sols["damped", "galerkin"])
+    print({k: f"{v:.2e}" for k, v in found.items()}, f"damping moves {moved:.3f}")
+    for name in ("fem", "fdm-variable", "fdm-fixed"):
+        assert found["damped", name] < 1.2 * found["plain", name], name
+    assert moved > 0.03
 
 
 def test_galerkin_and_fem_agree_with_external_damping(S0):
@@ -90,14 +225,15 @@ def test_damping_makes_every_floquet_multiplier_decay_and_the_run_settle(S0):
     assert np.abs(tip - periodic).max() < 1e-3 * np.abs(periodic).max()
 
 
-@pytest.mark.parametrize("name, grid, field", [
-    ("fem", "3,3", "eta"), ("fdm-fixed", "36", "c"), ("fdm-variable", "14,14", "eta"),
-])  # fmt: skip
-def test_methods_refuse_the_damping_they_do_not_model(S0, capsys, name, grid, field):
+@pytest.mark.parametrize("field", ["eta", "c"])
+def test_a_plugin_refuses_the_damping_it_does_not_model(S0, capsys, plugin_solver, field):
+    """Every built-in method models both fields; a plug-in that declares neither refuses."""
+    assert all(set(get(n).models_damping) == {"eta", "c"}
+               for n in ("fdm-fixed", "fdm-variable", "fem", "galerkin"))  # fmt: skip
     with pytest.raises(SolverError, match=f"does not model structural damping {field}"):
-        get(name)().solve(S0.with_(**{field: 1e-5}), grid, 5e-6, 0.01)
-    assert main(["run", "--case", "S0", "--solver", name, "--grid", grid, "--dt", "5e-6",
-                 "--set", f"{field}=1e-5", "--revolutions", "0.1"]) == 2  # fmt: skip
+        get(plugin_solver)().solve(S0.with_(**{field: 1e-5}), "1", 5e-6, 0.01)
+    assert main(["run", "--case", "S0", "--solver", plugin_solver, "--grid", "1", "--dt",
+                 "5e-6", "--set", f"{field}=1e-5", "--revolutions", "0.1"]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "does not model structural damping" in err
 

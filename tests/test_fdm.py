@@ -29,7 +29,7 @@ def fixed_operator(mech, N, x1, cubic=True):
     s = math.floor(x1 * N / mech.L)
     p = x1 * N / mech.L - s
     unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
-    ipar = np.array([N, s, 0 if cubic else 1], np.int64)
+    ipar = np.array([N, s, 0 if cubic else 1, s, s], np.int64)
     return fd.frozen_operator(ff.step, ff.state_size(N), unknowns, ipar, mech, x1,
                               prepare=lambda v: ff.set_slaves(v, s, p, cubic))  # fmt: skip
 
@@ -87,7 +87,7 @@ def fixed_grid_spectrum(mech, N, s, p) -> np.ndarray:
     h = mech.L / N
     unknowns = np.array([i + 1 for i in range(1, N + 1) if i not in (s, s + 1)])
     A = fd.frozen_operator(
-        ff.step, ff.state_size(N), unknowns, np.array([N, s, 0], np.int64), mech, (s + p) * h,
+        ff.step, ff.state_size(N), unknowns, np.array([N, s, 0, s, s], np.int64), mech, (s + p) * h,
         prepare=lambda v: ff.set_slaves(v, s, p, True),
     )  # fmt: skip
     return -np.linalg.eigvals(A) * h**4 / mech.a**2
