@@ -305,11 +305,17 @@ def floquet_point(case: str, solver: str, grid: str, steps: int | None, point: d
     try:
         pm = floquet.period_map(s, mech, grid, n)
         _, tip = floquet.periodic_tip(s, mech, grid, pm)
-        row.update(spectral_radius=pm.spectral_radius,
-                   periodic_max_abs_v_tip=float(np.max(np.abs(tip))), status="completed",
-                   reason="")  # fmt: skip
+        amplitude = float(np.max(np.abs(tip)))
+        if not np.isfinite(amplitude):
+            raise SolverError("no periodic response: I - Phi is singular (a resonance of the "
+                              "undamped rod) or a run diverged")  # fmt: skip
+        # beyond |v| = L the linear small-deflection model no longer holds: flagged
+        row.update(spectral_radius=pm.spectral_radius, periodic_max_abs_v_tip=amplitude,
+                   periodic_beyond_bound=amplitude > s.divergence_bound(mech),
+                   status="completed", reason="")  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - a failed point is recorded
-        row.update(spectral_radius=np.nan, periodic_max_abs_v_tip=np.nan, status="failed",
+        row.update(spectral_radius=np.nan, periodic_max_abs_v_tip=np.nan,
+                   periodic_beyond_bound=False, status="failed",
                    reason=f"{type(exc).__name__}: {exc}")  # fmt: skip
     return row
 
@@ -336,8 +342,10 @@ def run_floquet(out: Path, case: str, solver: str, grid: str, params: list[str],
 
 
 def swept_fields(frame: pd.DataFrame) -> list[str]:
-    """The parameters a study swept (its mechanism-field columns), in the order given."""
-    return [c for c in frame.columns if c in SWEEPABLE]
+    """The parameters a study swept (its mechanism-field columns that take more than one
+    value, or all of them if none does), in the order given."""
+    fields_ = [c for c in frame.columns if c in SWEEPABLE]
+    return [c for c in fields_ if frame[c].nunique() > 1] or fields_
 
 
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
@@ -395,34 +403,75 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
     return fig
 
 
-# the report's crank-speed studies: (case, solver, grid, sweep) in full and in quick mode
+def loss_figure(frames: dict[str, dict[float, pd.DataFrame]], unit: str):
+    """The designer's view: per case (a column), the periodic tip amplitude and the
+    spectral radius against the crank speed, one line per loss factor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(frames), figsize=(6 * len(frames), 7), sharex="col",
+                             squeeze=False)  # fmt: skip
+    for col, (case, by_loss) in enumerate(frames.items()):
+        for loss, frame in sorted(by_loss.items()):
+            label = f"loss factor {loss:.1%}" if loss else "undamped (the paper)"
+            axes[0, col].semilogy(frame["theta_dot"], frame["periodic_max_abs_v_tip"], lw=1,
+                                  label=label)  # fmt: skip
+            axes[1, col].plot(frame["theta_dot"], frame["spectral_radius"], lw=1, label=label)
+        axes[0, col].set_title(f"{case}: periodic response by shooting (galerkin 4)")
+        axes[0, col].set_ylabel(f"periodic max |v_tip| [{unit}]")
+        axes[1, col].axhline(1.0, color="k", lw=0.6)
+        axes[1, col].set_ylabel("spectral radius (> 1: parametric resonance)")
+        axes[1, col].set_xlabel("theta_dot [rad/s]")
+        for ax in axes[:, col]:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+    return fig
+
+
+# the report's crank-speed studies, name -> (case, solver, grid, sweep in full and in quick
+# mode, loss factor at the first mode: ``overhang.loss_factor_eta``). The designer's curves
+# ("... loss ...") step 2 rad/s, so that the resonance peaks of a 0.5 % rod (half-width
+# zeta omega_1, 2 rad/s on S0) show.
+LOSS_FACTORS = (0.0, 0.005, 0.02)
 STUDIES = {
-    "S0": ("galerkin", "4", "theta_dot=20:2000:10", "theta_dot=100:2000:100"),
-    "L0": ("galerkin", "4", "theta_dot=20:400:5", "theta_dot=50:400:50"),
-}
+    "S0": ("S0", "galerkin", "4", "theta_dot=20:2000:10", "theta_dot=100:2000:100", 0.0),
+    "L0": ("L0", "galerkin", "4", "theta_dot=20:400:5", "theta_dot=50:400:50", 0.0),
+    **{f"{case} loss {loss:.1%}": (case, "galerkin", "4", "theta_dot=20:2000:2",
+                                   "theta_dot=100:2000:100", loss)
+       for case in ("S0", "S1") for loss in LOSS_FACTORS},
+}  # fmt: skip
 
 
-def study_key(case: str, solver: str, grid: str, param: str) -> str:
-    """A Floquet study's identity: the case's values, the solver's code, grid, the swept
-    parameter, and the source of this module and the Floquet code it runs."""
+def study_params(case: str, sweep: str, loss: float) -> list[str]:
+    """A report study's parameters: the sweep, and the eta of its loss factor if damped."""
+    from .core.overhang import loss_factor_eta
+
+    return [sweep, f"eta={float(loss_factor_eta(load_case(case), loss))!r}"] if loss else [sweep]
+
+
+def study_key(case: str, solver: str, grid: str, params: list[str]) -> str:
+    """A Floquet study's identity: the case's values, the solver's code, grid, the
+    parameters, and the source of this module and the Floquet code it runs."""
     from .identity import case_digest, code_digest, digest, source_closure
 
-    return digest(case_digest(load_case(case)), code_digest(solver), grid, param,
+    return digest(case_digest(load_case(case)), code_digest(solver), grid, *params,
                   source_closure(__name__))  # fmt: skip
 
 
 def studies(out: Path, quick: bool, fresh_after: float = 0.0) -> dict[str, Path]:
     """Floquet charts for the report, cached as CSV files named by their identity; a file
     made before ``fresh_after`` (a time stamp, for ``--refresh``) is made again. Which file
-    is current for each case is recorded in ``out/studies.json``."""
+    is current for each study is recorded in ``out/studies.json``."""
     paths = {}
-    for case, (solver, grid, full, coarse) in STUDIES.items():
-        param = coarse if quick else full
-        path = out / f"floquet_{case}_{study_key(case, solver, grid, param)}.csv"
+    for name, (case, solver, grid, full, coarse, loss) in STUDIES.items():
+        params = study_params(case, coarse if quick else full, loss)
+        path = out / f"floquet_{case}_{study_key(case, solver, grid, params)}.csv"
         if not path.exists() or path.stat().st_mtime < fresh_after:
-            frame = floquet_chart(case, solver, grid, [param])
+            frame = floquet_chart(case, solver, grid, params)
             atomic_write(path, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
-        paths[case] = path
-    text = json.dumps({case: p.name for case, p in paths.items()}, indent=1)
+        paths[name] = path
+    text = json.dumps({name: p.name for name, p in paths.items()}, indent=1)
     atomic_write(out / "studies.json", lambda tmp: tmp.write_text(text))
     return paths

@@ -506,23 +506,107 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
 
         chart = store.read_table(study)
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
+    by_case = loss_studies(out)
+    if by_case:
+        from ..sweep import loss_figure
+
+        fig = loss_figure(by_case, _unit(by_case))
+        atomic_write(folder / "damped_response.png",
+                     lambda tmp: fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight"))
+        plt.close(fig)
+        table = pipe_table(damped_frame(by_case))
+        atomic_write(folder / "damped_response.md", lambda tmp: tmp.write_text(table))
+
+
+def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
+    """The current report studies of each case run at more than one loss factor, by case
+    and loss factor (``sweep.STUDIES``)."""
+    from ..sweep import STUDIES
+
+    found: dict[str, dict[float, pd.DataFrame]] = {}
+    for name, path in _latest_studies(out).items():
+        if name in STUDIES and " loss " in name:
+            case, *_, loss = STUDIES[name]
+            found.setdefault(case, {})[loss] = store.read_table(path, dtype={"grid": str})
+    return {case: by_loss for case, by_loss in found.items() if len(by_loss) > 1}
+
+
+def _unit(by_case: dict[str, dict[float, pd.DataFrame]]) -> str:
+    """The length unit of the studies (the cases of one figure share it)."""
+    return next(iter(next(iter(by_case.values())).values()))["length_unit"].iloc[0]
+
+
+def _zones(theta_dot: np.ndarray, unstable: np.ndarray) -> str:
+    """The crank-speed ranges where ``unstable`` holds, as 'a-b' items."""
+    spans, start = [], None
+    for x, bad in zip(theta_dot, unstable, strict=True):
+        if bad and start is None:
+            start = x
+        if bad:
+            end = x
+        elif start is not None:
+            spans.append((start, end))
+            start = None
+    if start is not None:
+        spans.append((start, end))
+    return ", ".join(f"{a:g}" if a == b else f"{a:g}-{b:g}" for a, b in spans) or "none"
+
+
+def damped_frame(by_case: dict[str, dict[float, pd.DataFrame]]) -> pd.DataFrame:
+    """Per case and loss factor: the largest periodic tip amplitude and where, the largest
+    spectral radius and where, the parametric-resonance zones (radius > 1), and where the
+    linear model's periodic amplitude passes the rod length (no small deflection)."""
+    rows = []
+    for case, by_loss in by_case.items():
+        for loss, f in sorted(by_loss.items()):
+            f = f[f["status"] == "completed"].sort_values("theta_dot")
+            amp, rad, speed = f["periodic_max_abs_v_tip"], f["spectral_radius"], f["theta_dot"]
+            unstable = (rad > 1.0 + 1e-6).to_numpy()
+            rows.append({
+                "case": case, "loss factor": f"{loss:.1%}",
+                "eta [s]": f"{f['eta'].iloc[0]:.3g}" if "eta" in f else "0",
+                "largest periodic max abs v_tip": f"{amp.max():.3g} {f['length_unit'].iloc[0]}",
+                "amplitude peak at theta_dot [rad/s]": f"{speed[amp.idxmax()]:g}",
+                "largest spectral radius": f"{rad.max():.4f}",
+                "radius peak at theta_dot [rad/s]": f"{speed[rad.idxmax()]:g}",
+                "crank speeds with radius > 1 [rad/s]": _zones(speed.to_numpy(), unstable),
+                "crank speeds with amplitude > L [rad/s]":
+                    _zones(speed.to_numpy(), f["periodic_beyond_bound"].astype(bool).to_numpy()),
+            })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def pipe_table(frame: pd.DataFrame) -> str:
+    """A frame of text cells as a Markdown table."""
+    head = "| " + " | ".join(frame.columns) + " |"
+    rule = "|" + "---|" * len(frame.columns)
+    body = ["| " + " | ".join(map(str, row)) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join([head, rule, *body]) + "\n"
 
 
 def crank_speed(out: Path) -> str:
-    """The Floquet charts of the harness's current studies (``studies.json``)."""
-    from ..sweep import chart_figure
+    """The Floquet charts of the harness's undamped studies (``studies.json``), then each
+    case's periodic response and spectral radius at every loss factor studied."""
+    from ..sweep import chart_figure, loss_figure
 
     parts = []
-    for case, path in _latest_studies(out).items():
-        frame = store.read_table(path, dtype={"grid": str})
-        solver, grid = frame["solver"].iloc[0], frame["grid"].iloc[0]
-        chart = frame
-        unit = matrix.bench_case(case).mech.length_unit
+    for name, path in _latest_studies(out).items():
+        if " loss " in name:
+            continue  # the designer's studies are drawn together below
+        chart = store.read_table(path, dtype={"grid": str})
+        solver, grid, case = chart["solver"].iloc[0], chart["grid"].iloc[0], chart["case"].iloc[0]
+        unit = chart["length_unit"].iloc[0]
         worst = chart["spectral_radius"].max()
         parts.append(f"<h3>{case}: {solver} {grid}, {len(chart)} crank speeds, largest spectral "
                      f"radius {worst:.4f}</h3>"
                      + _png(chart_figure(chart, f"{case} {solver} {grid}: Floquet stability",
                                          unit)))  # fmt: skip
+    by_case = loss_studies(out)
+    if by_case:
+        parts.append("<h3>With structural damping: what a real rod does</h3><p>Kelvin-Voigt "
+                     "damping with the loss factor given at the first mode (eta = loss / "
+                     "omega_1, docs/MODEL.md section 3).</p>"
+                     + _png(loss_figure(by_case, _unit(by_case))) + _table(damped_frame(by_case)))
     return "".join(parts) or "<p>(no Floquet studies in this output folder)</p>"
 
 

@@ -25,6 +25,7 @@ class PeriodMap:
     z_p: np.ndarray  # the state after one period from rest (the forced part)
     dt: float  # the step [s], T / steps
     steps: int
+    scale: float  # the size of the unit states (small enough to stay within the bound)
 
     @property
     def multipliers(self) -> np.ndarray:
@@ -60,13 +61,19 @@ def period_map(solver: Solver, mech: Mechanism, grid, steps: int, scale: float =
         e[k] = scale
         z, _, _ = solver.advance(mech, grid, dt, steps, e, **advance_options)
         Phi[:, k] = (z - z_p) / scale
-    return PeriodMap(Phi, z_p, dt, steps)
+    return PeriodMap(Phi, z_p, dt, steps, scale)
 
 
 def periodic_tip(solver: Solver, mech: Mechanism, grid, pm: PeriodMap, revolutions: int = 1):
     """(t, v_tip) of the periodic response over ``revolutions`` periods from the shooting
-    state, sampled every step."""
+    state, sampled every step. Near a resonance the response of the linear model can exceed
+    the solvers' divergence bound (|v| > L): so it is the forced response from rest plus the
+    free response from the shooting state, each run small and scaled back (the map is
+    affine), and the caller judges the amplitude. NaN only where a run itself diverged."""
     steps = revolutions * pm.steps
     samples = np.arange(0, steps + 1, dtype=np.int64)
-    _, tip, _ = solver.advance(mech, grid, pm.dt, steps, pm.periodic_state(), samples)
-    return samples * pm.dt, tip
+    z0 = pm.periodic_state()
+    scale = 1.0 / max(1.0, float(np.abs(z0).max(initial=0.0)) / pm.scale)
+    _, forced, _ = solver.advance(mech, grid, pm.dt, steps, np.zeros_like(z0), samples)
+    _, mixed, _ = solver.advance(mech, grid, pm.dt, steps, scale * z0, samples)
+    return samples * pm.dt, forced + (mixed - forced) / scale

@@ -148,3 +148,12 @@ def quasi_static(
     c2 = np.r_[c[4:], 0.0, q5]
     P = np.polynomial.polynomial
     return np.where(x <= x1, P.polyval(x, c1), P.polyval(x, c2))
+
+
+def loss_factor_eta(mech: Mechanism, loss: float) -> float:
+    """The Kelvin-Voigt retardation time eta [s] that gives the loss factor ``loss``
+    (2 zeta) at the first mode of the rod with the joint at its mean position H and the tip's
+    reference mass: eta = loss / omega_1 (docs/MODEL.md, section 3)."""
+    from .tip import reference_mass
+
+    return loss / frequencies(mech, mech.H, 1, tip_mass=reference_mass(mech))[0]

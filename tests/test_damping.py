@@ -162,10 +162,10 @@ def test_the_planner_names_the_damped_limit(S0):
 
 
 def test_all_four_methods_agree_with_damping(S0):
-    """With a loss factor of 2 % at the first mode (Kelvin-Voigt) and 1 % of external
-    damping, each method's tip history is as close to the Galerkin reference as without
-    damping (closer: the start-up's higher modes decay instead of dephasing), while damping
-    moves the response by several per cent."""
+    """With a loss factor of 2 % at the first mode (Kelvin-Voigt) and external damping of
+    0.5 % of critical there, each method's tip history is as close to the Galerkin reference as
+    without damping (closer: the start-up's higher modes decay instead of dephasing), while
+    damping moves the response by several per cent."""
     omega_1 = overhang.frequencies(S0, S0.H, 1)[0]
     damped = S0.with_(eta=0.02 / omega_1, c=2 * 0.005 * omega_1 * S0.rhoA)
     runs = {"galerkin": ("8", 5e-6, {"time_order": 4}), "fem": ("12,8", 5e-6, {"time_order": 4}),
@@ -254,3 +254,68 @@ def test_the_curvature_rate_table_is_consistent(S0):
             - galerkin.modal_quantities(S0, S0.H - d, 4)["Omega2"]) / (2 * d)  # fmt: skip
     sym = q["Gamma"] + q["Gamma"].T
     np.testing.assert_allclose(sym, np.diag(rate), atol=1e-4 * np.abs(rate).max())
+
+
+@pytest.mark.parametrize("case", ["S0", "S1"])
+def test_a_loss_factor_is_twice_the_first_modes_damping_ratio(request, case):
+    """loss_factor_eta gives eta = loss / omega_1 of the rod with its tip mass (S1: the
+    link and slider, 9.08 kg): omega_1 as the Galerkin tables find it, and so zeta_1 =
+    eta omega_1 / 2 = loss / 2 (the decay itself: test_free_decay_is_the_closed_form)."""
+    mech = request.getfixturevalue(case)
+    eta = overhang.loss_factor_eta(mech, 0.02)
+    omega_1 = math.sqrt(get("galerkin")().table(mech, 3).at(mech.H)["Omega2"][0])
+    assert eta * omega_1 == pytest.approx(0.02, rel=1e-4)
+
+
+def test_damping_bounds_the_resonance_and_closes_the_parametric_zone(S0):
+    """The designer's curves: at the first resonance (theta_dot = omega_1) the periodic tip
+    amplitude falls with the loss factor, and by far more than beside it (at 0.7 omega_1);
+    the principal parametric zone near 2 omega_1 (spectral radius 1.026 undamped) closes at
+    a loss factor of 2 %, while 0.5 % only narrows it."""
+    from qrbench.sweep import floquet_point
+
+    omega_1 = overhang.frequencies(S0, S0.H, 1)[0]
+    out = {}
+    for loss in (0.0, 0.005, 0.02):
+        eta = overhang.loss_factor_eta(S0, loss)
+        for speed in (omega_1, 0.7 * omega_1, 1712.0):
+            row = floquet_point("S0", "galerkin", "4", None, {"theta_dot": speed, "eta": eta}, {})
+            assert row["status"] == "completed", row["reason"]
+            out[loss, speed] = row
+    peak = [out[loss, omega_1]["periodic_max_abs_v_tip"] for loss in (0.0, 0.005, 0.02)]
+    side = [out[loss, 0.7 * omega_1]["periodic_max_abs_v_tip"] for loss in (0.0, 0.005, 0.02)]
+    print("at omega_1", peak, "at 0.7 omega_1", side)
+    assert peak[0] > peak[1] > peak[2] and peak[0] / peak[2] > 10
+    assert side[0] / side[2] < 1.1
+    radius = [out[loss, 1712.0]["spectral_radius"] for loss in (0.0, 0.005, 0.02)]
+    assert radius[0] > radius[1] > 1.0 > radius[2]
+
+
+def test_the_designer_table_reads_the_studies():
+    """Peaks, zones of radius > 1 and of amplitude > L, per case and loss factor, from
+    the rows of the report's Floquet studies (a failed point is left out)."""
+    import pandas as pd
+
+    from qrbench.reports.build import damped_frame, pipe_table
+
+    speed = np.arange(10.0, 110.0, 10.0)
+    radius = np.array([0.9, 1.01, 1.02, 0.9, 0.9, 0.9, 1.1, 0.9, 0.9, 1.2])
+    amp = np.array([1e-3, 2e-3, 5e-3, 2.0, 1e-2, 1e-3, 1e-3, 1e-3, 1e-3, np.nan])
+    status = ["completed"] * 9 + ["failed"]
+
+    def study(scale, eta):
+        return pd.DataFrame({"theta_dot": speed, "spectral_radius": radius * scale,
+                             "periodic_max_abs_v_tip": amp * scale, "eta": eta,
+                             "periodic_beyond_bound": amp * scale > 1.0, "status": status,
+                             "length_unit": "m"})  # fmt: skip
+    table = damped_frame({"S0": {0.02: study(0.5, 2e-5), 0.0: study(1.0, 0.0)}})
+    assert table["loss factor"].tolist() == ["0.0%", "2.0%"]
+    undamped, damped = table.to_dict("records")
+    assert undamped["largest periodic max abs v_tip"] == "2 m"
+    assert undamped["amplitude peak at theta_dot [rad/s]"] == "40"
+    assert undamped["crank speeds with radius > 1 [rad/s]"] == "20-30, 70"
+    assert undamped["crank speeds with amplitude > L [rad/s]"] == "40"
+    assert undamped["largest spectral radius"] == "1.1000"  # the failed point's 1.2 left out
+    assert damped["crank speeds with radius > 1 [rad/s]"] == "none"
+    assert damped["eta [s]"] == "2e-05"
+    assert pipe_table(table).count("\n") == 4
