@@ -1,5 +1,6 @@
-"""Timing regression check: each solver's representative run, timed in this process against
-a small fixed calibration workload, as a ratio; the ratios are compared with the committed
+"""Timing regression check: each solver's representative run, timed against a small fixed
+calibration workload in turn, as a ratio, the lowest of three fresh processes; the ratios are
+compared with the committed
 baseline (``benchmarks/baseline.json``) and any solver more than 1.5 times slower than its
 baseline ratio fails the check. Ratios, not seconds, so a busier or slower machine moves both
 sides alike. ``QRBENCH_SLOWDOWN=k`` repeats each timed solve k times (to show a failure)."""
@@ -23,6 +24,7 @@ from .matrix import representative
 
 BASELINE = Path(__file__).with_name("baseline.json")
 THRESHOLD = 1.5
+PROCESSES = 3  # fresh interpreters per check (``measure_fresh``)
 
 
 @numba.njit(cache=True)
@@ -38,19 +40,28 @@ def _calibration_loop(n):
     return v[10]
 
 
-def _min_time(fn, repeats: int) -> float:
-    best = np.inf
+def _cpu(fn) -> float:
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
+
+
+def _min_ratio(fn, repeats: int) -> float:
+    """The minimum CPU time of ``fn`` over that of the calibration, the two timed in turn:
+    a change of the machine's speed during the measurement (a neighbour's load, the clock)
+    then moves both minima alike, where timing the calibration once first let it move one
+    (the check failed on a clean clone with a solver 1.56 times its baseline whose code had
+    not changed, while an unchanged one moved 1.48 times)."""
+    best, calib = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+        calib = min(calib, _cpu(lambda: _calibration_loop(200_000)))
+        best = min(best, _cpu(fn))
+    return best / calib
 
 
-def measure(repeats: int = 7, solvers: tuple[str, ...] | None = None) -> dict[str, float]:
+def measure(repeats: int = 9, solvers: tuple[str, ...] | None = None) -> dict[str, float]:
     """CPU-time ratio solver / calibration for each representative run."""
     _calibration_loop(10)
-    calib = _min_time(lambda: _calibration_loop(200_000), repeats)
     slow = int(os.environ.get("QRBENCH_SLOWDOWN", "1"))
     ratios = {}
     for name, run in representative().items():
@@ -65,8 +76,23 @@ def measure(repeats: int = 7, solvers: tuple[str, ...] | None = None) -> dict[st
             for _ in range(slow):
                 solver.solve(mech, grid, dt, t_end)
 
-        ratios[name] = _min_time(run, repeats) / calib
+        ratios[name] = _min_ratio(run, repeats)
     return ratios
+
+
+def measure_fresh(solvers: tuple[str, ...] | None = None, processes: int = PROCESSES
+                  ) -> dict[str, float]:  # fmt: skip
+    """``measure`` in ``processes`` fresh interpreters, one after another, and each solver's
+    lowest ratio: a process's own memory layout moves a compiled loop's speed by up to a
+    third (fdm-variable 1.23 to 1.73 in four runs of one commit), and the best of several is
+    what the code can do."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    spawn = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=1, mp_context=spawn, max_tasks_per_child=1) as pool:
+        runs = [pool.submit(measure, solvers=solvers).result() for _ in range(processes)]
+    return {name: min(r[name] for r in runs) for name in runs[0]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", default=str(BASELINE))
     parser.add_argument("--solver", action="append", help="check only these (repeatable)")
     args = parser.parse_args(argv)
-    ratios = measure(solvers=tuple(args.solver) if args.solver else None)
+    ratios = measure_fresh(solvers=tuple(args.solver) if args.solver else None)
     path = Path(args.baseline)
     if args.write:
         text = json.dumps({"threshold": THRESHOLD, "ratios": ratios}, indent=1) + "\n"
