@@ -5,11 +5,15 @@ ANCF cable elements (``ObjectANCFCable2D``, n over L), pins it at O, drives the 
 on its circle by prescribed coordinates, and lets J slide along the cable
 (``ObjectJointSliding2D``). The rod starts rotating rigidly with the kinematics' phi_t(0),
 so v = v_t = 0 in the rotating frame, as for our solvers. Exudyn integrates with its
-generalized-alpha solver at the step dt. Its cable is extensible: the axial stiffness is
-that of a solid round aluminium rod with the case's EI and rhoA (``axial_stiffness``), stiff
-enough that stretching is negligible. The tip deflection in the rotating frame is
-v = (B - O) . e_j(phi), with phi the angle of the line O-J. Only the free-tip cases (no link
-or slider) in SI units are modelled.
+generalized-alpha solver at the step dt, its Newton iterations to the relative tolerance
+``newton_rtol`` (an option; Exudyn's own 1e-8 costs S0 19 times the time of 1e-6 for a
+change of 1e-5 in the history, and on L0 with 16 elements is never reached, which is why L0
+failed with DYNAMIC SOLVER FAILED). Its cable is extensible: the axial stiffness is that of
+a solid round aluminium rod with the case's EI and rhoA (``axial_stiffness``), stiff enough
+that stretching is negligible; the density is taken in the case's units (in kg/m^3 on L0's
+in-lbf-s it made the rod some 1e7 times too stiff axially). The tip deflection in the
+rotating frame is v = (B - O) . e_j(phi), with phi the angle of the line O-J. Only the
+free-tip cases (no link or slider) are modelled.
 """
 
 from __future__ import annotations
@@ -22,7 +26,9 @@ from ..core.base import Raw, Solver, SolverError, Verdict
 from ..core.kinematics import kinematics
 from ..core.mechanism import Mechanism
 
-DENSITY = 2700.0  # kg/m^3, for the axial stiffness only
+# aluminium's density in each unit system, for the axial stiffness only: kg/m^3, and
+# lbf s^2/in^4 (1 lbf s^2/in^4 = 175.1268 kg / (0.0254 m)^3 = 1.068688e7 kg/m^3)
+DENSITY = {"SI": 2700.0, "in-lbf-s": 2700.0 / 1.068688e7}
 
 
 def available() -> bool:
@@ -42,6 +48,8 @@ class ExudynANCF(Solver):
     min_grid = (2,)
     max_grid_default = 64
     depends_on = ("exudyn",)
+    options = {"newton_rtol": 1e-6}
+    search_options = {"newton_rtol": (1e-6, 1e-4)}
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Exudyn's implicit generalized-alpha: no step limit of its own."""
@@ -50,8 +58,6 @@ class ExudynANCF(Solver):
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
         if mech.m_BC or mech.m_C or mech.F:
             raise SolverError("exudyn: only the free-tip cases (m_BC = m_C = F = 0) are modelled")
-        if mech.units != "SI":
-            raise SolverError("exudyn: the axial stiffness (a density in kg/m^3) needs SI units")
         if not available():
             raise SolverError("exudyn: not installed (pip install .[peers])")
         import exudyn as exu
@@ -94,6 +100,7 @@ class ExudynANCF(Solver):
         sims.timeIntegration.endTime = n_steps * dt
         sims.timeIntegration.numberOfSteps = n_steps
         sims.timeIntegration.verboseMode = 0
+        sims.timeIntegration.newton.relativeTolerance = self.opts["newton_rtol"]
         sims.solution.file.write = False
         sims.solution.sensors.writePeriod = dt
         sims.show.computationTime = False
@@ -123,5 +130,5 @@ class ExudynANCF(Solver):
 def axial_stiffness(mech: Mechanism) -> float:
     """E A of a solid round rod with the case's EI and rhoA: A = rhoA / DENSITY and
     I = A^2 / (4 pi), so E A = 4 pi EI / A (1.7e8 N for S0; aluminium gives 1.9e8 N)."""
-    A = mech.rhoA / DENSITY
+    A = mech.rhoA / DENSITY[mech.units]
     return 4.0 * math.pi * mech.EI / A
