@@ -30,23 +30,17 @@ def test_axial_stiffness_is_an_aluminium_rods(S0, L0):
     assert 1.0 < axial_stiffness(L0) / (3e7 * 0.4531) < 2.5
 
 
-def test_exudyn_model_agrees_with_ours(S0):
+@pytest.mark.parametrize("case, elements, dt, tol", [
+    ("S0", "8", 5e-5, 0.02),
+    # L0 in in-lbf-s, with 16 elements: Exudyn's default Newton tolerance fails there
+    ("L0", "16", 2e-6, 0.01),
+])  # fmt: skip
+def test_exudyn_model_agrees_with_ours(request, case, elements, dt, tol):
+    """One revolution to the end, close to fem."""
     pytest.importorskip("exudyn")
-    T = S0.period
-    peer = get("exudyn")().solve(S0, "8", 5e-5, T, sample_dt=1e-4)
-    ours = get("fem")().solve(S0, "8,6", 5e-6, T, sample_dt=1e-4)
+    mech = request.getfixturevalue(case)
+    peer = get("exudyn")().solve(mech, elements, dt, mech.period, sample_dt=1e-4)
+    ours = get("fem")().solve(mech, "8,6", min(dt, 5e-6), mech.period, sample_dt=1e-4)
     err = relative_errors(peer.t, peer.v_tip, ours.t, ours.v_tip)[0]
-    print(f"exudyn 8 ANCF elements vs fem over one revolution: {err:.4f}")
-    assert peer.completed and err < 0.02
-
-
-def test_exudyn_runs_the_large_crank_too(L0):
-    """L0 in in-lbf-s, with 16 elements (Exudyn's default Newton tolerance fails there):
-    one revolution to the end, within 1 % of fem."""
-    pytest.importorskip("exudyn")
-    T = L0.period
-    peer = get("exudyn")().solve(L0, "16", 2e-6, T, sample_dt=1e-4)
-    ours = get("fem")().solve(L0, "8,6", 2e-6, T, sample_dt=1e-4)
-    err = relative_errors(peer.t, peer.v_tip, ours.t, ours.v_tip)[0]
-    print(f"exudyn 16 ANCF elements vs fem on L0 over one revolution: {err:.4f}")
-    assert peer.completed and err < 0.01
+    print(f"{case}: exudyn {elements} ANCF elements vs fem over one revolution: {err:.4f}")
+    assert peer.completed and err < tol
