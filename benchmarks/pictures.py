@@ -16,7 +16,8 @@ from .core.mechanism import Mechanism
 from .io import atomic_write
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -27,7 +28,7 @@ def _pyplot():
 
 def run_figure(mech: Mechanism, sol: Solution, title: str):
     """Three panels: v(L, t); x1(t); the rod's deflection v(x) at the snapshot times."""
-    plt = _pyplot()
+    plt = pyplot()
     unit = mech.length_unit
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), constrained_layout=True)
     axes[0].plot(sol.t, sol.v_tip, lw=0.8)
@@ -55,9 +56,11 @@ def run_figure(mech: Mechanism, sol: Solution, title: str):
     return fig
 
 
-def save_figure(fig, path: str | Path) -> Path:
-    plt = _pyplot()
-    out = atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
+def save_figure(fig, path: str | Path, dpi: int = 100, tight: bool = False) -> Path:
+    """Write ``fig`` as PNG atomically (``tight``: cropped to its content) and close it."""
+    plt = pyplot()
+    out = atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi,
+                                                     bbox_inches="tight" if tight else None))
     plt.close(fig)
     return out
 
@@ -90,7 +93,7 @@ def animate(mech: Mechanism, sol: Solution, path: str | Path, title: str,
     """A GIF of the mechanism moving over the run's snapshots (Pillow writer)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    plt = _pyplot()
+    plt = pyplot()
     frames, factor = mechanism_frames(mech, sol, magnify)
     unit = mech.length_unit
     reach = max(f["slider"][0] for f in frames)

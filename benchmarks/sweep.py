@@ -350,24 +350,15 @@ def swept_fields(frame: pd.DataFrame) -> list[str]:
 
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
     """The stability chart and the periodic amplitude against the parameters, as PNG."""
-    import matplotlib.pyplot as plt
+    from .pictures import save_figure
 
-    fig = chart_figure(frame, title, unit)
-
-    def save(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
-
-    atomic_write(path, save)
-    plt.close(fig)
-    return path
+    return save_figure(chart_figure(frame, title, unit), path, dpi=90, tight=True)
 
 
 def chart_figure(frame: pd.DataFrame, title: str, unit: str):
-    import matplotlib
+    from .pictures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     params = swept_fields(frame)
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=len(params) == 1)
     if len(params) == 1:
@@ -403,24 +394,23 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
     return fig
 
 
-def loss_figure(frames: dict[str, dict[float, pd.DataFrame]], unit: str):
+def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
     """The designer's view: per case (a column), the periodic tip amplitude and the
     spectral radius against the crank speed, one line per loss factor."""
-    import matplotlib
+    from .pictures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(2, len(frames), figsize=(6 * len(frames), 7), sharex="col",
-                             squeeze=False)  # fmt: skip
+    fig, axes = pyplot().subplots(2, len(frames), figsize=(6 * len(frames), 7), sharex="col",
+                                  squeeze=False)  # fmt: skip
     for col, (case, by_loss) in enumerate(frames.items()):
         for loss, frame in sorted(by_loss.items()):
             label = f"loss factor {loss:.1%}" if loss else "undamped (the paper)"
             axes[0, col].semilogy(frame["theta_dot"], frame["periodic_max_abs_v_tip"], lw=1,
                                   label=label)  # fmt: skip
             axes[1, col].plot(frame["theta_dot"], frame["spectral_radius"], lw=1, label=label)
-        axes[0, col].set_title(f"{case}: periodic response by shooting (galerkin 4)")
-        axes[0, col].set_ylabel(f"periodic max |v_tip| [{unit}]")
+        first = frame.iloc[0]
+        axes[0, col].set_title(f"{case}: periodic response by shooting ({first['solver']} "
+                               f"{first['grid']})")  # fmt: skip
+        axes[0, col].set_ylabel(f"periodic max |v_tip| [{first['length_unit']}]")
         axes[1, col].axhline(1.0, color="k", lw=0.6)
         axes[1, col].set_ylabel("spectral radius (> 1: parametric resonance)")
         axes[1, col].set_xlabel("theta_dot [rad/s]")
@@ -431,17 +421,21 @@ def loss_figure(frames: dict[str, dict[float, pd.DataFrame]], unit: str):
 
 
 # the report's crank-speed studies, name -> (case, solver, grid, sweep in full and in quick
-# mode, loss factor at the first mode: ``overhang.loss_factor_eta``). The designer's curves
-# ("... loss ...") step 2 rad/s, so that the resonance peaks of a 0.5 % rod (half-width
-# zeta omega_1, 2 rad/s on S0) show.
+# mode, loss factor at the first mode: ``overhang.loss_factor_eta``): the Floquet charts of
+# the paper's undamped rod, and the designer's curves at each loss factor, which step
+# 2 rad/s so that the resonance peaks of a 0.5 % rod (half-width zeta omega_1, 2 rad/s on
+# S0) show
 LOSS_FACTORS = (0.0, 0.005, 0.02)
-STUDIES = {
+CHARTS = {
     "S0": ("S0", "galerkin", "4", "theta_dot=20:2000:10", "theta_dot=100:2000:100", 0.0),
     "L0": ("L0", "galerkin", "4", "theta_dot=20:400:5", "theta_dot=50:400:50", 0.0),
-    **{f"{case} loss {loss:.1%}": (case, "galerkin", "4", "theta_dot=20:2000:2",
-                                   "theta_dot=100:2000:100", loss)
-       for case in ("S0", "S1") for loss in LOSS_FACTORS},
+}
+DESIGN = {
+    f"{case} loss {loss:.1%}": (case, "galerkin", "4", "theta_dot=20:2000:2",
+                                "theta_dot=100:2000:100", loss)
+    for case in ("S0", "S1") for loss in LOSS_FACTORS
 }  # fmt: skip
+STUDIES = {**CHARTS, **DESIGN}
 
 
 def study_params(case: str, sweep: str, loss: float) -> list[str]:

@@ -30,6 +30,7 @@ from ..core.base import SolverError  # noqa: E402
 from ..core.signal import spectrum  # noqa: E402
 from ..io import atomic_write  # noqa: E402
 from ..matrix import Run  # noqa: E402
+from ..pictures import save_figure  # noqa: E402
 
 KNOWN_ORDER = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
 SECTIONS = ("work-precision", "time-to-accuracy", "paper-cpu", "stability", "histories",
@@ -478,13 +479,8 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     """The README's excerpts: S0's work-precision figure, the time-to-accuracy table, the
     generated conclusions and S0's Floquet chart, from the results in ``out``."""
     folder.mkdir(parents=True, exist_ok=True)
-    fig = work_precision_figure(completed(frame), "S0")
-
-    def save(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight")
-
-    atomic_write(folder / "work_precision_S0.png", save)
-    plt.close(fig)
+    save_figure(work_precision_figure(completed(frame), "S0"), folder / "work_precision_S0.png",
+                dpi=90, tight=True)  # fmt: skip
     table = time_to_accuracy(frame, store.read_results(out / "search.csv"))
     text = _markdown(table)
     atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
@@ -510,30 +506,22 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     if by_case:
         from ..sweep import loss_figure
 
-        fig = loss_figure(by_case, _unit(by_case))
-        atomic_write(folder / "damped_response.png",
-                     lambda tmp: fig.savefig(tmp, format="png", dpi=90, bbox_inches="tight"))
-        plt.close(fig)
+        save_figure(loss_figure(by_case), folder / "damped_response.png", dpi=90, tight=True)
         table = pipe_table(damped_frame(by_case))
         atomic_write(folder / "damped_response.md", lambda tmp: tmp.write_text(table))
 
 
 def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
-    """The current report studies of each case run at more than one loss factor, by case
-    and loss factor (``sweep.STUDIES``)."""
-    from ..sweep import STUDIES
+    """The current designer studies (``sweep.DESIGN``) of each case run at more than one
+    loss factor, by case and loss factor."""
+    from ..sweep import DESIGN
 
     found: dict[str, dict[float, pd.DataFrame]] = {}
     for name, path in _latest_studies(out).items():
-        if name in STUDIES and " loss " in name:
-            case, *_, loss = STUDIES[name]
+        if name in DESIGN:
+            case, *_, loss = DESIGN[name]
             found.setdefault(case, {})[loss] = store.read_table(path, dtype={"grid": str})
     return {case: by_loss for case, by_loss in found.items() if len(by_loss) > 1}
-
-
-def _unit(by_case: dict[str, dict[float, pd.DataFrame]]) -> str:
-    """The length unit of the studies (the cases of one figure share it)."""
-    return next(iter(next(iter(by_case.values())).values()))["length_unit"].iloc[0]
 
 
 def _zones(theta_dot: np.ndarray, unstable: np.ndarray) -> str:
@@ -587,11 +575,11 @@ def pipe_table(frame: pd.DataFrame) -> str:
 def crank_speed(out: Path) -> str:
     """The Floquet charts of the harness's undamped studies (``studies.json``), then each
     case's periodic response and spectral radius at every loss factor studied."""
-    from ..sweep import chart_figure, loss_figure
+    from ..sweep import DESIGN, chart_figure, loss_figure
 
     parts = []
     for name, path in _latest_studies(out).items():
-        if " loss " in name:
+        if name in DESIGN:
             continue  # the designer's studies are drawn together below
         chart = store.read_table(path, dtype={"grid": str})
         solver, grid, case = chart["solver"].iloc[0], chart["grid"].iloc[0], chart["case"].iloc[0]
@@ -606,7 +594,7 @@ def crank_speed(out: Path) -> str:
         parts.append("<h3>With structural damping: what a real rod does</h3><p>Kelvin-Voigt "
                      "damping with the loss factor given at the first mode (eta = loss / "
                      "omega_1, docs/MODEL.md section 3).</p>"
-                     + _png(loss_figure(by_case, _unit(by_case))) + _table(damped_frame(by_case)))
+                     + _png(loss_figure(by_case)) + _table(damped_frame(by_case)))
     return "".join(parts) or "<p>(no Floquet studies in this output folder)</p>"
 
 

@@ -24,7 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from .kinematics import kinematics
-from .mechanism import Mechanism
+from .mechanism import DAMPING, Mechanism
 
 ENTRY_POINT_GROUP = "qrbench.solvers"
 
@@ -124,7 +124,7 @@ class Solver(ABC):
 
     def check_model(self, mech: Mechanism) -> None:
         """Refuse a mechanism this method would not model faithfully (damping it ignores)."""
-        for name in ("eta", "c"):
+        for name in DAMPING:
             if getattr(mech, name) > 0.0 and name not in self.models_damping:
                 modelled = ", ".join(self.models_damping) or "none"
                 raise SolverError(f"{self.name} does not model structural damping {name} = "

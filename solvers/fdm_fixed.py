@@ -39,7 +39,7 @@ from .fd import PHI_T, PHI_TT, X1, d4, damping_coefficients, tip_damping, tip_st
 from .fd_march import run_march
 from .jit import JIT
 from .mechanism import Mechanism
-from .stability import DAMPED, MU_LIMIT, damped_mu_limit, geometry_ok, i_r, k_max, mu_f
+from .stability import geometry_ok, i_r, k_max, mu_f, mu_violations
 
 # Hysteresis of the slave pair [cells]. Past the pair (p < 0 or p > 1) the joint stencils
 # extrapolate, and from about 0.033 cell out a mode localized at the joint (it decays over
@@ -252,14 +252,10 @@ class FixedGrid(Solver):
         slave pair) in either scheme."""
         (N,) = grid
         mu = mu_f(mech, N, dt)
-        limit = damped_mu_limit(mech, dt)
         geo = geometry_ok(mech, N)
         lo, hi = slave_range(mech, N)
         fits = lo >= 2 and hi <= N - 3
-        violated = []
-        if mu >= limit:
-            note = DAMPED if limit < MU_LIMIT else ""
-            violated.append(f"mu_f = {mu:.4f} >= {limit:.4g} (eq. 28{note})")
+        violated = mu_violations(mech, dt, (("mu_f", mu, 28),))
         if self.opts["strict_geometry"] and not geo:
             violated.append(f"geometry constraint (29) fails: the joint reaches a node (i_r = "
                             f"{i_r(mech, N)})")  # fmt: skip
@@ -282,7 +278,7 @@ class FixedGrid(Solver):
         x1_0 = mech.H + mech.r  # theta = 0
         s = math.floor(x1_0 * N / mech.L)
         ipar = np.array([N, s, int(self.opts["strict_geometry"]), s, s], np.int64)
-        damped = mech.eta > 0.0 or mech.c > 0.0
+        damped = mech.damped
         return run_march(
             damped_step if damped else step, snapshot, state_size(N, damped), N + 1, N + 1, ipar,
             mech, dt, n_steps, sample_steps, snap_steps, v_bound,

@@ -34,7 +34,7 @@ from .fd import (
 from .fd_march import run_march
 from .jit import JIT
 from .mechanism import Mechanism
-from .stability import DAMPED, MU_LIMIT, damped_mu_limit, k_max, mu_v1, mu_v2
+from .stability import k_max, mu_v1, mu_v2, mu_violations
 
 
 @numba.njit(**JIT)
@@ -209,11 +209,17 @@ def snapshot(v, x1, ipar, kin, x_row, v_row):
 
 def layout(n: int, m: int, damped: bool = False) -> tuple[int, int, np.ndarray]:
     """(array size, index of v(L), indices of the unknowns) of the state array; a damped
-    run's has the scratch from n + m + 6 on. (Undamped runs go without: the longer arrays
-    alone cost the step a third of its speed.)"""
+    run's has the scratch (``scratch``) from n + m + 6 on. (Undamped runs go without: the
+    longer arrays alone cost the step a third of its speed.)"""
     size = 2 * (n + m) + 8 if damped else n + m + 6
     unknowns = np.r_[np.arange(2, n + 1), np.arange(n + 5, n + m + 5)]
     return size, n + m + 4, unknowns
+
+
+def scratch(n: int, m: int) -> slice:
+    """Where a damped run's array of a level keeps the stiffness terms of the level before
+    (``damp``)."""
+    return slice(n + m + 6, 2 * (n + m) + 8)
 
 
 class VariableGrid(Solver):
@@ -238,24 +244,18 @@ class VariableGrid(Solver):
         with damping, ``damped_mu_limit``)."""
         n, m = grid
         mv1, mv2 = mu_v1(mech, n, dt), mu_v2(mech, m, dt)
-        limit = damped_mu_limit(mech, dt)
-        note = DAMPED if limit < MU_LIMIT else ""
-        violated = tuple(
-            f"{name} = {value:.4f} >= {limit:.4g} (eq. {eq}{note})"
-            for name, value, eq in (("mu_v1", mv1, 33), ("mu_v2", mv2, 34))
-            if value >= limit
-        )
+        violated = mu_violations(mech, dt, (("mu_v1", mv1, 33), ("mu_v2", mv2, 34)))
         shortest = min((mech.H - mech.r) / n, (mech.L - mech.H - mech.r) / m)
         return Verdict(
             stable=not violated,
             criteria={"mu_v1": mv1, "mu_v2": mv2},
-            violated=violated,
+            violated=tuple(violated),
             dt_max=k_max(mech, shortest),
         )
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
         n, m = grid
-        damped = mech.eta > 0.0 or mech.c > 0.0
+        damped = mech.damped
         size, tip, _ = layout(n, m, damped)
         ipar = np.array([n, m], dtype=np.int64)
         return run_march(

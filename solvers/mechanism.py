@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 UNITS = ("SI", "in-lbf-s")
+DAMPING = ("eta", "c")  # the structural damping fields, none in the paper
 
 
 class MechanismError(ValueError):
@@ -82,6 +83,11 @@ class Mechanism:
                 f"D: must be >= L(1 - cos phi_max) = {reach:.6g} for beta (eq. 16a) to exist, "
                 f"got {self.D}"
             )
+
+    @property
+    def damped(self) -> bool:
+        """Whether any structural damping field is nonzero."""
+        return any(getattr(self, name) > 0.0 for name in DAMPING)
 
     @property
     def length_unit(self) -> str:

@@ -13,7 +13,6 @@ import math
 from .mechanism import Mechanism
 
 MU_LIMIT = 0.5  # eqs. (28), (33), (34)
-DAMPED = ", damped: docs/MODEL.md section 5"  # how a verdict names the damped bound
 
 
 def mu_f(mech: Mechanism, N_f: int, k: float) -> float:
@@ -56,6 +55,15 @@ def damped_mu_limit(mech: Mechanism, k: float) -> float:
     mu < 0.5 sqrt((1 - k c / (2 rhoA)) / (1 + 2 eta / k)); MU_LIMIT without damping."""
     room = 1.0 - k * mech.c / (2.0 * mech.rhoA)
     return MU_LIMIT * math.sqrt(max(room, 0.0) / (1.0 + 2.0 * mech.eta / k))
+
+
+def mu_violations(mech: Mechanism, k: float, criteria) -> list[str]:
+    """A line for each (name, value, equation) of ``criteria`` at or above the bound of a
+    step k [s]: MU_LIMIT, or ``damped_mu_limit`` for a damped rod, named as such."""
+    limit = damped_mu_limit(mech, k)
+    note = ", damped: docs/MODEL.md section 5" if limit < MU_LIMIT else ""
+    return [f"{name} = {value:.4f} >= {limit:.4g} (eq. {eq}{note})"
+            for name, value, eq in criteria if value >= limit]  # fmt: skip
 
 
 def k_max(mech: Mechanism, h: float) -> float:

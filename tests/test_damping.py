@@ -72,7 +72,7 @@ def explicit_decay(name, mech, grid, mode, periods):
         n, m = map(int, grid.split(","))
         module = fv
         size, tip_index, unknowns = fv.layout(n, m, damped=True)
-        terms = slice(n + m + 6, None)
+        terms = fv.scratch(n, m)
         ipar = np.array([n, m], np.int64)
         prepare = None
     lam, V = np.linalg.eig(fd.frozen_operator(module.step, size, unknowns, ipar, mech, x1,
