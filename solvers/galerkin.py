@@ -37,7 +37,21 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
-from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
+from .fd import (
+    C_EXT,
+    ETA,
+    PHI_T,
+    PHI_TT,
+    TIP_C,
+    TIP_K,
+    TIP_M,
+    TIP_P,
+    X1,
+    X1_T,
+    X1_TT,
+    frame,
+    kin_params,
+)
 from .jit import JIT
 from .kinematics import kinematics
 from .mechanism import Mechanism
@@ -218,15 +232,15 @@ def lu_solve(A, b):
 
 
 @numba.njit(**JIT)
-def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip,
+def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, out_tip,
             snap_steps, out_q, frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
     from the modal state (q, qd) at theta = 0, updated in place (``m0``: the modes'
-    reference tip mass; ``damp``: (c / rhoA, eta)); tip samples at
-    ``sample_steps``, modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint
-    there with every rate and the tip load zero (for frequency checks). The run diverges
-    when |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any modal coordinate
-    is non-finite at a sample step; ``peak[0]`` is raised to the largest |v(L)| of every
+    reference tip mass; the damping is read from ``kin``); tip samples at ``sample_steps``,
+    modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint there with every
+    rate and the tip load zero (for frequency checks). The run diverges when |v(L)| exceeds
+    ``v_bound`` or turns non-finite at a step, or any modal coordinate is non-finite at a
+    sample step; ``peak[0]`` is raised to the largest |v(L)| of every
     step. Every work array is made once, before the loop. Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
@@ -234,6 +248,7 @@ def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_ste
     acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
     oy, o_gamma = offsets(n)[5:]
     n_der = n * n + n  # G and y1
+    damp = (kin[C_EXT] / kin[6], kin[ETA])  # (c / rhoA, eta) as the modal equations use them
     n_val = Q if damp[0] != 0.0 or damp[1] != 0.0 else o_gamma  # Gamma only with damping
 
     def frame_at(t):
@@ -283,11 +298,6 @@ def newmark(coef, lo, dx, n, m0, damp, kin, dt, ends, n_steps, q, qd, sample_ste
             out_q[p_i, :] = q
             p_i += 1
     return n_steps, False
-
-
-def damping(mech: Mechanism) -> tuple[float, float]:
-    """(c / rhoA [1/s], eta [s]): the rod's damping as the modal equations use it."""
-    return mech.c / mech.rhoA, mech.eta
 
 
 class ModalGalerkin(Solver):
@@ -342,8 +352,8 @@ class ModalGalerkin(Solver):
         q, qd = state[:n].copy(), state[n:].copy()
         steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
         tip = np.full(steps.size, np.nan)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, damping(mech),
-                                 kin_params(mech), dt, self.ends, n_steps, q, qd, steps, tip,
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
+                                 dt, self.ends, n_steps, q, qd, steps, tip,
                                  np.zeros(0, np.int64),
                                  np.zeros((0, n)), frozen_x1, self.divergence_bound(mech),
                                  np.zeros(1), STOP)  # fmt: skip
@@ -358,8 +368,8 @@ class ModalGalerkin(Solver):
         out_tip = np.full(sample_steps.size, np.nan)
         out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
         peak = np.zeros(1)
-        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, damping(mech),
-                                 kin_params(mech), dt, self.ends, n_steps, np.zeros(n),
+        done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
+                                 dt, self.ends, n_steps, np.zeros(n),
                                  np.zeros(n), sample_steps, out_tip,
                                  snap_steps, out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
         x = np.linspace(0.0, mech.L, self.snapshot_points)
