@@ -201,10 +201,19 @@ def test_the_matrix_is_consistent():
 
 
 def test_regression_check_catches_an_injected_slowdown(tmp_path, monkeypatch, capsys):
+    """A measured fourfold slowdown fails the check against a baseline written in the same
+    test. Whether an unchanged run passes is not timed here: on this shared machine one
+    commit's fdm-fixed ratio has been 0.86 and 1.34 a minute apart, as far apart as the
+    gate; the verdict on given ratios is checked instead (1.4 times passes, 1.6 fails)."""
     baseline = tmp_path / "baseline.json"
     args = ["--baseline", str(baseline), "--solver", "fdm-fixed"]
     assert check.main([*args, "--write"]) == 0
-    assert check.main(args) == 0
+    written = json.loads(baseline.read_text())["ratios"]["fdm-fixed"]
+    for factor, verdict in ((1.4, 0), (1.6, 1)):
+        monkeypatch.setattr(check, "measure_fresh",
+                            lambda solvers, factor=factor: {"fdm-fixed": factor * written})
+        assert check.main(args) == verdict
+    monkeypatch.undo()
     monkeypatch.setenv("QRBENCH_SLOWDOWN", "4")
     assert check.main(args) == 1
     assert "SLOWER" in capsys.readouterr().out
