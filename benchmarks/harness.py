@@ -348,13 +348,19 @@ def fixed_task(case: BenchCase, run: Run, out: Path, fresh_after: float):
 
 # ---- the whole bench --------------------------------------------------------------------
 def _pin(cores, lock_fd) -> None:
-    """Worker initializer: take one core for this process alone; drop the folder lock's
-    descriptor (the parent holds the lock)."""
+    """Worker initializer: take one core for this process alone, and one BLAS thread (the
+    pool the fork inherits has a thread per core of the machine; pinned to one core, they
+    spin against each other: a scipy-mol run whose Radau factorizes 110 x 110 matrices took
+    73 s of CPU instead of 0.6 s); drop the folder lock's descriptor (the parent holds the
+    lock)."""
+    from threadpoolctl import threadpool_limits
+
     if lock_fd is not None:
         os.close(lock_fd)
     core = cores.get()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {core})
+    threadpool_limits(1)
 
 
 def _merge(rows: list[dict]) -> pd.DataFrame:

@@ -275,6 +275,32 @@ def _constrain(band, rhs, c):
 
 
 @numba.njit(**JIT)
+def acceleration(c1, c2, n1, n2, kin, fr, dpp, vpp, S, rhs, w):
+    """The semi-discrete acceleration at one frame: M a = f - D v - K d with v held at zero
+    at O and at the joint, solved into ``rhs`` (d, v padded as for ``assemble``; S and w
+    work arrays)."""
+    assemble(c1, c2, n1, n2, kin, fr, 1.0, 0.0, 0.0, dpp, vpp, S, rhs, w)
+    _constrain(S, rhs, 0)
+    _constrain(S, rhs, 2 * n1)
+    band_solve(S, rhs)
+
+
+@numba.njit(**JIT)
+def derivative(t, y, free, c1, c2, n1, n2, kin, dpp, vpp, S, rhs, w, out):
+    """y' = (v, a) of the state y = (d, v) over the ``free`` DOFs at time t [s], into
+    ``out``: the semi-discretization handed to a general integrator (the method of lines;
+    the work arrays as for ``acceleration``)."""
+    nf = free.size
+    for k in range(nf):
+        dpp[BW + free[k]] = y[k]
+        vpp[BW + free[k]] = y[nf + k]
+        out[k] = y[nf + k]
+    acceleration(c1, c2, n1, n2, kin, frame(t, kin), dpp, vpp, S, rhs, w)
+    for k in range(nf):
+        out[nf + k] = rhs[free[k]]
+
+
+@numba.njit(**JIT)
 def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
             out_v, frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
@@ -304,17 +330,14 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
     # a_0 from M a_0 = f - D v - K d at t = 0
     dp[:] = d
     vp[:] = v
-    assemble(c1, c2, n1, n2, kin, frame_at(0.0), 1.0, 0.0, 0.0, dpp, vpp, S, rhs, w)
-    for c in fixed:
-        _constrain(S, rhs, c)
-    band_solve(S, rhs)
+    acceleration(c1, c2, n1, n2, kin, frame_at(0.0), dpp, vpp, S, rhs, w)
     acc[:] = rhs
     s_i, p_i = 0, 0
     if sample_steps.size and sample_steps[0] == 0:
         out_tip[0] = d[tip]
         s_i = 1
     if snap_steps.size and snap_steps[0] == 0:
-        _snapshot(d, n1, n2, frame_at(0.0)[X1], kin[3], out_x[0], out_v[0])
+        snapshot(d, n1, n2, frame_at(0.0)[X1], kin[3], out_x[0], out_v[0])
         p_i = 1
     for j in range(n_steps):
         if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
@@ -343,13 +366,13 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
                 if not (abs(d[i]) <= v_bound):
                     return j + 1, True
         if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
-            _snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[3], out_x[p_i], out_v[p_i])
+            snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[3], out_x[p_i], out_v[p_i])
             p_i += 1
     return n_steps, False
 
 
 @numba.njit(**JIT)
-def _snapshot(d, n1, n2, x1, L, x_row, v_row):
+def snapshot(d, n1, n2, x1, L, x_row, v_row):
     """Nodal deflections at the nodes' physical positions (they ride with the regions)."""
     for i in range(n1 + n2 + 1):
         x_row[i] = x1 * i / n1 if i <= n1 else x1 + (L - x1) * (i - n1) / n2
@@ -454,18 +477,24 @@ def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
-def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
-    """Dense mass and stiffness over the free DOFs with the joint frozen at x1 (rates zero)."""
+def matrices(grid, kin: np.ndarray, fr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Dense M, D, K of M z_tt + D z_t + K z = f over the free DOFs at the frame ``fr``
+    (``solvers.fd.frame``) of the mechanism's ``kin_params``."""
     n1, n2 = grid
     c1, c2 = constants(n1, n2)
     nd = 2 * (n1 + n2 + 1)
-    fr = (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
     free = np.setdiff1d(np.arange(nd), [0, 2 * n1])
     zero = np.zeros(nd + 2 * BW)
     out = []
-    for wm, wk in ((1.0, 0.0), (0.0, 1.0)):
+    for weights in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)):
         S = np.zeros((nd, 2 * BW + 1))
-        assemble(c1, c2, n1, n2, kin_params(mech), fr, wm, 0.0, wk, zero, zero, S, np.zeros(nd),
+        assemble(c1, c2, n1, n2, kin, fr, *weights, zero, zero, S, np.zeros(nd),
                  np.zeros((9, 4)))  # fmt: skip
         out.append(band_to_dense(S)[np.ix_(free, free)])
-    return out[0], out[1]
+    return out[0], out[1], out[2]
+
+
+def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
+    """Dense mass and stiffness over the free DOFs with the joint frozen at x1 (rates zero)."""
+    M, _, K = matrices(grid, kin_params(mech), (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0))
+    return M, K

@@ -260,10 +260,12 @@ def test_the_peak_is_taken_over_every_step_not_the_samples(S0):
         assert two.max_abs_v_tip >= np.max(np.abs(dense.v_tip))
 
 
-@pytest.mark.parametrize("name, grid", [("fem", (3, 3)), ("galerkin", (2,))])
+@pytest.mark.parametrize("name, grid", [("fem", (3, 3)), ("galerkin", (2,)),
+                                        ("scipy-mol", (3, 3))])  # fmt: skip
 def test_one_divergence_rule_the_solvers_bound(S0, name, grid):
-    """fem and galerkin stop where the finite differences do: at |v(L)| beyond the solver's
-    divergence bound (they once compared with L whatever the bound)."""
+    """fem, galerkin and scipy-mol stop where the finite differences do: at |v(L)| beyond
+    the solver's divergence bound (fem and galerkin once compared with L whatever the
+    bound; scipy-mol's integrator stops at the event)."""
     from qrbench.core import base
 
     solver = base.get(name)()

@@ -217,3 +217,26 @@ def test_regression_check_catches_an_injected_slowdown(tmp_path, monkeypatch, ca
     monkeypatch.setenv("QRBENCH_SLOWDOWN", "4")
     assert check.main(args) == 1
     assert "SLOWER" in capsys.readouterr().out
+
+
+def _blas_threads(_) -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [pool["num_threads"] for pool in threadpool_info()]
+
+
+def test_bench_workers_run_one_blas_thread_on_their_core():
+    """A worker forked from a process whose BLAS has a thread per core, pinned to one core,
+    keeps one BLAS thread (two on one core made a scipy-mol run 120 times dearer)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from qrbench import harness
+
+    ctx = mp.get_context("fork")
+    cores = ctx.Manager().Queue()
+    cores.put(0)
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=harness._pin,
+                             initargs=(cores, None)) as pool:  # fmt: skip
+        threads = pool.submit(_blas_threads, None).result()
+    assert threads and all(n == 1 for n in threads)

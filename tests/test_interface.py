@@ -122,8 +122,9 @@ def test_console_script_cases_lists_units():
 
 
 @pytest.mark.parametrize(
-    "solver, grid", [("fdm-fixed", "24"), ("fdm-variable", "8,6"), ("fem", "8,6")]
-)
+    "solver, grid", [("fdm-fixed", "24"), ("fdm-variable", "8,6"), ("fem", "8,6"),
+                     ("scipy-mol", "8,6")]
+)  # fmt: skip
 def test_snapshots_are_over_physical_x(S1, solver, grid):
     s = base.get(solver)()
     sol = s.solve(S1, grid, 5e-6, S1.period, samples=101, snapshots=11)

@@ -1,13 +1,52 @@
-"""The peer tool (Exudyn), when its optional extra is installed: same interface, same
-mechanism, and an answer close to ours."""
+"""The peers: Exudyn, when its optional extra is installed, and the method of lines on
+scipy's integrators (scipy-mol). Same interface, same mechanism, and an answer close to
+ours."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from qrbench.core.base import SolverError, get
 from qrbench.core.signal import relative_errors
+from qrbench.matrix import bench_case
 from qrbench.peers.exudyn_ancf import ExudynANCF, axial_stiffness
+
+
+def _vs_fem_on_its_grid(case: str, samples: int, **options) -> float:
+    """scipy-mol on fem's grid 3,3 against fem itself at a twentieth of the sample interval
+    (fourth order in time): the largest tip difference over the samples, relative."""
+    c = bench_case(case)
+    t_end = samples * c.sample_dt
+    fem = get("fem")(time_order=4).solve(c.mech, "3,3", c.sample_dt / 20, t_end,
+                                         sample_dt=c.sample_dt)  # fmt: skip
+    mol = get("scipy-mol")(**options).solve(c.mech, "3,3", c.sample_dt, t_end,
+                                            sample_dt=c.sample_dt)  # fmt: skip
+    assert mol.completed and mol.t.size == fem.t.size == samples + 1
+    return float(np.max(np.abs(mol.v_tip - fem.v_tip)) / np.max(np.abs(fem.v_tip)))
+
+
+def test_scipy_mol_converges_to_fem_as_its_tolerance_tightens():
+    """The same semi-discretization: Radau's difference from fem falls with rtol (seen:
+    3.0e-4, 1.3e-6, 2.2e-7 on S0), down to the 1e-6 fem's own time error allows."""
+    errs = [_vs_fem_on_its_grid("S0", 60, method="Radau", rtol=r) for r in (1e-4, 1e-6, 1e-8)]
+    print("S0 Radau vs fem 3,3, rtol 1e-4, 1e-6, 1e-8:", ", ".join(f"{e:.2e}" for e in errs))
+    assert errs[0] > 10 * errs[1] and errs[1] > errs[2] and errs[2] < 1e-6
+
+
+@pytest.mark.parametrize("case, method", [("S1", "DOP853"), ("L0", "BDF")])
+def test_scipy_mol_integrators_agree_on_every_case(case, method):
+    """The tip balance (S1) and the in-lbf-s case (L0) through the other integrators."""
+    err = _vs_fem_on_its_grid(case, 30, method=method, rtol=1e-8)
+    print(f"{case} {method} vs fem 3,3: {err:.2e}")
+    assert err < 1e-5
+
+
+def test_scipy_mol_refuses_an_integrator_it_does_not_offer():
+    with pytest.raises(SolverError, match="method: must be one of Radau, BDF, DOP853"):
+        get("scipy-mol")(method="RK23")
+    with pytest.raises(SolverError, match="rtol: must lie in"):
+        get("scipy-mol")(rtol=0.0)
 
 
 def test_refuses_what_it_does_not_model(S1):
