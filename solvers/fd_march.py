@@ -1,7 +1,8 @@
-"""The time loop both finite-difference grids share, compiled whole.
+"""The time loop the finite-difference grids share, compiled whole.
 
 Each grid supplies a compiled ``step`` (one explicit central-difference step, eq. 21a and
-its transformed or interpolated variants) and a ``snapshot`` (its nodes in physical x);
+its transformed or interpolated variants; for fdm-variable-4 one Runge-Kutta step) and a
+``snapshot`` (its nodes in physical x);
 ``march`` takes both as arguments, runs them from rest, samples the tip, and stops at the
 first divergence. Numba specializes ``march`` on the functions it is given, so the step is a
 direct call; its disk cache cannot key function-typed arguments, so ``march`` itself compiles
@@ -25,15 +26,16 @@ RESYNC = 256
 @numba.njit(**{**JIT, "cache": False})
 def march(
     step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
-    out_tip, out_x, out_v, peak, stop,
+    out_tip, out_x, out_v, peak, stop, three_level,
 ):  # fmt: skip
     """Run ``n_steps`` steps from rest at t = 0; returns (steps done, diverged). A nonzero
     ``stop[0]`` (``base.STOP``) ends the run early, seen every ``STOP_EVERY`` steps; ``peak[0]``
 is raised to the largest |v(L)| of every step.
 
     ``step(v, vp, vn, ipar, kin, k, frame_j, frame_j1)`` writes level j+1 into vn from
-    levels j (v) and j-1 (vp); ``snapshot(v, x1, ipar, kin, x_row, v_row)`` writes the
-    nodes' physical positions and values; ``tip`` is the index of v(L)."""
+    levels j (v) and j-1 (vp) (a one-step scheme, ``three_level`` False, may use vp as its
+    scratch); ``snapshot(v, x1, ipar, kin, x_row, v_row)`` writes the nodes' physical
+    positions and values; ``tip`` is the index of v(L)."""
     v, vp, vn = np.zeros(size), np.zeros(size), np.zeros(size)
     f0 = frame(0.0, kin)
     # the crank angle advances by a fixed rotation, re-anchored to sin/cos every RESYNC
@@ -58,7 +60,7 @@ is raised to the largest |v(L)| of every step.
             snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
             p_i += 1
         step(v, vp, vn, ipar, kin, k, f0, f1)
-        if j == 0:
+        if j == 0 and three_level:
             # from rest, v^1 = v^0 + k^2/2 v_tt(0): half the step taken with v^{-1} = v^0
             for q in range(size):
                 vn[q] *= 0.5
@@ -79,7 +81,7 @@ is raised to the largest |v(L)| of every step.
 
 
 def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sample_steps, snap_steps,
-              v_bound) -> Raw:  # fmt: skip
+              v_bound, three_level=True) -> Raw:  # fmt: skip
     """Allocate the outputs, run ``march`` and wrap the result for ``Solver.solve``."""
     out_tip = np.full(sample_steps.size, np.nan)
     out_x = np.full((snap_steps.size, n_nodes), np.nan)
@@ -87,6 +89,6 @@ def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sampl
     peak = np.zeros(1)
     done, diverged = march(
         step, snapshot, size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps,
-        v_bound, out_tip, out_x, out_v, peak, STOP,
+        v_bound, out_tip, out_x, out_v, peak, STOP, three_level,
     )  # fmt: skip
     return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))

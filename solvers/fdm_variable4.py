@@ -1,0 +1,384 @@
+"""fdm-variable-4: the variable grid of section 3.2 at fourth order in space and time.
+
+The same mapped regions as ``fdm_variable`` (eqs. 18-19: n intervals of h1 = 1/n over
+0 <= x <= x1, m of h2 = 1/m over x1 <= x <= L, the joint always a node), and the same
+mapped equations (B.1)-(B.2), written once for both regions with zeta = xi - xi0 (xi0 = 0 in
+region 1, 1 in region 2), s the region's length and g = -x1_t/x1 (region 1) or x1_t/(L - x1)
+(region 2), so that xi_t = g zeta at fixed x:
+
+    v_tt = -(a^2 / s^4) v_zzzz + phi_t^2 v - x phi_tt
+           - 2 g zeta v_zt - g^2 zeta^2 v_zz - (g_t + g^2) zeta v_z            (B.1), (B.2)
+
+(``fdm_variable`` differences the same terms, eq. 30). Here every term is differenced at
+fourth order: v_zzzz by the seven-point central stencil, v_zz and v_z by five points, and
+beside a boundary by one-sided stencils of the same order (eight, six and five points)
+that reach at most the ghost values the conditions fix:
+
+* at O, v = v'' = 0 (13a, b) and the equation give v'''' = v^(6) = 0 there too, so the odd
+  reflection v(-x) = -v(x) is exact: the three ghosts are mirrored nodes;
+* at the joint (13c-f), one ghost on each side, from slope and curvature continuity with
+  seven-point one-sided derivatives (orders 6 and 5);
+* at the tip, two ghosts from v''(L) = 0 (13g) and EI v'''(L) = M v_tt + C v_t + K v + P
+  (13h, corrected) with eight-point derivatives; the tip node carries the equation itself,
+  whose acceleration enters the shear through M (a scalar equation solved each stage).
+
+Time: classical Runge-Kutta 4 on the first-order system (v, v_t at fixed xi), explicit, so
+the step is bounded by the spectral radius rho of the semi-discrete operator: k rho < 2
+sqrt(2), the extent of RK4's stability region along the imaginary axis, where a
+conservative beam's eigenvalues lie. rho is computed from the operator itself (``operator``)
+at the two crank angles where a region is shortest (docs/MODEL.md, section 5).
+
+State layout, one array of four fields of F = n + m + 9 entries: the deflections v, the
+rates scaled by the step p = k v_t (so every entry is a length), and two of scratch for the
+stages. In a field, region 1's nodes -3..n+1 are at 0..n+4 (ghosts -3..-1 and n+1) and
+region 2's nodes -1..m+2 at n+5..n+m+8 (ghosts -1, m+1, m+2). ``ipar`` = (n, m, steps
+taken), the count giving the stage times.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from fractions import Fraction
+
+import numba
+import numpy as np
+
+from .base import Raw, Solver, Verdict
+from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
+from .fd_march import run_march
+from .jit import JIT
+from .mechanism import Mechanism
+
+RK4_REACH = 2.0 * math.sqrt(2.0)  # RK4's stability interval on the imaginary axis
+GROWTH_TOL = 1e-9  # real parts up to this fraction of rho are rounding (seen: 3e-16)
+
+
+def weights(offsets, order: int) -> np.ndarray:
+    """Exact weights of the ``order``-th derivative at 0 from the interpolant through the
+    integer ``offsets`` (unit spacing): Fornberg's recurrence in rationals."""
+    x = [Fraction(o) for o in offsets]
+    c = [[Fraction(0)] * (order + 1) for _ in x]
+    c[0][0] = Fraction(1)
+    c1, c4 = Fraction(1), x[0]
+    for i in range(1, len(x)):
+        c2, c5, c4 = Fraction(1), c4, x[i]
+        for j in range(i):
+            c3 = x[i] - x[j]
+            c2 *= c3
+            if j == i - 1:
+                for d in range(min(i, order), 0, -1):
+                    c[i][d] = c1 * (d * c[i - 1][d - 1] - c5 * c[i - 1][d]) / c2
+                c[i][0] = -c1 * c5 * c[i - 1][0] / c2
+            for d in range(min(i, order), 0, -1):
+                c[j][d] = (c4 * c[j][d] - d * c[j][d - 1]) / c3
+            c[j][0] = c4 * c[j][0] / c3
+        c1 = c2
+    return np.array([float(row[order]) for row in c])
+
+
+# stencils by their offsets from the row's node: C central; R one-sided within the nodes
+# (the rows beside the joint and the tip), L its mirror (region 2's first row); the
+# mirror of an odd derivative changes sign. v_zzzz is central everywhere (the ghosts reach
+# it); v_zz and v_z of the convective terms stay within the nodes, since the rates have no
+# ghosts.
+D4C = weights(range(-3, 4), 4)
+D2C, D2R = weights(range(-2, 3), 2), weights(range(-4, 2), 2)
+D1C, D1R = weights(range(-2, 3), 1), weights(range(-3, 2), 1)
+D2L, D1L = D2R[::-1].copy(), -D1R[::-1]
+# the joint: derivatives 1..5 at region 1's node n from nodes n-5..n and ghosts n+1, n+2
+# (row d - 1); region 2's at its node 0 are the mirror
+JOINT = np.array([weights(range(-5, 3), d) for d in range(1, 6)])
+# the tip: derivatives 2, 3 and 6 at node m from nodes m-5..m and ghosts m+1..m+3; the
+# ghosts that make all three zero, and their response to a unit H^3 v'''(L)
+TIP = np.array([weights(range(-5, 4), d) for d in (2, 3, 6)])
+_TIP_INV = np.linalg.inv(TIP[:, 6:])
+TIP_FREE = -_TIP_INV @ TIP[:, :6]  # (3, 6): ghosts from nodes m-5..m
+TIP_SHEAR = _TIP_INV[:, 1].copy()
+TIP_GAIN = float(D4C[4:] @ TIP_SHEAR)  # the tip row's D4 per unit H^3 v'''(L)
+
+
+@numba.njit(**JIT)
+def _dot(y, start, w):
+    s = 0.0
+    for q in range(w.size):
+        s += w[q] * y[start + q]
+    return s
+
+
+@numba.njit(**JIT)
+def _row(y, p0, q, i, w2, s2, w1, s1, c4, c0, cx, c2, c1, cm):
+    """k^2 v_tt at the node of slot q (zeta / h = i): the central v_zzzz, and v_zz, v_z
+    and the rates' v_z from the weights w starting at slot offsets s."""
+    return (-c4 * _dot(y, q - 3, D4C) + c0 * y[q] - cx - c2 * i * i * _dot(y, q + s2, w2)
+            - c1 * i * _dot(y, q + s1, w1) - cm * i * _dot(y, p0 + q + s1, w1))  # fmt: skip
+
+
+@numba.njit(**JIT)
+def _central(y, K, F, q0, q1, i0, c4, c0, cx, x0, c2, c1, cm):
+    """``_row`` for the slots q0 <= q < q1 whose stencils are all central, written out
+    (zeta / h = i0 at q0, x = (x0 + q - q0) H at slot q, cx = k^2 H phi_tt)."""
+    c4, c2, c1, cm = c4 / 6.0, c2 / 12.0, c1 / 12.0, cm / 12.0
+    i, x = i0, x0
+    for q in range(q0, q1):
+        a, b, c = y[q - 1] + y[q + 1], y[q - 2] + y[q + 2], y[q - 3] + y[q + 3]
+        d4 = -c + 12.0 * b - 39.0 * a + 56.0 * y[q]
+        d2 = -b + 16.0 * a - 30.0 * y[q]
+        d1 = y[q - 2] - y[q + 2] + 8.0 * (y[q + 1] - y[q - 1])
+        d1p = y[F + q - 2] - y[F + q + 2] + 8.0 * (y[F + q + 1] - y[F + q - 1])
+        K[q] = y[F + q]
+        K[F + q] = -c4 * d4 + c0 * y[q] - cx * x - i * (c2 * i * d2 + c1 * d1 + cm * d1p)
+        i += 1.0
+        x += 1.0
+
+
+@numba.njit(**JIT)
+def _solve4(ws):
+    """ws[16:20] := A^-1 ws[16:20] for the 4 x 4 matrix A row-major in ws[:16]
+    (overwritten): Gaussian elimination with partial pivoting, on the flat array (views
+    and small arrays cost the step more than the arithmetic)."""
+    for c in range(4):
+        p = c
+        for r in range(c + 1, 4):
+            if abs(ws[4 * r + c]) > abs(ws[4 * p + c]):
+                p = r
+        if p != c:
+            for q in range(c, 4):
+                ws[4 * c + q], ws[4 * p + q] = ws[4 * p + q], ws[4 * c + q]
+            ws[16 + c], ws[16 + p] = ws[16 + p], ws[16 + c]
+        inv = 1.0 / ws[4 * c + c]
+        for r in range(c + 1, 4):
+            f = ws[4 * r + c] * inv
+            for q in range(c + 1, 4):
+                ws[4 * r + q] -= f * ws[4 * c + q]
+            ws[16 + r] -= f * ws[16 + c]
+    for c in range(3, -1, -1):
+        for q in range(c + 1, 4):
+            ws[16 + c] -= ws[4 * c + q] * ws[16 + q]
+        ws[16 + c] /= ws[4 * c + c]
+
+
+@numba.njit(**JIT)
+def joint_ghosts(y, ws, o1, o2, n, rho, sigma):
+    """u_{n+1}, u_{n+2} (region 1) and w_{-1}, w_{-2} (region 2) from the joint's
+    conditions: v', v'' and v'''' continuous (13e, f and, as v = 0 there at every instant,
+    v_tt and so v'''' of (12) from both sides agree), and the jump of v^(5) that (12)
+    differentiated in x gives, EI [v^(5)] + rhoA x1_t^2 [v'''] = 0. In units of each side's
+    spacing (rho = H1 / H2, sigma = rhoA x1_t^2 H1^2 / EI)."""
+    # ws (30 entries): the matrix (16, row-major), the right side (4), and each region's
+    # derivatives d = 1..5 from its nodes alone (5 + 5)
+    for d in range(5):
+        sign = -1.0 if d % 2 == 0 else 1.0  # (-1)^(d+1): the mirror of derivative d+1
+        a1, a2 = 0.0, 0.0
+        for q in range(6):
+            a1 += JOINT[d, q] * y[o1 + n - 5 + q]
+            a2 += JOINT[d, 5 - q] * y[o2 + q]
+        ws[20 + d], ws[25 + d] = a1, sign * a2
+    r = 0
+    for d in (0, 1, 3):  # the continuous derivatives 1, 2 and 4
+        rd = rho ** (d + 1)
+        rs = rd * (-1.0 if d % 2 == 0 else 1.0)
+        ws[4 * r], ws[4 * r + 1] = JOINT[d, 6], JOINT[d, 7]
+        ws[4 * r + 2], ws[4 * r + 3] = -rs * JOINT[d, 6], -rs * JOINT[d, 7]
+        ws[16 + r] = rd * ws[25 + d] - ws[20 + d]
+        r += 1
+    r5, r3 = rho**5, rho**3
+    ws[12] = -(JOINT[4, 6] + sigma * JOINT[2, 6])
+    ws[13] = -(JOINT[4, 7] + sigma * JOINT[2, 7])
+    ws[14] = -(r5 * JOINT[4, 6] + sigma * r3 * JOINT[2, 6])
+    ws[15] = -(r5 * JOINT[4, 7] + sigma * r3 * JOINT[2, 7])
+    ws[19] = ws[24] - r5 * ws[29] + sigma * (ws[22] - r3 * ws[27])
+    _solve4(ws)
+    y[o1 + n + 1], y[o1 + n + 2] = ws[16], ws[17]
+    y[o2 - 1], y[o2 - 2] = ws[18], ws[19]
+
+
+@numba.njit(**JIT)
+def rates(y, K, ws, n, m, kin, k, fr):
+    """The stage increments K = k (v_t, v_tt) scaled as the state, (p, k^2 v_tt), from the
+    deflections and scaled rates in y (whose ghosts it writes first)."""
+    L, EI, rhoA = kin[3], kin[5], kin[6]
+    aa = EI / rhoA
+    x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
+    ell = L - x1
+    F = n + m + 12
+    o1, o2 = 3, n + 8  # slots of v at O and at the joint's region-2 node
+    kk = k * k
+    for j in range(1, 4):  # the odd reflection at O
+        y[o1 - j] = -y[o1 + j]
+        y[F + o1 - j] = -y[F + o1 + j]
+    H1, H2 = x1 / n, ell / m
+    joint_ghosts(y, ws, o1, o2, n, H1 / H2, rhoA * x1_t * x1_t * H1 * H1 / EI)
+    # the tip's ghosts for v'' = v^(6) = 0 and a unit shear, then the tip balance (13h)
+    # through the tip row: its acceleration enters the shear through M
+    t = o2 + m
+    for g in range(3):
+        z = 0.0
+        for q in range(6):
+            z += TIP_FREE[g, q] * y[t - 5 + q]
+        y[t + 1 + g] = z
+    c4_2 = kk * aa / H2**4
+    a0 = -c4_2 * _dot(y, t - 3, D4C) + kk * (phi_t * phi_t * y[t] - L * phi_tt)
+    beta = -TIP_GAIN / (rhoA * H2)  # k^2 v_tt(L) per unit k^2 Q
+    M, C, Kt, P = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
+    rest = C * k * y[F + t] + kk * (Kt * y[t] + P)  # k^2 (C v_t + K v + P)
+    acc = (a0 + beta * rest) / (1.0 - beta * M)  # k^2 v_tt(L)
+    shear = (M * acc + rest) * H2**3 / (EI * kk)  # H2^3 v'''(L)
+    for g in range(3):
+        y[t + 1 + g] += TIP_SHEAR[g] * shear
+    # region 1: zeta = xi, x = xi x1
+    g = -x1_t / x1
+    c4 = kk * aa / H1**4
+    c0 = kk * phi_t * phi_t
+    c2 = kk * g * g
+    c1 = kk * (-(x1_tt * x1 - x1_t * x1_t) / (x1 * x1) + g * g)
+    cm = 2.0 * k * g
+    cx = kk * H1 * phi_tt
+    _central(y, K, F, o1 + 1, o1 + n - 1, 1.0, c4, c0, cx, 1.0, c2, c1, cm)
+    q = o1 + n - 1
+    K[q] = y[F + q]
+    K[F + q] = _row(y, F, q, n - 1.0, D2R, -4, D1R, -3, c4, c0, cx * (n - 1), c2, c1, cm)
+    # region 2: zeta = xi2 - 1, x = x1 + xi2 ell
+    g = x1_t / ell
+    c2 = kk * g * g
+    c1 = kk * ((x1_tt * ell + x1_t * x1_t) / (ell * ell) + g * g)
+    cm = 2.0 * k * g
+    cx = kk * H2 * phi_tt
+    q = o2 + 1
+    K[q] = y[F + q]
+    K[F + q] = _row(y, F, q, 1.0 - m, D2L, -1, D1L, -1, c4_2, c0, kk * x1 * phi_tt + cx, c2,
+                    c1, cm)  # fmt: skip
+    _central(y, K, F, o2 + 2, o2 + m - 1, 2.0 - m, c4_2, c0, cx, 2.0 + x1 / H2, c2, c1, cm)
+    q = o2 + m - 1
+    K[q] = y[F + q]
+    K[F + q] = _row(y, F, q, -1.0, D2R, -4, D1R, -3, c4_2, c0, kk * (L - H2) * phi_tt, c2,
+                    c1, cm)  # fmt: skip
+    K[t] = y[F + t]
+    K[F + t] = acc
+
+
+@numba.njit(**JIT)
+def step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """One classical RK4 step from v to vn (vp, the level before, is free: the stages'
+    state; the second half of vn holds the stage increments)."""
+    n, m = ipar[0], ipar[1]
+    F2 = 2 * (n + m + 12)
+    fm = frame((ipar[2] + 0.5) * k, kin)
+    ipar[2] += 1
+    K = vn[F2 : 2 * F2]
+    ws = np.empty(30)  # the joint's linear system (``joint_ghosts``)
+    rates(v, K, ws, n, m, kin, k, fr)
+    for q in range(F2):
+        vn[q] = v[q] + K[q] / 6.0
+        vp[q] = v[q] + 0.5 * K[q]
+    rates(vp, K, ws, n, m, kin, k, fm)
+    for q in range(F2):
+        vn[q] += K[q] / 3.0
+        vp[q] = v[q] + 0.5 * K[q]
+    rates(vp, K, ws, n, m, kin, k, fm)
+    for q in range(F2):
+        vn[q] += K[q] / 3.0
+        vp[q] = v[q] + K[q]
+    rates(vp, K, ws, n, m, kin, k, fr_next)
+    for q in range(F2):
+        vn[q] += K[q] / 6.0
+
+
+@numba.njit(**JIT)
+def snapshot(v, x1, ipar, kin, x_row, v_row):
+    n, m = ipar[0], ipar[1]
+    ell = kin[3] - x1
+    for i in range(n + 1):
+        x_row[i] = i * x1 / n
+        v_row[i] = v[3 + i]
+    for j in range(1, m + 1):
+        x_row[n + j] = x1 + j * ell / m
+        v_row[n + j] = v[n + 8 + j]
+
+
+def unknowns(n: int, m: int) -> np.ndarray:
+    """Slots of the nodal deflections that move: region 1's 1..n-1, region 2's 1..m."""
+    return np.r_[np.arange(4, n + 3), np.arange(n + 9, n + m + 9)]
+
+
+def operator(kin: np.ndarray, grid, fr) -> np.ndarray:
+    """The matrix J of y_t = J y + f over the moving nodes' (v, v_t) at the frame ``fr``
+    (``solvers.fd.frame``) of the mechanism's ``kin_params``, read off ``rates`` itself
+    with k = 1 (the increments are then (v_t, v_tt)); the forcing (-x phi_tt and the tip's
+    P) is left out."""
+    n, m = grid
+    F = n + m + 12
+    fr = (fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], 0.0, fr[TIP_M], fr[TIP_C], fr[TIP_K], 0.0)
+    cols = np.r_[unknowns(n, m), F + unknowns(n, m)]
+    J = np.zeros((cols.size, cols.size))
+    for c, slot in enumerate(cols):
+        y, K = np.zeros(2 * F), np.zeros(2 * F)
+        y[slot] = 1.0
+        rates(y, K, np.empty(30), n, m, kin, 1.0, fr)
+        J[:, c] = K[cols]
+    return J
+
+
+@functools.lru_cache(maxsize=4096)
+def _spectrum(kin: tuple, grid) -> tuple[float, float]:
+    kin = np.array(kin)
+    period = 2.0 * math.pi / kin[0]
+    mu = np.concatenate([np.linalg.eigvals(operator(kin, grid, frame(t, kin)))
+                         for t in (0.0, 0.5 * period)])  # fmt: skip
+    return float(np.max(np.abs(mu))), float(np.max(mu.real))
+
+
+def spectrum(mech: Mechanism, grid) -> tuple[float, float]:
+    """(spectral radius rho, largest real part) [1/s] of the semi-discrete operator at
+    theta = 0 and pi, where region 2 and region 1 are shortest and the spacing ratio
+    H1 / H2 takes its extremes. There x1_t = 0: the convective rate terms vanish, the
+    phi_t^2 and x1_tt terms are all the crank adds, and a sound grid's eigenvalues lie on
+    the imaginary axis (real parts of rounding size). The joint's closure is not sound for
+    every ratio: on S0, n = 3 with m >= 8 (H1 / H2 near 4 and above) has modes growing at
+    70 % of rho."""
+    return _spectrum(tuple(kin_params(mech)), tuple(grid))
+
+
+class VariableGrid4(Solver):
+    """The variable grid at fourth order (RK4 in time); grid spec ``n,m`` as fdm-variable's."""
+
+    name = "fdm-variable-4"
+    grid_fields = ("n", "m")
+    grid_help = "'n,m' (intervals in regions 1 and 2, n >= 3 and m >= 6, e.g. '8,8')"
+    min_grid = (3, 6)
+    max_grid_default = 24
+    search_max = 120
+
+    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
+        return mech.mean_regions
+
+    def size(self, grid) -> int:
+        return sum(grid) - 1  # moving nodes of both regions
+
+    def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
+        """RK4 is stable while k rho < 2 sqrt(2), rho the operator's computed spectral
+        radius, on a grid whose operator has no growing mode (``closure_ok``; none: no
+        step helps). Both from ``spectrum``."""
+        rho, growth = spectrum(mech, grid)
+        k_rho = dt * rho
+        closure_ok = growth <= GROWTH_TOL * rho
+        violated = []
+        if not closure_ok:
+            n, m = grid
+            ratio = (mech.H * m) / (n * (mech.L - mech.H))
+            violated.append(f"closure_ok = false: the joint's closure at H1/H2 = {ratio:.3g} "
+                            f"(mean joint) has modes growing at {growth:.4g} 1/s, "
+                            f"{growth / rho:.2g} of rho: use spacings closer to equal "
+                            "(docs/MODEL.md section 5)")  # fmt: skip
+        if k_rho >= RK4_REACH:
+            violated.append(f"k_rho = {k_rho:.4f} >= {RK4_REACH:.4f} (RK4 on the imaginary "
+                            "axis; rho the computed spectral radius: docs/MODEL.md section 5)")
+        return Verdict(stable=not violated, criteria={"k_rho": k_rho},
+                       checks={"closure_ok": closure_ok}, violated=tuple(violated),
+                       dt_max=RK4_REACH / rho if closure_ok else 0.0)  # fmt: skip
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
+        n, m = grid
+        ipar = np.array([n, m, 0], dtype=np.int64)
+        return run_march(step, snapshot, 4 * (n + m + 12), n + m + 8, n + m + 1, ipar, mech, dt,
+                         n_steps, sample_steps, snap_steps, v_bound, three_level=False)  # fmt: skip
