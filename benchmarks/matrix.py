@@ -230,5 +230,5 @@ def default_solvers() -> list[str]:
     """The solvers of the built-in matrix: those this project ships, where installed."""
     from .peers.exudyn_ancf import available
 
-    names = ["fdm-fixed", "fdm-variable", "fem", "galerkin", "scipy-mol"]
+    names = ["fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol"]
     return names + (["exudyn"] if available() else [])
