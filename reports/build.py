@@ -13,6 +13,7 @@ import base64
 import html
 import io
 import json
+import math
 from functools import cache
 from pathlib import Path
 
@@ -444,6 +445,40 @@ def conclusions(table: pd.DataFrame) -> str:
     return "\n".join(out) + "\n"
 
 
+def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
+                         rivals: tuple[str, ...] = ("fem", "galerkin"),
+                         targets: tuple[float, ...] = (1e-3, 1e-4)) -> str:  # fmt: skip
+    """Does ``solver`` (the fourth-order grid) beat each of ``rivals`` at ``targets`` on any
+    case? One line per case and target from the time-to-accuracy table (each method's
+    cheapest run found by its own search), and the answer."""
+    lines, beaten = [], {r: [] for r in rivals}
+    for (case, target), g in table.groupby(["case", "target"], sort=True):
+        if not any(math.isclose(target, t) for t in targets):
+            continue
+        cpu = dict(zip(g["solver"], g["cpu_s_min"], strict=True))
+        mine = cpu.get(solver, math.nan)
+        if not math.isfinite(mine):
+            lines.append(f"* {case}, {target:.2%}: {solver} did not reach it.")
+            continue
+        row = g[g["solver"] == solver].iloc[0]
+        parts = []
+        for rival in rivals:
+            theirs = cpu.get(rival, math.nan)
+            if not math.isfinite(theirs):
+                parts.append(f"{rival} did not reach it")
+                beaten[rival].append(f"{case} {target:.2%}")
+                continue
+            parts.append(f"x{mine / theirs:.2f} {rival}'s {theirs * 1e3:.3g} ms")
+            if mine < theirs:
+                beaten[rival].append(f"{case} {target:.2%}")
+        lines.append(f"* {case}, {target:.2%}: {solver} {row['grid']} at dt = {row['dt']:.3g} s, "
+                     f"{mine * 1e3:.3g} ms: " + ", ".join(parts) + ".")
+    answer = "; ".join(f"beats {rival} on {', '.join(where) if where else 'no case'}"
+                       for rival, where in beaten.items())  # fmt: skip
+    return "\n".join(lines) + f"\n\nAt {' and '.join(f'{t:.2%}' for t in targets)}, {solver} " \
+        f"{answer}.\n"
+
+
 def splice_readme(readme: Path, folder: Path) -> int:
     """Replace each block ``<!-- qrbench:NAME -->`` ... ``<!-- /qrbench:NAME -->`` of the
     README by the Markdown file of that name (plus its suffix) in ``folder``; returns how
@@ -486,6 +521,8 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
     found = conclusions(table)
     atomic_write(folder / "conclusions.md", lambda tmp: tmp.write_text(found))
+    verdict = higher_order_verdict(table)
+    atomic_write(folder / "fourth_order.md", lambda tmp: tmp.write_text(verdict))
     claims = paper_cpu(frame)
     lines = ["| solver | setting | paper [s] | ours [ms] | speed-up | our error |",
              "|---|---|---|---|---|---|"]  # fmt: skip

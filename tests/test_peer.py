@@ -4,6 +4,8 @@ ours."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -50,8 +52,8 @@ def test_scipy_mol_refuses_an_integrator_it_does_not_offer():
 
 
 def test_refuses_what_it_does_not_model(S1):
-    with pytest.raises(SolverError, match="free-tip"):
-        ExudynANCF().integrate(S1, (4,), 1e-4, 10, None, None, 1.0)
+    with pytest.raises(SolverError, match="does not model structural damping eta"):
+        ExudynANCF().solve(dataclasses.replace(S1, eta=1e-5), "4", 1e-4, S1.period)
 
 
 def test_missing_peer_is_one_clear_error(S0, monkeypatch):
@@ -69,15 +71,22 @@ def test_axial_stiffness_is_an_aluminium_rods(S0, L0):
     assert 1.0 < axial_stiffness(L0) / (3e7 * 0.4531) < 2.5
 
 
-@pytest.mark.parametrize("case, elements, dt, tol", [
-    ("S0", "8", 5e-5, 0.02),
+@pytest.mark.parametrize("case, load, elements, dt, tol", [
+    ("S0", 0.0, "8", 5e-5, 0.02),
+    # the rigid link and slider as Exudyn bodies (seen: 4e-4), and a load on the slider
+    # either way (it moves the largest deflection by 13 %; seen: 6e-4 and 4e-4)
+    ("S1", 0.0, "8", 5e-5, 0.005),
+    ("S1", 200.0, "8", 5e-5, 0.005),
+    ("S1", -200.0, "8", 5e-5, 0.005),
     # L0 in in-lbf-s, with 16 elements: Exudyn's default Newton tolerance fails there
-    ("L0", "16", 2e-6, 0.01),
+    ("L0", 0.0, "16", 2e-6, 0.01),
 ])  # fmt: skip
-def test_exudyn_model_agrees_with_ours(request, case, elements, dt, tol):
+def test_exudyn_model_agrees_with_ours(request, case, load, elements, dt, tol):
     """One revolution to the end, close to fem."""
     pytest.importorskip("exudyn")
     mech = request.getfixturevalue(case)
+    if load:
+        mech = dataclasses.replace(mech, F=load)
     peer = get("exudyn")().solve(mech, elements, dt, mech.period, sample_dt=1e-4)
     ours = get("fem")().solve(mech, "8,6", min(dt, 5e-6), mech.period, sample_dt=1e-4)
     err = relative_errors(peer.t, peer.v_tip, ours.t, ours.v_tip)[0]

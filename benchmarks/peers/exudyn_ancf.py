@@ -12,8 +12,18 @@ failed with DYNAMIC SOLVER FAILED). Its cable is extensible: the axial stiffness
 a solid round aluminium rod with the case's EI and rhoA (``axial_stiffness``), stiff enough
 that stretching is negligible; the density is taken in the case's units (in kg/m^3 on L0's
 in-lbf-s it made the rod some 1e7 times too stiff axially). The tip deflection in the
-rotating frame is v = (B - O) . e_j(phi), with phi the angle of the line O-J. Only the
-free-tip cases (no link or slider) are modelled.
+rotating frame is v = (B - O) . e_j(phi), with phi the angle of the line O-J.
+
+With a link and slider (S1) the link BC is a rigid body (``ObjectRigidBody2D``: mass m_BC,
+inertia m_BC D^2 / 12) pinned to the cable's tip, and the slider C a mass point m_C pinned
+to the link's other end and held on a guide, with the load F along it. The paper's link
+angle (16a), L sin phi = D sin beta, is no geometry a rigid link and a straight guide can
+realize together with its T_BC and T_C (6)-(7); what those energies say is that link and
+slider move with B across the rod, along the paper's X, carrying the load. So the guide is
+the line through C perpendicular to O-A, with the link along it at theta = 0 (C a distance
+D from B on the paper's +X side): to first order in phi the tip then carries M = m_BC + m_C
+and the inertial load (m_BC + m_C) L phi_tt of our tip row (13h); the two models differ at
+order phi (S1: phi <= 0.01).
 """
 
 from __future__ import annotations
@@ -56,8 +66,6 @@ class ExudynANCF(Solver):
         return Verdict(stable=True, criteria={}, dt_max=math.inf)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
-        if mech.m_BC or mech.m_C or mech.F:
-            raise SolverError("exudyn: only the free-tip cases (m_BC = m_C = F = 0) are modelled")
         if not available():
             raise SolverError("exudyn: not installed (pip install .[peers])")
         import exudyn as exu
@@ -88,6 +96,8 @@ class ExudynANCF(Solver):
                      (1, lambda mbs, t, i, off: r * math.cos(td * t) - r)):  # fmt: skip
             mJ_k = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=nJ, coordinate=k))
             mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[mG, mJ_k], offsetUserFunction=f))
+        if mech.m_BC or mech.m_C or mech.F:
+            link_and_slider(mbs, ei, mech, nodes[-1], mG, L * phi_t0)
         mJ = mbs.AddMarker(ei.MarkerNodePosition(nodeNumber=nJ))
         le = L / n
         index = min(int((H + r) / le), n - 1)
@@ -125,6 +135,32 @@ class ExudynANCF(Solver):
         diverged = done < n_steps
         empty = np.zeros((0, 1))
         return Raw(out_tip, empty, empty, min(done, n_steps), diverged)
+
+
+def link_and_slider(mbs, ei, mech: Mechanism, tip_node: int, ground_marker: int,
+                    speed: float) -> None:  # fmt: skip
+    """The rigid link from the cable's tip B = (0, L) to C = (-D, L) (the paper's X is
+    Exudyn's -x) and the slider C on the horizontal guide through it, both moving at the
+    tip's initial ``speed`` along x (the rod's rigid rotation at t = 0); a massless part
+    gets a millionth of the rod's mass (Exudyn's mass matrix must be regular)."""
+    L, D = mech.L, mech.D
+    tiny = 1e-6 * mech.rhoA * L
+    m_BC = max(mech.m_BC, tiny)
+    n_link = mbs.AddNode(ei.NodeRigidBody2D(referenceCoordinates=[-D / 2, L, 0.0],
+                                            initialVelocities=[speed, 0.0, 0.0]))  # fmt: skip
+    link = mbs.AddObject(ei.ObjectRigidBody2D(mass=m_BC, inertia=m_BC * D**2 / 12,
+                                              nodeNumber=n_link))  # fmt: skip
+    n_C = mbs.AddNode(ei.NodePoint2D(referenceCoordinates=[-D, L], initialVelocities=[speed, 0.0]))
+    mbs.AddObject(ei.ObjectMassPoint2D(mass=max(mech.m_C, tiny), nodeNumber=n_C))
+    for body_end, other in ((D / 2, ei.MarkerNodePosition(nodeNumber=tip_node)),
+                            (-D / 2, ei.MarkerNodePosition(nodeNumber=n_C))):  # fmt: skip
+        end = mbs.AddMarker(ei.MarkerBodyPosition(bodyNumber=link, localPosition=[body_end, 0, 0]))
+        mbs.AddObject(ei.ObjectJointRevolute2D(markerNumbers=[mbs.AddMarker(other), end]))
+    on_guide = mbs.AddMarker(ei.MarkerNodeCoordinate(nodeNumber=n_C, coordinate=1))
+    mbs.AddObject(ei.CoordinateConstraint(markerNumbers=[ground_marker, on_guide]))
+    if mech.F:  # delta W = F delta X_C (10), X = -x
+        mbs.AddLoad(ei.LoadForceVector(markerNumber=mbs.AddMarker(
+            ei.MarkerNodePosition(nodeNumber=n_C)), loadVector=[-mech.F, 0.0, 0.0]))
 
 
 def axial_stiffness(mech: Mechanism) -> float:
