@@ -156,7 +156,7 @@ def slope(q, base, i, lo, hi):
 def damp(v, vp, vn, ipar, kin, k, fr, fr_next):
     """The damping terms (``solvers.fd``) on the level ``step`` just wrote, with the material
     rate at fixed x (v_t|x = v_t|xi + xi_t v_xi, xi_t = -xi x1_t/x1 in region 1 and
-    (1 - xi2) x1_t/(L - x1) in region 2): c v_t|x takes v_xi central; the Kelvin-Voigt term
+    (xi2 - 1) x1_t/(L - x1) in region 2): c v_t|x takes v_xi central; the Kelvin-Voigt term
     eta (v_xxxx)_t|x takes the stiffness terms q of level j, stored in vn's scratch for the
     next step, against those the array of level j holds, and their xi-derivative (``slope``;
     region 1 from q(0) = 0, the scratch of node 0 that stays zero; region 2 short of the tip,
@@ -196,15 +196,22 @@ damped_step = with_damping(step, damp)
 
 
 @numba.njit(**JIT)
-def snapshot(v, x1, ipar, kin, x_row, v_row):
+def mapped_snapshot(v, x1, ipar, kin, o1, o2, x_row, v_row):
+    """The nodes of both mapped regions at their physical x, region 1's node 0 at index o1
+    of the state and region 2's at o2 (the joint, shared, taken from region 1)."""
     n, m = ipar[0], ipar[1]
     ell = kin[3] - x1
     for i in range(n + 1):
         x_row[i] = i * x1 / n
-        v_row[i] = v[i + 1]
+        v_row[i] = v[o1 + i]
     for i in range(1, m + 1):
         x_row[n + i] = x1 + i * ell / m
-        v_row[n + i] = v[n + 4 + i]
+        v_row[n + i] = v[o2 + i]
+
+
+@numba.njit(**JIT)
+def snapshot(v, x1, ipar, kin, x_row, v_row):
+    mapped_snapshot(v, x1, ipar, kin, 1, ipar[0] + 4, x_row, v_row)
 
 
 def layout(n: int, m: int, damped: bool = False) -> tuple[int, int, np.ndarray]:

@@ -44,9 +44,10 @@ from fractions import Fraction
 import numba
 import numpy as np
 
-from .base import Raw, Solver, Verdict
+from .base import Raw, Verdict
 from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
 from .fd_march import run_march
+from .fdm_variable import VariableGrid, mapped_snapshot
 from .jit import JIT
 from .mechanism import Mechanism
 
@@ -286,14 +287,7 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
 
 @numba.njit(**JIT)
 def snapshot(v, x1, ipar, kin, x_row, v_row):
-    n, m = ipar[0], ipar[1]
-    ell = kin[3] - x1
-    for i in range(n + 1):
-        x_row[i] = i * x1 / n
-        v_row[i] = v[3 + i]
-    for j in range(1, m + 1):
-        x_row[n + j] = x1 + j * ell / m
-        v_row[n + j] = v[n + 8 + j]
+    mapped_snapshot(v, x1, ipar, kin, 3, ipar[0] + 8, x_row, v_row)
 
 
 def unknowns(n: int, m: int) -> np.ndarray:
@@ -339,21 +333,16 @@ def spectrum(mech: Mechanism, grid) -> tuple[float, float]:
     return _spectrum(tuple(kin_params(mech)), tuple(grid))
 
 
-class VariableGrid4(Solver):
-    """The variable grid at fourth order (RK4 in time); grid spec ``n,m`` as fdm-variable's."""
+class VariableGrid4(VariableGrid):
+    """The variable grid at fourth order (RK4 in time): fdm-variable's regions, grid spec
+    and ladder, its own stencils, step and limit; no damping."""
 
     name = "fdm-variable-4"
-    grid_fields = ("n", "m")
     grid_help = "'n,m' (intervals in regions 1 and 2, n >= 3 and m >= 6, e.g. '8,8')"
     min_grid = (3, 6)
     max_grid_default = 24
     search_max = 120
-
-    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
-        return mech.mean_regions
-
-    def size(self, grid) -> int:
-        return sum(grid) - 1  # moving nodes of both regions
+    models_damping = ()
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """RK4 is stable while k rho < 2 sqrt(2), rho the operator's computed spectral

@@ -36,16 +36,11 @@ def fixed_operator(mech, N, x1, cubic=True):
 
 class TestVariableFrozen(FrozenJointOrder):
     expected_order = 2.0
+    ladder = (8, 16, 32, 64)
 
-    def errors(self, mech):
-        x1 = mech.H
-        w = overhang.frequencies(mech, x1, self.modes)
-        hs, errs = [], []
-        for n in (8, 16, 32, 64):
-            found = fd.operator_frequencies(variable_operator(mech, n, n, x1), self.modes)
-            hs.append(1.0 / n)
-            errs.append(np.max(np.abs(found - w) / w))
-        return hs, errs
+    def rung(self, mech, n):
+        return 1.0 / n, mech.H, fd.operator_frequencies(variable_operator(mech, n, n, mech.H),
+                                                        self.modes)  # fmt: skip
 
 
 class TestFixedFrozen(FrozenJointOrder):
@@ -54,16 +49,12 @@ class TestFixedFrozen(FrozenJointOrder):
 
     expected_order = 2.0
     cubic = True
+    ladder = (24, 48, 96, 192)
 
-    def errors(self, mech):
-        hs, errs = [], []
-        for N in (24, 48, 96, 192):
-            x1 = (math.floor(0.6 * N) + 0.5) * mech.L / N
-            w = overhang.frequencies(mech, x1, self.modes)
-            found = fd.operator_frequencies(fixed_operator(mech, N, x1, self.cubic), self.modes)
-            hs.append(mech.L / N)
-            errs.append(np.max(np.abs(found - w) / w))
-        return hs, errs
+    def rung(self, mech, N):
+        x1 = (math.floor(0.6 * N) + 0.5) * mech.L / N
+        return mech.L / N, x1, fd.operator_frequencies(fixed_operator(mech, N, x1, self.cubic),
+                                                       self.modes)  # fmt: skip
 
 
 class TestFixedFrozenAsPrinted(TestFixedFrozen):

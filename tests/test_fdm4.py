@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from orders import FrozenJointOrder, observed_order
 
+from qrbench.core import fd, overhang
 from qrbench.core import fdm_variable4 as f4
-from qrbench.core import overhang
 from qrbench.core.base import get
 from qrbench.core.fd import kin_params
 from qrbench.core.planner import plan
@@ -79,24 +79,19 @@ class TestVariable4Frozen(FrozenJointOrder):
 
     expected_order = 4.0
     tolerance = 0.3
+    ladder = (8, 16, 32, 64)
 
-    def errors(self, mech):
-        w = overhang.frequencies(mech, mech.H, self.modes)
-        hs, errs = [], []
-        for n in (8, 16, 32, 64):
-            lam = np.linalg.eigvals(frozen_operator(mech, (n, n), mech.H))
-            assert np.abs(lam.imag).max() == 0.0
-            found = np.sqrt(np.sort(-lam.real)[: self.modes])
-            hs.append(1.0 / n)
-            errs.append(np.max(np.abs(found - w) / w))
-        return hs, errs
+    def rung(self, mech, n):
+        A = frozen_operator(mech, (n, n), mech.H)
+        assert np.abs(np.linalg.eigvals(A).imag).max() == 0.0
+        return 1.0 / n, mech.H, fd.operator_frequencies(A, self.modes)
 
 
 def test_frozen_frequencies_with_the_tip_mass(S1):
     """The tip balance (13h) through the tip row: S1's link and slider as the tip mass."""
     M = S1.m_BC + S1.m_C
     w = overhang.frequencies(S1, S1.H, 3, tip_mass=M)
-    found = np.sqrt(np.sort(-np.linalg.eigvals(frozen_operator(S1, (32, 32), S1.H, M)).real)[:3])
+    found = fd.operator_frequencies(frozen_operator(S1, (32, 32), S1.H, M), 3)
     np.testing.assert_allclose(found, w, rtol=1e-5)
     assert w[0] < overhang.frequencies(S1, S1.H, 1)[0]
 

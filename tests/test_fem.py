@@ -26,15 +26,10 @@ class TestFemFrozen(FrozenJointOrder):
 
     expected_order = 4.0
     tolerance = 0.3
+    ladder = (2, 4, 8, 16)
 
-    def errors(self, mech):
-        w = overhang.frequencies(mech, mech.H, self.modes)
-        hs, errs = [], []
-        for n in (2, 4, 8, 16):
-            found = frozen_frequencies(mech, (n, n), mech.H, self.modes)
-            hs.append(1.0 / n)
-            errs.append(np.max(np.abs(found - w) / w))
-        return hs, errs
+    def rung(self, mech, n):
+        return 1.0 / n, mech.H, frozen_frequencies(mech, (n, n), mech.H, self.modes)
 
 
 def test_frozen_with_tip_mass(S1):

@@ -122,7 +122,8 @@ def test_console_script_cases_lists_units():
 
 
 @pytest.mark.parametrize(
-    "solver, grid", [("fdm-fixed", "24"), ("fdm-variable", "8,6"), ("fem", "8,6"),
+    "solver, grid", [("fdm-fixed", "24"), ("fdm-variable", "8,6"), ("fdm-variable-4", "8,6"),
+                     ("fem", "8,6"),
                      ("scipy-mol", "8,6")]
 )  # fmt: skip
 def test_snapshots_are_over_physical_x(S1, solver, grid):
