@@ -10,17 +10,25 @@ region 1, 1 in region 2), s the region's length and g = -x1_t/x1 (region 1) or x
            - 2 g zeta v_zt - g^2 zeta^2 v_zz - (g_t + g^2) zeta v_z            (B.1), (B.2)
 
 (``fdm_variable`` differences the same terms, eq. 30). Here every term is differenced at
-fourth order: v_zzzz by the seven-point central stencil, v_zz and v_z by five points, and
-beside a boundary by one-sided stencils of the same order (eight, six and five points)
-that reach at most the ghost values the conditions fix:
+fourth order: v_zzzz by the seven-point central stencil at every node, v_zz and v_z by
+five points (beside the joint and the tip by six- and five-point one-sided ones within the
+nodes: the rates have no ghosts). The ghosts the central v_zzzz reaches come from
+conditions the solution obeys at every instant, each differenced to O(h^8) in the ghost
+(docs/MODEL.md, section 4.2a):
 
 * at O, v = v'' = 0 (13a, b) and the equation give v'''' = v^(6) = 0 there too, so the odd
   reflection v(-x) = -v(x) is exact: the three ghosts are mirrored nodes;
-* at the joint (13c-f), one ghost on each side, from slope and curvature continuity with
-  seven-point one-sided derivatives (orders 6 and 5);
-* at the tip, two ghosts from v''(L) = 0 (13g) and EI v'''(L) = M v_tt + C v_t + K v + P
-  (13h, corrected) with eight-point derivatives; the tip node carries the equation itself,
-  whose acceleration enters the shear through M (a scalar equation solved each stage).
+* at the joint, two ghosts on each side (``joint_ghosts``): v', v'' continuous (13e, f),
+  v'''' continuous (v = 0 at the moving joint at every instant makes v_tt, and so v''''
+  of (12), agree on both sides) and EI [v^(5)] + rhoA x1_t^2 [v'''] = 0 ((12)
+  differentiated in x), with eight-point one-sided derivatives;
+* at the tip, three ghosts from v''(L) = 0 (13g), v^(6)(L) = 0 (v'' = 0 at every instant,
+  through (12)) and EI v'''(L) = M v_tt + C v_t + K v + P (13h, corrected), with
+  nine-point derivatives; the tip node carries the equation itself, whose acceleration
+  enters the shear through M (a scalar equation solved each stage).
+
+One-sided v_zzzz stencils with only the two printed conditions per end converge as well on
+the frozen joint, but their operator has modes growing at up to 2 % of its spectral radius.
 
 Time: classical Runge-Kutta 4 on the first-order system (v, v_t at fixed xi), explicit, so
 the step is bounded by the spectral radius rho of the semi-discrete operator: k rho < 2
@@ -28,11 +36,11 @@ sqrt(2), the extent of RK4's stability region along the imaginary axis, where a
 conservative beam's eigenvalues lie. rho is computed from the operator itself (``operator``)
 at the two crank angles where a region is shortest (docs/MODEL.md, section 5).
 
-State layout, one array of four fields of F = n + m + 9 entries: the deflections v, the
-rates scaled by the step p = k v_t (so every entry is a length), and two of scratch for the
-stages. In a field, region 1's nodes -3..n+1 are at 0..n+4 (ghosts -3..-1 and n+1) and
-region 2's nodes -1..m+2 at n+5..n+m+8 (ghosts -1, m+1, m+2). ``ipar`` = (n, m, steps
-taken), the count giving the stage times.
+State layout, one array of four fields of F = n + m + 12 entries: the deflections v, the
+rates scaled by the step p = k v_t (so every entry is a length), and the stage increments
+(two fields). In a field, region 1's nodes -3..n+2 are at 0..n+5 (ghosts -3..-1, n+1 and
+n+2) and region 2's nodes -2..m+3 at n+6..n+m+11 (ghosts -2, -1 and m+1..m+3). ``ipar`` =
+(n, m, steps taken), the count giving the stage times.
 """
 
 from __future__ import annotations

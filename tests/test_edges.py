@@ -210,15 +210,21 @@ def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
     assert min(slowed[1:]) > 2.0 * min(plain)
 
 
-def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path):
-    """A run of about a minute (fixed grid, 400 revolutions at a tiny step) gets SIGINT
-    after it has started; it ends within 2 s, exit 130, with a valid partial CSV."""
+@pytest.mark.parametrize("args", [
+    ["fdm-fixed", "--grid", "200", "--dt", "1e-7", "--revolutions", "400", "--force"],
+    # a time loop in Python (scipy's integrator stepped by the peer)
+    ["scipy-mol", "--grid", "12,8", "--dt", "1e-4", "--revolutions", "100", "--set",
+     "method=DOP853", "--set", "rtol=1e-10"],
+])  # fmt: skip
+def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path, args):
+    """A run of a minute or more (fixed grid, 400 revolutions at a tiny step; scipy-mol,
+    100 revolutions at a tight tolerance) gets SIGINT after it has started; it ends within
+    2 s, exit 130, with a valid partial CSV."""
     import signal
     import time
 
     out = tmp_path / "part.csv"
-    cmd = [sys.executable, "-m", "qrbench.cli", "run", "--case", "S0", "--solver",
-           "fdm-fixed", "--grid", "200", "--dt", "1e-7", "--revolutions", "400", "--force",
+    cmd = [sys.executable, "-m", "qrbench.cli", "run", "--case", "S0", "--solver", *args,
            "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(8.0)  # past start-up and any compilation, into the loop

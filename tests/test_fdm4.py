@@ -5,6 +5,7 @@ computed step limit against what the runs do."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -29,13 +30,15 @@ def test_stencils_are_the_textbook_ones():
     np.testing.assert_allclose(6 * f4.D4C, [-1, 12, -39, 56, -39, 12, -1])
     np.testing.assert_allclose(12 * f4.D2C, [-1, 16, -30, 16, -1])
     np.testing.assert_allclose(12 * f4.D1C, [1, -8, 0, 8, -1])
-    # every one-sided stencil is exact on polynomials of its order's degree
-    x = np.arange(-5, 3, dtype=float)
-    for d in range(1, 6):
-        w = f4.JOINT[d - 1]
-        for p in range(8):
-            exact = np.prod(range(p - d + 1, p + 1)) * 0.0**(p - d) if p >= d else 0.0
-            assert w @ x**p == pytest.approx(exact, abs=1e-9), (d, p)
+    # the joint's and the tip's one-sided stencils: exact on every polynomial their points
+    # determine (the d-th derivative of x^p at 0 is d! for p = d, else 0)
+    for rows, offsets, orders in ((f4.JOINT, range(-5, 3), range(1, 6)),
+                                  (f4.TIP, range(-5, 4), (2, 3, 6))):  # fmt: skip
+        x = np.array(offsets, dtype=float)
+        for w, d in zip(rows, orders, strict=True):
+            for p in range(x.size):
+                exact = math.factorial(d) if p == d else 0.0
+                assert w @ x**p == pytest.approx(exact, abs=1e-8), (d, p)
 
 
 @pytest.mark.parametrize("case", ["S0", "S1", "L0"])

@@ -3,13 +3,16 @@
 The semi-discretization is fem's (moving-node cubic Hermite elements, ``solvers.fem``): the
 state y = (z, z_t) over the free DOFs, and y' = (z_t, M^-1 (f - D z_t - K z)) from the same
 assembly and banded solve as fem's own time loop (``fem.derivative``). The integration is
-``scipy.integrate.solve_ivp`` with the option ``method`` (Radau, BDF: implicit, with the
-Jacobian [[0, I], [-M^-1 K, -M^-1 D]] from ``fem.matrices``; DOP853: explicit) to the
-relative tolerance ``rtol`` (the absolute tolerance is rtol times the rod length L: a
-deflection's scale); the step never exceeds ``--dt`` (max_step), and samples come from the
-integrator's own steps or its dense output between them. The grid spec is fem's, ``n1,n2``.
-A run whose integrator gives up (its step underflows) or whose tip leaves |v| <= L is
-recorded as diverged at the time it reached.
+scipy's adaptive integrators, the classes ``scipy.integrate.solve_ivp`` runs, with the
+option ``method`` (Radau, BDF: implicit, with the Jacobian [[0, I], [-M^-1 K, -M^-1 D]]
+from ``fem.matrices``; DOP853: explicit) to the relative tolerance ``rtol`` (the absolute
+tolerance is rtol times the rod length L: a deflection's scale); the step never exceeds
+``--dt`` (max_step). They are stepped as solve_ivp steps them, samples taken from each
+step's dense output as its ``t_eval`` does; stepping here rather than calling solve_ivp
+is what lets a run apply the project's rules at every step: the divergence test on v(L)
+(and on the nodal deflections at samples), the largest |v(L)|, and an interrupt (base.STOP)
+that keeps the samples so far. A run whose integrator gives up (its step underflows) is
+recorded as diverged at the time it reached. The grid spec is fem's, ``n1,n2``.
 """
 
 from __future__ import annotations
@@ -24,10 +27,6 @@ from ..core.fd import frame, kin_params
 from ..core.mechanism import Mechanism
 
 METHODS = ("Radau", "BDF", "DOP853")
-
-
-class _Stopped(Exception):
-    """Raised in the right-hand side when the run is asked to end (base.STOP)."""
 
 
 class ScipyMOL(Solver):
@@ -69,7 +68,7 @@ class ScipyMOL(Solver):
         self.fem.setup(mech, grid)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
-        from scipy.integrate import solve_ivp
+        import scipy.integrate
 
         n1, n2 = grid
         c1, c2 = fem.constants(n1, n2)
@@ -82,9 +81,6 @@ class ScipyMOL(Solver):
         out = np.zeros(2 * nf)
 
         def rhs(t, y):
-            if STOP[0]:
-                raise _Stopped
-            STOP[1] = int(t / dt)
             fem.derivative(t, y, free, c1, c2, n1, n2, kin, *work, out)
             return out.copy()
 
@@ -95,32 +91,40 @@ class ScipyMOL(Solver):
             J[nf:] = -np.linalg.solve(M, np.hstack((K, D)))
             return J
 
-        def escaped(t, y):
-            return v_bound - abs(y[tip])
-
-        escaped.terminal = True
-        t_out = np.union1d(sample_steps, snap_steps) * dt
-        rtol = self.opts["rtol"]
-        implicit = {"jac": jac} if self.opts["method"] != "DOP853" else {}
-        try:
-            sol = solve_ivp(rhs, (0.0, n_steps * dt), np.zeros(2 * nf), self.opts["method"],
-                            t_eval=t_out, events=escaped, rtol=rtol, atol=rtol * mech.L,
-                            max_step=dt, **implicit)  # fmt: skip
-            t_got, y_got, ok = sol.t, sol.y, sol.status == 0
-            reached = sol.t_events[0][0] if sol.status == 1 else sol.t[-1] if sol.t.size else 0.0
-            if sol.status == -1:  # the step underflowed: reached where it gave up
-                reached = t_got[-1] if t_got.size else 0.0
-        except _Stopped:
-            return Raw(np.full(sample_steps.size, np.nan), None, None, int(STOP[1]), False)
-        done = n_steps if ok else int(math.floor(reached / dt + 1e-9))
-        values = dict(zip(np.round(t_got / dt).astype(np.int64), y_got.T, strict=True))
-        out_tip = np.array([values[s][tip] if s in values and s <= done else np.nan
-                            for s in sample_steps])  # fmt: skip
+        rtol, method = self.opts["rtol"], self.opts["method"]
+        implicit = {"jac": jac} if method != "DOP853" else {}
+        ode = getattr(scipy.integrate, method)(rhs, 0.0, np.zeros(2 * nf), n_steps * dt,
+                                               rtol=rtol, atol=rtol * mech.L, max_step=dt,
+                                               **implicit)  # fmt: skip
+        wanted = np.union1d(sample_steps, snap_steps)  # step indices of the outputs
+        got = np.full((wanted.size, 2 * nf), np.nan)
+        values = free % 2 == 0  # the deflection DOFs among the free ones
+        k = 1 if wanted.size and wanted[0] == 0 else 0
+        got[:k] = 0.0
+        peak, diverged, reached = 0.0, False, 0.0
+        while ode.status == "running" and not STOP[0]:
+            ode.step()
+            if ode.status == "failed" or not abs(ode.y[tip]) <= v_bound:
+                diverged = True
+                break
+            peak = max(peak, abs(ode.y[tip]))
+            STOP[1] = int(ode.t / dt)
+            j = int(np.searchsorted(wanted, ode.t / dt + 1e-9, side="right"))
+            if j > k:
+                got[k:j] = ode.dense_output()(wanted[k:j] * dt).T
+                if not np.all(np.abs(got[k:j, :nf][:, values]) <= v_bound):
+                    diverged = True
+                    break
+                k = j
+            reached = ode.t
+        done = n_steps if ode.status == "finished" else int(math.floor(reached / dt + 1e-9))
+        rows = dict(zip(wanted[:k], got[:k], strict=True))
+        out_tip = np.array([rows[s][tip] if s in rows else np.nan for s in sample_steps])
         out_x = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
         out_v = np.full_like(out_x, np.nan)
         for p, s in enumerate(snap_steps):
-            if s in values and s <= done:
+            if s in rows:
                 z = np.zeros(nd)
-                z[free] = values[s][:nf]
+                z[free] = rows[s][:nf]
                 fem.snapshot(z, n1, n2, frame(s * dt, kin)[0], mech.L, out_x[p], out_v[p])
-        return Raw(out_tip, out_x, out_v, done, not ok)
+        return Raw(out_tip, out_x, out_v, done, diverged, peak)
