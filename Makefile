@@ -17,15 +17,16 @@ install: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-test: lint
-	$(PY) -m pytest -q
-
 PEERS := $(VENV)/.peers
 
-# the benchmark job also installs the optional peer tool; without it the report says so
+# tests and benchmarks also install the optional peer tool (its agreement tests run); where
+# it cannot be installed they skip and the report says so
 $(PEERS): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,peers]' || echo "peer tool (exudyn) not installed"
 	touch $(PEERS)
+
+test: lint $(PEERS)
+	$(PY) -m pytest -q
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
