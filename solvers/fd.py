@@ -51,6 +51,13 @@ def frame_sc(s, c, kin):
 
 
 @numba.njit(**JIT)
+def frozen_frame(x1, tip_mass=0.0):
+    """``frame`` with the joint frozen at x1 [length] and the crank at rest: every rate and
+    every tip coefficient zero but the tip mass M [mass] (the frozen-joint checks)."""
+    return (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
+
+
+@numba.njit(**JIT)
 def damping_coefficients(kin, k):
     """(eta / k, k c / rhoA) for a step of k [s]: the factors of the backward differences of
     the stiffness term and of v (zeros for an undamped rod)."""
@@ -133,7 +140,7 @@ def frozen_operator(
     ``prepare(v)`` fills dependent entries (the fixed grid's slaves) before each probe;
     ``tip_mass`` [mass] is the M of the tip balance (13h) with the crank at rest."""
     kin = kin_params(mech)
-    fr = (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
+    fr = frozen_frame(x1, tip_mass)
     A = np.zeros((unknowns.size, unknowns.size))
     for c, idx in enumerate(unknowns):
         v = np.zeros(size)

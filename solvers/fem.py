@@ -32,7 +32,20 @@ import numba
 import numpy as np
 
 from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
-from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
+from .fd import (
+    PHI_T,
+    PHI_TT,
+    TIP_C,
+    TIP_K,
+    TIP_M,
+    TIP_P,
+    X1,
+    X1_T,
+    X1_TT,
+    frame,
+    frozen_frame,
+    kin_params,
+)
 from .jit import JIT
 from .mechanism import Mechanism
 from .newmark import correct, predict, substeps
@@ -81,22 +94,29 @@ def region_integrals(n: int, xi0: float):
     return A0, B1, C2, K4, K3, f0, f1, e1, e2
 
 
+def _band_entries(nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(row i, band column BW + j - i, dense column j) of every band entry of an nd x nd
+    matrix with |i - j| <= BW."""
+    rows = np.repeat(np.arange(nd), 2 * BW + 1)
+    offsets = np.tile(np.arange(2 * BW + 1), nd)
+    cols = rows + offsets - BW
+    inside = (cols >= 0) & (cols < nd)
+    return rows[inside], offsets[inside], cols[inside]
+
+
 def to_band(A: np.ndarray) -> np.ndarray:
     """Dense -> band storage band[i, BW + j - i] = A[i, j] for |i - j| <= BW."""
-    nd = A.shape[0]
-    band = np.zeros((nd, 2 * BW + 1))
-    for i in range(nd):
-        for j in range(max(0, i - BW), min(nd, i + BW + 1)):
-            band[i, BW + j - i] = A[i, j]
+    i, o, j = _band_entries(A.shape[0])
+    band = np.zeros((A.shape[0], 2 * BW + 1))
+    band[i, o] = A[i, j]
     return band
 
 
 def band_to_dense(band: np.ndarray) -> np.ndarray:
-    nd = band.shape[0]
-    A = np.zeros((nd, nd))
-    for i in range(nd):
-        for j in range(max(0, i - BW), min(nd, i + BW + 1)):
-            A[i, j] = band[i, BW + j - i]
+    """Band storage -> dense (``to_band`` reversed; scipy-mol's Jacobian takes it often)."""
+    i, o, j = _band_entries(band.shape[0])
+    A = np.zeros((band.shape[0],) * 2)
+    A[i, j] = band[i, o]
     return A
 
 
@@ -324,7 +344,7 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
 
     def frame_at(t):
         if frozen_x1 > 0.0:
-            return (frozen_x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            return frozen_frame(frozen_x1)
         return frame(t, kin)
 
     # a_0 from M a_0 = f - D v - K d at t = 0
@@ -416,9 +436,8 @@ class MovingNodeFEM(Solver):
         return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
 
     def free_dofs(self, grid) -> np.ndarray:
-        """DOFs not held at zero (v at O and at the joint are)."""
-        n1, n2 = self.parse_grid(grid)
-        return np.setdiff1d(np.arange(2 * (n1 + n2 + 1)), [0, 2 * n1])
+        """DOFs not held at zero (``free_dofs`` of the grid spec)."""
+        return free_dofs(*self.parse_grid(grid))
 
     def state_size(self, grid) -> int:
         return 2 * self.free_dofs(grid).size
@@ -483,7 +502,7 @@ def matrices(grid, kin: np.ndarray, fr) -> tuple[np.ndarray, np.ndarray, np.ndar
     n1, n2 = grid
     c1, c2 = constants(n1, n2)
     nd = 2 * (n1 + n2 + 1)
-    free = np.setdiff1d(np.arange(nd), [0, 2 * n1])
+    free = free_dofs(n1, n2)
     zero = np.zeros(nd + 2 * BW)
     out = []
     for weights in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)):
@@ -496,5 +515,10 @@ def matrices(grid, kin: np.ndarray, fr) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
     """Dense mass and stiffness over the free DOFs with the joint frozen at x1 (rates zero)."""
-    M, _, K = matrices(grid, kin_params(mech), (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0))
+    M, _, K = matrices(grid, kin_params(mech), frozen_frame(x1, tip_mass))
     return M, K
+
+
+def free_dofs(n1: int, n2: int) -> np.ndarray:
+    """DOFs not held at zero (v at O and at the joint are)."""
+    return np.setdiff1d(np.arange(2 * (n1 + n2 + 1)), [0, 2 * n1])

@@ -50,6 +50,7 @@ from .fd import (
     X1_T,
     X1_TT,
     frame,
+    frozen_frame,
     kin_params,
 )
 from .jit import JIT
@@ -253,7 +254,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
 
     def frame_at(t):
         if frozen_x1 > 0.0:
-            return (frozen_x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            return frozen_frame(frozen_x1)
         return frame(t, kin)
 
     fr = frame_at(0.0)

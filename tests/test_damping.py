@@ -87,7 +87,7 @@ def explicit_decay(name, mech, grid, mode, periods):
     solver = get(name)()
     k = 0.5 * largest_dt(solver, mech, solver.parse_grid(grid))
     kin = fd.kin_params(mech)
-    frozen = (x1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    frozen = fd.frozen_frame(x1)
     at_rest = np.zeros(size)  # level 0's stiffness terms stand for level -1's: v_t = 0
     step(v, v.copy(), at_rest, ipar.copy(), kin, k, frozen, frozen)
     v[terms] = at_rest[terms]

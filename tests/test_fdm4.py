@@ -21,7 +21,7 @@ from qrbench.matrix import bench_case
 
 def frozen_operator(mech, grid, x1, tip_mass=0.0):
     """A of v_tt = A v over the moving nodes, the joint frozen at x1 and the crank at rest."""
-    J = f4.operator(kin_params(mech), grid, (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0))
+    J = f4.operator(kin_params(mech), grid, fd.frozen_frame(x1, tip_mass))
     half = J.shape[0] // 2
     return J[half:, :half]
 
