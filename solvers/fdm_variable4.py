@@ -337,7 +337,7 @@ def spectrum(mech: Mechanism, grid) -> tuple[float, float]:
     phi_t^2 and x1_tt terms are all the crank adds, and a sound grid's eigenvalues lie on
     the imaginary axis (real parts of rounding size). The joint's closure is not sound for
     every ratio: on S0, n = 3 with m >= 8 (H1 / H2 near 4 and above) has modes growing at
-    70 % of rho."""
+    80 % of rho (1.9e5 1/s)."""
     return _spectrum(tuple(kin_params(mech)), tuple(grid))
 
 

@@ -62,8 +62,8 @@ def test_the_semi_discrete_spectrum_is_neutral(request, case):
 
 def test_a_grid_whose_joint_closure_grows_is_refused_and_diverges(S0, capsys):
     """n = 3, m = 10 on S0 (spacings H1/H2 = 5): the planner computes modes growing at
-    70 % of rho (1.7e5 1/s) and admits no step; forced, the run diverges within 0.5 ms
-    (seen: 0.24 ms, as e^(1.7e5 t) from rounding predicts)."""
+    80 % of rho (1.9e5 1/s) and admits no step; forced, the run diverges within 0.5 ms
+    (seen: 0.24 ms, as e^(1.9e5 t) from rounding predicts)."""
     from qrbench.cli import main
 
     solver = get("fdm-variable-4")()
