@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test bench bench-quick report readme scan bench-check bench-baseline lint install clean
+.PHONY: test bench bench-quick report readme scan bench-check bench-base lint install clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -52,11 +52,13 @@ scan: $(STAMP)
 	$(VENV)/bin/qrbench scan --case L0 --case S0 --solver galerkin --solver fem --target 1e-3 \
 		--out reports/out --export reports/figures/scan.md
 
+# the timing gate: this tree against the base commit in benchmarks/gate.toml, timed in turn
 bench-check: $(STAMP)
 	$(PY) -m qrbench.check
 
-bench-baseline: $(STAMP)
-	$(PY) -m qrbench.check --write
+# record HEAD (the last landed main, when work starts) as the gate's base
+bench-base: $(STAMP)
+	$(PY) -m qrbench.check --record-base HEAD
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache .benchmarks

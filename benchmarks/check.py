@@ -1,133 +1,266 @@
-"""Timing regression check: each solver's representative run, timed against a small fixed
-calibration workload in turn, as a ratio, the lowest of three fresh processes; the ratios are
-compared with the committed
-baseline (``benchmarks/baseline.json``) and any solver more than 1.5 times slower than its
-baseline ratio fails the check. Ratios, not seconds, so a busier or slower machine moves both
-sides alike. ``QRBENCH_SLOWDOWN=k`` repeats each timed solve k times (to show a failure)."""
+"""Timing gate (``make bench-check``): the change against its base, on this machine, in this
+run, as ``asv continuous`` compares two commits.
+
+Each solver's representative run (``[representative]`` of ``matrix.toml``) is timed in two
+processes: the head (this environment's qrbench, or a source tree given by ``--head``) and
+the base (a commit, by default the last landed main that ``benchmarks/gate.toml`` records,
+installed from git into ``reports/out/gate/<commit>``). The two are timed in turn, a few
+solves each, in order ABBA, in several fresh pairs of processes; a solver whose minimum CPU
+time on the head is more than ``THRESHOLD`` times that on the base fails the gate.
+
+Why not a stored baseline: a solver's time relative to any calibration loop is a property of
+the processor (cache sizes, vector units, branch behaviour differ per loop), so ratios
+written on one CPU failed on another with no change (on an AMD EPYC, 1.2-2.3 times the
+ratios of the machine that wrote them). Timing both versions in alternation cancels the
+processor and a neighbour's load alike; process CPU time leaves out the time a loaded
+machine keeps a side waiting, and fresh pairs average out one process's memory layout, which
+alone moves a compiled loop's speed by up to a third.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import shutil
+import subprocess
 import sys
-import time
+import tarfile
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 
-import numba
-import numpy as np
-
-from .cases import load_case
-from .core import base
+from .identity import ROOT, git
 from .io import atomic_write
 from .matrix import representative
 
-BASELINE = Path(__file__).with_name("baseline.json")
-THRESHOLD = 1.5
-PROCESSES = 3  # fresh interpreters per check (``measure_fresh``)
+GATE = Path(__file__).with_name("gate.toml")
+WORKER = Path(__file__).with_name("gate_worker.py")
+THRESHOLD = 1.5  # head / base minimum CPU time above which a solver fails
+PAIRS = 3  # fresh (head, base) process pairs
+ROUNDS = 8  # ABBA rounds per solver and pair
+CHUNK = 3  # solves timed per side and round
+PERIODS = 5  # revolutions of each representative run
+# the sides' compiled loops and BLAS on one thread each, as in the bench's workers
+ONE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                               "NUMBA_NUM_THREADS")}  # fmt: skip
 
 
-@numba.njit(cache=True)
-def _calibration_loop(n):
-    """A compiled stencil sweep of the same kind as the solvers' loops."""
-    v = np.zeros(64)
-    w = np.zeros(64)
-    v[10] = 1.0
-    for _ in range(n):
-        for i in range(2, 62):
-            w[i] = 0.5 * v[i] + 0.1 * (v[i - 2] - 4.0 * (v[i - 1] + v[i + 1]) + v[i + 2])
-        v, w = w, v
-    return v[10]
+class GateError(Exception):
+    """A gate that cannot be run as asked (no such commit, an install that fails): one line."""
 
 
-def _cpu(fn) -> float:
-    t0 = time.process_time()
-    fn()
-    return time.process_time() - t0
+@dataclass
+class Side:
+    """A version of qrbench to time: ``site`` is put first on the worker's ``sys.path``
+    (None: this environment's own install)."""
+
+    label: str
+    site: Path | None = None
 
 
-def _min_ratio(fn, repeats: int) -> float:
-    """The minimum CPU time of ``fn`` over that of the calibration, the two timed in turn:
-    a change of the machine's speed during the measurement (a neighbour's load, the clock)
-    then moves both minima alike, where timing the calibration once first let it move one
-    (the check failed on a clean clone with a solver 1.56 times its baseline whose code had
-    not changed, while an unchanged one moved 1.48 times)."""
-    best, calib = np.inf, np.inf
-    for _ in range(repeats):
-        calib = min(calib, _cpu(lambda: _calibration_loop(200_000)))
-        best = min(best, _cpu(fn))
-    return best / calib
+@dataclass
+class Timings:
+    """One solver's CPU times [s] on each side, or why it was not compared."""
+
+    head: list[float] = field(default_factory=list)
+    base: list[float] = field(default_factory=list)
+    skipped: str = ""
+
+    @property
+    def ratio(self) -> float:
+        return min(self.head) / min(self.base)
 
 
-def measure(repeats: int = 9, solvers: tuple[str, ...] | None = None) -> dict[str, float]:
-    """CPU-time ratio solver / calibration for each representative run."""
-    _calibration_loop(10)
-    slow = int(os.environ.get("QRBENCH_SLOWDOWN", "1"))
-    ratios = {}
-    for name, run in representative().items():
-        if solvers is not None and name not in solvers:
+def recorded_base(path: Path = GATE) -> str:
+    return tomllib.loads(path.read_text())["base"]
+
+
+def record_base(rev: str, path: Path = GATE) -> str:
+    sha = _commit(rev)
+    text = "\n".join(line if not line.startswith("base = ") else f'base = "{sha}"'
+                     for line in path.read_text().splitlines()) + "\n"  # fmt: skip
+    atomic_write(path, lambda tmp: tmp.write_text(text))
+    return sha
+
+
+def _commit(rev: str) -> str:
+    sha = git("rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}")
+    if not sha:
+        raise GateError(f"bench-check: {rev!r} is no commit of the checkout at {ROOT} "
+                        "(a shallow clone lacks older commits: git fetch --unshallow)")  # fmt: skip
+    return sha
+
+
+def _install(tree: Path, target: Path) -> Path:
+    """pip-install the source tree into the folder ``target`` (built in a temporary folder
+    beside it, then renamed: an interrupted install is never taken for a finished one)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    done = subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+                           "--no-warn-script-location", "--target", str(tmp), str(tree)],
+                          capture_output=True, text=True)  # fmt: skip
+    if done.returncode != 0:
+        shutil.rmtree(tmp, ignore_errors=True)
+        last = (done.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise GateError(f"bench-check: installing {tree} failed: {last}")
+    try:
+        tmp.rename(target)
+    except OSError:  # another check installed the same commit meanwhile
+        shutil.rmtree(tmp, ignore_errors=True)
+    return target
+
+
+def commit_side(rev: str, cache: Path) -> Side:
+    """A commit of the checkout, installed once into ``cache/<sha>`` (a commit's content
+    never changes, so the folder is keyed by it)."""
+    sha = _commit(rev)
+    target = cache / sha
+    if not target.exists():
+        with tempfile.TemporaryDirectory() as src:
+            tar = Path(src) / "tree.tar"
+            git("archive", "--format=tar", "-o", str(tar), sha)
+            with tarfile.open(tar) as archive:
+                archive.extractall(Path(src) / "tree", filter="data")
+            _install(Path(src) / "tree", target)
+    return Side(f"{sha[:10]}", target)
+
+
+def tree_side(tree: Path, scratch: Path) -> Side:
+    """A source tree (a folder with the project's pyproject.toml), installed afresh."""
+    if not (tree / "pyproject.toml").is_file():
+        raise GateError(f"bench-check: {tree} is no source tree (no pyproject.toml)")
+    with tempfile.TemporaryDirectory() as src:
+        shutil.copytree(tree, src, dirs_exist_ok=True,
+                        ignore=shutil.ignore_patterns(".venv", ".git", "out", "__pycache__",
+                                                      "*.egg-info", "build"))  # fmt: skip
+        site = _install(Path(src), Path(tempfile.mkdtemp(dir=scratch)) / "site")
+    return Side(str(tree), site)
+
+
+def resolve_side(spec: str, cache: Path, scratch: Path) -> Side:
+    return tree_side(Path(spec), scratch) if Path(spec).is_dir() else commit_side(spec, cache)
+
+
+class Worker:
+    """A ``gate_worker.py`` process of one side; ``ask`` sends a request, returns the answer."""
+
+    def __init__(self, side: Side, log: Path):
+        env = {**os.environ, **ONE_THREAD}
+        if side.site is not None:
+            env["PYTHONPATH"] = os.pathsep.join([str(side.site), env.get("PYTHONPATH", "")])
+        self.side, self.log = side, log
+        with open(log, "w") as err:
+            self.proc = subprocess.Popen([sys.executable, "-P", str(WORKER)], env=env,
+                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                         stderr=err, text=True, cwd=log.parent)  # fmt: skip
+        module = Path(self._read()["qrbench"]).resolve()
+        if side.site is not None and side.site.resolve() not in module.parents:
+            raise GateError(f"bench-check: the {side.label} side imported {module}, "
+                            f"not its install in {side.site}")  # fmt: skip
+
+    def send(self, request: dict) -> None:
+        self.proc.stdin.write(json.dumps(request) + "\n")
+        self.proc.stdin.flush()
+
+    def _read(self) -> dict:
+        line = self.proc.stdout.readline()
+        if not line:
+            lines = self.log.read_text().strip().splitlines() or ["(no output)"]
+            raise GateError(f"bench-check: the {self.side.label} side died: {lines[-1]}")
+        return json.loads(line)
+
+    def ask(self, request: dict) -> dict:
+        self.send(request)
+        return self._read()
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def time_sides(head: Side, base: Side, runs: dict, pairs: int = PAIRS, rounds: int = ROUNDS,
+               chunk: int = CHUNK) -> dict[str, Timings]:  # fmt: skip
+    """Each run's CPU times on both sides: ``pairs`` fresh process pairs, and in each, per
+    solver, ``rounds`` rounds of ``chunk`` solves a side, the order alternating ABBA."""
+    found = {name: Timings() for name in runs}
+    with tempfile.TemporaryDirectory() as logs:
+        for pair in range(pairs):
+            workers = [Worker(side, Path(logs) / f"{pair}-{which}.log")
+                       for which, side in (("head", head), ("base", base))]  # fmt: skip
+            try:
+                for name, run in runs.items():
+                    request = {"prepare": [name, run.case, run.grid, run.dt, PERIODS]}
+                    for w in workers:  # both compile at once, one core each
+                        w.send(request)
+                    answers = [w._read() for w in workers]
+                    failed = [f"{w.side.label}: {a['error']}" for w, a in zip(workers, answers,
+                              strict=True) if "error" in a]  # fmt: skip
+                    if failed:
+                        found[name].skipped = "; ".join(failed)
+                        continue
+                    for r in range(rounds):
+                        for w in workers if r % 4 in (0, 3) else workers[::-1]:
+                            times = w.ask({"time": name, "n": chunk})["cpu_s"]
+                            (found[name].head if w.side is head else found[name].base).extend(
+                                times)
+            finally:
+                for w in workers:
+                    w.close()
+    return found
+
+
+def verdicts(found: dict[str, Timings], threshold: float = THRESHOLD) -> tuple[list[str], list]:
+    """The table's lines and the solvers that fail (head more than ``threshold`` times the
+    base's minimum)."""
+    lines, failed = [], []
+    for name, t in found.items():
+        if t.skipped:
+            lines.append(f"{name:14} not compared ({t.skipped})")
             continue
-        mech, grid, dt = load_case(run.case), run.grid, run.dt
-        solver = base.get(name)()
-        t_end = 5 * mech.period
-        solver.solve(mech, grid, dt, t_end)  # compile, tables
-
-        def run(solver=solver, mech=mech, grid=grid, dt=dt, t_end=t_end):
-            for _ in range(slow):
-                solver.solve(mech, grid, dt, t_end)
-
-        ratios[name] = _min_ratio(run, repeats)
-    return ratios
-
-
-def measure_fresh(solvers: tuple[str, ...] | None = None, processes: int = PROCESSES
-                  ) -> dict[str, float]:  # fmt: skip
-    """``measure`` in ``processes`` fresh interpreters, one after another, and each solver's
-    lowest ratio: a process's own memory layout moves a compiled loop's speed by up to a
-    third (fdm-variable 1.23 to 1.73 in four runs of one commit), and the best of several is
-    what the code can do."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    spawn = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=1, mp_context=spawn, max_tasks_per_child=1) as pool:
-        runs = [pool.submit(measure, solvers=solvers).result() for _ in range(processes)]
-    return {name: min(r[name] for r in runs) for name in runs[0]}
+        slower = t.ratio > threshold
+        failed += [name] if slower else []
+        lines.append(f"{name:14} head {1e3 * min(t.head):8.3f} ms  base {1e3 * min(t.base):8.3f}"
+                     f" ms  x{t.ratio:5.2f}  {'SLOWER' if slower else 'ok'}")  # fmt: skip
+    return lines, failed
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--write", action="store_true", help="rewrite the baseline")
-    parser.add_argument("--baseline", default=str(BASELINE))
+    parser.add_argument("--base", help="a commit, or a source tree (default: gate.toml's)")
+    parser.add_argument("--head", help="a source tree (default: this environment's qrbench)")
     parser.add_argument("--solver", action="append", help="check only these (repeatable)")
+    parser.add_argument("--pairs", type=int, default=PAIRS, help="fresh process pairs")
+    parser.add_argument("--record-base", metavar="REV",
+                        help="write REV's commit into gate.toml as the base, and stop")
     args = parser.parse_args(argv)
-    ratios = measure_fresh(solvers=tuple(args.solver) if args.solver else None)
-    path = Path(args.baseline)
-    if args.write:
-        text = json.dumps({"threshold": THRESHOLD, "ratios": ratios}, indent=1) + "\n"
-        atomic_write(path, lambda tmp: tmp.write_text(text))
-        print(f"wrote {path}: " + ", ".join(f"{k} {v:.3g}" for k, v in ratios.items()))
-        return 0
-    if not path.exists():
-        print(f"bench-check: no baseline at {path} (make bench-baseline)", file=sys.stderr)
+    try:
+        if args.record_base:
+            print(f"bench-check: base {record_base(args.record_base)} written to {GATE}")
+            return 0
+        runs = {n: r for n, r in representative().items()
+                if args.solver is None or n in args.solver}  # fmt: skip
+        if args.solver and set(args.solver) - set(runs):
+            raise GateError(f"bench-check: no representative run for "
+                            f"{', '.join(sorted(set(args.solver) - set(runs)))}")  # fmt: skip
+        with tempfile.TemporaryDirectory() as scratch:
+            cache = ROOT / "reports" / "out" / "gate"
+            base = resolve_side(args.base or recorded_base(), cache, Path(scratch))
+            head = tree_side(Path(args.head), Path(scratch)) if args.head else Side(
+                f"{ROOT} as installed")
+            print(f"bench-check: head {head.label}, base {base.label}; {args.pairs} fresh "
+                  f"pairs of processes, {ROUNDS} rounds of {CHUNK} solves a side")  # fmt: skip
+            lines, failed = verdicts(time_sides(head, base, runs, pairs=args.pairs))
+    except GateError as exc:
+        print(exc, file=sys.stderr)
         return 2
-    baseline = json.loads(path.read_text())["ratios"]
-    failed = []
-    for name, ratio in ratios.items():
-        if name not in baseline:
-            print(f"{name:13} ratio {ratio:8.3g}  (no baseline)")
-            continue
-        change = ratio / baseline[name]
-        verdict = "ok" if change <= THRESHOLD else "SLOWER"
-        print(f"{name:13} ratio {ratio:8.3g}  baseline {baseline[name]:8.3g}  "
-              f"x{change:5.2f}  {verdict}")  # fmt: skip
-        if change > THRESHOLD:
-            failed.append(name)
+    print("\n".join(lines))
     if failed:
-        print(f"bench-check: {', '.join(failed)} more than {THRESHOLD}x slower than the baseline",
-              file=sys.stderr)  # fmt: skip
+        print(f"bench-check: {', '.join(failed)} more than {THRESHOLD}x slower than base "
+              f"{base.label}", file=sys.stderr)  # fmt: skip
         return 1
-    print("bench-check: all solvers within the baseline")
+    print(f"bench-check: every solver within {THRESHOLD}x of base {base.label}")
     return 0
 
 

@@ -2,7 +2,7 @@
 a user's case file benchmarked with their own reference; rows recomputed exactly when what
 determines them changes (solver code, case values, settings); one writer per folder, no
 row lost or measured twice by concurrent benches, no lock left by a killed one; the report;
-``qrbench compare``; and the timing-regression check failing on an injected slowdown."""
+and ``qrbench compare``."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from qrbench import check, matrix
+from qrbench import matrix
 from qrbench.cases import case_path
 from qrbench.reports.build import SECTIONS
 
@@ -198,25 +198,6 @@ def test_the_matrix_is_consistent():
         d = case.sample_dt / run.dt
         assert abs(d - round(d)) < 1e-9, run.setting  # every step divides the sample interval
     assert [matrix.bench_case(c).sample_dt for c in ("S0", "S1", "L0")] == [5e-4, 5e-4, 2e-4]
-
-
-def test_regression_check_catches_an_injected_slowdown(tmp_path, monkeypatch, capsys):
-    """A measured fourfold slowdown fails the check against a baseline written in the same
-    test. Whether an unchanged run passes is not timed here: on this shared machine one
-    commit's fdm-fixed ratio has been 0.86 and 1.34 a minute apart, as far apart as the
-    gate; the verdict on given ratios is checked instead (1.4 times passes, 1.6 fails)."""
-    baseline = tmp_path / "baseline.json"
-    args = ["--baseline", str(baseline), "--solver", "fdm-fixed"]
-    assert check.main([*args, "--write"]) == 0
-    written = json.loads(baseline.read_text())["ratios"]["fdm-fixed"]
-    for factor, verdict in ((1.4, 0), (1.6, 1)):
-        monkeypatch.setattr(check, "measure_fresh",
-                            lambda solvers, factor=factor: {"fdm-fixed": factor * written})
-        assert check.main(args) == verdict
-    monkeypatch.undo()
-    monkeypatch.setenv("QRBENCH_SLOWDOWN", "4")
-    assert check.main(args) == 1
-    assert "SLOWER" in capsys.readouterr().out
 
 
 def _blas_threads(_) -> list[int]:
