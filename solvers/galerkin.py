@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
+from .base import STOP, STOP_EVERY, Raw, Solver, SolverError, Verdict
 from .fd import (
     C_EXT,
     ETA,
@@ -63,6 +63,13 @@ from .tip import reference_mass
 QUAD = 48  # Gauss-Legendre points per region for the modal integrals
 KNOTS = 41  # table knots over a joint range that is short against L, and more for a long one
 DX1 = 1e-6  # relative step of the central difference in x1
+MAX_KNOTS = 1700  # the table's knots are refined up to this many
+# the spline error each table quantity is held to, relative to its largest entry: H, y1 and
+# Gamma come from the x1-rates of the modes and enter multiplied by x1_t
+TABLE_TOL = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2e-4,
+             "Gamma": 2e-4}  # fmt: skip
+# |int rhoA Y_i Y_j + M_0 y_i y_j - delta_ij| every mode meets at every knot
+ORTHO_TOL = 1e-8
 
 
 def quadrature(mech: Mechanism, x1: float):
@@ -76,7 +83,8 @@ def quadrature(mech: Mechanism, x1: float):
 
 def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.ndarray]:
     """Omega^2, G, H, a, y, y1 and Gamma at one joint position (see the module
-    docstring)."""
+    docstring), and ``ortho``: mode i's largest departure from orthonormality against modes
+    0..i, by the same quadrature."""
     x, w = quadrature(mech, x1)
     m0 = reference_mass(mech)
     omega, Y, Yxx = modes(mech, x1, count, x, w, m0, curvature=True)
@@ -86,12 +94,13 @@ def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.nda
     def shifted(x1s):
         xs, ws = quadrature(mech, x1s)
         _, Ys, Ysxx = modes(mech, x1s, count, np.r_[xs, x], np.r_[ws, np.zeros(x.size)], m0,
-                            curvature=True)  # fmt: skip
+                            curvature=True, near=np.sqrt(omega / mech.a))  # fmt: skip
         return Ys[:, xs.size :], Ysxx[:, xs.size :]
 
     (Yp, Yp_xx), (Ym, Ym_xx) = shifted(x1 + h), shifted(x1 - h)
     dY, dYxx = (Yp - Ym) / (2.0 * h), (Yp_xx - Ym_xx) / (2.0 * h)
     rw = mech.rhoA * w
+    gram = (Y * rw) @ Y.T + m0 * np.outer(Y[:, -1], Y[:, -1])
     return {
         "Omega2": omega**2,
         "G": (Y * rw) @ dY.T,
@@ -100,6 +109,7 @@ def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.nda
         "y": Y[:, -1],
         "y1": dY[:, -1],
         "Gamma": (Yxx * mech.EI * w) @ dYxx.T,
+        "ortho": np.tril(np.abs(gram - np.eye(count))).max(axis=1),
     }
 
 
@@ -120,22 +130,64 @@ def offsets(n):
 
 
 class ModalTable:
-    """The modal quantities on KNOTS joint positions, as cubic splines packed for the loop:
-    coefficient array (4, KNOTS - 1, Q) over a uniform grid from ``lo`` with step ``dx``."""
+    """The modal quantities on uniform knots over the joint's range, as cubic splines packed
+    for the loop: coefficient array (4, knots - 1, Q) over a grid from ``lo`` with step
+    ``dx``.
+
+    The knots follow the modes: starting from KNOTS (more for a long stroke), the spacing is
+    halved until the spline through every other knot, compared at the knots it skips,
+    shows the table's own error (1/16 of that difference, the spline being fourth-order)
+    below TABLE_TOL of each quantity's size; a table that stays unresolved at MAX_KNOTS, or
+    modes that are no longer orthonormal to ORTHO_TOL, are refused (SolverError) with the
+    measured cause."""
 
     def __init__(self, mech: Mechanism, count: int, knots: int | None = None):
         lo, hi = mech.H - mech.r, mech.H + mech.r
         if knots is None:
-            # spline error ~ (knot spacing)^4: keep the spacing near 0.4 % of L or finer
             knots = KNOTS + int(200 * (hi - lo) / mech.L)
+        knots |= 1  # odd: every other knot spans the range (the resolution estimate)
         self.count = count
         self.tip_mass = reference_mass(mech)
-        self.knots = np.linspace(lo, hi, knots)
-        rows = [modal_quantities(mech, x1, count) for x1 in self.knots]
-        self.flat = np.array([np.concatenate([r[k].ravel() for k in NAMES]) for r in rows])
+        rows = [modal_quantities(mech, x1, count) for x1 in np.linspace(lo, hi, knots)]
+        while True:
+            ortho = np.max([r["ortho"] for r in rows], axis=0)
+            if ortho.max() > ORTHO_TOL:
+                good = int(np.argmax(ortho > ORTHO_TOL))
+                raise SolverError(
+                    f"galerkin: {count} modes: mode {good + 1} departs from orthonormality "
+                    f"by {ortho[good]:.1e} (> {ORTHO_TOL:g}) on this rod; at most {good} "
+                    "modes resolve")  # fmt: skip
+            self.knots = np.linspace(lo, hi, len(rows))
+            self.flat = np.array([np.concatenate([r[k].ravel() for k in NAMES]) for r in rows])
+            worst, error = self._resolution()
+            if error <= 1.0:
+                break
+            if 2 * len(rows) - 1 > MAX_KNOTS:
+                raise SolverError(
+                    f"galerkin: {count} modes: the x1-table of {worst} is resolved to "
+                    f"{error * TABLE_TOL[worst]:.1e} of its size (> {TABLE_TOL[worst]:g}) "
+                    f"at {len(rows)} knots; fewer modes resolve")  # fmt: skip
+            mids = 0.5 * (self.knots[:-1] + self.knots[1:])
+            new = [modal_quantities(mech, x1, count) for x1 in mids]
+            rows = [r for pair in zip(rows, new, strict=False) for r in pair] + rows[-1:]
         self.spline = CubicSpline(self.knots, self.flat, axis=0)
         self.coef = np.ascontiguousarray(self.spline.c)
         self.lo, self.dx = lo, self.knots[1] - self.knots[0]
+
+    def _resolution(self) -> tuple[str, float]:
+        """The quantity with the largest estimated spline error, and that error over its
+        tolerance (<= 1: resolved)."""
+        coarse = CubicSpline(self.knots[::2], self.flat[::2], axis=0)(self.knots[1::2])
+        est = np.abs(coarse - self.flat[1::2]).max(axis=0) / 16.0
+        scale = np.abs(self.flat).max(axis=0)
+        worst, error, i = "", 0.0, 0
+        for k in NAMES:
+            size = self.count * self.count if k in ("G", "H", "Gamma") else self.count
+            part = est[i : i + size].max() / (max(scale[i : i + size].max(), 1e-300) * TABLE_TOL[k])
+            if part > error:
+                worst, error = k, part
+            i += size
+        return worst, error
 
     def at(self, x1: float) -> dict[str, np.ndarray]:
         """The interpolated quantities at x1 (for tests and snapshots)."""
@@ -309,9 +361,6 @@ class ModalGalerkin(Solver):
     grid_help = "'N' (number of modes, e.g. '6')"
     min_grid = (1,)
     max_grid_default = 12
-    max_grid = (15,)
-    max_grid_reason = ("the modal tables do not resolve more modes: 16 diverge on L0 and 27 "
-                       "on S0 though Newmark is unconditionally stable")
     snapshot_points = 101
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}

@@ -10,52 +10,90 @@ Region 1 is 0 <= x <= x1, region 2 is x1 <= x <= L with s = x - x1 and b = L - x
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .mechanism import Mechanism
 
 
+def _region1(beta, x, x1):
+    """sinh(beta x) / cosh(beta x1) for 0 <= x <= x1, from decaying exponentials only (the
+    ratio of the two hyperbolic functions overflows and loses digits for large beta)."""
+    return (np.exp(beta * (x - x1)) - np.exp(-beta * (x + x1))) / (1.0 + np.exp(-2.0 * beta * x1))
+
+
+def _region2(beta, s, b):
+    """The basis of region 2 that vanishes at s = 0 and stays O(1) for any beta:
+    sin(beta s), f2 = cos(beta s) - exp(-beta s), f3 = exp(-beta (b - s)) - exp(-beta (b + s)),
+    and their first three s-derivatives over beta^k, as an array (4, 3, ...) indexed
+    [derivative, function]. (sinh and cos - cosh span the same space, but both grow as
+    exp(beta s)/2: a determinant or null vector in them loses digits as exp(beta b).)"""
+    sn, cs = np.sin(beta * s), np.cos(beta * s)
+    e0, eb, es = np.exp(-beta * s), np.exp(-beta * (b - s)), np.exp(-beta * (b + s))
+    return np.array([
+        [sn, cs - e0, eb - es],
+        [cs, -sn + e0, eb + es],
+        [-sn, -cs - e0, eb - es],
+        [-cs, sn + e0, eb + es],
+    ])  # fmt: skip
+
+
 def _frequency_matrix(beta, x1: float, b: float, mass_ratio) -> np.ndarray:
     """Rows: v1(x1) = 0, slope and curvature continuity, v2''(b) = 0, and the tip shear
-    EI v2'''(b) = -M omega^2 v2(b); columns scaled by cosh so the determinant stays finite.
-    ``beta`` may be an array: the result then stacks one 5 x 5 matrix per value.
+    EI v2'''(b) = -M omega^2 v2(b), each over its power of beta. Every entry is O(1) for any
+    beta, so the determinant changes sign only at roots and the null vector keeps its
+    digits. ``beta`` may be an array: the result then stacks one 5 x 5 matrix per value.
 
-    Unknowns: v1 = A sin(bx) + B' sinh(bx)/cosh(b x1),
-    v2 = C sin(bs) + (D' sinh(bs) + E' (cos(bs) - cosh(bs)))/cosh(bb).
-    ``mass_ratio`` is M beta / rhoA (dimensionless)."""
+    Unknowns (A, B, C, D, E): v1 = A sin(beta x) + B sinh(beta x)/cosh(beta x1), and
+    v2 = C sin(beta s) + D f2(s) + E f3(s) of ``_region2``. ``mass_ratio`` is
+    M beta / rhoA (dimensionless)."""
     beta = np.asarray(beta, dtype=float)
-    s1, c1 = np.sin(beta * x1), np.cos(beta * x1)
-    t1 = np.tanh(beta * x1)
-    sb, cb = np.sin(beta * b), np.cos(beta * b)
-    tb, sechb = np.tanh(beta * b), 1.0 / np.cosh(beta * b)
+    s1, c1, t1 = np.sin(beta * x1), np.cos(beta * x1), np.tanh(beta * x1)
+    at0, atb = _region2(beta, 0.0 * beta, b), _region2(beta, b + 0.0 * beta, b)
     mu = mass_ratio * np.ones_like(beta)
     zero, one = np.zeros_like(beta), np.ones_like(beta)
     rows = [
         [s1, t1, zero, zero, zero],
-        [c1, one, -one, -sechb, zero],
-        [-s1, t1, zero, zero, 2.0 * sechb],
-        [zero, zero, -sb, tb, -cb * sechb - 1.0],
-        [zero, zero, -cb + mu * sb, 1.0 + mu * tb, sb * sechb - tb + mu * (cb * sechb - 1.0)],
+        [c1, one, -at0[1, 0], -at0[1, 1], -at0[1, 2]],
+        [-s1, t1, -at0[2, 0], -at0[2, 1], -at0[2, 2]],
+        [zero, zero, atb[2, 0], atb[2, 1], atb[2, 2]],
+        [zero, zero, *(atb[3, k] + mu * atb[0, k] for k in range(3))],
     ]
     return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
 
 
-def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float) -> np.ndarray:
-    """The lowest ``count`` roots beta [1/length] of the frequency determinant."""
+def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float,
+           near: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """The lowest ``count`` roots beta [1/length] of the frequency determinant: sign changes
+    on a grid of beta L in steps of 0.01 (or, given ``near``, roots of a nearby joint
+    position, a bracket of that width around each), then regula falsi (Illinois) on all
+    brackets at once to the last bit."""
     b = mech.L - x1
 
     def det(beta_L):
         beta = np.asarray(beta_L) / mech.L
         return np.linalg.det(_frequency_matrix(beta, x1, b, tip_mass * beta / mech.rhoA))
 
-    grid = np.arange(0.05, 4.0 * (count + 2) + 10.0, 0.01)
-    values = det(grid)
-    change = np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) <= 0)[0][:count]
-    if change.size < count:
-        raise RuntimeError(f"only {change.size} roots of the frequency equation found")
-    roots = [brentq(lambda g: float(det(g)), grid[i], grid[i + 1], xtol=1e-14, rtol=1e-15)
-             for i in change]  # fmt: skip
-    return np.array(roots) / mech.L
+    lo = hi = None
+    if near is not None:
+        lo, hi = near * mech.L - 0.005, near * mech.L + 0.005
+        if not np.all(np.sign(det(lo)) * np.sign(det(hi)) < 0):
+            lo = None  # a root moved out of its bracket: search afresh
+    if lo is None:
+        grid = np.arange(0.05, 4.0 * (count + 2) + 10.0, 0.01)
+        values = det(grid)
+        change = np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) <= 0)[0][:count]
+        if change.size < count:
+            raise RuntimeError(f"only {change.size} roots of the frequency equation found")
+        lo, hi = grid[change], grid[change + 1]
+    f_lo, f_hi = det(lo), det(hi)
+    for _ in range(100):  # Illinois regula falsi on every bracket at once
+        mid = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        f_mid = det(mid)
+        flip = np.sign(f_mid) * np.sign(f_hi) < 0
+        lo, f_lo = np.where(flip, hi, lo), np.where(flip, f_hi, 0.5 * f_lo)
+        hi, f_hi = mid, f_mid
+        if np.all((np.abs(hi - lo) <= 4e-16 * hi) | (f_mid == 0.0)):
+            break
+    return hi / mech.L
 
 
 def frequencies(mech: Mechanism, x1: float, count: int = 4, tip_mass: float = 0.0) -> np.ndarray:
@@ -65,7 +103,8 @@ def frequencies(mech: Mechanism, x1: float, count: int = 4, tip_mass: float = 0.
 
 
 def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.ndarray,
-          tip_mass: float = 0.0, curvature: bool = False):  # fmt: skip
+          tip_mass: float = 0.0, curvature: bool = False,
+          near: np.ndarray | None = None):  # fmt: skip
     """(omega [rad/s], Y) of the overhanging beam with a point mass ``tip_mass`` [mass] at L
     (0: the free tip): Y[i] is mode i at the points x, scaled so that
     sum(weights * rhoA * Y_i^2) + tip_mass Y_i(L)^2 = 1 (``weights`` a quadrature over
@@ -80,24 +119,18 @@ def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.nda
     left = x <= x1
     s = x[~left] - x1
     for i, bt in enumerate(beta):
-        # the null vector of the 5 x 5 system gives (A, B', C, D', E')
+        # the null vector of the 5 x 5 system gives (A, B, C, D, E)
         _, _, vt = np.linalg.svd(_frequency_matrix(bt, x1, b, tip_mass * bt / mech.rhoA))
         A, B, C, D, E = vt[-1]
-
-        def right(s, bt=bt, C=C, D=D, E=E):
-            return C * np.sin(bt * s) + (
-                D * np.sinh(bt * s) + E * (np.cos(bt * s) - np.cosh(bt * s))
-            ) / np.cosh(bt * b)
-
         xl = x[left]
-        Y[i, left] = A * np.sin(bt * xl) + B * np.sinh(bt * xl) / np.cosh(bt * x1)
-        Y[i, ~left] = right(s)
+        r1, f = _region1(bt, xl, x1), _region2(bt, s, b)
+        Y[i, left] = A * np.sin(bt * xl) + B * r1
+        Y[i, ~left] = C * f[0, 0] + D * f[0, 1] + E * f[0, 2]
         if curvature:
-            Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * np.sinh(bt * xl)
-                                    / np.cosh(bt * x1))  # fmt: skip
-            Yxx[i, ~left] = bt**2 * (-C * np.sin(bt * s) + (
-                D * np.sinh(bt * s) - E * (np.cos(bt * s) + np.cosh(bt * s))) / np.cosh(bt * b))
-        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * right(b) ** 2)
+            Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * r1)
+            Yxx[i, ~left] = bt**2 * (C * f[2, 0] + D * f[2, 1] + E * f[2, 2])
+        tip = _region2(bt, b, b)[0] @ np.array([C, D, E])
+        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * tip**2)
         scale = np.sign(A + B / np.cosh(bt * x1)) / norm
         Y[i] *= scale
         Yxx[i] *= scale

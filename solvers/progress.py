@@ -1,6 +1,7 @@
 """Progress of long jobs (a run's steps, a bench's tasks, a sweep's points): a tqdm bar with
-rate and ETA on a terminal, plain lines at most every ``every`` seconds (and at the end)
-when stderr is a log."""
+rate and ETA on a terminal; when stderr is a log, plain lines: one as soon as anything is
+done (so a log shows the job under way), then at most every ``every`` seconds, and at the
+end."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ class Progress:
                  stream=None):  # fmt: skip
         self.stream = stream or sys.stderr
         self.total, self.what, self.unit, self.every = total, what, unit, every
-        self.done, self.t0, self.last = 0, time.monotonic(), time.monotonic()
+        self.done, self.t0, self.last = 0, time.monotonic(), None
         self.bar = None
         if self.stream.isatty():
             from tqdm import tqdm
@@ -31,7 +32,8 @@ class Progress:
             self.bar.update(step)
             return
         now = time.monotonic()
-        if now - self.last >= self.every or self.done == self.total:
+        due = self.last is None or now - self.last >= self.every or self.done == self.total
+        if self.done > 0 and due:
             self.last = now
             elapsed = now - self.t0
             eta = elapsed / self.done * (self.total - self.done)

@@ -227,8 +227,14 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path, ar
     cmd = [sys.executable, "-m", "qrbench.cli", "run", "--case", "S0", "--solver", *args,
            "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)  # past start-up and any compilation, into the loop
-    assert proc.poll() is None
+    # wait for the run's own word that its loop is under way: its first progress line
+    seen = []
+    for line in proc.stderr:
+        if line.startswith("run: "):
+            break
+        seen.append(line)
+    assert line.startswith("run: ") and proc.poll() is None, seen
+    done = int(line.split()[1].split("/")[0])
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=30)
@@ -236,7 +242,11 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path, ar
     assert proc.returncode == 130, stderr
     assert "interrupted" in stdout and "Traceback" not in stderr
     frame = pd.read_csv(out)
-    assert list(frame.columns) == ["t", "v_tip", "x1"] and len(frame) > 10
+    assert list(frame.columns) == ["t", "v_tip", "x1"] and len(frame) >= 2
+    # every sample up to where the progress line said the loop was, and none past the end
+    dt = float(args[args.index("--dt") + 1])
+    interval = frame["t"].iloc[1] - frame["t"].iloc[0]
+    assert frame["t"].iloc[-1] >= done * dt - interval
     assert np.isfinite(frame.to_numpy()).all() and frame["t"].is_monotonic_increasing
 
 
@@ -284,12 +294,28 @@ def test_one_divergence_rule_the_solvers_bound(S0, name, grid):
     assert sol.status == "diverged" and sol.t_diverged < 0.5 * S0.period
 
 
-def test_galerkin_refuses_more_modes_than_its_tables_resolve(capsys, L0):
-    """16 modes diverge on L0 (27 on S0) although the scheme is predicted stable; 15 and
-    fewer stay bounded, so 16 and more are refused."""
-    from qrbench.core import base
+def test_galerkin_refuses_modes_its_tables_cannot_resolve(capsys, monkeypatch):
+    """The limit on the number of modes is computed, not a constant: a table that the
+    refinement cannot resolve within its knot budget, and modes that are no longer
+    orthonormal (here made so on purpose past the fifth), are refused in one line naming
+    the measured cause."""
+    from qrbench.core import galerkin, overhang
 
-    assert main(["run", "--case", "L0", "--solver", "galerkin", "--grid", "16", "--dt",
-                 "1e-6"]) == 2  # fmt: skip
-    assert "must be <= 15" in one_line(capsys)
-    assert base.get("galerkin")().solve(L0, "15", 1e-6, 5 * L0.period).completed
+    args = ["run", "--case", "S0", "--solver", "galerkin", "--grid", "8", "--dt", "5e-5"]
+    monkeypatch.setattr(galerkin, "MAX_KNOTS", 90)  # one refinement (43 to 85 knots) allowed
+    monkeypatch.setitem(galerkin.TABLE_TOL, "G", 1e-10)
+    assert main(args) == 2
+    assert "x1-table of G is resolved to" in one_line(capsys)
+    monkeypatch.undo()
+    modes = overhang.modes
+
+    def skewed(*a, **k):  # mode 6 and up pick up a part of mode 1
+        out = modes(*a, **k)
+        out[1][5:] += 1e-6 * out[1][0]
+        return out
+
+    monkeypatch.setattr(galerkin, "modes", skewed)
+    assert main(args) == 2
+    assert "mode 6 departs from orthonormality" in one_line(capsys)
+
+

@@ -85,5 +85,13 @@ def test_long_run_shows_no_numerical_growth(S0):
 
 
 def test_predicted_stability_is_unconditional(S0):
-    verdict = get("fem")().stability(S0, (3, 3), 5e-5)
+    """The verdict "stable at any step" holds where an explicit scheme would not: a step
+    that leaves the top element mode at omega dt far beyond 2 stays bounded over 20
+    revolutions, with the response of a fine step."""
+    fem, grid = get("fem")(), (8, 6)
+    verdict = fem.stability(S0, grid, 5e-4)
     assert verdict.stable and math.isinf(verdict.dt_max)
+    assert verdict.criteria["omega_max_dt"] > 100.0
+    coarse = fem.solve(S0, grid, 5e-4, 20 * S0.period, samples=2001)
+    fine = fem.solve(S0, grid, 2.5e-5, 20 * S0.period, samples=2001)
+    assert coarse.completed and coarse.max_abs_v_tip < 1.2 * fine.max_abs_v_tip

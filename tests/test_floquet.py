@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from qrbench.core import floquet, overhang
-from qrbench.core.base import get
+from qrbench.core.base import SolverError, get
 
 UNSTABLE_TD = 1719.4  # S0 inside the principal parametric resonance 2 omega_1 (galerkin, 2)
 
@@ -66,7 +66,7 @@ def test_stable_point_and_shooting(S0, solver, grid):
 
 
 def test_solvers_without_a_period_map_are_refused(S0):
-    with pytest.raises(Exception, match="no period map"):
+    with pytest.raises(SolverError, match="no period map"):
         floquet.period_map(get("fdm-fixed")(), S0, "36", 100)
 
 

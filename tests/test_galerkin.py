@@ -60,29 +60,40 @@ def test_tables_interpolate_to_tolerance(request, case):
 
 
 class ModeConvergence:
-    """Error of the tip history against a fine fem run, fitted in the number of modes N
-    (the pattern of ``tests/orders.py``); the error must fall at least as N^-min_rate."""
+    """Error of the tip history against a fine fem run, in the number of modes N up to 30
+    (the pattern of ``tests/orders.py``): it falls at least as N^-min_rate while it is above
+    the reference's own error (``floor``: the fine fem run against a coarser one), falls
+    monotonically down to that floor, and stays below it for every larger N (the modes,
+    their x1-tables and the fast modes' time integration stay resolved)."""
 
     case: str
     overrides: dict = {}
-    reference = (("8,6", 5e-6), 2)  # fem grid and dt, time_order
+    reference = (("16,12", 5e-6), ("24,18", 2.5e-6))  # fem grid and dt, time_order 4
     dt = 5e-6
-    counts = (1, 2, 3, 4)
+    counts = (2, 4, 8, 16, 30)
     min_rate: float
 
     def test_rate(self, request):
         mech = request.getfixturevalue(self.case).with_(**self.overrides)
         T = 5 * mech.period
-        (grid, fdt), order = self.reference
-        ref = get("fem")(time_order=order).solve(mech, grid, fdt, T, samples=4001)
+        fem = get("fem")(time_order=4)
+        coarse, ref = (fem.solve(mech, grid, fdt, T, samples=4001) for grid, fdt in self.reference)
+        floor = relative_errors(coarse.t, coarse.v_tip, ref.t, ref.v_tip)[0]
         g = get("galerkin")(time_order=4)
         errs = []
         for n in self.counts:
             sol = g.solve(mech, str(n), self.dt, T, samples=4001)
+            assert sol.completed, n
             errs.append(relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0])
-        rate = -observed_order(self.counts, errs)
-        print(f"{type(self).__name__}: error ~ N^-{rate:.2f}, errors {errs}")
-        assert rate > self.min_rate and errs[-1] < 0.01
+        print(f"{type(self).__name__}: errors {errs}, reference floor {floor:.2e}")
+        above = [i for i, e in enumerate(errs) if e > floor]
+        assert len(above) >= 3 and above == list(range(len(above)))
+        rate = -observed_order([self.counts[i] for i in above], [errs[i] for i in above])
+        print(f"  error ~ N^-{rate:.2f} above the floor")
+        assert rate > self.min_rate
+        assert all(b < a for a, b in zip(errs[: len(above) + 1], errs[1 : len(above) + 1],
+                                         strict=False))  # fmt: skip
+        assert max(errs[len(above) :]) < floor
 
 
 class TestS0Modes(ModeConvergence):
@@ -94,20 +105,24 @@ class TestS1Modes(ModeConvergence):
     modes converged here as N^-2.3, 0.35 % at 8 modes)."""
 
     case, min_rate = "S1", 3.0
-    reference = (("16,12", 5e-6), 4)  # within 3e-8 of 24,18 at 2.5e-6 s
-    counts = (1, 2, 3, 4, 6)
+    counts = (1, 2, 4, 8, 16, 30)  # 8 modes already reach the reference's floor
 
 
 class TestS1LoadedModes(TestS1Modes):
     """A load on the slider (free-tip modes: 0.34 % at 8 modes)."""
 
     overrides = {"F": 100.0}
+    counts = (1, 2, 4, 8)
 
 
 class TestL0Modes(ModeConvergence):
+    """Up to 16 modes here: L0's long stroke takes 417 table knots at 16 modes and 1665 at
+    30 (README, "Galerkin with time-dependent modes")."""
+
     case, min_rate = "L0", 2.5
-    reference = (("6,8", 1e-6), 2)
+    reference = (("8,10", 2e-6), ("12,16", 1e-6))
     dt = 2e-6
+    counts = (2, 4, 8, 16)
 
 
 @pytest.mark.parametrize("case, modes", [("S0", 6), ("S1", 10), ("L0", 6)])

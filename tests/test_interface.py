@@ -17,13 +17,26 @@ from qrbench.core.kinematics import kinematics
 from qrbench.core.overhang import quasi_static
 from qrbench.io import atomic_write
 
+BUILTIN = ("fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol",
+           "exudyn")  # fmt: skip
 
-def test_builtin_solvers_are_registered():
+
+def test_every_builtin_solver_is_registered_under_its_own_name():
+    """Each entry point the distribution declares is one of the project's solvers, found by
+    the registry under its name; the optional peer only where it is installed."""
+    from importlib.metadata import distribution
+
+    from qrbench.peers.exudyn_ancf import available
+
+    declared = {ep.name for ep in distribution("qrbench").entry_points
+                if ep.group == "qrbench.solvers"}  # fmt: skip
+    assert declared == set(BUILTIN)
     names = set(base.available())
-    assert {"fdm-fixed", "fdm-variable"} <= names
-    for name in ("fdm-fixed", "fdm-variable"):
+    for name in BUILTIN:
+        if name == "exudyn" and not available():
+            continue
         cls = base.get(name)
-        assert issubclass(cls, base.Solver) and cls.name == name
+        assert name in names and issubclass(cls, base.Solver) and cls.name == name
 
 
 def test_a_plugin_outside_the_repo_is_found_and_runs(plugin_solver, S0, tmp_path, capsys):

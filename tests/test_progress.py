@@ -12,15 +12,18 @@ class Terminal(io.StringIO):
         return True
 
 
-def test_a_log_gets_plain_periodic_lines_and_a_last_one():
+def test_a_log_gets_a_first_line_then_periodic_lines_and_a_last_one():
     log = io.StringIO()
     p = Progress(50, "bench out", unit="task", every=3600.0, stream=log)
+    p.update(done=0)  # nothing done yet: no line, and no rate to divide by
+    assert log.getvalue() == ""
     for i in range(50):
         p.update(f"run {i}")
     p.close()
-    text = log.getvalue()
-    assert "\r" not in text and text.count("\n") == 1  # only the closing line within the hour
-    assert text.startswith("bench out: 50/50 tasks") and "run 49" in text
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue() and len(lines) == 2  # the first and the last within the hour
+    assert lines[0].startswith("bench out: 1/50 tasks") and "run 0" in lines[0]
+    assert lines[1].startswith("bench out: 50/50 tasks") and "run 49" in lines[1]
 
 
 def test_a_terminal_gets_a_bar_with_rate_and_eta():

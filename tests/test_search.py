@@ -15,6 +15,7 @@ from qrbench.matrix import DIVISORS
 from qrbench.search import PLATEAU, FrontierSearch, Point
 
 GRIDS = list(range(1, 25))
+SEARCH_GAP = 1.3  # the search's cost over brute force's, at most
 
 
 def implicit(g, d):
@@ -62,9 +63,10 @@ def test_search_finds_the_brute_force_optimum(surface, first, target):
     truth = brute(surface, first, target)
     assert found is not None
     assert found.point.err <= target
-    # the same candidate set: the search's answer is the optimum (cost resolution of the
-    # divisor ladder aside), far below the 1.5 x the issue allows
-    assert found.point.cost <= 1.0 + 1e-12 or found.point.cost <= 1.13 * truth
+    # the same candidate set: the search's answer is within SEARCH_GAP of the optimum (the
+    # explicit surface: the optimum itself; the implicit one at the two tightest targets
+    # stops on a grid or step one rung off, README "Is the search right?")
+    assert found.point.cost <= SEARCH_GAP * truth, (found.point.cost, truth)
     assert found.point.cost >= truth - 1e-15
     assert len(calls) < 0.05 * len(GRIDS) * len(DIVISORS)  # and cheaply
     # the neighbouring larger step on the found grid was evaluated and fails, unless the

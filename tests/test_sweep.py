@@ -4,6 +4,7 @@ exactly once; the same sweep against a separately started scheduler and worker."
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -81,11 +82,18 @@ def free_port() -> int:
 def test_sweep_on_a_separately_started_cluster(tmp_path):
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
-    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
-                               str(port), "--no-dashboard"], start_new_session=True,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    log = tmp_path / "scheduler.log"
+    with open(log, "w") as sink:
+        procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                                   "--port", str(port), "--no-dashboard"],
+                                  start_new_session=True, stdout=subprocess.DEVNULL,
+                                  stderr=sink)]  # fmt: skip
     try:
-        time.sleep(2.0)
+        # the worker starts once the scheduler says it listens (however long that takes)
+        deadline = time.monotonic() + 120
+        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
+            assert procs[0].poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
         procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "1",
                                        "--nthreads", "1", "--no-dashboard"],
                                       start_new_session=True, stdout=subprocess.DEVNULL,
@@ -142,7 +150,10 @@ def test_resuming_another_study_is_refused(tmp_path, capsys, flag, value, field)
 def test_two_concurrent_sweeps_on_one_file_lose_no_row(tmp_path):
     out = tmp_path / "both.parquet"
     first = qrbench("sweep", *ARGS, "--out", str(out))
-    time.sleep(0.5)
+    lock, deadline = out.with_name(out.name + ".lock"), time.monotonic() + 120
+    while not (lock.exists() and f"pid {first.pid} " in lock.read_text()):  # first holds it
+        assert first.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
     second = qrbench("sweep", *ARGS, "--out", str(out))
     results = [p.communicate(timeout=300) for p in (first, second)]
     assert first.returncode == 0 and second.returncode == 0, results
