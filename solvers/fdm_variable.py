@@ -5,12 +5,14 @@ joint is always a grid line: n intervals of h1 = 1/n in region 1, m of h2 = 1/m 
 The mapping brings the convective terms of (B.1)-(B.2); they are differenced as eq. (30)
 does, central in space and, for the mixed term v_xi_t, backward in time, so the scheme stays
 explicit. (Eq. (30) prints x1j^2 under the first convective term; (B.1) needs x1j: docs/MODEL.md,
-slip 7.) Slope and curvature continuity (13e, f) fix the two ghost values beside the joint.
+slip 7.) Slope and curvature continuity (13e, f) fix the two ghost values beside the joint;
+with Kelvin-Voigt damping, slope and total-moment continuity (docs/MODEL.md, section 3).
 
 State layout, one array: region 1 nodes 0..n at 1..n+1 with ghosts u_{-1} at 0 and u_{n+1}
 at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} at n+m+5;
 then the scratch of a damped run (``damp``), each node's stiffness term at the level before:
-region 1 at n+m+6..2n+m+6, region 2 at 2n+m+7..2n+2m+7.
+region 1 at n+m+6..2n+m+6, region 2 at 2n+m+7..2n+2m+7; the slots of the joint node of each
+region hold that side's joint curvature instead (``kelvin_voigt_ghosts``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 
 from .base import Raw, Solver, Verdict
 from .fd import (
+    ETA,
     PHI_T,
     PHI_TT,
     X1,
@@ -57,6 +60,33 @@ def joint_ghosts(u3, u2, u1, w1, w2, w3, rho):
 
 
 @numba.njit(**JIT)
+def kelvin_voigt_ghosts(u3, u2, u1, w1, w2, w3, rho, H1, E, tau, K1p, K2p):
+    """Ghosts (g1, g2) as ``joint_ghosts``, but with the joint condition that Kelvin-Voigt
+    damping imposes (docs/MODEL.md, section 3): slope continuity and continuity of the total
+    moment EI (v'' + eta v_txx). Along the joint the rate at fixed x is
+    v_txx = d/dt v''(x1(t)) - x1_t v''', so with K = v'' and T = v''' on each side the second
+    condition is K + eta ((K - Kp) / k - x1_t T), equal on both sides. It is backward in
+    time, as the damping pass takes every rate; Kp is the side's curvature at the level
+    before. With E = eta / k, tau = eta x1_t / H1 and the same five-point interpolants (T
+    from their third derivatives), both conditions are linear in the ghosts. Returns
+    (g1, g2, K1, K2); K1 and K2 [1/length] are the next level's Kp."""
+    A1 = -u3 / 12.0 + u2 / 2.0 - 1.5 * u1
+    B1 = -u3 / 12.0 + u2 / 3.0 + u1 / 2.0
+    C1 = 0.5 * u3 - 3.0 * u2 + 6.0 * u1  # H1^3 v'''(x1-) = C1 + 1.5 g1
+    A2 = 1.5 * w1 - w2 / 2.0 + w3 / 12.0
+    B2 = w1 / 2.0 + w2 / 3.0 - w3 / 12.0
+    C2 = -6.0 * w1 + 3.0 * w2 - 0.5 * w3  # H2^3 v'''(x1+) = C2 - 1.5 g2
+    S = 4.0 * (rho * A2 - A1)  # slope continuity: g1 + rho g2 = S
+    a = (1.0 + E) * 11.0 / 12.0 - 1.5 * tau
+    b = (1.0 + E) * rho * rho * 11.0 / 12.0 + 1.5 * tau * rho**3
+    R = (1.0 + E) * (rho * rho * B2 - B1) + tau * (C1 - rho**3 * C2) + E * H1 * H1 * (K1p - K2p)
+    g2 = (S * a - R) / (rho * a + b)
+    g1 = S - rho * g2
+    H2 = H1 / rho
+    return g1, g2, (B1 + 11.0 / 12.0 * g1) / (H1 * H1), (B2 + 11.0 / 12.0 * g2) / (H2 * H2)
+
+
+@numba.njit(**JIT)
 def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     """One explicit step of (B.1) in region 1 and (B.2) in region 2, central differences in
     space, v_tt and v_xi central and v_xi_t backward in time as in eq. (30)."""
@@ -71,8 +101,17 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
     v[0] = -v[2]
     v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
     ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
-    g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3],
-                          x1 * iell * m * h1)  # fmt: skip
+    rho = x1 * iell * m * h1
+    # Kelvin-Voigt in a damped layout (``layout``; the frozen-operator probes pass the
+    # undamped one): the joint curvatures of the level before are kept in two scratch
+    # slots no node uses
+    if kin[ETA] > 0.0 and v.size == 2 * (n + m) + 8:
+        sc1, sc2 = n + m + 6, 2 * n + m + 7
+        g1, g2, vn[sc1 + n], vn[sc2] = kelvin_voigt_ghosts(
+            v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho, x1 * h1,
+            kin[ETA] / k, kin[ETA] * x1_t / (x1 * h1), v[sc1 + n], v[sc2])  # fmt: skip
+    else:
+        g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho)
     v[n + 2] = g1
     v[o - 1] = g2
     # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient
