@@ -92,7 +92,7 @@ def test_a_grid_above_its_error_floor_is_left_after_a_few_runs():
 
     fs, calls = make(floor, lambda g: 0)
     found = fs.cheapest(5e-3)
-    assert found.grid >= 10 or found.point.err <= 5e-3
+    assert found.grid >= 10 and found.point.err <= 5e-3  # no grid below 10 can get there
     per_grid = {g: sum(1 for c in calls if c[0] == g) for g in range(1, 10)}
     assert max(per_grid.values()) <= 4, per_grid
 
