@@ -4,6 +4,8 @@ the number of modes, and agreement with the other methods."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import scipy.linalg as sl
@@ -116,13 +118,15 @@ class TestS1LoadedModes(TestS1Modes):
 
 
 class TestL0Modes(ModeConvergence):
-    """Up to 16 modes here: L0's long stroke takes 417 table knots at 16 modes and 1665 at
-    30 (README, "Galerkin with time-dependent modes")."""
+    """Up to 16 modes by default: L0's long stroke takes 417 table knots at 16 modes and
+    1665 at 30, about two minutes of table building; ``QRBENCH_L0_MODES=30`` adds 30
+    (README, "Galerkin with time-dependent modes")."""
 
     case, min_rate = "L0", 2.5
     reference = (("8,10", 2e-6), ("12,16", 1e-6))
     dt = 2e-6
-    counts = (2, 4, 8, 16)
+    counts = (2, 4, 8, 16) + tuple(int(n) for n in os.environ.get("QRBENCH_L0_MODES", "").split(",")
+                                   if n)  # fmt: skip
 
 
 @pytest.mark.parametrize("case, modes", [("S0", 6), ("S1", 10), ("L0", 6)])
