@@ -5,7 +5,8 @@ Each solver's representative run (``[representative]`` of ``matrix.toml``) is ti
 processes: the head (this environment's qrbench, or a source tree given by ``--head``) and
 the base (a commit, by default the last landed main that ``benchmarks/gate.toml`` records,
 installed from git into ``reports/out/gate/<commit>``). The two are timed in turn, a few
-solves each, in order ABBA, in several fresh pairs of processes; a solver whose minimum CPU
+solves each, in order ABBA, in several fresh pairs of processes, each pair pinned to one
+core and the pairs taking the cores in turn; a solver whose minimum CPU
 time on the head is more than ``THRESHOLD`` times that on the base fails the gate.
 
 Why not a stored baseline: a solver's time relative to any calibration loop is a property of
@@ -146,7 +147,7 @@ def resolve_side(spec: str, cache: Path, scratch: Path) -> Side:
 class Worker:
     """A ``gate_worker.py`` process of one side; ``ask`` sends a request, returns the answer."""
 
-    def __init__(self, side: Side, log: Path):
+    def __init__(self, side: Side, log: Path, core: int | None = None):
         env = {**os.environ, **ONE_THREAD}
         if side.site is not None:
             env["PYTHONPATH"] = os.pathsep.join([str(side.site), env.get("PYTHONPATH", "")])
@@ -155,6 +156,8 @@ class Worker:
             self.proc = subprocess.Popen([sys.executable, "-P", str(WORKER)], env=env,
                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                          stderr=err, text=True, cwd=log.parent)  # fmt: skip
+        if core is not None:
+            os.sched_setaffinity(self.proc.pid, {core})
         module = Path(self._read()["qrbench"]).resolve()
         if side.site is not None and side.site.resolve() not in module.parents:
             raise GateError(f"bench-check: the {side.label} side imported {module}, "
@@ -182,17 +185,24 @@ class Worker:
 
 def time_sides(head: Side, base: Side, runs: dict, pairs: int = PAIRS, rounds: int = ROUNDS,
                chunk: int = CHUNK) -> dict[str, Timings]:  # fmt: skip
-    """Each run's CPU times on both sides: ``pairs`` fresh process pairs, and in each, per
-    solver, ``rounds`` rounds of ``chunk`` solves a side, the order alternating ABBA."""
+    """Each run's CPU times on both sides: ``pairs`` fresh process pairs, each pinned to one
+    core, and in each, per solver, ``rounds`` rounds of ``chunk`` solves a side, the order
+    alternating ABBA."""
     found = {name: Timings() for name in runs}
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [None]
     with tempfile.TemporaryDirectory() as logs:
         for pair in range(pairs):
-            workers = [Worker(side, Path(logs) / f"{pair}-{which}.log")
+            # both sides of a pair on one core, the pairs taking the cores in turn: the cores
+            # of a virtual machine run at different speeds (galerkin's run took 1.35 ms on
+            # one and 2.3 ms on the other), which timed one side on each would take for a
+            # change of the code
+            core = cores[pair % len(cores)]
+            workers = [Worker(side, Path(logs) / f"{pair}-{which}.log", core)
                        for which, side in (("head", head), ("base", base))]  # fmt: skip
             try:
                 for name, run in runs.items():
                     request = {"prepare": [name, run.case, run.grid, run.dt, PERIODS]}
-                    for w in workers:  # both compile at once, one core each
+                    for w in workers:  # both compile at once
                         w.send(request)
                     answers = [w._read() for w in workers]
                     failed = [f"{w.side.label}: {a['error']}" for w, a in zip(workers, answers,
