@@ -390,7 +390,7 @@ def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     try:
         while not finished.wait(0.1):
             if bar is None and time.monotonic() - started > 2.0:
-                bar = Progress(n_steps, "run", unit="step")
+                bar = Progress(n_steps, "run", unit="step", started=started)
             if bar is not None:
                 bar.update(done=int(STOP[1]))
     except KeyboardInterrupt:

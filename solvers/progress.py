@@ -11,10 +11,13 @@ import time
 
 class Progress:
     def __init__(self, total: int, what: str, unit: str = "run", every: float = 30.0,
-                 stream=None):  # fmt: skip
+                 stream=None, started: float | None = None):  # fmt: skip
+        """``started``: the job's start (time.monotonic()), when it began before its
+        progress is shown; rate and time to go count from there."""
         self.stream = stream or sys.stderr
         self.total, self.what, self.unit, self.every = total, what, unit, every
-        self.done, self.t0, self.last = 0, time.monotonic(), None
+        now = time.monotonic()
+        self.done, self.t0, self.last = 0, now if started is None else started, None
         self.bar = None
         if self.stream.isatty():
             from tqdm import tqdm

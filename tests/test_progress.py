@@ -26,6 +26,17 @@ def test_a_log_gets_a_first_line_then_periodic_lines_and_a_last_one():
     assert lines[1].startswith("bench out: 50/50 tasks") and "run 49" in lines[1]
 
 
+def test_time_counts_from_the_start_of_the_job():
+    """A run shows its progress 2 s after it started: the first line's elapsed time and time
+    to go count from the start (they read "0 s, about 0 s to go")."""
+    import time
+
+    log = io.StringIO()
+    p = Progress(100, "run", unit="step", stream=log, started=time.monotonic() - 10.0)
+    p.update(done=25)
+    assert log.getvalue().startswith("run: 25/100 steps, 10 s, about 30 s to go")
+
+
 def test_a_terminal_gets_a_bar_with_rate_and_eta():
     term = Terminal()
     p = Progress(4, "sweep s.parquet", unit="point", stream=term)
