@@ -146,7 +146,7 @@ class ModalTable:
         if knots is None:
             knots = KNOTS + int(200 * (hi - lo) / mech.L)
         knots |= 1  # odd: every other knot spans the range (the resolution estimate)
-        self.count = count
+        self.count, self.length = count, mech.L
         self.tip_mass = reference_mass(mech)
         rows = [modal_quantities(mech, x1, count) for x1 in np.linspace(lo, hi, knots)]
         while True:
@@ -179,14 +179,21 @@ class ModalTable:
         tolerance (<= 1: resolved)."""
         coarse = CubicSpline(self.knots[::2], self.flat[::2], axis=0)(self.knots[1::2])
         est = np.abs(coarse - self.flat[1::2]).max(axis=0) / 16.0
-        scale = np.abs(self.flat).max(axis=0)
-        worst, error, i = "", 0.0, 0
+        parts, i = {}, 0
         for k in NAMES:
             size = self.count * self.count if k in ("G", "H", "Gamma") else self.count
-            part = est[i : i + size].max() / (max(scale[i : i + size].max(), 1e-300) * TABLE_TOL[k])
+            parts[k] = (est[i : i + size].max(), np.abs(self.flat[:, i : i + size]).max())
+            i += size
+        # a quantity that vanishes (G of one free-tip mode, its round-off aside) is held to
+        # 1e-4 of the size its units give it (from the rod's length and the modes' own
+        # quantities): the central difference in x1 leaves round-off of about 1e-11 there
+        L, y, om2 = self.length, parts["y"][1], parts["Omega2"][1]
+        natural = {"G": 1.0 / L, "H": 1.0 / L**2, "y1": y / L, "Gamma": om2 / L}
+        worst, error = "", 0.0
+        for k, (e, size) in parts.items():
+            part = e / (max(size, 1e-4 * natural.get(k, 0.0), 1e-300) * TABLE_TOL[k])
             if part > error:
                 worst, error = k, part
-            i += size
         return worst, error
 
     def at(self, x1: float) -> dict[str, np.ndarray]:
