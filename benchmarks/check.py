@@ -158,7 +158,7 @@ class Worker:
                                          stderr=err, text=True, cwd=log.parent)  # fmt: skip
         if core is not None:
             os.sched_setaffinity(self.proc.pid, {core})
-        module = Path(self._read()["qrbench"]).resolve()
+        module = Path(self.read()["qrbench"]).resolve()
         if side.site is not None and side.site.resolve() not in module.parents:
             raise GateError(f"bench-check: the {side.label} side imported {module}, "
                             f"not its install in {side.site}")  # fmt: skip
@@ -167,7 +167,7 @@ class Worker:
         self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
 
-    def _read(self) -> dict:
+    def read(self) -> dict:
         line = self.proc.stdout.readline()
         if not line:
             lines = self.log.read_text().strip().splitlines() or ["(no output)"]
@@ -176,7 +176,7 @@ class Worker:
 
     def ask(self, request: dict) -> dict:
         self.send(request)
-        return self._read()
+        return self.read()
 
     def close(self) -> None:
         self.proc.stdin.close()
@@ -204,7 +204,7 @@ def time_sides(head: Side, base: Side, runs: dict, pairs: int = PAIRS, rounds: i
                     request = {"prepare": [name, run.case, run.grid, run.dt, PERIODS]}
                     for w in workers:  # both compile at once
                         w.send(request)
-                    answers = [w._read() for w in workers]
+                    answers = [w.read() for w in workers]
                     failed = [f"{w.side.label}: {a['error']}" for w, a in zip(workers, answers,
                               strict=True) if "error" in a]  # fmt: skip
                     if failed:

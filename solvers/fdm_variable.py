@@ -41,41 +41,29 @@ from .stability import k_max, mu_v1, mu_v2, mu_violations
 
 
 @numba.njit(**JIT)
-def joint_ghosts(u3, u2, u1, w1, w2, w3, rho):
-    """Ghost values u_{n+1} (region 1) and w_{-1} (region 2) from slope and curvature
-    continuity (13e, f), each side's slope and curvature at the joint taken from the
-    five-point Lagrange interpolant through its last three nodes, the joint (v = 0) and its
-    ghost. u_k = u_{n-k} and w_k are the nodes nearest the joint; rho = H1 / H2 is the ratio
-    of the physical spacings H1 = h1 x1 and H2 = h2 (L - x1). (Three-point central
-    differences here would be O(h^2) too, but with a joint error several times the
-    interior's.)"""
-    # slope H1 = A1 + g1/4, curvature H1^2 = B1 + 11 g1/12, and mirrored in region 2
-    A1 = -u3 / 12.0 + u2 / 2.0 - 1.5 * u1
-    B1 = -u3 / 12.0 + u2 / 3.0 + u1 / 2.0
-    A2 = 1.5 * w1 - w2 / 2.0 + w3 / 12.0
-    B2 = w1 / 2.0 + w2 / 3.0 - w3 / 12.0
-    g2 = -(rho * rho * B2 - B1 - (11.0 / 3.0) * (rho * A2 - A1)) / (11.0 / 12.0 * rho * (1.0 + rho))
-    g1 = 4.0 * rho * A2 - rho * g2 - 4.0 * A1
-    return g1, g2
-
-
-@numba.njit(**JIT)
 def kelvin_voigt_ghosts(u3, u2, u1, w1, w2, w3, rho, H1, E, tau, K1p, K2p):
-    """Ghosts (g1, g2) as ``joint_ghosts``, but with the joint condition that Kelvin-Voigt
-    damping imposes (docs/MODEL.md, section 3): slope continuity and continuity of the total
-    moment EI (v'' + eta v_txx). Along the joint the rate at fixed x is
-    v_txx = d/dt v''(x1(t)) - x1_t v''', so with K = v'' and T = v''' on each side the second
-    condition is K + eta ((K - Kp) / k - x1_t T), equal on both sides. It is backward in
-    time, as the damping pass takes every rate; Kp is the side's curvature at the level
-    before. With E = eta / k, tau = eta x1_t / H1 and the same five-point interpolants (T
-    from their third derivatives), both conditions are linear in the ghosts. Returns
-    (g1, g2, K1, K2); K1 and K2 [1/length] are the next level's Kp."""
+    """Ghost values u_{n+1} (region 1) and w_{-1} (region 2) from slope continuity and
+    continuity of the total moment EI (v'' + eta v_txx) (docs/MODEL.md, section 3), each
+    side's slope, curvature K = v'' and T = v''' at the joint taken from the five-point
+    Lagrange interpolant through its last three nodes, the joint (v = 0) and its ghost.
+    u_k = u_{n-k} and w_k are the nodes nearest the joint; rho = H1 / H2 is the ratio of the
+    physical spacings H1 = h1 x1 and H2 = h2 (L - x1). (Three-point central differences here
+    would be O(h^2) too, but with a joint error several times the interior's.)
+
+    Along the joint the rate at fixed x is v_txx = d/dt v''(x1(t)) - x1_t v''', so the
+    moment condition is K + eta ((K - Kp) / k - x1_t T), equal on both sides: backward in
+    time, as the damping pass takes every rate, Kp being the side's curvature at the level
+    before. With E = eta / k and tau = eta x1_t / H1 both conditions are linear in the
+    ghosts; E = tau = 0 is the elastic curvature continuity (13f). Returns (g1, g2, K1, K2),
+    K1 and K2 [1/length] the next level's Kp."""
+    # H1 v' = A1 + g1/4, H1^2 v'' = B1 + 11 g1/12, H1^3 v''' = C1 + 3 g1/2; mirrored in
+    # region 2 (g2 with -1/4, 11/12, -3/2)
     A1 = -u3 / 12.0 + u2 / 2.0 - 1.5 * u1
     B1 = -u3 / 12.0 + u2 / 3.0 + u1 / 2.0
-    C1 = 0.5 * u3 - 3.0 * u2 + 6.0 * u1  # H1^3 v'''(x1-) = C1 + 1.5 g1
+    C1 = 0.5 * u3 - 3.0 * u2 + 6.0 * u1
     A2 = 1.5 * w1 - w2 / 2.0 + w3 / 12.0
     B2 = w1 / 2.0 + w2 / 3.0 - w3 / 12.0
-    C2 = -6.0 * w1 + 3.0 * w2 - 0.5 * w3  # H2^3 v'''(x1+) = C2 - 1.5 g2
+    C2 = -6.0 * w1 + 3.0 * w2 - 0.5 * w3
     S = 4.0 * (rho * A2 - A1)  # slope continuity: g1 + rho g2 = S
     a = (1.0 + E) * 11.0 / 12.0 - 1.5 * tau
     b = (1.0 + E) * rho * rho * 11.0 / 12.0 + 1.5 * tau * rho**3
@@ -84,6 +72,13 @@ def kelvin_voigt_ghosts(u3, u2, u1, w1, w2, w3, rho, H1, E, tau, K1p, K2p):
     g1 = S - rho * g2
     H2 = H1 / rho
     return g1, g2, (B1 + 11.0 / 12.0 * g1) / (H1 * H1), (B2 + 11.0 / 12.0 * g2) / (H2 * H2)
+
+
+@numba.njit(**JIT)
+def joint_ghosts(u3, u2, u1, w1, w2, w3, rho):
+    """The ghosts (g1, g2) of an undamped rod: slope and curvature continuity (13e, f)."""
+    g1, g2, _, _ = kelvin_voigt_ghosts(u3, u2, u1, w1, w2, w3, rho, 1.0, 0.0, 0.0, 0.0, 0.0)
+    return g1, g2
 
 
 @numba.njit(**JIT)

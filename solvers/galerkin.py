@@ -117,6 +117,9 @@ def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.nda
 NAMES = ("G", "y1", "Omega2", "H", "a", "y", "Gamma")
 
 
+MATRICES = ("G", "H", "Gamma")  # n x n; the others are one value per mode
+
+
 @numba.njit(**JIT)
 def offsets(n):
     """Where each of NAMES starts in a packed row for n modes (G, y1, Omega2, H, a, y,
@@ -127,6 +130,12 @@ def offsets(n):
     o_a = o_h + n * n
     o_y = o_a + n
     return 0, o_y1, o_om, o_h, o_a, o_y, o_y + n
+
+
+def packed(n: int) -> dict[str, slice]:
+    """Where each of NAMES lies in a packed row for n modes (``offsets``, as slices)."""
+    starts = (*offsets(n), 3 * n * n + 4 * n)
+    return {k: slice(starts[i], starts[i + 1]) for i, k in enumerate(NAMES)}
 
 
 class ModalTable:
@@ -179,11 +188,8 @@ class ModalTable:
         tolerance (<= 1: resolved)."""
         coarse = CubicSpline(self.knots[::2], self.flat[::2], axis=0)(self.knots[1::2])
         est = np.abs(coarse - self.flat[1::2]).max(axis=0) / 16.0
-        parts, i = {}, 0
-        for k in NAMES:
-            size = self.count * self.count if k in ("G", "H", "Gamma") else self.count
-            parts[k] = (est[i : i + size].max(), np.abs(self.flat[:, i : i + size]).max())
-            i += size
+        parts = {k: (est[part].max(), np.abs(self.flat[:, part]).max())
+                 for k, part in packed(self.count).items()}  # fmt: skip
         # a quantity that vanishes (G of one free-tip mode, its round-off aside) is held to
         # 1e-4 of the size its units give it (from the rod's length and the modes' own
         # quantities): the central difference in x1 leaves round-off of about 1e-11 there
@@ -198,13 +204,9 @@ class ModalTable:
 
     def at(self, x1: float) -> dict[str, np.ndarray]:
         """The interpolated quantities at x1 (for tests and snapshots)."""
-        values = self.spline(x1)
-        out, i, n = {}, 0, self.count
-        for k in NAMES:
-            size = n * n if k in ("G", "H", "Gamma") else n
-            out[k] = values[i : i + size].reshape((n, n) if size == n * n else n)
-            i += size
-        return out
+        values, n = self.spline(x1), self.count
+        return {k: values[part].reshape((n, n) if k in MATRICES else n)
+                for k, part in packed(n).items()}  # fmt: skip
 
 
 @numba.njit(**JIT)
