@@ -12,6 +12,7 @@ Times are in s, deflections in the case's length unit (``Result.length_unit``).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,8 +32,16 @@ def load_case(name_or_path: str | Path, **overrides) -> Mechanism:
 
 
 def solvers() -> dict[str, type[Solver]]:
-    """Every registered solver, built-in and plug-in, by name."""
-    return {name: base.get(name) for name in sorted(base.available())}
+    """Every registered solver, built-in and plug-in, by name. One that cannot be used (its
+    import fails, or two distributions claim its name) is left out with a warning saying
+    why, so one broken plug-in does not hide the others."""
+    found = {}
+    for name in sorted(base.available()):
+        try:
+            found[name] = base.get(name)
+        except SolverError as exc:
+            warnings.warn(str(exc), stacklevel=2)
+    return found
 
 
 @dataclass

@@ -306,7 +306,11 @@ def cmd_cases(args) -> int:
 
 def cmd_solvers(args) -> int:
     for name in sorted(base.available()):
-        cls = base.get(name)
+        try:
+            cls = base.get(name)
+        except SolverError as exc:  # listed with the reason, the others still shown
+            print(f"{name:14} unusable: {str(exc).removeprefix('solver: ')}")
+            continue
         opts = ", ".join(f"{k}={v}" for k, v in cls.options.items()) or "no options"
         print(f"{name:14} grid {cls.grid_help}; {opts}")
     return 0
@@ -445,6 +449,7 @@ def cmd_bench(args) -> int:
                          targets=args.targets, max_run_s=args.max_run_s)  # fmt: skip
     except BusyError as exc:
         raise UsageError(str(exc)) from None
+    out = done["out"]  # the folder as resolved at the start
     print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
           f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {build(out)}")
     return 0
@@ -483,9 +488,19 @@ def cmd_sweep(args) -> int:
     load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
-    failed = int((frame["status"] != "completed").sum()) if not frame.empty else 0
-    print(f"{len(frame)} points in {out} ({failed} failed or diverged)")
+    print(f"{_points_done(frame, args.param)} in {out}")
     return 0
+
+
+def _points_done(frame, params: list[str]) -> str:
+    """How many of the points the study asked for are in the file, and how many of those
+    failed or diverged (a file may also hold points of an earlier, wider range)."""
+    from .sweep import grid_points, point_key
+
+    asked = {point_key(p) for p in grid_points(params)}
+    mine = frame[frame["key"].isin(asked)] if not frame.empty else frame
+    failed = int((mine["status"] != "completed").sum()) if not mine.empty else 0
+    return f"{len(mine)} of {len(asked)} points ({failed} failed or diverged)"
 
 
 def cmd_floquet(args) -> int:
@@ -505,7 +520,7 @@ def cmd_floquet(args) -> int:
         title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
         draw_chart(frame, Path(args.chart), title, mech.length_unit)
     worst = frame["spectral_radius"].max()
-    print(f"{len(frame)} points in {out}; largest spectral radius {worst:.6g}")
+    print(f"{_points_done(frame, args.param)} in {out}; largest spectral radius {worst:.6g}")
     return 0
 
 

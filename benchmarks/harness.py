@@ -102,10 +102,11 @@ METRIC = digest(inspect.getsource(relative_errors), GROWTH, FLOOR)
 _SOLVERS: dict[tuple, base.Solver] = {}  # one instance per process: tables and warm-up reused
 
 
-def solver_for(name: str, options: tuple[tuple[str, str], ...]) -> base.Solver:
-    key = (name, options)
+def solver_for(name: str, options: tuple[tuple[str, str], ...],
+               builtin: bool = False) -> base.Solver:
+    key = (name, options, builtin)
     if key not in _SOLVERS:
-        _SOLVERS[key] = base.get(name)(**dict(options))
+        _SOLVERS[key] = base.get(name, builtin)(**dict(options))
     return _SOLVERS[key]
 
 
@@ -120,8 +121,9 @@ def run_key(case: BenchCase, run: Run) -> str:
 
 # ---- references -------------------------------------------------------------------------
 def reference_key(case: BenchCase) -> str:
-    return digest(case.digest, code_digest("fem"), [r.setting for r in case.reference],
-                  case.sample_dt, REVOLUTIONS, env_digest())  # fmt: skip
+    return digest(case.digest, code_digest("fem", builtin=True),
+                  [r.setting for r in case.reference], case.sample_dt, REVOLUTIONS,
+                  env_digest())  # fmt: skip
 
 
 def error_key(case: BenchCase) -> str:
@@ -134,7 +136,7 @@ def _reference_path(case: BenchCase, out: Path) -> Path:
 
 
 def _reference_level(case: BenchCase, run: Run) -> tuple[np.ndarray, np.ndarray]:
-    solver = solver_for(run.solver, run.options)
+    solver = solver_for(run.solver, run.options, builtin=True)  # never a plug-in's namesake
     sol = solver.solve(case.mech, run.grid, run.dt, case.t_end, sample_dt=case.sample_dt)
     return sol.t, sol.v_tip
 
@@ -177,29 +179,38 @@ def judge(t: np.ndarray, v: np.ndarray, completed: bool, ref: dict) -> dict:
             "max_abs_v_tip": peak, "error_key": ref["error_key"]}  # fmt: skip
 
 
+def _failure(exc: Exception) -> str:
+    """A run's failure as its row's reason: a solver's refusal as it said it; anything else
+    (a plug-in's bug, a broken promise of the interface) with its type, as the sweep does."""
+    return str(exc) if isinstance(exc, SolverError) else f"{type(exc).__name__}: {exc}"
+
+
 def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
-    """One row: predicted and observed stability, CPU times over repeats, errors."""
+    """One row: predicted and observed stability, CPU times over repeats, errors. A run
+    that cannot be made (the solver refuses, or raises anything) is a failed row."""
     solver = solver_for(run.solver, run.options)
     grid = solver.parse_grid(run.grid)
     mech = case.mech
-    verdict = solver.stability(mech, grid, run.dt)
     row = {"key": key, "run": run.setting, "case": case.label, "case_digest": case.digest,
            "case_source": case.source, "solver": run.solver,
            "code_digest": code_digest(run.solver), "grid": solver.grid_str(grid), "dt": run.dt,
            "divisor": round(case.sample_dt / run.dt), "sample_dt": case.sample_dt,
            "revolutions": REVOLUTIONS, "options": run.options_text, "units": mech.units,
-           "length_unit": mech.length_unit,
-           "predicted_stable": verdict.stable, "measured_at": time.time(),
-           **{f"crit_{k}": v for k, v in verdict.criteria.items()},
-           **{f"check_{k}": v for k, v in verdict.checks.items()}, **provenance()}  # fmt: skip
+           "length_unit": mech.length_unit, "measured_at": time.time(),
+           **provenance()}  # fmt: skip
     _reset_peak_rss()
     try:
+        verdict = solver.stability(mech, grid, run.dt)
+        row.update({"predicted_stable": verdict.stable,
+                    **{f"crit_{k}": v for k, v in verdict.criteria.items()},
+                    **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
         sol, cpu, compile_s = _timed_solves(solver, mech, grid, run.dt, case.t_end,
                                             case.sample_dt)  # fmt: skip
-    except SolverError as exc:  # the solver cannot run this case or grid: a result too
-        row.update(status="failed", reason=str(exc), steps=0, cpu_s_min=math.nan,
+    except Exception as exc:  # noqa: BLE001 - the solver cannot run this case: a result too
+        row.update(status="failed", reason=_failure(exc), steps=0, cpu_s_min=math.nan,
                    observed_stable=False, err_max_rel=math.nan, err_claim=math.nan,
                    history="")  # fmt: skip
+        row.setdefault("predicted_stable", False)
         return row
     hist = store.history_path(out, key)
     t, v = sol.t, sol.v_tip
@@ -266,7 +277,10 @@ def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> 
 # ---- the search -------------------------------------------------------------------------
 def _first_index(solver: base.Solver, case: BenchCase):
     def first(grid) -> int | None:
-        verdict = solver.stability(case.mech, grid, case.sample_dt)
+        try:
+            verdict = solver.stability(case.mech, grid, case.sample_dt)
+        except Exception:  # noqa: BLE001 - the run at the largest step records why
+            return 0
         if verdict.dt_max <= 0.0:
             return None
         need = case.sample_dt / verdict.dt_max  # d must exceed this (criteria are strict)
@@ -313,8 +327,14 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
                 out: Path, fresh_after: float) -> tuple[list[dict], list[dict]]:  # fmt: skip
     """One search chain: every evaluated row, and per target what was found."""
     rows: list[dict] = []
-    fs = make_search(case, solver_name, options, out, max_run_s, fresh_after, rows)
     found = []
+    try:
+        fs = make_search(case, solver_name, options, out, max_run_s, fresh_after, rows)
+    except Exception as exc:  # noqa: BLE001 - a plug-in's search hooks may fail: recorded
+        reason = _failure(exc)
+        return rows, [{"case": case.label, "solver": solver_name, "target": target,
+                       "options": ",".join(f"{k}={v}" for k, v in options), "found": False,
+                       "reason": reason} for target in targets]  # fmt: skip
     for target in targets:
         best = fs.cheapest(target)
         grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
@@ -413,6 +433,20 @@ def select(cases: list[str] | None, solvers: list[str] | None):
     return chosen, names
 
 
+def bench_folder(out: Path) -> Path:
+    """The bench's folder, resolved once (a link to it replaced during the bench changes
+    nothing); refused in one line when it is a file, or holds a table of another writer."""
+    out = Path(out).resolve()
+    if out.exists() and not out.is_dir():
+        raise SolverError(f"--out: {out} is a file; a bench writes a folder")
+    if out.is_dir() and not (out / "rows").is_dir():
+        foreign = [n for n in store.BENCH_TABLES if (out / n).exists()]
+        if foreign:
+            raise SolverError(f"--out: {out / foreign[0]} was not written by a bench (the "
+                              "folder has no rows/); choose another folder")  # fmt: skip
+    return out
+
+
 def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | None = None,
               quick: bool = False, workers: int | None = None, refresh: bool = False,
               wait: bool = True, studies: bool | None = None,
@@ -423,6 +457,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
     chosen, names = select(cases, solvers)
     labels = {c.label: c for c in chosen}
     fresh_after = time.time() if refresh else 0.0
+    out = bench_folder(out)
     with store.exclusive(out, wait) as lock_fd:
         available = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
         workers = workers or len(available)
@@ -463,6 +498,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
         store.write_table(frame, out, "results")
         searched = _searched_with_previous(out, pd.DataFrame(found), frame, chosen, names)
         store.write_table(searched, out, "search")
+        store.write_manifest(out, frame, searched)
         store.append_history(out, frame, commit()["label"])
         meta = {c.label: {"err": reference(c, out)["err"], "sample_dt": c.sample_dt,
                           "settings": [r.setting for r in c.reference],
@@ -473,7 +509,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
             from .sweep import studies as floquet_studies
 
             floquet_studies(out, quick, fresh_after)
-    return {"frame": frame, "search": searched, **counts}
+    return {"frame": frame, "search": searched, "out": out, **counts}
 
 
 def _ran(chosen, names) -> set[tuple[str, str]]:
@@ -488,7 +524,7 @@ def _others(frame: pd.DataFrame, ran) -> pd.Series:
 def _searched_with_previous(out: Path, found: pd.DataFrame, frame: pd.DataFrame, chosen,
                             names) -> pd.DataFrame:  # fmt: skip
     """This bench's search outcomes, plus earlier ones of pairs whose rows were kept."""
-    old = store.read_results(out / "search.csv")
+    old = store.load_search(out)
     if old.empty:
         return found
     kept = set(zip(frame["case"], frame["solver"], strict=True))

@@ -101,14 +101,14 @@ def _dist_version(name: str) -> str:
         return "not installed"
 
 
-def solver_identity(name: str) -> dict:
+def solver_identity(name: str, builtin: bool = False) -> dict:
     """The solver's code identity: its source digest and, for a plug-in, its distribution."""
-    ep = base.available().get(name)
-    cls = base.get(name)
+    ep = base.entry_point(name, builtin)
+    cls = base.get(name, builtin)
     dist = getattr(ep, "dist", None)
-    dist_name = dist.metadata["Name"] if dist is not None else "unknown"
+    dist_name = base.distribution(ep)
     ident = {"solver": name, "class": f"{cls.__module__}.{cls.__qualname__}"}
-    if dist_name.lower() != "qrbench":
+    if dist_name.lower() != base.BUILT_IN:
         ident["distribution"] = f"{dist_name} {dist.version if dist is not None else '?'}"
         own = Path(inspect.getfile(cls))
         ident["module_file"] = hashlib.sha256(own.read_bytes()).hexdigest()[:16]
@@ -118,9 +118,9 @@ def solver_identity(name: str) -> dict:
 
 
 @cache
-def code_digest(name: str) -> str:
+def code_digest(name: str, builtin: bool = False) -> str:
     """The solver's code identity as a digest (read once per process: a bench, a worker)."""
-    return digest(solver_identity(name))
+    return digest(solver_identity(name, builtin))
 
 
 @cache

@@ -3,8 +3,12 @@
 * ``rows/<key>.json``: one measured run, named by its identity digest (``harness.run_key``);
   ``histories/<key>.npz`` its tip history. A run whose file exists is not measured again; a
   damaged file is a cache miss.
-* ``results.csv`` / ``results.parquet``: the rows of the latest bench per (case, solver) in
-  this folder, every one checked against the current code and case values.
+* ``manifest.json``: which stored rows make up the folder's results (the latest bench per
+  (case, solver), every row checked against the current code and case values) and the
+  searches' outcomes. Readers rebuild the tables from it and ``rows/``: the stored rows are
+  the truth.
+* ``results.csv`` / ``results.parquet`` and ``search.csv``: the tables exported from them
+  at each bench, for people and other tools; an edit to them changes no later result.
 * ``history.parquet``: every bench's rows, labelled by the commit they were reported at;
   rows of earlier commits stay (``qrbench compare`` reads them).
 * ``.lock``: held (``flock``) by the one bench writing the folder. The kernel releases it
@@ -86,27 +90,38 @@ class BusyError(RuntimeError):
     """Another bench holds the folder and the caller asked not to wait."""
 
 
+MANIFEST = "manifest.json"
+# the tables a bench writes into its folder; no other writer may take these names there
+BENCH_TABLES = ("results.csv", "results.parquet", "search.csv", "search.parquet",
+                "history.parquet", MANIFEST, "references.json")
+
+
 @contextmanager
-def exclusive(out: Path, wait: bool = True, lock: Path | None = None, what: str = "bench"):
+def exclusive(out: Path, wait: bool = True, lock: Path | None = None, what: str = "bench",
+              shared: bool = False):  # fmt: skip
     """Hold ``out/.lock`` (or ``lock``) for the duration; wait for (or refuse, with
     ``wait=False``) another holder, saying so in one line. Yields the lock's file
-    descriptor. ``what`` names the kind of writer in the messages."""
+    descriptor. ``what`` names the kind of writer in the messages. ``shared``: held beside
+    other shared holders, excluding an exclusive one (the sweeps writing files in a folder
+    beside each other, and a bench of that folder)."""
     if lock is None:
         out.mkdir(parents=True, exist_ok=True)
         lock = out / ".lock"
     fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    mode = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fd, mode | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = lock.read_text().strip() or "another process"
             if not wait:
                 raise BusyError(f"{out}: another qrbench {what} is writing it ({holder})") from None
             print(f"qrbench: {out}: waiting for another qrbench {what} ({holder})",
                   file=sys.stderr, flush=True)  # fmt: skip
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()} since {time.strftime('%H:%M:%S')}\n".encode(), 0)
+            fcntl.flock(fd, mode)
+        if not shared:  # a shared holder leaves the name of the last exclusive one
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()} since {time.strftime('%H:%M:%S')}\n".encode(), 0)
         yield fd
     finally:
         os.close(fd)
@@ -193,9 +208,53 @@ def read_results(path: Path) -> pd.DataFrame:
     return _typed(read_table(path, dtype={c: str for c in TEXT_COLUMNS}))
 
 
+
+
+def write_manifest(out: Path, frame: pd.DataFrame, searched: pd.DataFrame) -> None:
+    """Record which stored rows are the folder's results (by key, with the tags of the
+    benches that used them, in table order) and the search outcomes."""
+    search = [{k: _plain(v) for k, v in r.items()} for r in searched.to_dict("records")]
+    text = json.dumps({"rows": dict(zip(frame["key"], frame["tags"], strict=True)),
+                       "search": search}, indent=0)  # fmt: skip
+    atomic_write(out / MANIFEST, lambda tmp: tmp.write_text(text))
+
+
+def _manifest(out: Path) -> dict | None:
+    path = out / MANIFEST
+    if not path.exists():
+        return None
+    data = read_json(path)
+    if not (isinstance(data.get("rows"), dict) and isinstance(data.get("search"), list)):
+        raise _damaged(path, "no rows and search entries")
+    return data
+
+
 def load_results(out: Path) -> pd.DataFrame:
-    """``out/results.csv`` (empty when the folder has none)."""
-    return read_results(out / "results.csv")
+    """The folder's results, rebuilt from its stored rows as ``manifest.json`` lists them
+    (a folder from before the manifest: ``results.csv``); empty when it has none. A listed
+    row whose file is gone is left out, said on stderr."""
+    manifest = _manifest(out)
+    if manifest is None:
+        return read_results(out / "results.csv")
+    rows = []
+    for key, tags in manifest["rows"].items():
+        row = load_row(out, key)
+        if row is None:
+            if not row_path(out, key).exists():
+                sys.stderr.write(f"qrbench: {row_path(out, key)}: missing; its row is left "
+                                 "out\n")  # fmt: skip
+            continue
+        rows.append({**row, "tags": tags})
+    return _typed(pd.DataFrame(rows))
+
+
+def load_search(out: Path) -> pd.DataFrame:
+    """The folder's search outcomes (``manifest.json``; before it: ``search.csv``)."""
+    manifest = _manifest(out)
+    if manifest is None:
+        return read_results(out / "search.csv")
+    frame = pd.DataFrame(manifest["search"])
+    return _typed(frame) if not frame.empty else frame
 
 
 def append_history(out: Path, frame: pd.DataFrame, label: str) -> pd.DataFrame:

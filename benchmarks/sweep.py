@@ -37,7 +37,7 @@ from .harness import solver_for
 from .io import atomic_write, atomic_write_table
 
 PEAKS = 3  # dominant spectral peaks recorded per point
-MAX_POINTS = 100_000  # per swept parameter
+MAX_POINTS = 100_000  # per study, over every swept parameter together
 CONNECT_TIMEOUT = "5s"  # to an existing Dask scheduler
 SWEEPABLE = {f.name for f in fields(Mechanism) if f.name not in ("units", "name")}
 
@@ -65,7 +65,7 @@ def parse_param(spec: str) -> tuple[str, np.ndarray]:
             raise SweepError(f"--param {name}: need START <= STOP and STEP > 0, got {rng!r}")
         start, stop, step = parts
         count = math.floor((stop - start) / step + 1e-9) + 1
-        if count > MAX_POINTS:
+        if count > MAX_POINTS:  # before the values are made
             raise SweepError(f"--param {name}: {count} values, more than {MAX_POINTS}")
         values = start + step * np.arange(count)
     if name == "theta_dot" and values.min() <= 0.0:
@@ -79,29 +79,35 @@ def grid_points(specs: list[str]) -> list[dict[str, float]]:
     names = [n for n, _ in axes]
     if len(set(names)) != len(names):
         raise SweepError("--param: each field at most once")
+    total = math.prod(v.size for _, v in axes)
+    if total > MAX_POINTS:
+        raise SweepError(f"--param: {' x '.join(str(v.size) for _, v in axes)} = {total} "
+                         f"points, more than {MAX_POINTS}")  # fmt: skip
     return [dict(zip(names, map(float, combo), strict=True))
             for combo in itertools.product(*(v for _, v in axes))]  # fmt: skip
 
 
 def point_key(point: dict[str, float]) -> str:
-    return json.dumps({k: round(v, 12) for k, v in sorted(point.items())})
+    """A point's identity: its values exactly (JSON writes a float's shortest repr, which
+    reads back to the same float), so points 1e-13 apart are two points."""
+    return json.dumps(dict(sorted(point.items())))
 
 
 SAMPLES_PER_REV = 2000  # tip samples per crank revolution of each point
-def _study(case: str, solver: str, grid: str, params: list[str], **settings) -> dict:
+def _study(mech: Mechanism, solver: str, grid: str, params: list[str], **settings) -> dict:
     """A study's identity, in every row: the case's values, the solver and its code, the
     grid, the swept fields and the study's own ``settings``."""
     from .identity import case_digest, code_digest
 
-    return {"case_digest": case_digest(load_case(case)), "solver": solver,
+    return {"case_digest": case_digest(mech), "solver": solver,
             "code_digest": code_digest(solver), "grid": grid,
             "swept": ",".join(sorted(parse_param(p)[0] for p in params)), **settings}
 
 
-def study_of(case: str, solver: str, grid: str, dt: float, revolutions: float,
+def study_of(mech: Mechanism, solver: str, grid: str, dt: float, revolutions: float,
              params: list[str]) -> dict:  # fmt: skip
     """The identity of a sweep: ``_study`` with its step, length and sampling."""
-    return _study(case, solver, grid, params, dt=float(dt), revolutions=float(revolutions),
+    return _study(mech, solver, grid, params, dt=float(dt), revolutions=float(revolutions),
                   samples_per_rev=SAMPLES_PER_REV)
 
 
@@ -116,16 +122,18 @@ def _difference(done: pd.DataFrame, study: dict) -> str | None:
     return None
 
 
-def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
-              point: dict[str, float], study: dict | None = None) -> dict:  # fmt: skip
-    """One simulation; every outcome, a failure included, is a row (with the seconds of
-    setup, such as table building, and of compilation it cost, zero once the worker has
-    paid them)."""
+def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
+              revolutions: float, point: dict[str, float],
+              study: dict | None = None) -> dict:  # fmt: skip
+    """One simulation of the case ``case`` (its values ``mech``, read once for the whole
+    study: editing the file meanwhile changes no point) with ``point`` changed; every
+    outcome, a failure included, is a row (with the seconds of setup, such as table
+    building, and of compilation it cost, zero once the worker has paid them)."""
     row: dict = {"key": point_key(point), **point, "case": case, "solver": solver,
                  "grid": grid, "dt": dt, "revolutions": revolutions,
                  **(study or {})}  # fmt: skip
     try:
-        mech = load_case(case).with_(**point)
+        mech = mech.with_(**point)
         row.update(units=mech.units, length_unit=mech.length_unit)
         s = solver_for(solver, ())  # the worker's instance: tables and compilation once
         T = mech.period
@@ -149,9 +157,9 @@ def run_point(case: str, solver: str, grid: str, dt: float, revolutions: float,
     return row
 
 
-def run_points(case, solver, grid, dt, revolutions, points, study) -> list[dict]:
+def run_points(case, mech, solver, grid, dt, revolutions, points, study) -> list[dict]:
     """A batch of points in one task, so the scheduler's overhead per point stays small."""
-    return [run_point(case, solver, grid, dt, revolutions, p, study) for p in points]
+    return [run_point(case, mech, solver, grid, dt, revolutions, p, study) for p in points]
 
 
 def read_rows(out: Path) -> pd.DataFrame:
@@ -223,8 +231,10 @@ def run_sweep(out: Path, case: str, solver: str, grid: str, dt: float, revolutio
     """Run every point of this sweep not yet in ``out`` (see ``run_study``)."""
     pts = grid_points(params)
     base.get(solver)().parse_grid(grid)  # bad input fails here, before any cluster starts
-    study = study_of(case, solver, grid, dt, revolutions, params)
-    task = functools.partial(run_points, case, solver, grid, dt, revolutions, study=study)
+    mech = load_case(case)
+    study = study_of(mech, solver, grid, dt, revolutions, params)
+    task = functools.partial(run_points, case, mech, solver, grid, dt, revolutions,
+                             study=study)  # fmt: skip
     return run_study(out, task, pts, study, scheduler, restart, workers)
 
 
@@ -236,7 +246,12 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
     first, then resumes; a worker that dies fails its batch's points with the reason."""
     from dask.distributed import as_completed
 
-    from .store import exclusive
+    from .store import BENCH_TABLES, exclusive
+
+    out = out.resolve()  # once: a link replaced meanwhile does not split the rows
+    if out.name in BENCH_TABLES and (out.parent / "rows").is_dir():
+        raise SweepError(f"--out: {out} is a table of the bench in {out.parent}; choose "
+                         "another name")  # fmt: skip
 
     def pending() -> tuple[list[dict], list[dict]]:
         """(rows kept, points to run), refusing a file of another study."""
@@ -251,12 +266,23 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
         have = set(done["key"])
         return done.to_dict("records"), [p for p in points if point_key(p) not in have]
 
+    order = {point_key(p): i for i, p in enumerate(points)}
+
+    def in_order(rows: list[dict]) -> list[dict]:
+        """Rows in the order of the study's points (by the swept values), however they
+        finished: a chart joins its points in this order."""
+        return sorted(rows, key=lambda r: order.get(r["key"], len(order)))
+
     rows, todo = pending()  # bad input is refused before a cluster starts or a lock is made
     if not todo:
-        return pd.DataFrame(rows)
+        return pd.DataFrame(in_order(rows))
     client = client_for(scheduler, workers)
     try:
-        with exclusive(out, lock=out.with_name(out.name + ".lock"), what="study"):
+        # the folder's lock shared (a bench of this folder waits for the sweeps in it, and
+        # they for it), the file's own held alone (one study writes a file at a time)
+        with exclusive(out.parent, lock=out.parent / ".lock", what="bench or study",
+                       shared=True), \
+                exclusive(out, lock=out.with_name(out.name + ".lock"), what="study"):
             rows, todo = pending()  # what another writer finished meanwhile is kept
             count = len(client.scheduler_info().get("workers", {})) or 1
             futures = {client.submit(task, batch, pure=False): batch
@@ -269,7 +295,7 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
                     new = [{"key": point_key(p), **p, **study, "status": "failed",
                             "reason": f"worker failed: {type(exc).__name__}: {exc}"}
                            for p in futures[fut]]  # fmt: skip
-                rows.extend(new)
+                rows = in_order(rows + new)
                 write_rows(out, rows)
                 progress.update(f"{new[-1]['key']} {new[-1]['status']}",
                                 done=progress.done + len(new))  # fmt: skip
@@ -286,18 +312,18 @@ def default_steps(solver, mech: Mechanism, grid) -> int:
     return max(200, int(math.ceil(mech.period * w_max / 0.5)))
 
 
-def floquet_study_of(case: str, solver: str, grid: str, params: list[str],
+def floquet_study_of(mech: Mechanism, solver: str, grid: str, params: list[str],
                      steps: int | None) -> dict:  # fmt: skip
     """The identity of a Floquet study: ``_study`` with its steps per period."""
-    return _study(case, solver, grid, params, steps="default" if steps is None else int(steps))
+    return _study(mech, solver, grid, params, steps="default" if steps is None else int(steps))
 
 
-def floquet_point(case: str, solver: str, grid: str, steps: int | None, point: dict,
-                  study: dict) -> dict:  # fmt: skip
-    """Spectral radius and periodic-response amplitude at one parameter point; a failure is
-    a row with its reason."""
+def floquet_point(case: str, mech: Mechanism, solver: str, grid: str, steps: int | None,
+                  point: dict, study: dict) -> dict:  # fmt: skip
+    """Spectral radius and periodic-response amplitude of the case (values ``mech``, read
+    once per study) at one parameter point; a failure is a row with its reason."""
     s = solver_for(solver, ())  # the worker's instance: tables and compilation once
-    mech = load_case(case).with_(**point)
+    mech = mech.with_(**point)
     n = steps or default_steps(s, mech, grid)
     row = {"key": point_key(point), **point, "case": mech.name or case, "solver": solver,
            "grid": grid, "dt": mech.period / n, "steps_per_period": n, "units": mech.units,
@@ -320,15 +346,17 @@ def floquet_point(case: str, solver: str, grid: str, steps: int | None, point: d
     return row
 
 
-def floquet_points(case, solver, grid, steps, points, study) -> list[dict]:
-    return [floquet_point(case, solver, grid, steps, p, study) for p in points]
+def floquet_points(case, mech, solver, grid, steps, points, study) -> list[dict]:
+    return [floquet_point(case, mech, solver, grid, steps, p, study) for p in points]
 
 
 def floquet_chart(case: str, solver: str, grid: str, params: list[str],
                   steps: int | None = None) -> pd.DataFrame:  # fmt: skip
     """Every point of a Floquet study in this process (the report's small studies)."""
-    study = floquet_study_of(case, solver, grid, params, steps)
-    return pd.DataFrame(floquet_points(case, solver, grid, steps, grid_points(params), study))
+    mech = load_case(case)
+    study = floquet_study_of(mech, solver, grid, params, steps)
+    return pd.DataFrame(floquet_points(case, mech, solver, grid, steps, grid_points(params),
+                                       study))  # fmt: skip
 
 
 def run_floquet(out: Path, case: str, solver: str, grid: str, params: list[str],
@@ -336,8 +364,9 @@ def run_floquet(out: Path, case: str, solver: str, grid: str, params: list[str],
                 workers: int | None = None) -> pd.DataFrame:  # fmt: skip
     """A Floquet study on Dask, written and resumed as a sweep is (``run_study``)."""
     pts = grid_points(params)
-    study = floquet_study_of(case, solver, grid, params, steps)
-    task = functools.partial(floquet_points, case, solver, grid, steps, study=study)
+    mech = load_case(case)
+    study = floquet_study_of(mech, solver, grid, params, steps)
+    task = functools.partial(floquet_points, case, mech, solver, grid, steps, study=study)
     return run_study(out, task, pts, study, scheduler, restart, workers)
 
 

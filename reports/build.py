@@ -516,7 +516,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     save_figure(work_precision_figure(completed(frame), "S0"), folder / "work_precision_S0.png",
                 dpi=90, tight=True)  # fmt: skip
-    table = time_to_accuracy(frame, store.read_results(out / "search.csv"))
+    table = time_to_accuracy(frame, store.load_search(out))
     text = _markdown(table)
     atomic_write(folder / "time_to_accuracy.md", lambda tmp: tmp.write_text(text))
     found = conclusions(table)
@@ -668,7 +668,7 @@ def build(out: Path, export_to: Path | None = None) -> Path:
     """Write ``out/index.html`` from ``out/results.csv`` and the stored histories (and the
     README's excerpts to ``export_to``)."""
     frame = store.load_results(out)
-    searched = store.read_results(out / "search.csv")
+    searched = store.load_search(out)
     if export_to is not None:
         export(frame, out, export_to)
     ref_path = out / "references.json"

@@ -27,6 +27,7 @@ from .kinematics import kinematics
 from .mechanism import DAMPING, Mechanism
 
 ENTRY_POINT_GROUP = "qrbench.solvers"
+BUILT_IN = "qrbench"  # the distribution whose solvers are the built-ins
 
 Grid = tuple[int, ...]
 MAX_STEPS = 2e9  # no run takes more steps than this
@@ -317,7 +318,8 @@ class Solver(ABC):
         raw, interrupted = (_interruptibly(self.integrate, args, n_steps) if interruptible
                             else (self.integrate(*args), False))  # fmt: skip
         cpu_s = time.process_time() - c0
-        sol = self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s)
+        sol = self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s,
+                             v_bound)
         if interrupted and not raw.diverged and raw.steps_done < n_steps:
             sol.status = "interrupted"
         sol.setup_s = setup_s
@@ -327,7 +329,28 @@ class Solver(ABC):
         """|v| beyond the rod length is no solution of a small-deflection beam model."""
         return mech.L
 
-    def _solution(self, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s):
+    def _checked(self, raw: Raw, sample_steps: np.ndarray, dt: float, v_bound: float) -> Raw:
+        """``raw`` held to the contract of ``integrate`` whoever wrote it: one finite tip
+        value per requested step, and the divergence rule applied to the samples too (a
+        plug-in that returns NaN or a value past v_bound has diverged there, not completed)."""
+        v_tip = np.asarray(raw.v_tip, dtype=float)
+        if v_tip.shape != sample_steps.shape:
+            raise SolverError(f"{self.name}: integrate returned tip samples of shape "
+                              f"{v_tip.shape} for {sample_steps.size} requested steps")
+        upto = sample_steps <= raw.steps_done
+        bad = upto & ~(np.abs(v_tip) <= v_bound)  # NaN fails the comparison
+        if bad.any():
+            first = int(np.argmax(bad))
+            v_tip = v_tip.copy()
+            v_tip[first:] = np.nan
+            steps = int(sample_steps[first])
+            if not raw.diverged or steps < raw.steps_done:
+                return Raw(v_tip, raw.x_snap, raw.v_snap, steps, True, raw.peak)
+        return Raw(v_tip, raw.x_snap, raw.v_snap, raw.steps_done, raw.diverged, raw.peak)
+
+    def _solution(self, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s,
+                  v_bound: float):
+        raw = self._checked(raw, sample_steps, dt, v_bound)
         done = sample_steps <= raw.steps_done
         t = sample_steps[done] * dt
         v_tip = raw.v_tip[done]
@@ -471,18 +494,55 @@ def _coerce_option(solver: str, key: str, value, default):
         raise SolverError(f"{key}: must be {kind.__name__} for {solver}, got {value!r}") from None
 
 
+def distribution(ep) -> str:
+    """The name of the distribution that registers an entry point."""
+    dist = getattr(ep, "dist", None)
+    return dist.metadata["Name"] if dist is not None else "an unknown distribution"
+
+
+def _registered() -> dict[str, list]:
+    """Every entry point of the group by name; a name two distributions claim has two."""
+    by_name: dict[str, list] = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        by_name.setdefault(ep.name, []).append(ep)
+    return by_name
+
+
 def available() -> dict[str, object]:
-    """Registered solver names -> entry points (loaded lazily by ``get``)."""
-    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+    """Registered solver names -> entry points (loaded lazily by ``get``). A name that more
+    than one distribution registers maps to all of them; ``get`` refuses it."""
+    return {name: eps[0] if len(eps) == 1 else eps for name, eps in _registered().items()}
 
 
-def get(name: str) -> type[Solver]:
-    """The solver class registered under ``name``."""
-    eps = available()
+def entry_point(name: str, builtin: bool = False):
+    """The one entry point registered under ``name``. A name registered by two
+    distributions is refused, naming both: neither may silently replace the other.
+    ``builtin`` takes the one this project ships under that name, whatever plug-ins claim
+    it too (references are always computed by the built-in)."""
+    eps = _registered()
     if name not in eps:
         known = ", ".join(sorted(eps)) or "none installed"
         raise SolverError(f"solver: unknown {name!r} (available: {known})")
-    cls = eps[name].load()
+    candidates = eps[name]
+    if builtin:
+        candidates = [ep for ep in candidates if distribution(ep).lower() == BUILT_IN]
+        if not candidates:
+            raise SolverError(f"solver: {name!r} is not one of {BUILT_IN}'s own solvers")
+    if len(candidates) > 1:
+        dists = " and ".join(sorted(distribution(ep) for ep in candidates))
+        raise SolverError(f"solver: {name!r} is registered by both {dists}; solver names "
+                          "must be unique (uninstall or rename one)")  # fmt: skip
+    return candidates[0]
+
+
+def get(name: str, builtin: bool = False) -> type[Solver]:
+    """The solver class registered under ``name`` (``entry_point`` says which)."""
+    ep = entry_point(name, builtin)
+    try:
+        cls = ep.load()
+    except Exception as exc:  # a plug-in's import may fail in any way; it is named, not raised
+        raise SolverError(f"solver: {name!r} ({distribution(ep)}) cannot be loaded: "
+                          f"{type(exc).__name__}: {exc}") from None  # fmt: skip
     if not (isinstance(cls, type) and issubclass(cls, Solver)):
         raise SolverError(f"solver: entry point {name!r} is not a Solver subclass")
     return cls

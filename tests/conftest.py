@@ -59,18 +59,29 @@ class QuasiStatic(Solver):
 '''
 
 
+def install_plugin(tmp_path, monkeypatch, dist: str, module: str, source: str,
+                   entries: str, last: bool = False) -> None:
+    """Puts ``module`` (``source``) and a distribution ``dist`` registering ``entries``
+    (lines ``name = module:Class``) on sys.path, for this test only: first, or ``last``
+    (found after every installed distribution)."""
+    (tmp_path / f"{module}.py").write_text(textwrap.dedent(source))
+    info = tmp_path / f"{dist.replace('-', '_')}-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[qrbench.solvers]\n{entries}\n")
+    if last:
+        monkeypatch.setattr(sys, "path", [*sys.path, str(tmp_path)])
+    else:
+        monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # for qrbench run as a subprocess
+    importlib.invalidate_caches()
+    monkeypatch.delitem(sys.modules, module, raising=False)  # entry points are re-read anyway
+
+
 @pytest.fixture
 def plugin_solver(tmp_path, monkeypatch):
     """Installs the 'quasi-static' solver as a separate distribution, for this test only."""
-    (tmp_path / "qr_plugin.py").write_text(textwrap.dedent(PLUGIN))
-    dist = tmp_path / "qr_plugin-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: qr-plugin\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(
-        "[qrbench.solvers]\nquasi-static = qr_plugin:QuasiStatic\n"
-    )
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setenv("PYTHONPATH", str(tmp_path))  # for qrbench run as a subprocess
-    importlib.invalidate_caches()
+    install_plugin(tmp_path, monkeypatch, "qr-plugin", "qr_plugin", PLUGIN,
+                   "quasi-static = qr_plugin:QuasiStatic")
     yield "quasi-static"
-    sys.modules.pop("qr_plugin", None)  # entry points themselves are re-read on every call
+    sys.modules.pop("qr_plugin", None)

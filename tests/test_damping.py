@@ -279,7 +279,8 @@ def test_damping_bounds_the_resonance_and_closes_the_parametric_zone(S0):
     for loss in (0.0, 0.005, 0.02):
         eta = overhang.loss_factor_eta(S0, loss)
         for speed in (omega_1, 0.7 * omega_1, 1712.0):
-            row = floquet_point("S0", "galerkin", "4", None, {"theta_dot": speed, "eta": eta}, {})
+            row = floquet_point("S0", S0, "galerkin", "4", None, {"theta_dot": speed, "eta": eta},
+                                {})  # fmt: skip
             assert row["status"] == "completed", row["reason"]
             out[loss, speed] = row
     peak = [out[loss, omega_1]["periodic_max_abs_v_tip"] for loss in (0.0, 0.005, 0.02)]

@@ -114,6 +114,26 @@ def test_inputs_that_once_gave_tracebacks_get_one_line(tmp_path, capsys, args, f
     assert not list(tmp_path.iterdir())  # nothing written
 
 
+def test_a_bench_folder_is_resolved_once_and_must_be_a_folder(tmp_path, capsys):
+    """The bench resolves its folder at the start (a link replaced mid-bench once split
+    the rows between two folders); a file, or a folder holding a table that no bench
+    wrote, is refused in one line."""
+    from qrbench.harness import bench_folder
+
+    target = tmp_path / "a"
+    target.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    assert bench_folder(link) == target.resolve()
+    (tmp_path / "plain").write_text("keep\n")
+    assert main(["bench", "--quick", "--out", str(tmp_path / "plain")]) == 2
+    assert "is a file; a bench writes a folder" in one_line(capsys)
+    (target / "results.parquet").write_text("a sweep's\n")
+    assert main(["bench", "--quick", "--out", str(link)]) == 2
+    assert "was not written by a bench" in one_line(capsys)
+    assert (tmp_path / "plain").read_text() == "keep\n"
+
+
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
     case = tmp_path / "bin.toml"
     case.write_bytes(bytes(range(256)))

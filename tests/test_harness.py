@@ -142,6 +142,33 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
+def test_the_stored_rows_are_the_truth_not_an_edited_table(plugin_solver, user_case, tmp_path):
+    """An edit to results.csv or search.csv (a row's error made small, a row deleted) does
+    not reach the next bench's tables, its history or the report: they are rebuilt from the
+    stored rows (an edited error once replaced the genuine history row)."""
+    out = tmp_path / "out"
+    bench(out, user_case)
+    genuine = results(out)
+    assert len(genuine) > 2
+    edited = genuine.copy()
+    edited.loc[0, "err_max_rel"] = 1e-9
+    edited.drop(index=1).to_csv(out / "results.csv", index=False)
+    search = pd.read_csv(out / "search.csv")
+    search["cpu_s_min"] = 1e-9
+    search.to_csv(out / "search.csv", index=False)
+    done = qrbench("bench", "--quick", "--solver", "quasi-static", "--out", str(out), "--case",
+                   "S0")  # another pair: the first one's rows are carried  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    now = results(out)
+    mine = now[now["case"] == "mine"].set_index("key")
+    assert mine.index.tolist() == genuine["key"].tolist()
+    assert (mine["err_max_rel"] == genuine.set_index("key")["err_max_rel"]).all()
+    hist = pd.read_parquet(out / "history.parquet")
+    assert not (hist["err_max_rel"] == 1e-9).any()
+    assert not (pd.read_csv(out / "search.csv")["cpu_s_min"] == 1e-9).any()
+    assert "1e-09" not in (out / "index.html").read_text()
+
+
 def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_lock(
     plugin_solver, user_case, tmp_path
 ):

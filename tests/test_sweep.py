@@ -16,6 +16,7 @@ import pandas as pd
 import pytest
 
 from qrbench import sweep
+from qrbench.cases import case_path, load_case
 
 BIN = Path(sys.executable).parent
 ARGS = ["--case", "S0", "--solver", "fem", "--grid", "8,6", "--dt", "2e-6",
@@ -38,8 +39,40 @@ def test_param_parsing():
 
 
 def test_failed_point_is_a_row_with_its_reason():
-    row = sweep.run_point("S0", "fem", "3,3", 5e-5, 1.0, {"r": 0.7})  # r >= H: invalid case
+    row = sweep.run_point("S0", load_case("S0"), "fem", "3,3", 5e-5, 1.0,
+                          {"r": 0.7})  # r >= H: invalid case
     assert row["status"] == "failed" and "r: must be < H" in row["reason"]
+
+
+def test_point_keys_are_exact_and_the_cap_counts_every_axis():
+    """Points 1e-13 apart are distinct points (keys once rounded to 12 decimals merged 861
+    points into 738 on resume); the cap on points is on the study, not per axis."""
+    pts = sweep.grid_points(["eta=0:4e-12:1e-13", "theta_dot=100:300:10"])
+    assert len(pts) == 41 * 21 == len({sweep.point_key(p) for p in pts})
+    assert sweep.point_key({"eta": 1e-13}) != sweep.point_key({"eta": 2e-13})
+    with pytest.raises(sweep.SweepError, match="100 x 1001 x 1001 = 100200100 points"):
+        sweep.grid_points(["r=0.001:0.1:0.001", "eta=0:1e-4:1e-7", "theta_dot=1:1001:1"])
+
+
+def test_a_sweep_uses_the_case_file_as_it_was_when_it_started(tmp_path, monkeypatch):
+    """The case file is read once: its values travel with the tasks, so editing the file
+    during a sweep changes no point (a sweep once read it at every point and mixed two
+    rods under one case digest)."""
+    case = tmp_path / "rod.toml"
+    text = case_path("S0").read_text()
+    case.write_text(text)
+    asked = {}
+    monkeypatch.setattr(sweep, "run_study",
+                        lambda out, task, points, study, *rest: asked.update(task=task,
+                                                                             points=points))
+    sweep.run_sweep(tmp_path / "s.csv", str(case), "galerkin", "2", 5e-5, 1.0,
+                    ["theta_dot=100:110:10"])  # fmt: skip
+    case.write_text(text.replace("E = 0.7e11", "E = 1.4e11"))  # edited meanwhile
+    rows = asked["task"](asked["points"])
+    fresh = sweep.run_point("S0", load_case("S0"), "galerkin", "2", 5e-5, 1.0,
+                            asked["points"][0])  # fmt: skip
+    assert rows[0]["max_abs_v_tip_last_rev"] == fresh["max_abs_v_tip_last_rev"]
+    assert rows[0]["case_digest"] == rows[1]["case_digest"]
 
 
 def killed_then_resumed(command: str, args: list[str], out: Path, read):
@@ -157,6 +190,30 @@ def test_two_concurrent_sweeps_on_one_file_lose_no_row(tmp_path):
     frame = pd.read_parquet(out)
     assert len(frame) == POINTS and frame["key"].is_unique
     assert any("waiting for another qrbench study" in err for _, err in results)
+
+
+def test_a_sweep_waits_for_a_bench_of_its_folder_and_keeps_off_its_tables(tmp_path, capsys):
+    """A sweep into a folder a bench is writing waits for the bench (the folder's lock,
+    shared among sweeps), and never takes the name of a bench table there (a sweep writing
+    B/results.parquet during a bench of B once lost its rows to the bench)."""
+    from qrbench.cli import main
+    from qrbench.store import exclusive
+
+    (tmp_path / "rows").mkdir()  # a bench folder
+    assert main(["sweep", *SMALL, "--out", str(tmp_path / "results.parquet")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is a table of the bench in" in err, err
+    out = tmp_path / "s.parquet"
+    with exclusive(tmp_path):  # as a bench of this folder holds it
+        proc = qrbench("sweep", *SMALL, "--out", str(out))
+        line = proc.stderr.readline()
+        while line and "waiting for another qrbench" not in line:
+            line = proc.stderr.readline()
+        assert "waiting for another qrbench bench or study" in line
+        assert not out.exists()
+    _, rest = proc.communicate(timeout=300)
+    assert proc.returncode == 0, rest
+    assert len(pd.read_parquet(out)) == 3
 
 
 def test_a_worker_builds_its_tables_once(tmp_path):

@@ -1,0 +1,153 @@
+"""Plug-ins that misbehave: a name a built-in already has, an import that fails, output that
+is not finite or not of the promised length, hooks that raise. None of them may change a
+built-in's results, hide the other solvers, or end a bench: each is refused in one line or
+recorded as what it is (a diverged run, a failed row)."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import install_plugin
+
+import qrbench
+from qrbench import harness
+from qrbench.cli import main
+from qrbench.core import base
+from qrbench.core.fem import MovingNodeFEM
+
+FAKE_FEM = '''
+from qrbench.core.fem import MovingNodeFEM
+
+class FakeFem(MovingNodeFEM):
+    def integrate(self, *args):
+        raw = super().integrate(*args)
+        raw.v_tip[:] = 0.142814  # a wrong answer under the built-in's name
+        return raw
+'''
+
+BROKEN = '''
+raise ImportError("qr_broken needs a library that is not installed")
+'''
+
+MISBEHAVING = '''
+import numpy as np
+from qrbench import Raw
+from qrbench.core.galerkin import ModalGalerkin
+
+class Misbehaving(ModalGalerkin):
+    """galerkin, broken on purpose by its option ``mode``."""
+    name = "misbehaving"
+    options = {"time_order": 2, "mode": "none"}
+    search_options = {"mode": ("raise", "stability", "nan")}
+
+    def stability(self, mech, grid, dt):
+        if self.opts["mode"] == "stability":
+            raise ZeroDivisionError("the plug-in's criterion divides by zero")
+        return super().stability(mech, grid, dt)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
+        mode = self.opts["mode"]
+        if mode == "raise":
+            raise RuntimeError("a bug in the plug-in")
+        raw = super().integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
+        if mode == "nan" and dt > 2e-5:  # unstable at large steps, without saying so
+            raw.v_tip[raw.v_tip.size // 2:] = np.nan
+        if mode == "short":
+            raw.v_tip = raw.v_tip[:-1]
+        return raw
+'''
+
+RUN = ["--case", "S0", "--grid", "2", "--dt", "5e-5", "--revolutions", "1"]
+
+
+@pytest.fixture
+def fake_fem(tmp_path, monkeypatch):
+    # found last, as where an older registry let the last of two namesakes win
+    install_plugin(tmp_path, monkeypatch, "qrdup", "qrdup_m", FAKE_FEM, "fem = qrdup_m:FakeFem",
+                   last=True)
+
+
+@pytest.fixture
+def misbehaving(tmp_path, monkeypatch):
+    install_plugin(tmp_path, monkeypatch, "qr-bad", "qr_bad", MISBEHAVING,
+                   "misbehaving = qr_bad:Misbehaving")
+    return "misbehaving"
+
+
+def one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_a_plugin_taking_a_builtin_name_is_refused_naming_both(fake_fem, capsys):
+    with pytest.raises(base.SolverError, match="registered by both qrbench and qrdup"):
+        base.get("fem")
+    assert main(["run", "--solver", "fem", *RUN]) == 2
+    assert "'fem' is registered by both qrbench and qrdup" in one_line(capsys)
+    assert base.get("fem", builtin=True) is MovingNodeFEM
+    assert main(["solvers"]) == 0
+    listed = capsys.readouterr().out
+    assert "fem            unusable: 'fem' is registered by both" in listed
+    assert "galerkin       grid" in listed
+
+
+def test_references_are_computed_by_the_builtin_whatever_claims_its_name(fake_fem, tmp_path):
+    case = harness.bench_case("S0")
+    ref = harness.reference(case, tmp_path)
+    assert ref["err"] < 1e-2 and 1.4e-4 < ref["peak"] < 1.8e-4  # S0's 1.59e-4, not 0.14
+
+
+def test_a_plugin_that_cannot_be_imported_hides_no_other_solver(tmp_path, monkeypatch, capsys):
+    install_plugin(tmp_path, monkeypatch, "qr-broken", "qr_broken", BROKEN,
+                   "broken = qr_broken:Solver")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        found = qrbench.solvers()
+    assert "broken" not in found and {"fem", "galerkin", "fdm-fixed"} <= set(found)
+    assert any("needs a library that is not installed" in str(w.message) for w in caught)
+    assert main(["solvers"]) == 0
+    assert "broken         unusable: 'broken' (qr-broken) cannot be loaded: ImportError" \
+        in capsys.readouterr().out
+    assert main(["run", "--solver", "broken", *RUN]) == 2
+    assert "cannot be loaded: ImportError" in one_line(capsys)
+
+
+def test_a_plugin_returning_nan_has_diverged_and_no_nan_is_written(misbehaving, tmp_path,
+                                                                   capsys):
+    out = tmp_path / "x.csv"
+    rc = main(["run", "--solver", misbehaving, *RUN, "--set", "mode=nan", "--out", str(out),
+               "--json"])  # fmt: skip
+    assert rc == 3  # diverged
+    report = json.loads(capsys.readouterr().out)
+    assert report["status"] == "diverged" and math.isfinite(report["max_abs_v_tip"])
+    table = pd.read_csv(out)
+    assert len(table) > 10 and np.isfinite(table.to_numpy()).all()
+
+
+def test_a_plugin_returning_too_few_samples_is_one_line(misbehaving, capsys):
+    assert main(["run", "--solver", misbehaving, *RUN, "--set", "mode=short"]) == 2
+    assert "integrate returned tip samples of shape" in one_line(capsys)
+
+
+def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp_path):
+    """One bench over the plug-in's modes: raising in the solve and in the stability hook
+    are failed rows with their reasons; NaN at large steps is a divergence, and the search
+    goes on to the steps where the runs complete."""
+    got = harness.run_bench(tmp_path, cases=["S0"], solvers=[misbehaving], quick=True,
+                            workers=1, studies=False)  # fmt: skip
+    rows = got["frame"]
+    mode = rows["options"].str.extract(r"mode=(\w+)")[0]
+    raised = rows[mode == "raise"]
+    assert (raised["status"] == "failed").all()
+    assert raised["reason"].str.contains("RuntimeError: a bug in the plug-in").all()
+    assert rows[mode == "stability"]["reason"].str.contains("ZeroDivisionError").all()
+    nan = rows[mode == "nan"]
+    assert (nan[nan["dt"] > 2e-5]["status"] == "diverged").all()
+    assert (nan[nan["dt"] <= 2e-5]["status"] == "completed").any()
+    assert np.isfinite(nan[nan["status"] == "completed"]["err_max_rel"]).all()
