@@ -259,7 +259,8 @@ def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> 
         if row is not None and row.get("measured_at", 0.0) < fresh_after:
             row = None
         if row is not None and row.get("error_key") != ref["error_key"] and row["history"]:
-            hist = store.load_npz(out / row["history"])
+            path = store.inside(out, row["history"])
+            hist = store.load_npz(path) if path is not None else None
             if hist is None:
                 row = None  # the history is gone or damaged: measure again
             else:

@@ -127,6 +127,19 @@ def exclusive(out: Path, wait: bool = True, lock: Path | None = None, what: str 
         os.close(fd)
 
 
+def inside(out: Path, name: str) -> Path | None:
+    """``out / name`` for a file name stored in the folder (a row's history, a study's
+    table), or None, said on stderr, when the name leads outside the folder: nothing
+    outside ``out`` is opened because a stored file names it."""
+    root = out.resolve()
+    path = (root / str(name)).resolve()
+    if not path.is_relative_to(root) or path == root:
+        sys.stderr.write(f"qrbench: {out}: a stored file name leads outside the folder "
+                         f"({str(name)[:80]!r}); not opened\n")  # fmt: skip
+        return None
+    return path
+
+
 def row_path(out: Path, key: str) -> Path:
     return out / "rows" / f"{key}.json"
 

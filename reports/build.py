@@ -188,7 +188,7 @@ def work_precision(frame: pd.DataFrame) -> str:
     for case in sorted(ok["case"].unique()):
         titles: dict[str, str] = {}
         fig = work_precision_figure(ok, case, titles)
-        parts.append(f"<h3>{case}</h3>" + _svg(fig, titles))
+        parts.append(f"<h3>{html.escape(str(case))}</h3>" + _svg(fig, titles))
     return "".join(parts)
 
 
@@ -297,7 +297,8 @@ def _history(out: Path, frame: pd.DataFrame, run: Run):
     row = frame[frame["run"] == run.setting]
     if row.empty or not row.iloc[0]["history"]:
         return None, None
-    data = store.load_npz(out / row.iloc[0]["history"])
+    path = store.inside(out, row.iloc[0]["history"])
+    data = store.load_npz(path) if path is not None else None
     return (data, row.iloc[0]) if data is not None else (None, None)
 
 
@@ -342,7 +343,8 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
         ax.semilogy(f / crank_hz, np.maximum(amp, 1e-12), lw=0.8,
                     label=f"{run.solver} {run.grid}, k = {run.dt:g} s (the paper's setting)")
         ref_file = refs.get(run.case, {}).get("file")
-        data_ref = store.load_npz(out / "cache" / ref_file) if ref_file else None
+        ref_path = store.inside(out, f"cache/{ref_file}") if ref_file else None
+        data_ref = store.load_npz(ref_path) if ref_path is not None else None
         if data_ref is not None:
             f_ref, amp_ref = spectrum(data_ref["t"], data_ref["v"])
             ax.semilogy(f_ref / crank_hz, np.maximum(amp_ref, 1e-12), lw=0.6, alpha=0.7,
@@ -507,7 +509,8 @@ def _latest_studies(out: Path) -> dict[str, Path]:
         names = json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
-    return {case: out / name for case, name in names.items() if (out / name).exists()}
+    paths = {case: store.inside(out, name) for case, name in names.items()}
+    return {case: p for case, p in paths.items() if p is not None and p.exists()}
 
 
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
@@ -622,8 +625,9 @@ def crank_speed(out: Path) -> str:
         solver, grid, case = chart["solver"].iloc[0], chart["grid"].iloc[0], chart["case"].iloc[0]
         unit = chart["length_unit"].iloc[0]
         worst = chart["spectral_radius"].max()
-        parts.append(f"<h3>{case}: {solver} {grid}, {len(chart)} crank speeds, largest spectral "
-                     f"radius {worst:.4f}</h3>"
+        what = html.escape(f"{case}: {solver} {grid}")
+        parts.append(f"<h3>{what}, {len(chart)} crank speeds, largest spectral radius "
+                     f"{worst:.4f}</h3>"
                      + _png(chart_figure(chart, f"{case} {solver} {grid}: Floquet stability",
                                          unit)))  # fmt: skip
     by_case = loss_studies(out)

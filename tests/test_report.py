@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pandas as pd
 
 from qrbench.reports.build import higher_order_verdict
@@ -31,3 +32,48 @@ def test_the_fourth_order_verdict_reads_the_cheapest_runs():
     assert "1.00%" not in text
     assert text.rstrip().endswith("At 0.10% and 0.01%, fdm-variable-4 beats fem on S1 0.10%; "
                                   "beats galerkin on S0 0.10%.")  # fmt: skip
+
+
+def test_a_case_label_is_escaped_and_no_stored_name_leads_outside_the_folder(
+        plugin_solver, tmp_path, capsys, monkeypatch):  # fmt: skip
+    """A case file named like HTML puts text, not markup, into the report (it once put a
+    live <img onerror> there); a history name in a stored row that leads outside the folder
+    is not opened."""
+    import json
+
+    from qrbench import store
+    from qrbench.cases import case_path
+    from qrbench.cli import main
+    from qrbench.reports import build
+
+    label = "<img src=x onerror=alert(1)>"
+    case = tmp_path / f"{label}.toml"
+    case.write_text(case_path("S0").read_text())
+    out = tmp_path / "out"
+    assert main(["bench", "--quick", "--case", str(case), "--solver", plugin_solver,
+                 "--out", str(out)]) == 0  # fmt: skip
+    page = (out / "index.html").read_text()
+    assert label not in page and "&lt;img src=x onerror=alert(1)&gt;" in page
+
+    secret = tmp_path / "secret.npz"
+    np.savez(secret, t=np.zeros(3), v=np.ones(3))
+    key = json.loads((out / "manifest.json").read_text())["rows"].popitem()[0]
+    row = json.loads((out / "rows" / f"{key}.json").read_text())
+    row["history"] = "../secret.npz"
+    (out / "rows" / f"{key}.json").write_text(json.dumps(row))
+    opened = []
+    real = store.load_npz
+    monkeypatch.setattr(store, "load_npz", lambda p: opened.append(p) or real(p))
+    frame = store.load_results(out)
+    run = matrix_run(frame, key)
+    capsys.readouterr()
+    assert build._history(out, frame, run) == (None, None)
+    assert "leads outside the folder" in capsys.readouterr().err
+    assert secret not in opened and store.inside(out, "histories/a.npz") is not None
+
+
+def matrix_run(frame, key):
+    from qrbench.matrix import Run
+
+    row = frame.set_index("key").loc[key]
+    return Run(row["case"], row["solver"], row["grid"], float(row["dt"]))
