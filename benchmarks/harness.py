@@ -368,14 +368,40 @@ def fixed_task(case: BenchCase, run: Run, out: Path, fresh_after: float):
 
 
 # ---- the whole bench --------------------------------------------------------------------
-def _pin(cores, lock_fd) -> None:
-    """Worker initializer: take one core for this process alone, and one BLAS thread (the
-    pool the fork inherits has a thread per core of the machine; pinned to one core, they
-    spin against each other: a scipy-mol run whose Radau factorizes 110 x 110 matrices took
-    73 s of CPU instead of 0.6 s); drop the folder lock's descriptor (the parent holds the
-    lock)."""
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` ends, however it ends (a bench killed with kill -9
+    once left its workers measuring and writing rows without the folder's lock): the
+    kernel's parent-death signal on Linux, else a thread watching the parent's pid."""
+    import signal
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, signal.SIGKILL, 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+            raise OSError(ctypes.get_errno(), "prctl")
+    except (OSError, AttributeError):
+        import threading
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:  # the parent ended before the signal was asked for
+        os._exit(1)
+
+
+def _pin(cores, lock_fd, parent: int) -> None:
+    """Worker initializer: die with the bench; take one core for this process alone, and
+    one BLAS thread (the pool the fork inherits has a thread per core of the machine;
+    pinned to one core, they spin against each other: a scipy-mol run whose Radau
+    factorizes 110 x 110 matrices took 73 s of CPU instead of 0.6 s); drop the folder
+    lock's descriptor (the parent holds the lock)."""
     from threadpoolctl import threadpool_limits
 
+    die_with_parent(parent)
     if lock_fd is not None:
         os.close(lock_fd)
     core = cores.get()
@@ -482,7 +508,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
         rows: list[dict] = []
         found: list[dict] = []
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pin,
-                                 initargs=(cores, lock_fd)) as pool:  # fmt: skip
+                                 initargs=(cores, lock_fd, os.getpid())) as pool:  # fmt: skip
             for case in chosen:
                 reference(case, out, fresh_after, pool)
             futures = {pool.submit(fn, *args): _task_name(fn, args) for fn, args in tasks}

@@ -169,6 +169,42 @@ def test_the_stored_rows_are_the_truth_not_an_edited_table(plugin_solver, user_c
     assert "1e-09" not in (out / "index.html").read_text()
 
 
+def _children(pid: int) -> set[int]:
+    kids = set()
+    for task in Path(f"/proc/{pid}/task").glob("*/children"):
+        kids |= {int(k) for k in task.read_text().split()}
+    return kids
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
+def test_bench_workers_die_with_their_parent(plugin_solver, user_case, tmp_path):
+    """kill -9 of a bench ends its pool workers too (they once went on measuring and
+    writing rows without the folder's lock, then blocked forever)."""
+    out = tmp_path / "out"
+    proc = qrbench("bench", "--quick", "--case", str(user_case), "--solver", "quasi-static",
+                   "--solver", "fem", "--out", str(out), "--workers", "2",
+                   wait=False)  # fmt: skip
+    deadline = time.time() + 300
+    kids: set[int] = set()
+    while time.time() < deadline and proc.poll() is None and len(kids) < 2:
+        kids = _children(proc.pid)
+        time.sleep(0.05)
+    assert len(kids) >= 2, "the bench should have started its workers"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(k) for k in kids):
+        time.sleep(0.1)
+    assert not any(_alive(k) for k in kids)
+
+
 def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_lock(
     plugin_solver, user_case, tmp_path
 ):
@@ -245,6 +281,6 @@ def test_bench_workers_run_one_blas_thread_on_their_core():
     cores = ctx.Manager().Queue()
     cores.put(0)
     with ProcessPoolExecutor(1, mp_context=ctx, initializer=harness._pin,
-                             initargs=(cores, None)) as pool:  # fmt: skip
+                             initargs=(cores, None, os.getpid())) as pool:  # fmt: skip
         threads = pool.submit(_blas_threads, None).result()
     assert threads and all(n == 1 for n in threads)
