@@ -51,11 +51,18 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _at_least(low: int):
+# steps per period of a Floquet map: each point runs one period per state variable, so a
+# million steps of a 30-variable map is already about a minute a point
+MAX_PERIOD_STEPS = 1_000_000
+
+
+def _at_least(low: int, high: int | None = None):
     def check(text: str) -> int:
         value = _positive_int(text)
         if value < low:
             raise argparse.ArgumentTypeError(f"must be >= {low}, got {text!r}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be <= {high}, got {text!r}")
         return value
 
     return check
@@ -241,8 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)
-    flo.add_argument("--steps", type=_at_least(32), help="Newmark steps per crank period "
-                     "(default: enough to resolve the top retained mode, at least 200)")
+    flo.add_argument("--steps", type=_at_least(32, MAX_PERIOD_STEPS),
+                     help="Newmark steps per crank period (default: enough to resolve the top "
+                     f"retained mode, at least 200; at most {MAX_PERIOD_STEPS})")
     flo.add_argument("--chart", help="stability chart FILE.png")
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
@@ -422,6 +430,7 @@ def cmd_run(args) -> int:
         "cpu_s": sol.cpu_s,
         "compile_s": sol.compile_s,
         "predicted_stable": verdict.stable,
+        "beyond_model_range": sol.beyond_model_range,
     }
     if args.json:
         print(json.dumps(summary))
@@ -432,6 +441,12 @@ def cmd_run(args) -> int:
             f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
             f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu"
         )
+    if sol.beyond_model_range:
+        why = ("the scheme is predicted stable, so the growth is the rod's own response (a "
+               "resonance?), not the scheme's" if verdict.stable and sol.status == "diverged"
+               else "the numbers are the linear model's, not the rod's")  # fmt: skip
+        print(f"qrbench: max |v_tip| = {max_abs / mech.L:.0%} of L, beyond the small-deflection "
+              f"model's range ({base.SMALL_DEFLECTION:.0%} of L): {why}", file=sys.stderr)
     if sol.status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_DIVERGED if sol.status == "diverged" else 0

@@ -225,7 +225,7 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
         "cpu_s_min": min(cpu), "cpu_s_median": float(np.median(cpu)), "cpu_s_max": max(cpu),
         "repeats": len(cpu), "compile_s": compile_s, "setup_s": sol.setup_s,
         "peak_rss_mb": _peak_rss_mb(),
-        "history": str(hist.relative_to(out)),
+        "history": str(hist.relative_to(out)), "beyond_model_range": sol.beyond_model_range,
         **judge(sol.t, sol.v_tip, sol.completed, ref)})  # fmt: skip
     return row
 

@@ -178,7 +178,9 @@ def write_rows(out: Path, rows: list[dict]) -> None:
 def client_for(scheduler: str | None, workers: int | None = None):
     """A Dask client: the given scheduler, DASK_SCHEDULER_ADDRESS, or a LocalCluster of
     ``workers`` single-threaded worker processes (default: one per core) whose dashboard
-    listens on loopback, its link printed."""
+    listens on loopback, its link printed. The LocalCluster speaks TLS with temporary
+    credentials only this process holds: no other local process can run code on its
+    workers (over plain TCP on loopback any could)."""
     from dask.distributed import Client, LocalCluster
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
@@ -190,7 +192,8 @@ def client_for(scheduler: str | None, workers: int | None = None):
                              f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
     cluster = LocalCluster(n_workers=workers or cores, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address="127.0.0.1:0")  # fmt: skip
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                           security=True)  # fmt: skip
     client = Client(cluster)
     if client.dashboard_link:
         print(f"qrbench: Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)

@@ -31,6 +31,8 @@ BUILT_IN = "qrbench"  # the distribution whose solvers are the built-ins
 
 Grid = tuple[int, ...]
 MAX_STEPS = 2e9  # no run takes more steps than this
+SMALL_DEFLECTION = 0.1  # of L: beyond it the model's linear beam theory does not hold
+MAX_GRID_INTEGER = 10**6  # nor a grid integer larger than this (a million nodes per region)
 # the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
 # an interrupted run (Ctrl-C) stops within a moment and keeps what it computed; there they
 # also write the step they are at into STOP[1], for the progress of a long run
@@ -84,6 +86,9 @@ class Solution:
     t_snap: np.ndarray | None = None
     x_snap: np.ndarray | None = None
     v_snap: np.ndarray | None = None
+    # max |v_tip| past SMALL_DEFLECTION of L: the linear small-deflection model no longer
+    # describes the rod (near a resonance, say), whatever the numbers
+    beyond_model_range: bool = False
 
     @property
     def completed(self) -> bool:
@@ -161,6 +166,9 @@ class Solver(ABC):
         for name, value, low in zip(cls.grid_fields, grid, cls.min_grid, strict=True):
             if value < low:
                 raise SolverError(f"grid: {name} must be >= {low} for {cls.name}, got {value}")
+            if value > MAX_GRID_INTEGER:
+                raise SolverError(f"grid: {name} must be <= {MAX_GRID_INTEGER:.0e} for any "
+                                  f"solver, got {value:.3g}")  # fmt: skip
         for name, value, high in zip(cls.grid_fields, grid, cls.max_grid or (), strict=False):
             if value > high:
                 raise SolverError(f"grid: {name} must be <= {high} for {cls.name}, got "
@@ -366,6 +374,8 @@ class Solver(ABC):
             ok = snap_steps <= raw.steps_done
             ok &= np.all(np.isfinite(raw.v_snap), axis=1)
             t_snap, x_snap, v_snap = snap_steps[ok] * dt, raw.x_snap[ok], raw.v_snap[ok]
+        peak = raw.peak if math.isfinite(raw.peak) else (
+            float(np.max(np.abs(v_tip))) if v_tip.size else 0.0)  # fmt: skip
         return Solution(
             t=t,
             v_tip=v_tip,
@@ -379,8 +389,8 @@ class Solver(ABC):
             t_snap=t_snap,
             x_snap=x_snap,
             v_snap=v_snap,
-            max_abs_v_tip=raw.peak if math.isfinite(raw.peak) else (
-                float(np.max(np.abs(v_tip))) if v_tip.size else 0.0),
+            max_abs_v_tip=peak,
+            beyond_model_range=peak > SMALL_DEFLECTION * mech.L,
         )
 
 

@@ -8,12 +8,15 @@ the field and the rule it breaks, so a bad file gets one clear line (``Mechanism
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 UNITS = ("SI", "in-lbf-s")
 DAMPING = ("eta", "c")  # the structural damping fields, none in the paper
+MAX_CASE_BYTES = 65536  # a case file is a few dozen lines
 
 
 class MechanismError(ValueError):
@@ -139,10 +142,24 @@ class Mechanism:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Mechanism:
-        """Load a case file; every failure is a one-line ``MechanismError``."""
+        """Load a case file; every failure is a one-line ``MechanismError``. Only a regular
+        file of at most MAX_CASE_BYTES is read (a FIFO once blocked the command forever, a
+        link to /dev/zero was read until memory ran out, 2 million keys took a minute)."""
         path = Path(path)
         try:
-            text = path.read_text()
+            fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO's open does not wait
+            try:
+                info = os.fstat(fd)
+                if not stat.S_ISREG(info.st_mode):
+                    raise MechanismError(f"{path}: not a regular file (a case file is UTF-8 "
+                                         "TOML)")  # fmt: skip
+                if info.st_size > MAX_CASE_BYTES:
+                    raise MechanismError(f"{path}: {info.st_size} bytes; a case file has at "
+                                         f"most {MAX_CASE_BYTES}")  # fmt: skip
+                data = os.read(fd, MAX_CASE_BYTES + 1)
+            finally:
+                os.close(fd)
+            text = data.decode()
         except OSError as exc:
             raise MechanismError(f"{path}: cannot read ({exc.strerror})") from None
         except UnicodeDecodeError:

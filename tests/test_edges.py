@@ -134,6 +134,58 @@ def test_a_bench_folder_is_resolved_once_and_must_be_a_folder(tmp_path, capsys):
     assert (tmp_path / "plain").read_text() == "keep\n"
 
 
+@pytest.mark.parametrize("kind, fragment", [
+    ("fifo", "not a regular file"), ("zero", "not a regular file"),
+    ("huge", "bytes; a case file has at most 65536"),
+])  # fmt: skip
+def test_a_case_file_that_is_no_file_or_too_big_is_one_line_at_once(tmp_path, capsys, kind,
+                                                                    fragment):
+    """A FIFO named x.toml (once blocked forever), a link to /dev/zero (once read until
+    memory ran out) and 2 million keys (once a minute to refuse) each end in one line."""
+    case = tmp_path / "x.toml"
+    if kind == "fifo":
+        os.mkfifo(case)
+    elif kind == "zero":
+        case.symlink_to("/dev/zero")
+    else:
+        case.write_text("[mechanism]\n" + "".join(f"k{i} = {i}\n" for i in range(2_000_000)))
+    assert main(["run", "--case", str(case), "--solver", "fem", "--grid", "2,2", "--dt",
+                 "1e-4"]) == 2  # fmt: skip
+    assert fragment in one_line(capsys)
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+      "theta_dot=100", "--steps", "2000000000", "--out", "{d}/f.csv"], "must be <= 1000000"),
+    (["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "99999999999999999999", "--dt",
+      "1e-6"], "must be <= 1e+06 for any solver"),
+    (["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "1000000000", "--dt", "1e-6",
+      "--force"], "must be <= 1e+06 for any solver"),
+])  # fmt: skip
+def test_sizes_no_machine_holds_are_one_line(tmp_path, capsys, args, fragment):
+    assert main([a.replace("{d}", str(tmp_path)) for a in args]) == 2
+    assert fragment in one_line(capsys)
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_response_beyond_the_small_deflection_range_is_flagged(capsys):
+    """At the first resonance (theta_dot = 858 rad/s on S0) the tip reaches 16 % of L: the
+    run completes, and says the linear model no longer describes the rod; over 50
+    revolutions it passes L, and says the growth is the rod's, not the scheme's."""
+    args = ["run", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "2e-5",
+            "--set", "theta_dot=858"]  # fmt: skip
+    assert main([*args, "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["beyond_model_range"] is True
+    assert "16% of L, beyond the small-deflection model's range (10% of L)" in err
+    assert main([*args, "--revolutions", "50"]) == 3
+    assert "the growth is the rod's own response" in capsys.readouterr().err
+    assert main(["run", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "2e-5",
+                 "--json"]) == 0  # fmt: skip
+    out, err = capsys.readouterr()
+    assert json.loads(out)["beyond_model_range"] is False and "beyond" not in err
+
+
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
     case = tmp_path / "bin.toml"
     case.write_bytes(bytes(range(256)))

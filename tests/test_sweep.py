@@ -216,6 +216,22 @@ def test_a_sweep_waits_for_a_bench_of_its_folder_and_keeps_off_its_tables(tmp_pa
     assert len(pd.read_parquet(out)) == 3
 
 
+def test_the_sweep_cluster_refuses_a_client_without_its_credentials():
+    """The LocalCluster a sweep starts speaks TLS with credentials of its own: another local
+    process cannot run code on its workers, over plain TCP or TLS (it once could)."""
+    from dask.distributed import Client
+
+    client = sweep.client_for(None, workers=1)
+    try:
+        address = client.scheduler.address
+        assert address.startswith("tls://") and client.submit(sum, [1, 2]).result() == 3
+        for intruder in (address.replace("tls://", "tcp://"), address):
+            with pytest.raises(Exception):  # noqa: B017 - refused, whichever way it says so
+                Client(intruder, timeout="3s").run(os.getpid)
+    finally:
+        sweep.close_quietly(client)
+
+
 def test_a_worker_builds_its_tables_once(tmp_path):
     """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
     first point a worker runs, not by every point; setup and compile seconds are rows."""
