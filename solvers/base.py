@@ -288,6 +288,9 @@ class Solver(ABC):
         if math.isfinite(mech.period) and mech.period / dt < MIN_STEPS_PER_REV:
             raise SolverError(f"dt: {dt!r} s leaves {mech.period / dt:.3g} steps per crank "
                               f"revolution (at least {MIN_STEPS_PER_REV} are needed)")
+        if t_end < 0.5 * dt:  # rounds to no step at all (it once ran one step silently)
+            raise SolverError(f"t_end: {t_end:.3g} s is shorter than one step of dt = "
+                              f"{dt!r} s")  # fmt: skip
         n_steps = max(1, round(t_end / dt))
         if max_work is not None and n_steps * self.size(grid) > max_work:
             raise SolverError(f"{n_steps} steps x {self.size(grid)} unknowns = "
@@ -479,6 +482,9 @@ def _steps_at(t_eval: np.ndarray, dt: float, n_steps: int) -> np.ndarray:
     """Step indices of the requested sample times; each must be a whole number of steps."""
     if t_eval.ndim != 1 or t_eval.size == 0 or not np.all(np.isfinite(t_eval)):
         raise SolverError("t_eval: must be a non-empty 1-d array of finite times")
+    if t_eval.min() < 0.0 or t_eval.max() > (n_steps + 1e-6) * dt:
+        raise SolverError(f"t_eval: times must lie within [0, t_end = {n_steps * dt:.6g} s], "
+                          f"got {t_eval.min():.6g} .. {t_eval.max():.6g} s")  # fmt: skip
     steps = np.round(t_eval / dt).astype(np.int64)
     off = np.abs(steps * dt - t_eval) > 1e-6 * dt
     if off.any():

@@ -105,6 +105,8 @@ def test_bad_outputs_are_refused_before_the_run(tmp_path, capsys, extra, fragmen
       "1001", "--animate", "{d}/x.gif"], "at most 1000 frames"),
     (["plan", "--case", "S0", "--solver", "fdm-fixed", "--dt", "5e-6", "--max-grid", "3"],
      "below the smallest grid"),
+    (["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
+      "--revolutions", "1e-9"], "shorter than one step"),
     (["plan", "--case", "S0", "--solver", "fdm-variable", "--dt", "5e-6", "--max-grid",
       "100000"], "more than 100000"),
 ])  # fmt: skip
@@ -184,6 +186,15 @@ def test_a_response_beyond_the_small_deflection_range_is_flagged(capsys):
                  "--json"]) == 0  # fmt: skip
     out, err = capsys.readouterr()
     assert json.loads(out)["beyond_model_range"] is False and "beyond" not in err
+
+
+def test_sample_times_past_the_end_are_named_as_such(S0):
+    """t_eval beyond t_end is refused as outside the run (it was called "not a whole number
+    of steps")."""
+    from qrbench.core import base
+
+    with pytest.raises(base.SolverError, match=r"must lie within \[0, t_end"):
+        base.get("fem")().solve(S0, "2,2", 1e-4, 0.01, t_eval=np.array([0.0, 0.02]))
 
 
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
