@@ -87,7 +87,8 @@ def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = 1.1) -> pd.Dat
     cols = ["run", "status", "cpu_s_min", "err_max_rel"]
     a = old[cols].drop_duplicates("run").set_index("run")
     b = new[cols].drop_duplicates("run").set_index("run")
-    both = a.join(b, lsuffix="_old", rsuffix="_new", how="inner")
+    both = a.merge(b, left_index=True, right_index=True, how="inner",
+                   suffixes=("_old", "_new"))  # fmt: skip
     both["ratio"] = both["cpu_s_min_new"] / both["cpu_s_min_old"]
     mark = np.where(both["status_old"] != both["status_new"], "x",
                     np.where(both["ratio"] > factor, "+",
@@ -127,6 +128,13 @@ def render(table: pd.DataFrame, old_label: str, new_label: str, only_changed: bo
     return "\n".join(lines)
 
 
+def _what(spec: str, frame: pd.DataFrame) -> str:
+    """What a side holds, to say why nothing matched."""
+    return (f"{spec} holds cases {', '.join(sorted(set(frame['case'])))} and solvers "
+            f"{', '.join(sorted(set(frame['solver'])))} ({frame['run'].nunique()} runs); compare "
+            "benches of the same cases and solvers")  # fmt: skip
+
+
 def main(old_spec: str, new_spec: str, history: Path, factor: float = 1.1,
          only_changed: bool = False) -> str:  # fmt: skip
     old, old_label = load_side(old_spec, history)
@@ -135,6 +143,9 @@ def main(old_spec: str, new_spec: str, history: Path, factor: float = 1.1,
     for side, frame in ((old_spec, old), (new_spec, new)):
         if frame.empty or "run" not in frame:
             raise CompareError(f"{side}: no benchmark rows")
+        store.require_columns(frame, side)
     table = compare(old, new, factor)
+    if table.empty:
+        return f"0 runs in both: {_what(old_spec, old)}; {_what(new_spec, new)}"
     n_old, n_new = old["run"].nunique(), new["run"].nunique()
     return render(table, old_label, new_label, only_changed, n_old, n_new, factor)

@@ -90,6 +90,19 @@ class BusyError(RuntimeError):
     """Another bench holds the folder and the caller asked not to wait."""
 
 
+# what every results table has; a file without them is no results table
+RESULT_COLUMNS = ("run", "case", "solver", "grid", "dt", "status", "cpu_s_min", "err_max_rel")
+
+
+def require_columns(frame: pd.DataFrame, what: str, columns=RESULT_COLUMNS) -> pd.DataFrame:
+    """``frame``, or a ``DamagedFile`` naming ``what`` and the first column it lacks."""
+    missing = [c for c in columns if c not in frame]
+    if missing and not frame.empty:
+        raise DamagedFile(f"{what}: not a results table (no column {missing[0]!r}); give a "
+                          "results file or folder of qrbench bench")  # fmt: skip
+    return frame
+
+
 MANIFEST = "manifest.json"
 # the tables a bench writes into its folder; no other writer may take these names there
 BENCH_TABLES = ("results.csv", "results.parquet", "search.csv", "search.parquet",

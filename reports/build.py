@@ -671,7 +671,7 @@ def over_commits(out: Path) -> str:
 def build(out: Path, export_to: Path | None = None) -> Path:
     """Write ``out/index.html`` from ``out/results.csv`` and the stored histories (and the
     README's excerpts to ``export_to``)."""
-    frame = store.load_results(out)
+    frame = store.require_columns(store.load_results(out), str(out / "results.csv"))
     searched = store.load_search(out)
     if export_to is not None:
         export(frame, out, export_to)

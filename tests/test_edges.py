@@ -197,6 +197,31 @@ def test_sample_times_past_the_end_are_named_as_such(S0):
         base.get("fem")().solve(S0, "2,2", 1e-4, 0.01, t_eval=np.array([0.0, 0.02]))
 
 
+ROW = {"run": "S0 fem 2,2 0.0001", "case": "S0", "solver": "fem", "grid": "2,2", "dt": 1e-4,
+       "status": "completed", "cpu_s_min": 1e-3, "err_max_rel": 1e-2}
+
+
+@pytest.mark.parametrize("drop", ["cpu_s_min", "status", "case"])
+def test_a_table_that_is_no_results_table_is_one_line(tmp_path, capsys, drop):
+    """compare and report name a results table without the columns every one has (they
+    ended in KeyError), and compare says why nothing matched instead of 'ratio nan'."""
+    bad = tmp_path / "bad.csv"
+    pd.DataFrame([ROW]).drop(columns=drop).to_csv(bad, index=False)
+    good = tmp_path / "good.csv"
+    pd.DataFrame([ROW]).to_csv(good, index=False)
+    assert main(["compare", str(good), str(bad)]) == 2
+    assert f"not a results table (no column {drop!r})" in one_line(capsys)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    bad.rename(folder / "results.csv")
+    assert main(["report", "--out", str(folder)]) == 2
+    assert "not a results table" in one_line(capsys)
+    other = tmp_path / "other.csv"
+    pd.DataFrame([{**ROW, "case": "S1", "run": "S1 fem 2,2 0.0001"}]).to_csv(other, index=False)
+    assert main(["compare", str(good), str(other)]) == 0
+    assert "0 runs in both:" in (out := capsys.readouterr().out) and "holds cases S1" in out
+
+
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
     case = tmp_path / "bin.toml"
     case.write_bytes(bytes(range(256)))
