@@ -377,6 +377,16 @@ def _check_outputs(*paths: str | None) -> None:
 
 
 def cmd_run(args) -> int:
+    """``run``; with ``--json`` whatever the solver prints goes to stderr, so stdout holds
+    the JSON alone (a plug-in's prints once broke it)."""
+    import contextlib
+
+    report = sys.stdout
+    with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+        return _run(args, report)
+
+
+def _run(args, report) -> int:
     _check_outputs(args.out, args.spectrum, args.plot, args.animate)
     if args.out or args.spectrum:
         import pandas  # noqa: F401 - loaded before the run, so a Ctrl-C'd run ends at once
@@ -433,13 +443,13 @@ def cmd_run(args) -> int:
         "beyond_model_range": sol.beyond_model_range,
     }
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(summary), file=report)
     else:
         tail = f" at t = {sol.t_diverged:.6g} s" if sol.t_diverged is not None else ""
         print(
             f"{summary['case']} {solver.name} grid {summary['grid']} dt {args.dt:g} s: "
             f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
-            f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu"
+            f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu", file=report
         )
     if sol.beyond_model_range:
         why = ("the scheme is predicted stable, so the growth is the rod's own response (a "

@@ -486,6 +486,11 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
     fresh_after = time.time() if refresh else 0.0
     out = bench_folder(out)
     with store.exclusive(out, wait) as lock_fd:
+        # what the bench will read and extend at its end is read now: a damaged file is
+        # named before any work, not after (DamagedFile)
+        store.load_results(out)
+        store.load_search(out)
+        store.read_results(out / "history.parquet")
         available = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
         workers = workers or len(available)
         ctx = mp.get_context("fork")

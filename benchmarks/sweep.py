@@ -4,7 +4,8 @@ A sweep runs one simulation per parameter point on a Dask cluster: by default a 
 of worker processes on this machine, or an existing cluster at ``--scheduler`` (or the
 DASK_SCHEDULER_ADDRESS environment variable), unchanged. Results land in the output Parquet
 file as points finish, rewritten atomically each time; an interrupted sweep resumes and
-recomputes nothing that finished; a point that fails or diverges is a row with its reason.
+recomputes nothing that finished; a point that fails or diverges is a row with its reason
+(a failed one is run again when the sweep resumes).
 
 Every row carries its study (``study_of``: the case's values, the solver and its code,
 grid, dt, revolutions, the swept fields and the sampling; ``floquet_study_of`` likewise),
@@ -266,8 +267,9 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
                                  "over or another --out")  # fmt: skip
         if restart or done.empty:
             return [], list(points)
-        have = set(done["key"])
-        return done.to_dict("records"), [p for p in points if point_key(p) not in have]
+        kept = done[done["status"] != "failed"]  # a failed point is run again; diverged is a result
+        have = set(kept["key"])
+        return kept.to_dict("records"), [p for p in points if point_key(p) not in have]
 
     order = {point_key(p): i for i, p in enumerate(points)}
 

@@ -222,6 +222,18 @@ def test_a_table_that_is_no_results_table_is_one_line(tmp_path, capsys, drop):
     assert "0 runs in both:" in (out := capsys.readouterr().out) and "holds cases S1" in out
 
 
+def test_a_damaged_history_is_named_before_the_bench_works(tmp_path, capsys):
+    """A damaged history.parquet stops a bench at its start (it was found only after the
+    whole bench ran and had rewritten results.csv)."""
+    (tmp_path / "rows").mkdir()
+    (tmp_path / "history.parquet").write_bytes(b"PAR1 not really")
+    (tmp_path / "results.csv").write_text("keep\n")
+    assert main(["bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out",
+                 str(tmp_path)]) == 2  # fmt: skip
+    assert "history.parquet: damaged" in one_line(capsys)
+    assert not (tmp_path / "cache").exists() and (tmp_path / "results.csv").read_text() == "keep\n"
+
+
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
     case = tmp_path / "bin.toml"
     case.write_bytes(bytes(range(256)))

@@ -59,6 +59,8 @@ class Misbehaving(ModalGalerkin):
             raw.v_tip[raw.v_tip.size // 2:] = np.nan
         if mode == "short":
             raw.v_tip = raw.v_tip[:-1]
+        if mode == "print":
+            print("hello from the plug-in")
         return raw
 '''
 
@@ -128,6 +130,12 @@ def test_a_plugin_returning_nan_has_diverged_and_no_nan_is_written(misbehaving, 
     assert report["status"] == "diverged" and math.isfinite(report["max_abs_v_tip"])
     table = pd.read_csv(out)
     assert len(table) > 10 and np.isfinite(table.to_numpy()).all()
+
+
+def test_a_plugins_prints_leave_the_json_alone(misbehaving, capsys):
+    assert main(["run", "--solver", misbehaving, *RUN, "--set", "mode=print", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["status"] == "completed" and "hello from the plug-in" in err
 
 
 def test_a_plugin_returning_too_few_samples_is_one_line(misbehaving, capsys):

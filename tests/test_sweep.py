@@ -232,6 +232,32 @@ def test_the_sweep_cluster_refuses_a_client_without_its_credentials():
         sweep.close_quietly(client)
 
 
+def _fails_the_first_time(marker: str, points: list[dict]) -> list[dict]:
+    rows = []
+    for p in points:
+        seen = f"{marker}{p['theta_dot']}"
+        first = not os.path.exists(seen)
+        open(seen, "a").close()
+        rows.append({"key": sweep.point_key(p), **p, "status": "failed" if first else
+                     "completed", "reason": "a lost worker" if first else ""})  # fmt: skip
+    return rows
+
+
+def test_failed_points_are_run_again_on_resume(tmp_path):
+    """A resumed study runs its failed points again (only --restart used to); what
+    completed is kept."""
+    import functools
+
+    out = tmp_path / "s.csv"
+    points = sweep.grid_points(["theta_dot=100:120:10"])
+    task = functools.partial(_fails_the_first_time, str(tmp_path / "marker"))
+    first = sweep.run_study(out, task, points, {}, workers=1)
+    assert set(first["status"]) == {"failed"}
+    again = sweep.run_study(out, task, points, {}, workers=1)
+    assert len(again) == 3 and set(again["status"]) == {"completed"}
+    assert set(sweep.read_rows(out)["status"]) == {"completed"}
+
+
 def test_a_worker_builds_its_tables_once(tmp_path):
     """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
     first point a worker runs, not by every point; setup and compile seconds are rows."""
