@@ -179,6 +179,37 @@ def judge(t: np.ndarray, v: np.ndarray, completed: bool, ref: dict) -> dict:
             "max_abs_v_tip": peak, "error_key": ref["error_key"]}  # fmt: skip
 
 
+# wall-clock seconds one row's measurement (its stability verdict, solves and repeats) may
+# take before it is a failed row; QRBENCH_RUN_LIMIT_S sets another
+RUN_LIMIT_S = 600.0
+
+
+@contextmanager
+def time_limit(seconds: float):
+    """Raise TimeoutError in this (main) thread once ``seconds`` of wall time have passed:
+    a plug-in whose solve sleeps or waits forever ends as a failed row instead of holding
+    the bench. A compiled loop that keeps the thread sees it when it returns; in another
+    thread (no signals there) nothing is limited."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum, frame):
+        raise TimeoutError(f"the run took more than {seconds:g} s of wall time (the "
+                           "per-run limit, QRBENCH_RUN_LIMIT_S)")  # fmt: skip
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.signal(signal.SIGALRM, old)
+
+
 def _failure(exc: Exception) -> str:
     """A run's failure as its row's reason: a solver's refusal as it said it; anything else
     (a plug-in's bug, a broken promise of the interface) with its type, as the sweep does."""
@@ -200,12 +231,13 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
            **provenance()}  # fmt: skip
     _reset_peak_rss()
     try:
-        verdict = solver.stability(mech, grid, run.dt)
-        row.update({"predicted_stable": verdict.stable,
-                    **{f"crit_{k}": v for k, v in verdict.criteria.items()},
-                    **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
-        sol, cpu, compile_s = _timed_solves(solver, mech, grid, run.dt, case.t_end,
-                                            case.sample_dt)  # fmt: skip
+        with time_limit(float(os.environ.get("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S))):
+            verdict = solver.stability(mech, grid, run.dt)
+            row.update({"predicted_stable": verdict.stable,
+                        **{f"crit_{k}": v for k, v in verdict.criteria.items()},
+                        **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
+            sol, cpu, compile_s = _timed_solves(solver, mech, grid, run.dt, case.t_end,
+                                                case.sample_dt)  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - the solver cannot run this case: a result too
         row.update(status="failed", reason=_failure(exc), steps=0, cpu_s_min=math.nan,
                    observed_stable=False, err_max_rel=math.nan, err_claim=math.nan,

@@ -35,6 +35,8 @@ raise ImportError("qr_broken needs a library that is not installed")
 '''
 
 MISBEHAVING = '''
+import time
+
 import numpy as np
 from qrbench import Raw
 from qrbench.core.galerkin import ModalGalerkin
@@ -43,7 +45,7 @@ class Misbehaving(ModalGalerkin):
     """galerkin, broken on purpose by its option ``mode``."""
     name = "misbehaving"
     options = {"time_order": 2, "mode": "none"}
-    search_options = {"mode": ("raise", "stability", "nan")}
+    search_options = {"mode": ("raise", "stability", "nan", "sleep")}
 
     def stability(self, mech, grid, dt):
         if self.opts["mode"] == "stability":
@@ -54,6 +56,8 @@ class Misbehaving(ModalGalerkin):
         mode = self.opts["mode"]
         if mode == "raise":
             raise RuntimeError("a bug in the plug-in")
+        if mode == "sleep":
+            time.sleep(3600)  # waits on something that never comes
         raw = super().integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
         if mode == "nan" and dt > 2e-5:  # unstable at large steps, without saying so
             raw.v_tip[raw.v_tip.size // 2:] = np.nan
@@ -143,10 +147,13 @@ def test_a_plugin_returning_too_few_samples_is_one_line(misbehaving, capsys):
     assert "integrate returned tip samples of shape" in one_line(capsys)
 
 
-def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp_path):
+def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp_path,
+                                                                monkeypatch):
     """One bench over the plug-in's modes: raising in the solve and in the stability hook
-    are failed rows with their reasons; NaN at large steps is a divergence, and the search
-    goes on to the steps where the runs complete."""
+    are failed rows with their reasons, and so is a solve that never returns (past the
+    per-run limit); NaN at large steps is a divergence, and the search goes on to the steps
+    where the runs complete."""
+    monkeypatch.setenv("QRBENCH_RUN_LIMIT_S", "2")
     got = harness.run_bench(tmp_path, cases=["S0"], solvers=[misbehaving], quick=True,
                             workers=1, studies=False)  # fmt: skip
     rows = got["frame"]
@@ -155,6 +162,8 @@ def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp
     assert (raised["status"] == "failed").all()
     assert raised["reason"].str.contains("RuntimeError: a bug in the plug-in").all()
     assert rows[mode == "stability"]["reason"].str.contains("ZeroDivisionError").all()
+    slept = rows[mode == "sleep"]
+    assert len(slept) and slept["reason"].str.contains("more than 2 s of wall time").all()
     nan = rows[mode == "nan"]
     assert (nan[nan["dt"] > 2e-5]["status"] == "diverged").all()
     assert (nan[nan["dt"] <= 2e-5]["status"] == "completed").any()
