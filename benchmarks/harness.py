@@ -27,6 +27,7 @@ import os
 import resource
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -364,10 +365,7 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
     try:
         fs = make_search(case, solver_name, options, out, max_run_s, fresh_after, rows)
     except Exception as exc:  # noqa: BLE001 - a plug-in's search hooks may fail: recorded
-        reason = _failure(exc)
-        return rows, [{"case": case.label, "solver": solver_name, "target": target,
-                       "options": ",".join(f"{k}={v}" for k, v in options), "found": False,
-                       "reason": reason} for target in targets]  # fmt: skip
+        return rows, _not_searched(case, solver_name, options, targets, _failure(exc))
     for target in targets:
         best = fs.cheapest(target)
         grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
@@ -389,10 +387,42 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
     return rows, found
 
 
+def _not_searched(case: BenchCase, solver_name: str, options, targets,
+                  reason: str) -> list[dict]:  # fmt: skip
+    """The search outcomes of a chain that could not search, with the reason."""
+    return [{"case": case.label, "solver": solver_name, "target": target,
+             "options": ",".join(f"{k}={v}" for k, v in options), "found": False,
+             "reason": reason} for target in targets]  # fmt: skip
+
+
 def _task_name(fn, args) -> str:
     if fn is search_task:
         return f"search {args[0].label} {args[1]}" + "".join(f" {k}={v}" for k, v in args[2])
     return args[1].setting
+
+
+def _in_pool(pool: ProcessPoolExecutor, tasks: list, done, crashed: bool = False) -> list:
+    """Run ``tasks`` in ``pool`` (then shut it down), handing each outcome to ``done``. A
+    worker that dies (a plug-in's segfault) breaks the pool and every task still in it:
+    those are returned, to be run again each alone; run alone (``crashed``), the task
+    whose worker dies is the one that killed it, and its outcome says so."""
+    left = []
+    with pool:
+        futures = {pool.submit(fn, *args): (fn, args) for fn, args in tasks}
+        for fut in as_completed(futures):
+            fn, args = futures[fut]
+            try:
+                r, f = fut.result()
+            except BrokenProcessPool as exc:
+                if not crashed:
+                    left.append((fn, args))
+                    continue
+                if fn is not search_task:
+                    raise SolverError(f"{_task_name(fn, args)}: its worker died ({exc})") from None
+                reason = f"its worker process died ({type(exc).__name__}: a crash, e.g. SIGSEGV)"
+                r, f = [], _not_searched(*args[:4], reason)
+            done(fn, args, r, f)
+    return left
 
 
 def fixed_task(case: BenchCase, run: Run, out: Path, fresh_after: float):
@@ -526,9 +556,14 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
         available = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
         workers = workers or len(available)
         ctx = mp.get_context("fork")
-        cores = ctx.Queue()
-        for i in range(workers):
-            cores.put(available[i % len(available)])
+
+        def pool_of(count: int) -> ProcessPoolExecutor:
+            cores = ctx.Queue()
+            for i in range(count):
+                cores.put(available[i % len(available)])
+            return ProcessPoolExecutor(count, mp_context=ctx, initializer=_pin,
+                                       initargs=(cores, lock_fd, os.getpid()))  # fmt: skip
+
         tasks = []
         for case in chosen:
             for name in names:
@@ -544,18 +579,19 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
                 tasks.append((fixed_task, (labels[run.case], run, out, fresh_after)))
         rows: list[dict] = []
         found: list[dict] = []
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_pin,
-                                 initargs=(cores, lock_fd, os.getpid())) as pool:  # fmt: skip
-            for case in chosen:
-                reference(case, out, fresh_after, pool)
-            futures = {pool.submit(fn, *args): _task_name(fn, args) for fn, args in tasks}
-            progress = Progress(len(futures), f"bench {out}", unit="task")
-            for fut in as_completed(futures):
-                r, f = fut.result()
-                rows += r
-                found += f
-                progress.update(f"{futures[fut]} ({len(rows)} rows)")
-            progress.close()
+        progress = Progress(len(tasks), f"bench {out}", unit="task")
+
+        def done(fn, args, r, f) -> None:
+            rows.extend(r)
+            found.extend(f)
+            progress.update(f"{_task_name(fn, args)} ({len(rows)} rows)")
+
+        pool = pool_of(workers)
+        for case in chosen:
+            reference(case, out, fresh_after, pool)
+        for task in _in_pool(pool, tasks, done):  # a worker died: each such task alone
+            _in_pool(pool_of(1), [task], done, crashed=True)
+        progress.close()
         frame = _merge(rows)
         counts = {"measured": int(frame["measured"].sum()), "runs": len(frame)}
         frame = _with_previous(out, frame.drop(columns="measured"), chosen, names)

@@ -35,6 +35,8 @@ raise ImportError("qr_broken needs a library that is not installed")
 '''
 
 MISBEHAVING = '''
+import ctypes
+import faulthandler
 import time
 
 import numpy as np
@@ -45,7 +47,7 @@ class Misbehaving(ModalGalerkin):
     """galerkin, broken on purpose by its option ``mode``."""
     name = "misbehaving"
     options = {"time_order": 2, "mode": "none"}
-    search_options = {"mode": ("raise", "stability", "nan", "sleep")}
+    search_options = {"mode": ("raise", "stability", "nan", "sleep", "crash")}
 
     def stability(self, mech, grid, dt):
         if self.opts["mode"] == "stability":
@@ -58,6 +60,9 @@ class Misbehaving(ModalGalerkin):
             raise RuntimeError("a bug in the plug-in")
         if mode == "sleep":
             time.sleep(3600)  # waits on something that never comes
+        if mode == "crash":
+            faulthandler.disable()  # the crash is the test's, no report of it
+            ctypes.string_at(0)  # SIGSEGV
         raw = super().integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
         if mode == "nan" and dt > 2e-5:  # unstable at large steps, without saying so
             raw.v_tip[raw.v_tip.size // 2:] = np.nan
@@ -151,8 +156,9 @@ def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp
                                                                 monkeypatch):
     """One bench over the plug-in's modes: raising in the solve and in the stability hook
     are failed rows with their reasons, and so is a solve that never returns (past the
-    per-run limit); NaN at large steps is a divergence, and the search goes on to the steps
-    where the runs complete."""
+    per-run limit); a segfault ends its own search chain, said in its outcome, and no
+    other; NaN at large steps is a divergence, and the search goes on to the steps where
+    the runs complete."""
     monkeypatch.setenv("QRBENCH_RUN_LIMIT_S", "2")
     got = harness.run_bench(tmp_path, cases=["S0"], solvers=[misbehaving], quick=True,
                             workers=1, studies=False)  # fmt: skip
@@ -168,3 +174,8 @@ def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp
     assert (nan[nan["dt"] > 2e-5]["status"] == "diverged").all()
     assert (nan[nan["dt"] <= 2e-5]["status"] == "completed").any()
     assert np.isfinite(nan[nan["status"] == "completed"]["err_max_rel"]).all()
+    search = got["search"]
+    crashed = search[search["options"] == "mode=crash"]
+    assert len(crashed) and crashed["reason"].str.contains("worker process died").all()
+    assert not (mode == "crash").any()
+    assert set(mode) == {"raise", "stability", "nan", "sleep"}
