@@ -259,8 +259,7 @@ def test_damaged_stored_files_are_named_and_never_half_read(tmp_path, capsys):
         assert main(["report", "--out", str(tmp_path)]) == 2
         err = one_line(capsys)
         assert str(results) in err and "damaged" in err
-    frame = pd.DataFrame({"key": ["a"], "case": ["S0"]})
-    frame.to_csv(results, index=False)
+    pd.DataFrame([{"key": "a", **ROW}]).to_csv(results, index=False)  # a whole results table
     (tmp_path / "references.json").write_text("{not json")
     assert main(["report", "--out", str(tmp_path)]) == 2
     assert "references.json: damaged" in one_line(capsys)
