@@ -176,6 +176,37 @@ def write_rows(out: Path, rows: list[dict]) -> None:
     atomic_write_table(out, pd.DataFrame(rows))
 
 
+def _check_scheduler(address: str) -> None:
+    """Ask ``address`` who it is, within CONNECT_TIMEOUT in all: anything but a Dask
+    scheduler's answer is one line. (Client's own timeout does not bound its handshake: an
+    HTTP server on the port held it for minutes; a garbage answer asked for 3 EiB.) Only
+    plain TCP addresses are asked: a TLS one needs the cluster's credentials first."""
+    import asyncio
+
+    from dask.utils import parse_timedelta
+    from distributed.comm import connect
+
+    if "://" in address and not address.startswith("tcp://"):
+        return
+    limit = parse_timedelta(CONNECT_TIMEOUT)
+
+    async def identity():
+        comm = await connect(address, timeout=limit)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), limit))
+    except Exception as exc:  # noqa: BLE001 - whatever a wrong peer does, one line
+        raise SweepError(f"--scheduler: cannot connect to {address!r} within "
+                         f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {str(exc)[:80]})") from None
+    if not (isinstance(reply, dict) and reply.get("type") == "Scheduler"):
+        raise SweepError(f"--scheduler: {address!r} answered, but not as a Dask scheduler")
+
+
 def client_for(scheduler: str | None, workers: int | None = None):
     """A Dask client: the given scheduler, DASK_SCHEDULER_ADDRESS, or a LocalCluster of
     ``workers`` single-threaded worker processes (default: one per core) whose dashboard
@@ -186,6 +217,7 @@ def client_for(scheduler: str | None, workers: int | None = None):
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
+        _check_scheduler(address)
         try:
             return Client(address, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:

@@ -258,6 +258,26 @@ def test_failed_points_are_run_again_on_resume(tmp_path):
     assert set(sweep.read_rows(out)["status"]) == {"completed"}
 
 
+def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path):
+    """--scheduler at an HTTP server's port ends in one line within the connect timeout
+    (it once hung for minutes: the client's handshake had no limit)."""
+    import http.server
+    import threading
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "sweep", *SMALL, "--out",
+                               str(tmp_path / "s.parquet"), "--scheduler", address],
+                              capture_output=True, text=True, timeout=120)  # fmt: skip
+    finally:
+        server.shutdown()
+    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+    assert f"cannot connect to {address!r} within 5s" in done.stderr
+    assert not (tmp_path / "s.parquet").exists()
+
+
 def test_a_worker_builds_its_tables_once(tmp_path):
     """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
     first point a worker runs, not by every point; setup and compile seconds are rows."""
