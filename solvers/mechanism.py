@@ -17,6 +17,9 @@ from pathlib import Path
 UNITS = ("SI", "in-lbf-s")
 DAMPING = ("eta", "c")  # the structural damping fields, none in the paper
 MAX_CASE_BYTES = 65536  # a case file is a few dozen lines
+# the sizes a nonzero value may have: every method agrees to 1e-60 scalings of S1 (the
+# same problem), and fem failed at 1e160 (0 m), galerkin at m_C = 1e308
+MAGNITUDES = (1e-50, 1e50)
 
 
 class MechanismError(ValueError):
@@ -60,6 +63,11 @@ class Mechanism:
                 raise MechanismError(f"{f.name}: must be a number, got {value!r}")
             if not math.isfinite(value):
                 raise MechanismError(f"{f.name}: must be finite, got {value!r}")
+            if value != 0.0 and not MAGNITUDES[0] <= abs(value) <= MAGNITUDES[1]:
+                raise MechanismError(f"{f.name}: {value!r} is outside {MAGNITUDES[0]:g} .. "
+                                     f"{MAGNITUDES[1]:g} in size; give the case in units "
+                                     "where it is not (the solvers' products of such values "
+                                     "overflow or vanish)")  # fmt: skip
             object.__setattr__(self, f.name, float(value))
         if self.units not in UNITS:
             raise MechanismError(f"units: must be one of {', '.join(UNITS)}, got {self.units!r}")

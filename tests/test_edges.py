@@ -107,6 +107,10 @@ def test_bad_outputs_are_refused_before_the_run(tmp_path, capsys, extra, fragmen
      "below the smallest grid"),
     (["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
       "--revolutions", "1e-9"], "shorter than one step"),
+    *[(["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4", "--set",
+        f"{key}={value}"], f"{key}: {value} is outside 1e-50 .. 1e+50 in size")
+      for key, value in (("EI", "1e+160"), ("rhoA", "1e-160"), ("EI", "1e+308"),
+                         ("m_C", "1e+308"), ("rhoA", "1e+300"))],
     (["plan", "--case", "S0", "--solver", "fdm-variable", "--dt", "5e-6", "--max-grid",
       "100000"], "more than 100000"),
 ])  # fmt: skip
@@ -232,6 +236,22 @@ def test_a_damaged_history_is_named_before_the_bench_works(tmp_path, capsys):
                  str(tmp_path)]) == 2  # fmt: skip
     assert "history.parquet: damaged" in one_line(capsys)
     assert not (tmp_path / "cache").exists() and (tmp_path / "results.csv").read_text() == "keep\n"
+
+
+@pytest.mark.parametrize("solver, grid, dt", [("fem", "2,2", 5e-5), ("galerkin", "2", 5e-5)])
+def test_the_same_problem_in_other_units_gives_the_same_answer(S1, solver, grid, dt):
+    """EI, rhoA and the masses scaled by one factor are the same problem: the tip history
+    is the same up to round-off at 1e-45 and 1e45 (fem gave 0 m at 1e160 and diverged at
+    1e-160; such sizes are now refused)."""
+    import qrbench
+
+    tips = []
+    for k in (1.0, 1e-45, 1e45):
+        mech = S1.with_(EI=S1.EI * k, rhoA=S1.rhoA * k, m_BC=S1.m_BC * k, m_C=S1.m_C * k)
+        tips.append(qrbench.run(mech, solver, grid, dt).v_tip)
+    assert np.max(np.abs(tips[0])) > 1e-3
+    for other in tips[1:]:
+        assert np.max(np.abs(other - tips[0])) < 1e-9 * np.max(np.abs(tips[0]))
 
 
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
