@@ -65,33 +65,37 @@ def _hermite(eta: np.ndarray, he: float):
 
 
 def region_integrals(n: int, xi0: float):
-    """Constant xi-integrals of one region with n elements, local DOFs (w_i, w_xi_i) per node:
-    dense A0 = int N^T N, B1 = int (xi-xi0) N^T N', C2 = int (xi-xi0)^2 N'^T N',
+    """Constant xi-integrals of one region with n elements, local DOFs (w_i, w_xi_i) per node,
+    assembled straight into band storage band[i, BW + j - i] = A[i, j] (O(n) memory and time):
+    A0 = int N^T N, B1 = int (xi-xi0) N^T N' and its transpose, C2 = int (xi-xi0)^2 N'^T N',
     K4 = int N''^T N'', K3 = int (xi-xi0) N''^T N''' (the Kelvin-Voigt term's convective
     part), and vectors f0 = int N, f1 = int xi N, e1 = int (xi-xi0) N',
     e2 = int (xi-xi0) xi N'."""
     nd = 2 * (n + 1)
     he = 1.0 / n
-    A0, B1, C2, K4, K3 = (np.zeros((nd, nd)) for _ in range(5))
-    f0, f1, e1, e2 = (np.zeros(nd) for _ in range(4))
     eta = 0.5 * (GAUSS_X + 1.0)
-    w = 0.5 * GAUSS_W * he
     N, dN, d2N = _hermite(eta, he)
     d3N = np.array([12.0, 6.0 * he, -12.0, 6.0 * he])[:, None] / he**3 * np.ones_like(eta)
-    for e in range(n):
-        xi = (e + eta) * he
-        c = xi - xi0
-        sl = slice(2 * e, 2 * e + 4)
-        A0[sl, sl] += (N * w) @ N.T
-        B1[sl, sl] += (N * w * c) @ dN.T
-        C2[sl, sl] += (dN * w * c * c) @ dN.T
-        K4[sl, sl] += (d2N * w) @ d2N.T
-        K3[sl, sl] += (d2N * w * c) @ d3N.T
-        f0[sl] += N @ w
-        f1[sl] += N @ (w * xi)
-        e1[sl] += dN @ (w * c)
-        e2[sl] += dN @ (w * c * xi)
-    return A0, B1, C2, K4, K3, f0, f1, e1, e2
+    xi = (np.arange(n)[:, None] + eta) * he  # (element, Gauss point)
+    c = xi - xi0
+    w = np.broadcast_to(0.5 * GAUSS_W * he, xi.shape)
+    rows = 2 * np.arange(n)[:, None] + np.arange(4)  # (element, local DOF)
+    r = np.broadcast_to(rows[:, :, None], (n, 4, 4))
+    o = BW + rows[:, None, :] - rows[:, :, None]
+
+    def band(P, Q, weight) -> np.ndarray:
+        out = np.zeros((nd, 2 * BW + 1))
+        np.add.at(out, (r, o), np.einsum("aq,bq,eq->eab", P, Q, weight))
+        return out
+
+    def vector(P, weight) -> np.ndarray:
+        out = np.zeros(nd)
+        np.add.at(out, rows, np.einsum("aq,eq->ea", P, weight))
+        return out
+
+    return (band(N, N, w), band(N, dN, w * c), band(dN, N, w * c), band(dN, dN, w * c * c),
+            band(d2N, d2N, w), band(d2N, d3N, w * c), vector(N, w), vector(N, w * xi),
+            vector(dN, w * c), vector(dN, w * c * xi))  # fmt: skip
 
 
 def _band_entries(nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -104,16 +108,8 @@ def _band_entries(nd: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows[inside], offsets[inside], cols[inside]
 
 
-def to_band(A: np.ndarray) -> np.ndarray:
-    """Dense -> band storage band[i, BW + j - i] = A[i, j] for |i - j| <= BW."""
-    i, o, j = _band_entries(A.shape[0])
-    band = np.zeros((A.shape[0], 2 * BW + 1))
-    band[i, o] = A[i, j]
-    return band
-
-
 def band_to_dense(band: np.ndarray) -> np.ndarray:
-    """Band storage -> dense (``to_band`` reversed; scipy-mol's Jacobian takes it often)."""
+    """Band storage band[i, BW + j - i] -> dense A[i, j] (scipy-mol's Jacobian takes it often)."""
     i, o, j = _band_entries(band.shape[0])
     A = np.zeros((band.shape[0],) * 2)
     A[i, j] = band[i, o]
@@ -484,12 +480,12 @@ def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     K3."""
     out = []
     for n, xi0 in ((n1, 0.0), (n2, 1.0)):
-        A0, B1, C2, K4, K3, f0, f1, e1, e2 = region_integrals(n, xi0)
+        A0, B1, B1T, C2, K4, K3, f0, f1, e1, e2 = region_integrals(n, xi0)
         nd = A0.shape[0]
         stack = np.zeros((nd, 2 * BW + 1, 10))
-        stack[:, :, 9] = to_band(K3)
-        for k, M in enumerate((A0, B1, B1.T, C2, K4)):
-            stack[:, :, k] = to_band(M)
+        stack[:, :, 9] = K3
+        for k, M in enumerate((A0, B1, B1T, C2, K4)):
+            stack[:, :, k] = M
         for k, vec in enumerate((f0, f1, e1, e2)):
             stack[:, 0, 5 + k] = vec
         out.append(stack)

@@ -95,3 +95,16 @@ def test_predicted_stability_is_unconditional(S0):
     coarse = fem.solve(S0, grid, 5e-4, 20 * S0.period, samples=2001)
     fine = fem.solve(S0, grid, 2.5e-5, 20 * S0.period, samples=2001)
     assert coarse.completed and coarse.max_abs_v_tip < 1.2 * fine.max_abs_v_tip
+
+
+def test_the_constant_integrals_take_memory_in_proportion_to_the_elements():
+    """Assembled straight into band storage: 100 000 elements take a few MB (dense
+    assembly took 1.6 TB there, and fem at 3000,3000 spent minutes in setup)."""
+    from qrbench.core import fem
+
+    A0, *_, e2 = fem.region_integrals(100_000, 0.0)
+    assert A0.shape == (200_002, 2 * fem.BW + 1) and e2.shape == (200_002,)
+    offset = np.arange(2 * fem.BW + 1) - fem.BW  # band column -> j - i
+    values = (np.arange(A0.shape[0])[:, None] % 2 == 0) & (offset % 2 == 0)
+    # the nodal-value shape functions sum to 1 on every element: int 1 * 1 over the region
+    assert abs(A0[values].sum() - 1.0) < 1e-9
