@@ -427,8 +427,7 @@ class MovingNodeFEM(Solver):
         run checks that no numerical growth appears (``tests/test_fem.py``). A parametric
         resonance of the mechanism itself would be physics, not the integrator.
         ``omega_max_dt`` says how coarsely the highest element mode is resolved."""
-        M, K = frozen_matrices(mech, grid, mech.H)
-        w_max = math.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
+        w_max = omega_max(mech, grid)
         return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
 
     def free_dofs(self, grid) -> np.ndarray:
@@ -492,9 +491,10 @@ def constants(n1: int, n2: int) -> tuple[np.ndarray, np.ndarray]:
     return out[0], out[1]
 
 
-def matrices(grid, kin: np.ndarray, fr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def matrices(grid, kin: np.ndarray, fr, sparse: bool = False):
     """Dense M, D, K of M z_tt + D z_t + K z = f over the free DOFs at the frame ``fr``
-    (``solvers.fd.frame``) of the mechanism's ``kin_params``."""
+    (``solvers.fd.frame``) of the mechanism's ``kin_params``; ``sparse``: as scipy CSR
+    matrices, in memory and time proportional to the elements."""
     n1, n2 = grid
     c1, c2 = constants(n1, n2)
     nd = 2 * (n1 + n2 + 1)
@@ -505,14 +505,42 @@ def matrices(grid, kin: np.ndarray, fr) -> tuple[np.ndarray, np.ndarray, np.ndar
         S = np.zeros((nd, 2 * BW + 1))
         assemble(c1, c2, n1, n2, kin, fr, *weights, zero, zero, S, np.zeros(nd),
                  np.zeros((9, 4)))  # fmt: skip
-        out.append(band_to_dense(S)[np.ix_(free, free)])
+        out.append(_band_to_sparse(S)[free][:, free] if sparse else
+                   band_to_dense(S)[np.ix_(free, free)])  # fmt: skip
     return out[0], out[1], out[2]
 
 
-def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0):
-    """Dense mass and stiffness over the free DOFs with the joint frozen at x1 (rates zero)."""
-    M, _, K = matrices(grid, kin_params(mech), frozen_frame(x1, tip_mass))
+def _band_to_sparse(band: np.ndarray):
+    from scipy.sparse import csr_matrix
+
+    i, o, j = _band_entries(band.shape[0])
+    return csr_matrix((band[i, o], (i, j)), shape=(band.shape[0],) * 2)
+
+
+def frozen_matrices(mech: Mechanism, grid, x1: float, tip_mass: float = 0.0,
+                    sparse: bool = False):  # fmt: skip
+    """Mass and stiffness over the free DOFs with the joint frozen at x1 (rates zero),
+    dense or (``sparse``) CSR."""
+    M, _, K = matrices(grid, kin_params(mech), frozen_frame(x1, tip_mass), sparse)
     return M, K
+
+
+DENSE_EIGEN_DOFS = 400  # above this many DOFs the top frequency comes from ARPACK
+
+
+def omega_max(mech: Mechanism, grid) -> float:
+    """The highest natural frequency [rad/s] of the grid with the joint frozen at its mean
+    position H: K x = w^2 M x, both symmetric, M positive definite. Dense for small grids;
+    beyond DENSE_EIGEN_DOFS by Lanczos on the sparse matrices (a dense eigensolve of
+    2000,2000 took 100 s and 1.5 GB; they agree to 2e-15 where both run)."""
+    if 2 * sum(grid) <= DENSE_EIGEN_DOFS:
+        M, K = frozen_matrices(mech, grid, mech.H)
+        return math.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
+    from scipy.sparse.linalg import eigsh
+
+    M, K = frozen_matrices(mech, grid, mech.H, sparse=True)
+    top = eigsh(K.tocsc(), k=1, M=M.tocsc(), which="LA", return_eigenvectors=False)[0]
+    return math.sqrt(top)
 
 
 def free_dofs(n1: int, n2: int) -> np.ndarray:

@@ -108,3 +108,18 @@ def test_the_constant_integrals_take_memory_in_proportion_to_the_elements():
     values = (np.arange(A0.shape[0])[:, None] % 2 == 0) & (offset % 2 == 0)
     # the nodal-value shape functions sum to 1 on every element: int 1 * 1 over the region
     assert abs(A0[values].sum() - 1.0) < 1e-9
+
+
+def test_the_top_frequency_of_a_large_grid_is_the_dense_one_from_lanczos(S1):
+    """Above DENSE_EIGEN_DOFS the highest frequency comes from ARPACK on sparse matrices,
+    equal to the dense eigensolve; so a verdict at 2000,2000 is immediate (the dense one
+    took 100 s and 1.5 GB, and `plan --grid 2000,2000` more than 10 minutes)."""
+    from qrbench.core import fem
+
+    grid = (150, 90)
+    assert 2 * sum(grid) > fem.DENSE_EIGEN_DOFS
+    M, K = fem.frozen_matrices(S1, grid, S1.H)
+    dense = np.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
+    assert abs(fem.omega_max(S1, grid) / dense - 1.0) < 1e-9
+    verdict = fem.MovingNodeFEM().stability(S1, (2000, 2000), 5e-5)
+    assert verdict.stable and verdict.criteria["omega_max_dt"] > 1e6
