@@ -280,8 +280,6 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
     as batches finish. A file of another study is refused (``restart``: its rows are
     dropped and the study starts over); a second writer of the same file waits for the
     first, then resumes; a worker that dies fails its batch's points with the reason."""
-    from dask.distributed import as_completed
-
     from .store import BENCH_TABLES, exclusive
 
     out = out.resolve()  # once: a link replaced meanwhile does not split the rows
@@ -325,13 +323,9 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
             futures = {client.submit(task, batch, pure=False): batch
                        for batch in batches(todo, count)}  # fmt: skip
             progress = Progress(len(todo), out.name, unit="point", every=10.0)
-            for fut in as_completed(futures):
-                try:
-                    new = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a lost worker fails its points
-                    new = [{"key": point_key(p), **p, **study, "status": "failed",
-                            "reason": f"worker failed: {type(exc).__name__}: {exc}"}
-                           for p in futures[fut]]  # fmt: skip
+            for batch, new, why in _outcomes(client, futures):
+                new = new or [{"key": point_key(p), **p, **study, "status": "failed",
+                               "reason": f"worker failed: {why}"} for p in batch]
                 rows = in_order(rows + new)
                 write_rows(out, rows)
                 progress.update(f"{new[-1]['key']} {new[-1]['status']}",
@@ -340,6 +334,40 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
     finally:
         close_quietly(client)
     return pd.DataFrame(rows)
+
+
+NO_WORKER_S = 60.0  # a cluster without a worker this long fails the points left
+
+
+def _outcomes(client, futures: dict):
+    """(points, rows, None) for each task as it finishes, (points, None, reason) for one that
+    raised or that waits on a cluster which has had no worker for NO_WORKER_S seconds
+    (QRBENCH_NO_WORKER_S): a sweep that lost every worker once waited forever."""
+    import time
+
+    limit = float(os.environ.get("QRBENCH_NO_WORKER_S", NO_WORKER_S))
+    pending = set(futures)
+    alone_since = None
+    while pending:
+        done = {f for f in pending if f.done()}
+        pending -= done
+        for fut in done:
+            try:
+                yield futures[fut], fut.result(), None
+            except Exception as exc:  # noqa: BLE001 - a lost worker fails its points
+                yield futures[fut], None, f"{type(exc).__name__}: {exc}"
+        if done or not pending:
+            continue
+        if client.scheduler_info().get("workers"):
+            alone_since = None
+        elif alone_since is None:
+            alone_since = time.monotonic()
+        elif time.monotonic() - alone_since > limit:
+            for fut in pending:
+                fut.cancel()
+                yield futures[fut], None, f"no Dask worker for {limit:g} s"
+            return
+        time.sleep(0.1)
 
 
 def default_steps(solver, mech: Mechanism, grid) -> int:

@@ -145,6 +145,36 @@ def test_sweep_on_a_separately_started_cluster(tmp_path):
             p.wait(timeout=30)
 
 
+def test_a_sweep_on_a_cluster_without_workers_ends_with_its_points_failed(tmp_path):
+    """A cluster with no worker (all lost, or none started) fails the points left after
+    QRBENCH_NO_WORKER_S seconds, each with the reason (it waited forever at 'workers: 0')."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = tmp_path / "scheduler.log"
+    with open(log, "w") as sink:
+        scheduler = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                                      "--port", str(port), "--no-dashboard"],
+                                     start_new_session=True, stdout=subprocess.DEVNULL,
+                                     stderr=sink)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
+            assert scheduler.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        out = tmp_path / "none.parquet"
+        run = qrbench("sweep", *SMALL, "--out", str(out), "--scheduler", address,
+                      env={**os.environ, "QRBENCH_NO_WORKER_S": "2"})  # fmt: skip
+        stdout, err = run.communicate(timeout=120)
+        assert run.returncode == 0, err
+        frame = pd.read_parquet(out)
+        assert len(frame) == 3 and set(frame["status"]) == {"failed"}
+        assert frame["reason"].str.contains("no Dask worker for 2 s").all()
+        assert "3 of 3 points (3 failed or diverged)" in stdout
+    finally:
+        os.killpg(scheduler.pid, signal.SIGTERM)
+        scheduler.wait(timeout=30)
+
+
 SMALL = ["--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
          "--param", "theta_dot=80:120:20", "--revolutions", "1"]  # fmt: skip
 
