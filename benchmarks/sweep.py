@@ -224,9 +224,13 @@ def client_for(scheduler: str | None, workers: int | None = None):
             raise SweepError(f"--scheduler: cannot connect to {address!r} within "
                              f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
-    cluster = LocalCluster(n_workers=workers or cores, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                           security=True)  # fmt: skip
+    try:
+        cluster = LocalCluster(n_workers=workers or cores, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                               security=True)  # fmt: skip
+    except (RuntimeError, OSError, TimeoutError) as exc:  # e.g. its workers killed at start
+        raise SweepError(f"could not start a local Dask cluster ({type(exc).__name__}: "
+                         f"{exc}); try again, or give --scheduler") from None
     client = Client(cluster)
     if client.dashboard_link:
         print(f"qrbench: Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)

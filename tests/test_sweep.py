@@ -308,6 +308,23 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path):
     assert not (tmp_path / "s.parquet").exists()
 
 
+def test_a_local_cluster_that_cannot_start_is_one_line(tmp_path, capsys, monkeypatch):
+    """Workers killed while the LocalCluster starts ended the sweep in a traceback
+    ('RuntimeError: Nanny failed to start'); it is one line, nothing written."""
+    import distributed
+
+    from qrbench.cli import main
+
+    def dies(*args, **kwargs):
+        raise RuntimeError("Nanny failed to start.")
+
+    monkeypatch.setattr(distributed, "LocalCluster", dies)
+    assert main(["sweep", *SMALL, "--out", str(tmp_path / "s.parquet")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "could not start a local Dask cluster" in err, err
+    assert not (tmp_path / "s.parquet").exists()
+
+
 def test_a_worker_builds_its_tables_once(tmp_path):
     """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
     first point a worker runs, not by every point; setup and compile seconds are rows."""
