@@ -401,27 +401,43 @@ def _task_name(fn, args) -> str:
     return args[1].setting
 
 
+@contextmanager
+def _stopped_on_interrupt(pool: ProcessPoolExecutor):
+    """The pool, shut down on leaving; on Ctrl-C its workers (which ignore SIGINT, so no
+    traceback of theirs is printed) are killed at once instead of finishing their tasks
+    (a task killed mid-run leaves no row: rows are written whole)."""
+    interrupted = False
+    try:
+        yield pool
+    except KeyboardInterrupt:
+        interrupted = True
+        for proc in list(pool._processes.values()):  # no public way to stop a running task
+            proc.kill()
+        raise
+    finally:
+        pool.shutdown(wait=not interrupted, cancel_futures=interrupted)
+
+
 def _in_pool(pool: ProcessPoolExecutor, tasks: list, done, crashed: bool = False) -> list:
-    """Run ``tasks`` in ``pool`` (then shut it down), handing each outcome to ``done``. A
+    """Run ``tasks`` in ``pool``, handing each outcome to ``done``. A
     worker that dies (a plug-in's segfault) breaks the pool and every task still in it:
     those are returned, to be run again each alone; run alone (``crashed``), the task
     whose worker dies is the one that killed it, and its outcome says so."""
     left = []
-    with pool:
-        futures = {pool.submit(fn, *args): (fn, args) for fn, args in tasks}
-        for fut in as_completed(futures):
-            fn, args = futures[fut]
-            try:
-                r, f = fut.result()
-            except BrokenProcessPool as exc:
-                if not crashed:
-                    left.append((fn, args))
-                    continue
-                if fn is not search_task:
-                    raise SolverError(f"{_task_name(fn, args)}: its worker died ({exc})") from None
-                reason = f"its worker process died ({type(exc).__name__}: a crash, e.g. SIGSEGV)"
-                r, f = [], _not_searched(*args[:4], reason)
-            done(fn, args, r, f)
+    futures = {pool.submit(fn, *args): (fn, args) for fn, args in tasks}
+    for fut in as_completed(futures):
+        fn, args = futures[fut]
+        try:
+            r, f = fut.result()
+        except BrokenProcessPool as exc:
+            if not crashed:
+                left.append((fn, args))
+                continue
+            if fn is not search_task:
+                raise SolverError(f"{_task_name(fn, args)}: its worker died ({exc})") from None
+            reason = f"its worker process died ({type(exc).__name__}: a crash, e.g. SIGSEGV)"
+            r, f = [], _not_searched(*args[:4], reason)
+        done(fn, args, r, f)
     return left
 
 
@@ -461,9 +477,12 @@ def _pin(cores, lock_fd, parent: int) -> None:
     pinned to one core, they spin against each other: a scipy-mol run whose Radau
     factorizes 110 x 110 matrices took 73 s of CPU instead of 0.6 s); drop the folder
     lock's descriptor (the parent holds the lock)."""
+    import signal
+
     from threadpoolctl import threadpool_limits
 
     die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the bench's to handle
     if lock_fd is not None:
         os.close(lock_fd)
     core = cores.get()
@@ -586,11 +605,13 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
             found.extend(f)
             progress.update(f"{_task_name(fn, args)} ({len(rows)} rows)")
 
-        pool = pool_of(workers)
-        for case in chosen:
-            reference(case, out, fresh_after, pool)
-        for task in _in_pool(pool, tasks, done):  # a worker died: each such task alone
-            _in_pool(pool_of(1), [task], done, crashed=True)
+        with _stopped_on_interrupt(pool_of(workers)) as pool:
+            for case in chosen:
+                reference(case, out, fresh_after, pool)
+            left = _in_pool(pool, tasks, done)
+        for task in left:  # a worker died and broke the pool: each of its tasks alone
+            with _stopped_on_interrupt(pool_of(1)) as alone:
+                _in_pool(alone, [task], done, crashed=True)
         progress.close()
         frame = _merge(rows)
         counts = {"measured": int(frame["measured"].sum()), "runs": len(frame)}
