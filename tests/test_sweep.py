@@ -288,13 +288,29 @@ def test_failed_points_are_run_again_on_resume(tmp_path):
     assert set(sweep.read_rows(out)["status"]) == {"completed"}
 
 
-def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path):
-    """--scheduler at an HTTP server's port ends in one line within the connect timeout
-    (it once hung for minutes: the client's handshake had no limit)."""
+class _Garbage:
+    """A TCP server that answers every connection with bytes no Dask peer sends."""
+
+    def __new__(cls, address, _handler):
+        import socketserver
+
+        class Handler(socketserver.BaseRequestHandler):
+            def handle(self):
+                self.request.sendall(bytes(range(256)) * 64)
+
+        return socketserver.ThreadingTCPServer(address, Handler)
+
+
+@pytest.mark.parametrize("kind", ["http", "garbage"])
+def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path, kind):
+    """--scheduler at an HTTP server's port, or one that answers garbage, ends in one line
+    within the connect timeout (the first hung for minutes, the client's handshake having
+    no limit; the second asked for 3 EiB)."""
     import http.server
     import threading
 
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
+    make = http.server.ThreadingHTTPServer if kind == "http" else _Garbage
+    server = make(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         address = f"tcp://127.0.0.1:{server.server_address[1]}"
@@ -304,7 +320,8 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path):
     finally:
         server.shutdown()
     assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
-    assert f"cannot connect to {address!r} within 5s" in done.stderr
+    assert f"cannot connect to {address!r} within 5s" in done.stderr or (
+        kind == "garbage" and "not as a Dask scheduler" in done.stderr)
     assert not (tmp_path / "s.parquet").exists()
 
 
