@@ -152,6 +152,29 @@ def test_a_plugin_returning_too_few_samples_is_one_line(misbehaving, capsys):
     assert "integrate returned tip samples of shape" in one_line(capsys)
 
 
+def test_a_sweep_point_whose_solve_never_returns_fails_and_the_sweep_ends(misbehaving,
+                                                                           tmp_path):
+    """Past the per-run limit a sweep point is a failed row with the reason, and the sweep
+    ends (a plug-in whose solve sleeps held the sweep forever)."""
+    import os
+    import subprocess
+    import sys
+
+    module = tmp_path / "qr_bad.py"
+    module.write_text(module.read_text().replace('options = {"time_order": 2, "mode": "none"}',
+                                                 'options = {"time_order": 2, "mode": "sleep"}'))
+    out = tmp_path / "s.csv"
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "sweep", "--case", "S0",
+                           "--solver", misbehaving, "--grid", "2", "--dt", "5e-5", "--param",
+                           "theta_dot=100:120:10", "--revolutions", "1", "--out", str(out),
+                           "--workers", "1"], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "QRBENCH_RUN_LIMIT_S": "2"})  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = pd.read_csv(out)
+    assert len(rows) == 3 and set(rows["status"]) == {"failed"}
+    assert rows["reason"].str.contains("more than 2 s of wall time").all()
+
+
 def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp_path,
                                                                 monkeypatch):
     """One bench over the plug-in's modes: raising in the solve and in the stability hook

@@ -328,14 +328,14 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path, kin
 def test_a_local_cluster_that_cannot_start_is_one_line(tmp_path, capsys, monkeypatch):
     """Workers killed while the LocalCluster starts ended the sweep in a traceback
     ('RuntimeError: Nanny failed to start'); it is one line, nothing written."""
-    import distributed
+    import dask.distributed
 
     from qrbench.cli import main
 
     def dies(*args, **kwargs):
         raise RuntimeError("Nanny failed to start.")
 
-    monkeypatch.setattr(distributed, "LocalCluster", dies)
+    monkeypatch.setattr(dask.distributed, "LocalCluster", dies)
     assert main(["sweep", *SMALL, "--out", str(tmp_path / "s.parquet")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "could not start a local Dask cluster" in err, err
