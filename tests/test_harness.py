@@ -183,13 +183,10 @@ def _alive(pid: int) -> bool:
         return False
 
 
-@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
-def test_bench_workers_die_with_their_parent(plugin_solver, user_case, tmp_path):
-    """kill -9 of a bench ends its pool workers too (they once went on measuring and
-    writing rows without the folder's lock, then blocked forever)."""
-    out = tmp_path / "out"
+def _bench_with_its_workers(user_case, tmp_path):
+    """A bench started in its own session, once its two pool workers run: (proc, pids)."""
     proc = qrbench("bench", "--quick", "--case", str(user_case), "--solver", "quasi-static",
-                   "--solver", "fem", "--out", str(out), "--workers", "2",
+                   "--solver", "fem", "--out", str(tmp_path / "out"), "--workers", "2",
                    wait=False)  # fmt: skip
     deadline = time.time() + 300
     kids: set[int] = set()
@@ -197,12 +194,24 @@ def test_bench_workers_die_with_their_parent(plugin_solver, user_case, tmp_path)
         kids = _children(proc.pid)
         time.sleep(0.05)
     assert len(kids) >= 2, "the bench should have started its workers"
+    return proc, kids
+
+
+def _gone(pids: set[int]) -> bool:
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(k) for k in pids):
+        time.sleep(0.1)
+    return not any(_alive(k) for k in pids)
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
+def test_bench_workers_die_with_their_parent(plugin_solver, user_case, tmp_path):
+    """kill -9 of a bench ends its pool workers too (they once went on measuring and
+    writing rows without the folder's lock, then blocked forever)."""
+    proc, kids = _bench_with_its_workers(user_case, tmp_path)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    deadline = time.time() + 30
-    while time.time() < deadline and any(_alive(k) for k in kids):
-        time.sleep(0.1)
-    assert not any(_alive(k) for k in kids)
+    assert _gone(kids)
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="reads /proc")
@@ -210,24 +219,12 @@ def test_ctrl_c_ends_a_bench_at_once_in_one_line_and_its_workers_with_it(plugin_
                                                                          user_case, tmp_path):
     """Ctrl-C (SIGINT to the terminal's process group) of a bench: exit 130, one line, no
     worker's traceback (each printed one), and no worker left running its task."""
-    out = tmp_path / "out"
-    proc = qrbench("bench", "--quick", "--case", str(user_case), "--solver", "quasi-static",
-                   "--solver", "fem", "--out", str(out), "--workers", "2",
-                   wait=False)  # fmt: skip
-    deadline = time.time() + 300
-    kids: set[int] = set()
-    while time.time() < deadline and proc.poll() is None and len(kids) < 2:
-        kids = _children(proc.pid)
-        time.sleep(0.05)
-    assert len(kids) >= 2, "the bench should have started its workers"
+    proc, kids = _bench_with_its_workers(user_case, tmp_path)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert err.strip().splitlines()[-1] == "qrbench: interrupted"
-    deadline = time.time() + 30
-    while time.time() < deadline and any(_alive(k) for k in kids):
-        time.sleep(0.1)
-    assert not any(_alive(k) for k in kids)
+    assert _gone(kids)
 
 
 def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_lock(
