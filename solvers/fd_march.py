@@ -19,6 +19,10 @@ from .fd import X1, frame, frame_sc, kin_params, out_of_bounds
 from .jit import JIT
 
 RESYNC = 256
+# every node is checked against the divergence bound this often (and at the last step), on
+# the step count alone: checked at the sample steps, a run's verdict depended on how many
+# samples it was asked for (fdm-variable-4 at 1.01 of its limit "completed" with 11)
+NODE_CHECK_EVERY = 64
 
 
 # not cached: numba's cache cannot key function-typed arguments across processes (its index
@@ -69,12 +73,13 @@ is raised to the largest |v(L)| of every step.
         if out_of_bounds(v[tip], v_bound):
             return j + 1, True
         peak[0] = max(peak[0], abs(v[tip]))
-        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
-            out_tip[s_i] = v[tip]
-            s_i += 1
+        if (j + 1) % NODE_CHECK_EVERY == 0 or j + 1 == n_steps:
             for q in range(size):
                 if out_of_bounds(v[q], v_bound):
                     return j + 1, True
+        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
+            out_tip[s_i] = v[tip]
+            s_i += 1
     if p_i < snap_steps.size and snap_steps[p_i] == n_steps:
         snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
     return n_steps, False
