@@ -444,15 +444,15 @@ def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
 
 
 def _even_steps(n_steps: int, count: int) -> np.ndarray:
-    """About ``count`` step indices 0, s, 2s, ..., n_steps: the stride s is a divisor of
-    n_steps near n_steps / (count - 1) (up to four times it, else down to half of it), so
-    the samples are uniform and end at the last step; where no such divisor exists, the
-    last step is added after the uniform ones (a shorter last interval)."""
-    base = max(1, -(-n_steps // max(1, count - 1)))
-    divisors = _divisors(n_steps)
-    above = [d for d in divisors if base <= d <= 4 * base]
-    below = [d for d in divisors if max(1, base // 2) <= d < base]
-    stride = min(above) if above else max(below) if below else base
+    """About ``count`` step indices 0, s, 2s, ..., n_steps, within a quarter of ``count``:
+    the stride s is the divisor of n_steps nearest (by ratio) to n_steps / (count - 1)
+    among those within a factor 1.25 of it, so the samples are uniform and end at the last
+    step; where there is none, s = ceil(n_steps / (count - 1)) and the last step is added
+    after the uniform ones (a shorter last interval). (Divisors up to four times that once
+    gave 378 samples for 777.)"""
+    ideal = max(1.0, n_steps / max(1, count - 1))
+    near = [d for d in _divisors(n_steps) if ideal / 1.25 <= d <= 1.25 * ideal]
+    stride = min(near, key=lambda d: abs(math.log(d / ideal))) if near else math.ceil(ideal)
     steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
     return steps if steps[-1] == n_steps else np.append(steps, n_steps)
 

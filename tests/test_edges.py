@@ -410,6 +410,23 @@ def test_few_samples_of_a_long_run_take_no_memory():
     assert out.stdout.split() == ["[0,", "2000000000]", "[0,", "199999998]"]
 
 
+def test_the_samples_asked_for_are_what_a_run_gives_within_a_quarter():
+    """--samples 777 gave 378 samples (a stride up to four times the asked one was taken
+    to keep the samples uniform); now the count is within a factor 1.25 of the request, the
+    samples are uniform but for a shorter last interval, and end at the last step (where
+    the stride is at least 4 steps: a whole stride of 1 to 3 steps cannot hit every count)."""
+    from qrbench.core.base import _even_steps
+
+    for n in range(1000, 20000, 397):
+        for count in (2, 51, 777, 4001):
+            steps = _even_steps(n, count)
+            gaps = np.diff(steps)
+            assert steps[0] == 0 and steps[-1] == n
+            assert (gaps[:-1] == gaps[0]).all() and 0 < gaps[-1] <= gaps[0]
+            if n >= 4 * (count - 1):  # below, whole strides of 1 to 3 steps decide the count
+                assert count / 1.25 - 1 <= steps.size <= 1.25 * count + 1, (n, count, steps.size)
+
+
 def test_the_peak_is_taken_over_every_step_not_the_samples(S0):
     from qrbench.core import base
 
