@@ -427,6 +427,19 @@ def test_the_samples_asked_for_are_what_a_run_gives_within_a_quarter():
                 assert count / 1.25 - 1 <= steps.size <= 1.25 * count + 1, (n, count, steps.size)
 
 
+def test_a_divergence_verdict_does_not_depend_on_the_samples_asked_for(S0):
+    """Just above its step limit fdm-variable-4 diverges, at the same step whatever the
+    samples (the interior nodes were checked only at sample steps: with 11 samples the run
+    'completed' at 0.095 m, with 101 it diverged)."""
+    from qrbench.core import base
+
+    solver = base.get("fdm-variable-4")()
+    dt = 1.01 * solver.stability(S0, (8, 8), 1e-6).dt_max
+    runs = [solver.solve(S0, "8,8", dt, 5 * S0.period, samples=k) for k in (2, 11, 101)]
+    assert {r.status for r in runs} == {"diverged"}
+    assert len({r.t_diverged for r in runs}) == 1
+
+
 def test_the_peak_is_taken_over_every_step_not_the_samples(S0):
     from qrbench.core import base
 
