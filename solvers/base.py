@@ -38,6 +38,11 @@ MAX_GRID_INTEGER = 10**6  # nor a grid integer larger than this (a million nodes
 # also write the step they are at into STOP[1], for the progress of a long run
 STOP = np.zeros(2, np.int64)
 STOP_EVERY = 1024
+# the compiled loops check every node (or modal coordinate) against the divergence bound
+# this often and at the last step, on the step count alone: checked at the sample steps, a
+# run's verdict depended on how many samples it was asked for (fdm-variable-4 at 1.01 of
+# its limit "completed" with 11 and diverged with 101)
+NODE_CHECK_EVERY = 64
 MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
 MEMORY_FRACTION = 0.5  # of the machine's memory a run may plan to hold without --force

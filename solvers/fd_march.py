@@ -14,15 +14,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .base import STOP, STOP_EVERY, Raw
+from .base import NODE_CHECK_EVERY, STOP, STOP_EVERY, Raw
 from .fd import X1, frame, frame_sc, kin_params, out_of_bounds
 from .jit import JIT
 
 RESYNC = 256
-# every node is checked against the divergence bound this often (and at the last step), on
-# the step count alone: checked at the sample steps, a run's verdict depended on how many
-# samples it was asked for (fdm-variable-4 at 1.01 of its limit "completed" with 11)
-NODE_CHECK_EVERY = 64
 
 
 # not cached: numba's cache cannot key function-typed arguments across processes (its index

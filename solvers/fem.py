@@ -31,7 +31,7 @@ import math
 import numba
 import numpy as np
 
-from .base import STOP, STOP_EVERY, Raw, Solver, Verdict
+from .base import NODE_CHECK_EVERY, STOP, STOP_EVERY, Raw, Solver, Verdict
 from .fd import (
     PHI_T,
     PHI_TT,
@@ -324,7 +324,7 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
     nodal deflections over physical x at ``snap_steps``. Every work array is made once.
     ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
     frequency checks). The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite
-    at a step, or any nodal deflection does at a sample step (the finite differences' rule);
+    at a step, or any nodal deflection does at a node check (``base.NODE_CHECK_EVERY``);
     ``peak[0]`` is raised to the largest |v(L)| of every step. Returns (steps done,
     diverged)."""
     nd = d.size
@@ -375,12 +375,13 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
         if not (abs(d[tip]) <= v_bound):
             return j + 1, True
         peak[0] = max(peak[0], abs(d[tip]))
-        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
-            out_tip[s_i] = d[tip]
-            s_i += 1
+        if (j + 1) % NODE_CHECK_EVERY == 0 or j + 1 == n_steps:
             for i in range(0, nd, 2):
                 if not (abs(d[i]) <= v_bound):
                     return j + 1, True
+        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
+            out_tip[s_i] = d[tip]
+            s_i += 1
         if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
             snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[3], out_x[p_i], out_v[p_i])
             p_i += 1

@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import STOP, STOP_EVERY, Raw, Solver, SolverError, Verdict
+from .base import NODE_CHECK_EVERY, STOP, STOP_EVERY, Raw, Solver, SolverError, Verdict
 from .fd import (
     C_EXT,
     ETA,
@@ -302,7 +302,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint there with every
     rate and the tip load zero (for frequency checks). The run diverges when |v(L)| exceeds
     ``v_bound`` or turns non-finite at a step, or any modal coordinate is non-finite at a
-    sample step; ``peak[0]`` is raised to the largest |v(L)| of every
+    node check (``base.NODE_CHECK_EVERY``); ``peak[0]`` is raised to the largest |v(L)| of every
     step. Every work array is made once, before the loop. Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
@@ -350,12 +350,13 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
         if not (abs(tip) <= v_bound):
             return j + 1, True
         peak[0] = max(peak[0], abs(tip))
-        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
-            out_tip[s_i] = tip
-            s_i += 1
+        if (j + 1) % NODE_CHECK_EVERY == 0 or j + 1 == n_steps:
             for i in range(n):
                 if not np.isfinite(q[i]):
                     return j + 1, True
+        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
+            out_tip[s_i] = tip
+            s_i += 1
         if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
             out_q[p_i, :] = q
             p_i += 1
