@@ -332,12 +332,18 @@ def _jsonable(value):
 
 
 def cmd_plan(args) -> int:
+    """``plan``. Its eigensolves are small (a few hundred unknowns) and many: on one BLAS
+    thread each, since a thread per core spins against the machine's other work and made
+    a plan of 1600 grids take minutes on a busy machine."""
+    from threadpoolctl import threadpool_limits
+
     mech, solver = _setup(args)
-    if args.grid:
-        grid = solver.parse_grid(args.grid)
-        rows = [planner.row(solver, mech, grid, args.dt)]
-    else:
-        rows = planner.plan(solver, mech, args.dt, args.max_grid)
+    with threadpool_limits(1):
+        if args.grid:
+            grid = solver.parse_grid(args.grid)
+            rows = [planner.row(solver, mech, grid, args.dt)]
+        else:
+            rows = planner.plan(solver, mech, args.dt, args.max_grid)
     if args.json:
         print(json.dumps([{k: _jsonable(v) for k, v in r.items()} for r in rows], indent=1))
         return 0

@@ -254,6 +254,22 @@ def test_the_same_problem_in_other_units_gives_the_same_answer(S1, solver, grid,
         assert np.max(np.abs(other - tips[0])) < 1e-9 * np.max(np.abs(tips[0]))
 
 
+def test_plan_runs_its_eigensolves_on_one_blas_thread(monkeypatch, capsys):
+    """plan's many small eigensolves run on one BLAS thread (a thread per core spun against
+    the machine's other work: `plan --solver fdm-variable-4 --max-grid 40` took minutes)."""
+    from threadpoolctl import threadpool_info
+
+    from qrbench.core import planner
+
+    seen = []
+    real = planner.plan
+    monkeypatch.setattr(planner, "plan", lambda *a, **k: seen.extend(
+        p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas") or real(*a, **k))
+    assert main(["plan", "--case", "S0", "--solver", "fdm-variable-4", "--dt", "5e-6",
+                 "--max-grid", "7"]) == 0  # fmt: skip
+    assert seen and set(seen) == {1}
+
+
 def test_a_binary_case_file_is_one_line(tmp_path, capsys):
     case = tmp_path / "bin.toml"
     case.write_bytes(bytes(range(256)))
