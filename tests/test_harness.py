@@ -227,6 +227,32 @@ def test_ctrl_c_ends_a_bench_at_once_in_one_line_and_its_workers_with_it(plugin_
     assert _gone(kids)
 
 
+def test_a_link_to_the_folder_replaced_mid_bench_splits_nothing(plugin_solver, user_case,
+                                                                tmp_path):
+    """The bench's folder is resolved once: repointing the link it was given, once its
+    first rows are stored, sends no row to the new target (20 rows once went to the old
+    folder and 46 to the new one)."""
+    first, second = tmp_path / "a", tmp_path / "b"
+    first.mkdir()
+    second.mkdir()
+    link = tmp_path / "out"
+    link.symlink_to(first)
+    proc = qrbench("bench", "--quick", "--case", str(user_case), "--solver", "quasi-static",
+                   "--solver", "fem", "--out", str(link), wait=False)  # fmt: skip
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not list(
+            (first / "rows").glob("*.json")):  # fmt: skip
+        time.sleep(0.02)
+    assert proc.poll() is None, "the bench should still be running"
+    link.unlink()
+    link.symlink_to(second)
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err[-2000:]
+    assert not list(second.iterdir())
+    rows = pd.read_csv(first / "results.csv")
+    assert len(rows) == len(list((first / "rows").glob("*.json"))) > 1
+
+
 def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_lock(
     plugin_solver, user_case, tmp_path
 ):
