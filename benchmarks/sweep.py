@@ -250,14 +250,26 @@ def client_for(scheduler: str | None, workers: int | None = None):
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise SweepError(f"--scheduler: cannot connect to {address!r} within "
                              f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
+    import logging
+    import signal
+    import threading
+
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    # the worker processes start with Ctrl-C ignored (inherited): the sweep handles it and
+    # closes the cluster (each worker printed a KeyboardInterrupt traceback, and warnings
+    # about the tasks the close cancels: the sweep's rows say what failed)
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         cluster = LocalCluster(n_workers=workers or cores, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                               security=True)  # fmt: skip
+                               security=True, silence_logs=logging.ERROR)  # fmt: skip
     except (RuntimeError, OSError, TimeoutError) as exc:  # e.g. its workers killed at start
         raise SweepError(f"could not start a local Dask cluster ({type(exc).__name__}: "
                          f"{exc}); try again, or give --scheduler") from None
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
     client = Client(cluster)
     if client.dashboard_link:
         print(f"qrbench: Dask dashboard at {client.dashboard_link}", file=sys.stderr, flush=True)

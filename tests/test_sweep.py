@@ -342,6 +342,23 @@ def test_a_local_cluster_that_cannot_start_is_one_line(tmp_path, capsys, monkeyp
     assert not (tmp_path / "s.parquet").exists()
 
 
+def test_ctrl_c_of_a_sweep_is_one_line_with_its_rows_kept(tmp_path):
+    """Ctrl-C (SIGINT to the terminal's process group) once rows are written: exit 130 and
+    one line, no worker's traceback or warning (each worker printed a KeyboardInterrupt
+    traceback), and the finished points stay in the file."""
+    out = tmp_path / "s.parquet"
+    proc = qrbench("sweep", *ARGS, "--out", str(out))
+    line = proc.stderr.readline()
+    while line and "points," not in line:
+        line = proc.stderr.readline()
+    assert "points," in line, "the sweep should report its progress"
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["qrbench: interrupted"], err
+    assert 1 <= len(pd.read_parquet(out)) < POINTS
+
+
 def test_a_worker_builds_its_tables_once(tmp_path):
     """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
     first point a worker runs, not by every point; setup and compile seconds are rows."""
