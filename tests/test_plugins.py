@@ -37,7 +37,7 @@ raise ImportError("qr_broken needs a library that is not installed")
 MISBEHAVING = '''
 import ctypes
 import faulthandler
-import time
+import threading
 
 import numpy as np
 from qrbench import Raw
@@ -59,7 +59,7 @@ class Misbehaving(ModalGalerkin):
         if mode == "raise":
             raise RuntimeError("a bug in the plug-in")
         if mode == "sleep":
-            time.sleep(3600)  # waits on something that never comes
+            threading.Event().wait()  # the plug-in's hang: waits for an event never set
         if mode == "crash":
             faulthandler.disable()  # the crash is the test's, no report of it
             ctypes.string_at(0)  # SIGSEGV
