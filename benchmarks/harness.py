@@ -180,35 +180,37 @@ def judge(t: np.ndarray, v: np.ndarray, completed: bool, ref: dict) -> dict:
             "max_abs_v_tip": peak, "error_key": ref["error_key"]}  # fmt: skip
 
 
-# wall-clock seconds one row's measurement (its stability verdict, solves and repeats) may
-# take before it is a failed row; QRBENCH_RUN_LIMIT_S sets another
+# wall-clock seconds a run (a stability verdict; a row's solves and repeats; a sweep point) may
+# take before it fails (``within_limit``); QRBENCH_RUN_LIMIT_S sets another
 RUN_LIMIT_S = 600.0
 
 
-@contextmanager
-def time_limit(seconds: float):
-    """Raise TimeoutError in this (main) thread once ``seconds`` of wall time have passed:
-    a plug-in whose solve sleeps or waits forever ends as a failed row instead of holding
-    the bench. A compiled loop that keeps the thread sees it when it returns; in another
-    thread (no signals there) nothing is limited."""
-    import signal
+def within_limit(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after RUN_LIMIT_S
+    (QRBENCH_RUN_LIMIT_S) of wall time: a run that never returns (a plug-in's solve that
+    sleeps or waits forever) fails instead of holding the bench or the sweep. A thread,
+    not a signal: Dask runs sweep points in worker threads, where no signal reaches; the
+    stuck thread is left behind and ends with its process."""
     import threading
 
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    limit = float(os.environ.get("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S))
+    box: dict = {}
 
-    def expire(signum, frame):
-        raise TimeoutError(f"the run took more than {seconds:g} s of wall time (the "
-                           "per-run limit, QRBENCH_RUN_LIMIT_S)")  # fmt: skip
+    def target() -> None:
+        try:
+            box["value"] = fn(*args, **kwargs)
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+            box["error"] = exc
 
-    old = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
-        signal.signal(signal.SIGALRM, old)
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(limit)
+    if thread.is_alive():
+        raise TimeoutError(f"the run took more than {limit:g} s of wall time (the per-run "
+                           "limit, QRBENCH_RUN_LIMIT_S)")  # fmt: skip
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 def _failure(exc: Exception) -> str:
@@ -232,13 +234,12 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
            **provenance()}  # fmt: skip
     _reset_peak_rss()
     try:
-        with time_limit(float(os.environ.get("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S))):
-            verdict = solver.stability(mech, grid, run.dt)
-            row.update({"predicted_stable": verdict.stable,
-                        **{f"crit_{k}": v for k, v in verdict.criteria.items()},
-                        **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
-            sol, cpu, compile_s = _timed_solves(solver, mech, grid, run.dt, case.t_end,
-                                                case.sample_dt)  # fmt: skip
+        verdict = within_limit(solver.stability, mech, grid, run.dt)
+        row.update({"predicted_stable": verdict.stable,
+                    **{f"crit_{k}": v for k, v in verdict.criteria.items()},
+                    **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
+        sol, cpu, compile_s = within_limit(_timed_solves, solver, mech, grid, run.dt,
+                                           case.t_end, case.sample_dt)  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - the solver cannot run this case: a result too
         row.update(status="failed", reason=_failure(exc), steps=0, cpu_s_min=math.nan,
                    observed_stable=False, err_max_rel=math.nan, err_claim=math.nan,

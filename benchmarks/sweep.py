@@ -34,7 +34,7 @@ from .core.base import SolverError
 from .core.mechanism import Mechanism
 from .core.progress import Progress
 from .core.signal import spectrum
-from .harness import RUN_LIMIT_S, solver_for
+from .harness import solver_for, within_limit
 from .io import atomic_write, atomic_write_table
 
 PEAKS = 3  # dominant spectral peaks recorded per point
@@ -156,33 +156,6 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
     except Exception as exc:  # noqa: BLE001 - a failed point is a result, not a crash
         row.update(status="failed", reason=f"{type(exc).__name__}: {exc}", cpu_s=np.nan)
     return row
-
-
-def within_limit(fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after the per-run limit
-    (``harness.RUN_LIMIT_S``, QRBENCH_RUN_LIMIT_S) of wall time: a point whose solve never
-    returns fails instead of holding the sweep (Dask runs points in worker threads, where
-    no signal reaches; the stuck thread is left behind, and ends with its worker)."""
-    import threading
-
-    limit = float(os.environ.get("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S))
-    box: dict = {}
-
-    def target() -> None:
-        try:
-            box["value"] = fn(*args, **kwargs)
-        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
-            box["error"] = exc
-
-    thread = threading.Thread(target=target, daemon=True)
-    thread.start()
-    thread.join(limit)
-    if thread.is_alive():
-        raise TimeoutError(f"the run took more than {limit:g} s of wall time (the per-run "
-                           "limit, QRBENCH_RUN_LIMIT_S)")  # fmt: skip
-    if "error" in box:
-        raise box["error"]
-    return box["value"]
 
 
 def run_points(case, mech, solver, grid, dt, revolutions, points, study) -> list[dict]:

@@ -345,7 +345,7 @@ class Solver(ABC):
         """|v| beyond the rod length is no solution of a small-deflection beam model."""
         return mech.L
 
-    def _checked(self, raw: Raw, sample_steps: np.ndarray, dt: float, v_bound: float) -> Raw:
+    def _checked(self, raw: Raw, sample_steps: np.ndarray, v_bound: float) -> Raw:
         """``raw`` held to the contract of ``integrate`` whoever wrote it: one finite tip
         value per requested step, and the divergence rule applied to the samples too (a
         plug-in that returns NaN or a value past v_bound has diverged there, not completed)."""
@@ -353,20 +353,19 @@ class Solver(ABC):
         if v_tip.shape != sample_steps.shape:
             raise SolverError(f"{self.name}: integrate returned tip samples of shape "
                               f"{v_tip.shape} for {sample_steps.size} requested steps")
-        upto = sample_steps <= raw.steps_done
-        bad = upto & ~(np.abs(v_tip) <= v_bound)  # NaN fails the comparison
+        steps, diverged = raw.steps_done, raw.diverged
+        bad = (sample_steps <= steps) & ~(np.abs(v_tip) <= v_bound)  # NaN fails the comparison
         if bad.any():
             first = int(np.argmax(bad))
             v_tip = v_tip.copy()
             v_tip[first:] = np.nan
-            steps = int(sample_steps[first])
-            if not raw.diverged or steps < raw.steps_done:
-                return Raw(v_tip, raw.x_snap, raw.v_snap, steps, True, raw.peak)
-        return Raw(v_tip, raw.x_snap, raw.v_snap, raw.steps_done, raw.diverged, raw.peak)
+            if not diverged or sample_steps[first] < steps:
+                steps, diverged = int(sample_steps[first]), True
+        return Raw(v_tip, raw.x_snap, raw.v_snap, steps, diverged, raw.peak)
 
     def _solution(self, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s,
                   v_bound: float):
-        raw = self._checked(raw, sample_steps, dt, v_bound)
+        raw = self._checked(raw, sample_steps, v_bound)
         done = sample_steps <= raw.steps_done
         t = sample_steps[done] * dt
         v_tip = raw.v_tip[done]
@@ -521,18 +520,13 @@ def distribution(ep) -> str:
     return dist.metadata["Name"] if dist is not None else "an unknown distribution"
 
 
-def _registered() -> dict[str, list]:
-    """Every entry point of the group by name; a name two distributions claim has two."""
+def available() -> dict[str, list]:
+    """Registered solver names -> their entry points (loaded lazily by ``get``): one each,
+    or more where distributions claim a name alike, which ``get`` refuses."""
     by_name: dict[str, list] = {}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         by_name.setdefault(ep.name, []).append(ep)
     return by_name
-
-
-def available() -> dict[str, object]:
-    """Registered solver names -> entry points (loaded lazily by ``get``). A name that more
-    than one distribution registers maps to all of them; ``get`` refuses it."""
-    return {name: eps[0] if len(eps) == 1 else eps for name, eps in _registered().items()}
 
 
 def entry_point(name: str, builtin: bool = False):
@@ -540,7 +534,7 @@ def entry_point(name: str, builtin: bool = False):
     distributions is refused, naming both: neither may silently replace the other.
     ``builtin`` takes the one this project ships under that name, whatever plug-ins claim
     it too (references are always computed by the built-in)."""
-    eps = _registered()
+    eps = available()
     if name not in eps:
         known = ", ".join(sorted(eps)) or "none installed"
         raise SolverError(f"solver: unknown {name!r} (available: {known})")
