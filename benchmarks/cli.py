@@ -135,17 +135,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("cases", help="list the built-in cases")
     sub.add_parser("solvers", help="list the registered solvers")
 
-    def common(p):
+    def common(p, dt_help=None):
         p.add_argument("--case", required=True, help="S0, S1, L0 or a case FILE.toml")
         p.add_argument("--solver", required=True, help="a registered solver name")
-        p.add_argument("--dt", type=_positive_float, required=True, help="time step [s]")
+        p.add_argument("--dt", type=_positive_float, required=dt_help is None,
+                       help=dt_help or "time step [s]")  # fmt: skip
         p.add_argument(
             "--set", action="append", default=[], metavar="KEY=VALUE",
             help="override a mechanism field or set a solver option (repeatable)",
         )  # fmt: skip
 
     plan = sub.add_parser("plan", help="stability of every grid up to a bound")
-    common(plan)
+    common(plan, dt_help="time step [s]; with --grid it may be left out: the largest stable "
+           "step, or for a scheme without a limit the step that follows the rod's three lowest "
+           "modes to about 2 %% in period")
     plan.add_argument("--max-grid", type=_positive_int, help="largest grid integer to list "
                       "(default: the solver's max_grid_default)")
     plan.add_argument("--grid", help="one grid: its verdict and largest stable dt")
@@ -338,17 +341,30 @@ def cmd_plan(args) -> int:
     from threadpoolctl import threadpool_limits
 
     mech, solver = _setup(args)
+    if args.dt is None and not args.grid:
+        raise UsageError("plan: give --dt to list the grids, or --grid for one grid's "
+                         "largest stable step")  # fmt: skip
+    dt, chosen = args.dt, ""
     with threadpool_limits(1):
         if args.grid:
             grid = solver.parse_grid(args.grid)
-            rows = [planner.row(solver, mech, grid, args.dt)]
+            if dt is None:
+                # dt_max bounds the stable steps from above (mu < 0.5): just below it
+                dt_max = planner.largest_dt(solver, mech, grid)
+                dt = planner.accuracy_step(mech)
+                chosen = " (no --dt: the step that follows the three lowest modes to 2 %)"
+                if 0 < dt_max <= dt:
+                    dt = dt_max * (1 - 1e-9)
+                    chosen = " (no --dt: just below the largest stable step)"
+            rows = [planner.row(solver, mech, grid, dt)]
         else:
-            rows = planner.plan(solver, mech, args.dt, args.max_grid)
+            rows = planner.plan(solver, mech, dt, args.max_grid)
     if args.json:
-        print(json.dumps([{k: _jsonable(v) for k, v in r.items()} for r in rows], indent=1))
+        print(json.dumps([{"dt": dt, **{k: _jsonable(v) for k, v in r.items()}} for r in rows],
+                         indent=1))  # fmt: skip
         return 0
     keys = [k for k in rows[0] if k not in ("grid", "stable", "violated")]
-    print(f"{mech.name or args.case} {solver.name} dt = {args.dt:g} s")
+    print(f"{mech.name or args.case} {solver.name} dt = {dt:.4g} s{chosen}")
     print(f"{'grid':>8} {'stable':>7} " + " ".join(f"{k:>12}" for k in keys))
     for r in rows:
         cells = []
@@ -356,7 +372,26 @@ def cmd_plan(args) -> int:
             v = r[k]
             cells.append(f"{str(v):>12}" if isinstance(v, bool) else f"{v:12.4g}")
         print(f"{r['grid']:>8} {('yes' if r['stable'] else 'no'):>7} " + " ".join(cells))
+    if args.grid:
+        if rows[0]["violated"]:
+            print("not stable: " + "; ".join(rows[0]["violated"]))
+        _print_accuracy(mech, dt, rows[0])
     return 0
+
+
+def _print_accuracy(mech, dt: float, row: dict) -> None:
+    """What the step resolves: the rod's lowest modes with their omega dt and a
+    second-order step's period error, and where the grid's top mode stands."""
+    omega = planner.lowest_modes(mech)
+    print(f"accuracy at dt = {dt:.4g} s: the rod's lowest modes (shortest overhang, "
+          f"x1 = H + r), period error about (omega dt)^2/12 for a second-order step")
+    print(f"{'mode':>8} {'omega':>12} {'omega_dt':>12} {'period_err':>12}")
+    for k, w in enumerate(omega, 1):
+        print(f"{k:>8} {w:12.4g} {w * dt:12.4g} {(w * dt) ** 2 / 12:12.2%}")
+    print(f"dt = {planner.accuracy_step(mech):.3g} s follows the three to about 2 %; "
+          + ("the grid's top mode is not followed in time (omega_max dt = "
+             f"{row['omega_max_dt']:.3g}): it is the stepping scheme that keeps it bounded"
+             if row.get("omega_max_dt", 0) > 1 else "the grid's top mode is followed too"))
 
 
 def _fewer_snapshots(sol, count: int):

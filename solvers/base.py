@@ -38,6 +38,7 @@ MAX_GRID_INTEGER = 10**6  # nor a grid integer larger than this (a million nodes
 # also write the step they are at into STOP[1], for the progress of a long run
 STOP = np.zeros(2, np.int64)
 STOP_EVERY = 1024
+PROGRESS_AFTER_S = 2.0  # a run still going after this long shows its progress on stderr
 # the compiled loops check every node (or modal coordinate) against the divergence bound
 # this often and at the last step, on the step count alone: checked at the sample steps, a
 # run's verdict depended on how many samples it was asked for (fdm-variable-4 at 1.01 of
@@ -404,8 +405,9 @@ class Solver(ABC):
 def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     """Run ``integrate(*args)`` in a worker thread (the compiled loops release the GIL);
     on KeyboardInterrupt in this thread, raise STOP, wait for the loop to return what it
-    has, and report it as interrupted. A run still going after 2 s shows its progress on
-    stderr (a bar on a terminal, a line every 30 s in a log)."""
+    has, and report it as interrupted. A run still going after PROGRESS_AFTER_S shows its
+    progress on stderr (a bar on a terminal, a line every 30 s in a log), from the step the
+    solver writes into STOP[1]; one that writes none still shows it is under way."""
     import threading
 
     from .progress import Progress
@@ -429,7 +431,7 @@ def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     threading.Thread(target=work, name="qrbench-solve", daemon=True).start()
     try:
         while not finished.wait(0.1):
-            if bar is None and time.monotonic() - started > 2.0:
+            if bar is None and time.monotonic() - started > PROGRESS_AFTER_S:
                 bar = Progress(n_steps, "run", unit="step", started=started)
             if bar is not None:
                 bar.update(done=int(STOP[1]))

@@ -1,7 +1,10 @@
 """The grid planner: every grid up to a bound with its criterion numbers and verdict, the
-largest stable time step for one grid, and the admissible grids nearest a refused one."""
+largest stable time step for one grid, the admissible grids nearest a refused one, and the
+step that accuracy asks for (the lowest modes followed to about 2 % in period)."""
 
 from __future__ import annotations
+
+import numpy as np
 
 from .base import Grid, Solver, SolverError
 from .mechanism import Mechanism
@@ -43,3 +46,22 @@ def largest_dt(solver: Solver, mech: Mechanism, grid: Grid) -> float:
     """The largest stable time step [s] for ``grid`` (inf: unconditionally stable)."""
     # every verdict gives its dt_max in closed form, whatever the trial step
     return solver.stability(mech, grid, 1e-6).dt_max
+
+
+# omega dt at which a second-order step's period error, about (omega dt)^2 / 12, is 2 %
+RESOLVED_OMEGA_DT = 0.5
+
+
+def lowest_modes(mech: Mechanism, count: int = 3) -> np.ndarray:
+    """The rod's ``count`` lowest natural frequencies omega [rad/s] at its shortest overhang
+    (the joint at x1 = H + r, theta = 0), where they are highest over the cycle, with the
+    link and slider as a tip mass: the modes a step must follow to be accurate."""
+    from .overhang import frequencies
+    from .tip import reference_mass
+
+    return frequencies(mech, mech.H + mech.r, count, tip_mass=reference_mass(mech))
+
+
+def accuracy_step(mech: Mechanism, count: int = 3) -> float:
+    """The step [s] at which the ``count``-th lowest mode has omega dt = RESOLVED_OMEGA_DT."""
+    return RESOLVED_OMEGA_DT / float(lowest_modes(mech, count)[-1])

@@ -1,6 +1,7 @@
 """Progress of long jobs (a run's steps, a bench's tasks, a sweep's points): a tqdm bar with
-rate and ETA on a terminal; when stderr is a log, plain lines: one as soon as anything is
-done (so a log shows the job under way), then at most every ``every`` seconds, and at the
+rate and ETA on a terminal; when stderr is a log, plain lines: one at the first update
+(with nothing done yet it says so: a solver that reports no steps still shows it is under
+way) and one as soon as anything is done, then at most every ``every`` seconds, and at the
 end."""
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ class Progress:
         self.total, self.what, self.unit, self.every = total, what, unit, every
         now = time.monotonic()
         self.done, self.t0, self.last = 0, now if started is None else started, None
+        self.shown = 0  # how many were done at the last line
         self.bar = None
         if self.stream.isatty():
             from tqdm import tqdm
@@ -35,14 +37,17 @@ class Progress:
             self.bar.update(step)
             return
         now = time.monotonic()
-        due = self.last is None or now - self.last >= self.every or self.done == self.total
-        if self.done > 0 and due:
-            self.last = now
+        due = (self.last is None or now - self.last >= self.every or self.done == self.total
+               or (self.done and not self.shown))  # the first done after a line of none
+        if due:
+            self.last, self.shown = now, self.done
             elapsed = now - self.t0
-            eta = elapsed / self.done * (self.total - self.done)
+            # with nothing done yet (a solver that reports no steps) there is no rate
+            eta = (f"about {elapsed / self.done * (self.total - self.done):.0f} s to go"
+                   if self.done else "none done yet")  # fmt: skip
             last = f"; last {label}" if label else ""
             self.stream.write(f"{self.what}: {self.done}/{self.total} {self.unit}s, "
-                              f"{elapsed:.0f} s, about {eta:.0f} s to go{last}\n")
+                              f"{elapsed:.0f} s, {eta}{last}\n")
             self.stream.flush()
 
     def close(self) -> None:

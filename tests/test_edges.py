@@ -5,6 +5,7 @@ line without a traceback, and that no existing file changed."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import resource
@@ -16,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from qrbench.cases import case_path
+from qrbench.cases import case_path, load_case
 from qrbench.cli import main
 
 RUN = ["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
@@ -512,3 +513,91 @@ def test_galerkin_refuses_modes_its_tables_cannot_resolve(capsys, monkeypatch):
     assert "mode 6 departs from orthonormality" in one_line(capsys)
 
 
+
+
+def test_a_solver_that_reports_no_steps_still_shows_it_is_under_way(plugin_solver, monkeypatch,
+                                                                    capsys):
+    """A long run of a solver that writes no step count into STOP[1] (Exudyn did not) gets
+    a progress line saying none is known yet; the first line of such a run once divided by
+    zero in the waiting thread, which aborted the interpreter while Exudyn's thread ran."""
+    import threading
+
+    import qr_plugin
+
+    from qrbench.core import base
+
+    shown = threading.Event()
+
+    class Log(io.StringIO):
+        def write(self, text):
+            if "steps" in text:
+                shown.set()
+            return super().write(text)
+
+    log = Log()
+    monkeypatch.setattr(base, "PROGRESS_AFTER_S", 0.0)
+    monkeypatch.setattr(sys, "stderr", log)
+    plain = qr_plugin.QuasiStatic.integrate
+
+    def integrate(self, *args):  # the timed run (not the warm-up) waits for its progress
+        if args[3] > 2:
+            assert shown.wait(60), "no progress line in 60 s"
+        return plain(self, *args)
+
+    monkeypatch.setattr(qr_plugin.QuasiStatic, "integrate", integrate)
+    assert main(["run", "--case", "S0", "--solver", plugin_solver, "--grid", "1", "--dt",
+                 "1e-4", "--revolutions", "1"]) == 0  # fmt: skip
+    first = log.getvalue().splitlines()[0]
+    assert first.startswith("run: 0/") and "none done yet" in first, first
+
+
+def test_an_exudyn_run_shows_its_steps_and_stops_on_ctrl_c(tmp_path):
+    """Exudyn's run reports the step it is at (a post-step function) and ends at the next
+    step on Ctrl-C with what it computed, exit 130, instead of running to the end."""
+    pytest.importorskip("exudyn")
+    import signal
+
+    code = ("import sys; import qrbench.core.base as b; b.PROGRESS_AFTER_S = 0.0; "
+            "from qrbench.cli import main; sys.exit(main(sys.argv[1:]))")  # fmt: skip
+    run = subprocess.Popen(
+        [sys.executable, "-c", code, "run", "--case", "L0", "--solver", "exudyn", "--grid",
+         "16", "--dt", "2e-6", "--revolutions", "5", "--out", str(tmp_path / "x.csv"),
+         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    while True:  # the run's own progress lines, until one counts steps done
+        line = run.stderr.readline()
+        assert line, "the run ended without a progress line"
+        done = line.split()[1].split("/")[0] if line.startswith("run:") else "0"
+        if int(done) > 0:
+            break
+    run.send_signal(signal.SIGINT)
+    out, err = run.communicate(timeout=120)
+    assert run.returncode == 130, err
+    result = json.loads(out)
+    assert result["status"] == "interrupted" and 0 < result["steps"] < 174533
+    assert "Traceback" not in err and "FATAL" not in err
+
+
+def test_plan_without_a_step_gives_the_largest_stable_one_and_what_a_step_resolves(capsys):
+    """plan --grid without --dt: an explicit grid's verdict just below its largest stable
+    step; an implicit method's at the step that follows the three lowest modes to 2 %,
+    with each mode's omega dt; and a fem grid of 2000,2000 answers (it once took more than
+    10 minutes). Without --grid, --dt is asked for in one line."""
+    from qrbench.core import planner
+    from qrbench.core.fdm_fixed import FixedGrid
+
+    S0 = load_case("S0")
+    assert main(["plan", "--case", "S0", "--solver", "fdm-fixed", "--grid", "36"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    dt_max = planner.largest_dt(FixedGrid(), S0, (36,))
+    assert f"dt = {dt_max:.4g} s (no --dt: just below the largest stable step)" in out[0]
+    assert out[2].split()[:2] == ["36", "yes"]
+    assert main(["plan", "--case", "S0", "--solver", "fem", "--grid", "14,14"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    mode3 = next(line.split() for line in out if line.split()[:1] == ["3"])
+    assert float(mode3[2]) == pytest.approx(planner.RESOLVED_OMEGA_DT, rel=1e-3)
+    assert "not followed in time" in out[-1]
+    assert main(["plan", "--case", "S0", "--solver", "fem", "--dt", "5e-5", "--grid",
+                 "2000,2000"]) == 0  # fmt: skip
+    assert capsys.readouterr().out.splitlines()[2].split()[:2] == ["2000,2000", "yes"]
+    assert main(["plan", "--case", "S0", "--solver", "fem"]) == 2
+    assert "give --dt" in one_line(capsys)

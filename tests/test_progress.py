@@ -15,15 +15,16 @@ class Terminal(io.StringIO):
 def test_a_log_gets_a_first_line_then_periodic_lines_and_a_last_one():
     log = io.StringIO()
     p = Progress(50, "bench out", unit="task", every=3600.0, stream=log)
-    p.update(done=0)  # nothing done yet: no line, and no rate to divide by
-    assert log.getvalue() == ""
+    p.update(done=0)  # nothing done yet: a line saying so, and no rate to divide by
+    assert log.getvalue().startswith("bench out: 0/50 tasks, 0 s, none done yet")
     for i in range(50):
         p.update(f"run {i}")
     p.close()
     lines = log.getvalue().splitlines()
-    assert "\r" not in log.getvalue() and len(lines) == 2  # the first and the last within the hour
-    assert lines[0].startswith("bench out: 1/50 tasks") and "run 0" in lines[0]
-    assert lines[1].startswith("bench out: 50/50 tasks") and "run 49" in lines[1]
+    # the first, the first done and the last within the hour
+    assert "\r" not in log.getvalue() and len(lines) == 3
+    assert lines[1].startswith("bench out: 1/50 tasks") and "run 0" in lines[1]
+    assert lines[2].startswith("bench out: 50/50 tasks") and "run 49" in lines[2]
 
 
 def test_time_counts_from_the_start_of_the_job():

@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from ..core.base import Raw, Solver, SolverError, Verdict
+from ..core.base import STOP, Raw, Solver, SolverError, Verdict
 from ..core.kinematics import kinematics
 from ..core.mechanism import Mechanism
 
@@ -115,12 +115,23 @@ class ExudynANCF(Solver):
         sims.solution.sensors.writePeriod = dt
         sims.show.computationTime = False
         sims.show.statistics = False
+        stopped = []
+
+        def after_step(mbs, t: float) -> bool:
+            # the step reached, for the progress line of a long run; False ends the run
+            # after this step when the user asked to stop (Ctrl-C)
+            STOP[1] = int(t / dt + 0.5)
+            if STOP[0]:
+                stopped.append(t)
+            return not STOP[0]
+
+        mbs.SetPostStepUserFunction(after_step)
         out_tip = np.full(sample_steps.size, np.nan)
         try:
             ok = exu.SolveDynamic(mbs, sims) is not False  # False: DYNAMIC SOLVER FAILED
         except Exception as exc:  # noqa: BLE001 - exudyn raises its own kinds
             raise SolverError(f"exudyn: the dynamic solver failed ({exc})") from None
-        if not ok:  # its Newton iterations gave up: a failure of the tool, not a divergence
+        if not ok and not stopped:  # Newton gave up: a failure of the tool, not a divergence
             raise SolverError("exudyn: the dynamic solver failed (DYNAMIC SOLVER FAILED)")
         data = mbs.GetSensorStoredData(sensor)
         t, x, y = data[:, 0], data[:, 1], data[:, 2]
@@ -132,7 +143,7 @@ class ExudynANCF(Solver):
         done = int(np.floor(t[last] / dt + 1e-6)) if last >= 0 else 0
         reached = sample_steps <= done
         out_tip[reached] = np.interp(sample_steps[reached] * dt, t[: last + 1], v[: last + 1])
-        diverged = done < n_steps
+        diverged = done < n_steps and not stopped
         empty = np.zeros((0, 1))
         return Raw(out_tip, empty, empty, min(done, n_steps), diverged)
 
