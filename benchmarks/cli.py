@@ -480,6 +480,8 @@ def _run(args, report) -> int:
         "length_unit": mech.length_unit,
         "cpu_s": sol.cpu_s,
         "compile_s": sol.compile_s,
+        "snapshots": 0 if sol.t_snap is None else int(sol.t_snap.size),
+        "snapshot_s": sol.snapshot_s,
         "predicted_stable": verdict.stable,
         "beyond_model_range": sol.beyond_model_range,
     }
@@ -492,6 +494,10 @@ def _run(args, report) -> int:
             f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
             f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu", file=report
         )
+        if summary["snapshots"]:
+            print(f"{summary['snapshots']} whole-rod snapshots: recorded in the time loop, "
+                  f"their profiles made in {sol.snapshot_s * 1e3:.1f} ms cpu after it (not "
+                  "in the solve time)", file=report)  # fmt: skip
     if sol.beyond_model_range:
         why = ("the scheme is predicted stable, so the growth is the rod's own response (a "
                "resonance?), not the scheme's" if verdict.stable and sol.status == "diverged"

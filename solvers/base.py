@@ -12,6 +12,7 @@ this repository adds one by declaring an entry point.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import os
@@ -88,6 +89,8 @@ class Solution:
     compile_s: float
     units: str
     setup_s: float = 0.0  # one-off work before the time loop (e.g. modal tables), untimed
+    # CPU time [s] of making the snapshots' rod profiles after the solve (not in cpu_s)
+    snapshot_s: float = 0.0
     max_abs_v_tip: float = math.nan  # over every step taken, not only the samples
     t_snap: np.ndarray | None = None
     x_snap: np.ndarray | None = None
@@ -111,6 +114,9 @@ class Raw:
     steps_done: int
     diverged: bool
     peak: float = math.nan  # max |v(L)| over every step taken (nan: the samples' is used)
+    # the solver's own state at each snapshot step (e.g. modal coordinates), when it makes
+    # the whole-rod profiles from it in ``profiles``, after the timed solve
+    snap_state: np.ndarray | None = None
 
 
 class Solver(ABC):
@@ -247,6 +253,14 @@ class Solver(ABC):
         step indices ``sample_steps`` and whole-rod snapshots at ``snap_steps``; stop as
         diverged at the first non-finite value or |v| > v_bound."""
 
+    def profiles(self, mech: Mechanism, grid: Grid, dt: float, snap_steps: np.ndarray,
+                 raw: Raw) -> tuple[np.ndarray | None, np.ndarray | None]:  # fmt: skip
+        """The whole-rod profiles x, v (snapshots x points) at ``snap_steps``, from what
+        ``integrate`` recorded; run after the timed solve (its CPU time is the solution's
+        ``snapshot_s``), so the solve time is the time loop's whatever the output asks for.
+        Default: the profiles ``integrate`` returned."""
+        return raw.x_snap, raw.v_snap
+
     def setup(self, mech: Mechanism, grid: Grid) -> None:
         """One-off preparation for (mechanism, grid) before the timed loop, such as modal
         tables; cached by the solver as it sees fit. Default: nothing."""
@@ -335,8 +349,14 @@ class Solver(ABC):
         raw, interrupted = (_interruptibly(self.integrate, args, n_steps) if interruptible
                             else (self.integrate(*args), False))  # fmt: skip
         cpu_s = time.process_time() - c0
+        p0 = time.process_time()
+        if snap_steps.size:
+            x_snap, v_snap = self.profiles(mech, grid, dt, snap_steps, raw)
+            raw = dataclasses.replace(raw, x_snap=x_snap, v_snap=v_snap)
+        snapshot_s = time.process_time() - p0
         sol = self._solution(mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s,
                              v_bound)
+        sol.snapshot_s = snapshot_s
         if interrupted and not raw.diverged and raw.steps_done < n_steps:
             sol.status = "interrupted"
         sol.setup_s = setup_s
@@ -362,7 +382,7 @@ class Solver(ABC):
             v_tip[first:] = np.nan
             if not diverged or sample_steps[first] < steps:
                 steps, diverged = int(sample_steps[first]), True
-        return Raw(v_tip, raw.x_snap, raw.v_snap, steps, diverged, raw.peak)
+        return dataclasses.replace(raw, v_tip=v_tip, steps_done=steps, diverged=diverged)
 
     def _solution(self, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s,
                   v_bound: float):

@@ -215,3 +215,28 @@ def test_run_plot_and_animation(tmp_path, capsys):
     assert main(["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
                  "--animate", str(tmp_path / "x.mp4")]) == 2  # fmt: skip
     assert "expected a .gif file" in capsys.readouterr().err
+
+
+def test_the_solve_time_leaves_out_making_the_snapshot_profiles(S0, monkeypatch):
+    """Galerkin's profiles need the modes at each snapshot's x1 (a root search each): made
+    after the timed solve, their CPU time is ``snapshot_s``, not part of ``cpu_s`` (with
+    --animate they once made a 3 ms solve read 1.7 s). A clock that jumps 1 s at each
+    modal evaluation shows where they fall."""
+    from qrbench.core import galerkin
+
+    jump = [0.0]
+    clock = base.time.process_time
+    monkeypatch.setattr(base.time, "process_time", lambda: clock() + jump[0])
+    modes = galerkin.modes
+
+    def timed_modes(*args, **kw):
+        jump[0] += 1.0
+        return modes(*args, **kw)
+
+    solver = galerkin.ModalGalerkin()
+    solver.solve(S0, "3", 1e-4, 0.01, snapshots=2)  # warm: compiled and tables made
+    monkeypatch.setattr(galerkin, "modes", timed_modes)
+    sol = solver.solve(S0, "3", 1e-4, 0.05, snapshots=20)
+    n = sol.t_snap.size  # about 20: 21 here
+    assert 16 <= n <= 25 and np.isfinite(sol.v_snap).all()
+    assert sol.cpu_s < 1.0 and n <= sol.snapshot_s < n + 1.0
