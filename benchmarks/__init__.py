@@ -1,6 +1,7 @@
 """qrbench: the flexible quick-return mechanism, four numerical methods and a fair benchmark.
 
-The Python API (``qrbench.api``): ``load_case``, ``solvers``, ``run`` and its ``Result``;
+The Python API (``qrbench.api``): ``load_case``, ``solvers``, ``plan``, ``run`` and its
+``Result``, ``bench``;
 the solver interface for plug-ins: ``Solver``, ``Verdict``, ``Raw``; the model:
 ``Mechanism``. The library itself is ``qrbench.core``; the harness, the CLI and the report
 sit on top (``qrbench.harness``, ``qrbench.cli``, ``qrbench.reports``). The model and every
@@ -11,7 +12,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 # absolute imports: pytest imports this file as "benchmarks" when it collects the speed
 # suites in benchmarks/suites/, and these must resolve to the installed qrbench all the same
-from qrbench.api import Result, load_case, run, solvers
+from qrbench.api import Result, bench, load_case, plan, run, solvers
 from qrbench.core.base import Raw, Solution, Solver, SolverError, Verdict
 from qrbench.core.mechanism import Mechanism, MechanismError
 
@@ -21,4 +22,4 @@ except PackageNotFoundError:  # a source tree that is not installed
     __version__ = "unknown"
 
 __all__ = ["Mechanism", "MechanismError", "Raw", "Result", "Solution", "Solver", "SolverError",
-           "Verdict", "__version__", "load_case", "run", "solvers"]  # fmt: skip
+           "Verdict", "__version__", "bench", "load_case", "plan", "run", "solvers"]  # fmt: skip

@@ -1,4 +1,5 @@
-"""The Python API: cases, the solver registry, one run and its result.
+"""The Python API: cases, the solver registry, the planner, one run and its result, and
+the benchmark.
 
     import qrbench
     mech = qrbench.load_case("S0", theta_dot=150.0)       # a built-in case, one value changed
@@ -6,6 +7,8 @@
     res.v_tip[-1], res.t[-1] == 5 * mech.period           # samples end at t_end
     frame = res.to_pandas()                                # t, v_tip, x1; metadata in .attrs
     ax = res.plot()                                        # matplotlib Axes
+    qrbench.plan("S0", "fem", grid="6,4")                  # verdict and a step for the grid
+    qrbench.bench("out", cases=["S0"], solvers=["fem"])    # the search's rows, a DataFrame
 
 Times are in s, deflections in the case's length unit (``Result.length_unit``).
 """
@@ -49,9 +52,13 @@ class Result:
     """One run: the tip history and what produced it.
 
     ``t`` [s], ``v_tip`` [length unit] and ``x1`` (joint position) [length unit] are the
-    samples; ``status`` is ``completed`` or ``diverged`` (the samples then end at the last
-    finite one); ``cpu_s`` is the solve's CPU time and ``compile_s`` the one-off
-    compilation (or cache load) before it."""
+    samples; ``status`` is ``completed``, ``diverged`` (the samples then end at the last
+    finite one) or ``interrupted``; ``max_abs_v_tip`` is max |v(L)| over every step taken,
+    not only the samples, and ``beyond_model_range`` says it passed the small-deflection
+    model's range. ``t_snap`` [s], ``x_snap`` and ``v_snap`` (snapshots x points) [length
+    unit] are the whole-rod profiles asked for with ``snapshots``. ``cpu_s`` is the solve's
+    CPU time, ``compile_s`` the one-off compilation (or cache load) before it and
+    ``snapshot_s`` the making of the profiles after it."""
 
     case: str
     solver: str
@@ -95,12 +102,37 @@ class Result:
         return self.solution.t_diverged
 
     @property
+    def max_abs_v_tip(self) -> float:
+        return self.solution.max_abs_v_tip
+
+    @property
+    def beyond_model_range(self) -> bool:
+        return self.solution.beyond_model_range
+
+    @property
+    def t_snap(self) -> np.ndarray | None:
+        return self.solution.t_snap
+
+    @property
+    def x_snap(self) -> np.ndarray | None:
+        return self.solution.x_snap
+
+    @property
+    def v_snap(self) -> np.ndarray | None:
+        return self.solution.v_snap
+
+    @property
+    def snapshot_s(self) -> float:
+        return self.solution.snapshot_s
+
+    @property
     def metadata(self) -> dict:
         return {"case": self.case, "solver": self.solver, "grid": self.grid, "dt": self.dt,
                 "options": dict(self.options), "units": self.units,
                 "length_unit": self.length_unit, "status": self.status, "steps": self.steps,
-                "t_diverged": self.t_diverged, "cpu_s": self.cpu_s,
-                "compile_s": self.compile_s}  # fmt: skip
+                "t_diverged": self.t_diverged, "max_abs_v_tip": self.max_abs_v_tip,
+                "beyond_model_range": self.beyond_model_range, "cpu_s": self.cpu_s,
+                "compile_s": self.compile_s, "snapshot_s": self.snapshot_s}  # fmt: skip
 
     def to_pandas(self):
         """A DataFrame of t, v_tip, x1 with the metadata in ``.attrs``."""
@@ -146,3 +178,42 @@ def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, d
     return Result(case=mech.name or "case", solver=method.name, grid=method.grid_str(spec),
                   dt=dt, options=dict(method.opts), units=mech.units,
                   length_unit=mech.length_unit, solution=sol)  # fmt: skip
+
+
+def plan(case: str | Path | Mechanism, solver: str | Solver, dt: float | None = None,
+         grid: str | tuple | None = None, max_grid: int | None = None, **options):  # fmt: skip
+    """The planner as a DataFrame: every grid up to ``max_grid`` per integer at step dt [s],
+    or one ``grid``, its criterion numbers, verdict (``stable``, ``violated``) and largest
+    stable step ``dt_max`` [s] (inf: no limit). With ``grid`` and no dt, the step is the
+    planner's default (``planner.default_step``: the largest stable one, or the one that
+    follows the three lowest modes to 2 %), in the ``dt`` column as for every row."""
+    import pandas as pd
+
+    from .core import planner
+
+    mech = case if isinstance(case, Mechanism) else load_case(case)
+    method = solver if isinstance(solver, Solver) else base.get(solver)(**options)
+    if grid is not None:
+        spec = method.parse_grid(grid)
+        if dt is None:
+            dt = planner.default_step(method, mech, spec)[0]
+        rows = [planner.row(method, mech, spec, dt)]
+    elif dt is None:
+        raise SolverError("plan: give dt to list the grids, or grid for one grid's step")
+    else:
+        rows = planner.plan(method, mech, dt, max_grid)
+    return pd.DataFrame([{"dt": dt, **r} for r in rows])
+
+
+def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | None = None,
+          quick: bool = False, targets: tuple[float, ...] | None = None,
+          max_run_s: float | None = None, workers: int | None = None):  # fmt: skip
+    """``qrbench bench`` from Python: the search over each selected case (names or case
+    files) and solver, into the folder ``out`` (rows already there with the same identity
+    are reused); returns the results table, one row per run (``cpu_s_min``, ``err_claim``,
+    ``status``, ...). ``targets`` (relative errors) and ``max_run_s`` override the search
+    settings of the matrix."""
+    from .harness import run_bench
+
+    return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
+                     targets=targets, max_run_s=max_run_s)["frame"]  # fmt: skip

@@ -349,13 +349,8 @@ def cmd_plan(args) -> int:
         if args.grid:
             grid = solver.parse_grid(args.grid)
             if dt is None:
-                # dt_max bounds the stable steps from above (mu < 0.5): just below it
-                dt_max = planner.largest_dt(solver, mech, grid)
-                dt = planner.accuracy_step(mech)
-                chosen = " (no --dt: the step that follows the three lowest modes to 2 %)"
-                if 0 < dt_max <= dt:
-                    dt = dt_max * (1 - 1e-9)
-                    chosen = " (no --dt: just below the largest stable step)"
+                dt, why = planner.default_step(solver, mech, grid)
+                chosen = f" (no --dt: {why})"
             rows = [planner.row(solver, mech, grid, dt)]
         else:
             rows = planner.plan(solver, mech, dt, args.max_grid)

@@ -106,7 +106,17 @@ class Solution:
 
 @dataclass
 class Raw:
-    """What ``integrate`` hands back: samples at the requested steps, and where it stopped."""
+    """What ``integrate`` hands back: samples at the requested steps, and where it stopped.
+
+    Fields:
+        v_tip: v(L) [length unit] at each requested sample step (NaN where not reached)
+        x_snap, v_snap: whole-rod profiles (snapshots x points) over physical x, or None
+            when ``snap_state`` carries them for ``Solver.profiles``
+        steps_done: the steps taken (n_steps unless it stopped early)
+        diverged: stopped by the divergence rule (a non-finite value or |v| > v_bound)
+        peak: max |v(L)| over every step taken (NaN: taken from the samples)
+        snap_state: the solver's own state at each snapshot step (e.g. modal coordinates)
+    """
 
     v_tip: np.ndarray
     x_snap: np.ndarray | None
@@ -120,7 +130,27 @@ class Raw:
 
 
 class Solver(ABC):
-    """Base of all methods. Subclasses set the class data and implement the hooks."""
+    """Base of all methods. Subclasses set the class data and implement the hooks.
+
+    Required class data:
+        name: the registry name, e.g. "fem" (the entry point's name must match)
+        grid_fields: names of the grid-spec integers, e.g. ("N_1", "N_2")
+        grid_help: what a grid spec is, for messages, e.g. "'n1,n2' (elements per region)"
+        min_grid: the smallest grid, one integer per field
+
+    Optional class data (defaults in brackets):
+        max_grid_default: the planner's bound per grid integer [40]
+        max_grid, max_grid_reason: the largest grid resolved, and why [None: no limit]
+        options: option name -> default; a value's type is enforced [{}]
+        search_options: option name -> values the frontier search tries [{}]
+        search_max: the largest grid integer the search's ladder reaches [max_grid_default]
+        depends_on: distributions whose version is part of the solver's identity [()]
+        models_damping: the Mechanism damping fields (eta, c) the method models [()]
+
+    Hooks: ``stability`` and ``integrate`` (required); ``setup``, ``profiles``,
+    ``search_grids``, ``size`` and ``divergence_bound`` (defaults given). ``integrate``
+    returns a ``Raw``; ``solve`` is the shared driver every method runs through.
+    """
 
     name: ClassVar[str]
     grid_fields: ClassVar[tuple[str, ...]]  # names of the grid-spec integers, in order

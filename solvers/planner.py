@@ -65,3 +65,13 @@ def lowest_modes(mech: Mechanism, count: int = 3) -> np.ndarray:
 def accuracy_step(mech: Mechanism, count: int = 3) -> float:
     """The step [s] at which the ``count``-th lowest mode has omega dt = RESOLVED_OMEGA_DT."""
     return RESOLVED_OMEGA_DT / float(lowest_modes(mech, count)[-1])
+
+
+def default_step(solver: Solver, mech: Mechanism, grid: Grid) -> tuple[float, str]:
+    """A step [s] for ``grid`` when none is given, and why: the one that follows the three
+    lowest modes to about 2 % (``accuracy_step``), or just below the largest stable step
+    where that is smaller (dt_max bounds the stable steps from above, as mu < 0.5 does)."""
+    dt_max, dt = largest_dt(solver, mech, grid), accuracy_step(mech)
+    if 0 < dt_max <= dt:
+        return dt_max * (1 - 1e-9), "just below the largest stable step"
+    return dt, "the step that follows the three lowest modes to 2 %"

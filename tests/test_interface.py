@@ -240,3 +240,31 @@ def test_the_solve_time_leaves_out_making_the_snapshot_profiles(S0, monkeypatch)
     n = sol.t_snap.size  # about 20: 21 here
     assert 16 <= n <= 25 and np.isfinite(sol.v_snap).all()
     assert sol.cpu_s < 1.0 and n <= sol.snapshot_s < n + 1.0
+
+
+def test_the_python_api_gives_plan_snapshots_peak_and_a_readable_solver_help(S0):
+    """qrbench.plan answers as `qrbench plan` does; a Result carries the snapshots, the peak
+    over every step and the snapshot cost; help(qrbench.Solver) names the class data a
+    plug-in must set and Raw's fields (it showed truncated annotations)."""
+    import pydoc
+
+    import qrbench
+    from qrbench.core import planner
+    from qrbench.core.fdm_fixed import FixedGrid
+
+    one = qrbench.plan("S0", "fdm-fixed", grid="36")
+    assert one["stable"].tolist() == [True]
+    assert one["dt"][0] == pytest.approx(planner.largest_dt(FixedGrid(), S0, (36,)), rel=1e-8)
+    listed = qrbench.plan(S0, "fdm-fixed", dt=5e-6, max_grid=40)
+    assert listed["grid"].tolist() == [str(n) for n in range(5, 41)]
+    assert listed[listed["grid"] == "40"]["stable"].tolist() == [False]
+    with pytest.raises(qrbench.SolverError, match="give dt"):
+        qrbench.plan(S0, "fem")
+    res = qrbench.run(S0, "fem", "4,4", 1e-4, revolutions=1, snapshots=5)
+    assert res.v_snap.shape == res.x_snap.shape and res.t_snap.size == res.v_snap.shape[0]
+    assert res.max_abs_v_tip >= np.abs(res.v_tip).max() and not res.beyond_model_range
+    assert {"max_abs_v_tip", "snapshot_s", "beyond_model_range"} <= set(res.metadata)
+    text = pydoc.render_doc(qrbench.Solver, renderer=pydoc.plaintext)
+    for needed in ("Required class data", "grid_fields", "min_grid", "models_damping"):
+        assert needed in text
+    assert "steps_done" in pydoc.render_doc(qrbench.Raw, renderer=pydoc.plaintext)
