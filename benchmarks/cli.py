@@ -552,11 +552,38 @@ def cmd_sweep(args) -> int:
 
     out = Path(args.out)
     _check_outputs(args.out)
-    load_case(args.case)
+    mech = load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
     print(f"{_points_done(frame, args.param)} in {out}")
+    peak = _peak(frame, args.param, mech.length_unit)
+    if peak:
+        print(peak)
     return 0
+
+
+def _peak(frame, params: list[str], unit: str) -> str:
+    """The largest last-revolution tip amplitude among the study's completed points, and
+    where it is (what a sweep is run to find); at the edge of a swept range, it says the
+    peak may lie beyond."""
+    from .sweep import grid_points, point_key
+
+    points = grid_points(params)
+    asked = {point_key(p) for p in points}
+    if frame.empty:
+        return ""
+    done = frame[frame["key"].isin(asked) & (frame["status"] == "completed")]
+    if done.empty:
+        return ""
+    top = done.loc[done["max_abs_v_tip_last_rev"].idxmax()]
+    names = sorted(points[0])
+    at = ", ".join(f"{n} = {top[n]:.6g}" for n in names)
+    edges = [n for n in names if len({p[n] for p in points}) > 2
+             and top[n] in (min(p[n] for p in points), max(p[n] for p in points))]  # fmt: skip
+    beyond = (f"; at the edge of the swept {', '.join(edges)}: the peak may lie beyond"
+              if edges else "")  # fmt: skip
+    return (f"peak: max |v_tip| over the last revolution {top['max_abs_v_tip_last_rev']:.4g} "
+            f"{unit} at {at} (of {len(done)} completed points){beyond}")
 
 
 def _points_done(frame, params: list[str]) -> str:

@@ -117,10 +117,21 @@ def _difference(done: pd.DataFrame, study: dict) -> str | None:
     for name in study:
         if name not in done.columns:
             return f"{name}: not recorded in the file"
-        held = sorted({str(v) for v in done[name]})
-        if held != [str(study[name])]:
-            return f"{name}: {', '.join(held)} in the file, {study[name]} now"
+        held = set(done[name])
+        if len(held) != 1 or not _same(held.pop(), study[name]):
+            shown = ", ".join(sorted({str(v) for v in done[name]}))
+            return f"{name}: {shown} in the file, {study[name]} now"
     return None
+
+
+def _same(held, now) -> bool:
+    """A stored study value equal to this study's: numbers by value (a CSV gives back 2.0
+    written with %.17g as the integer 2, and a rerun of the same sweep was refused as
+    another study), everything else by its text."""
+    numbers = (int, float, np.integer, np.floating)
+    if isinstance(held, numbers) and isinstance(now, numbers):
+        return not isinstance(held, bool | np.bool_) and float(held) == float(now)
+    return str(held) == str(now)
 
 
 def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,

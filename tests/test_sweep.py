@@ -382,3 +382,23 @@ def test_killed_floquet_study_resumes_every_point_once(tmp_path):
                                        pd.read_csv)  # fmt: skip
     kept = frame.set_index("key").loc[first["key"], "spectral_radius"].to_numpy()
     assert (kept == first["spectral_radius"].to_numpy()).all()
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_the_same_study_resumes_from_either_table_and_names_its_peak(tmp_path, capsys, suffix):
+    """A rerun of the same sweep reuses its rows: a CSV gives back revolutions 2.0 as the
+    integer 2, and the rerun was refused as another study. The summary names the peak and
+    says when it lies at the edge of the swept range."""
+    from qrbench.cli import main
+
+    out = tmp_path / f"s{suffix}"
+    args = [*_set(SMALL, "--revolutions", "2"), "--out", str(out)]
+    assert main(["sweep", *args]) == 0
+    first = capsys.readouterr().out
+    assert "peak: max |v_tip| over the last revolution" in first
+    frame = sweep.read_rows(out)
+    top = frame.loc[frame["max_abs_v_tip_last_rev"].idxmax()]
+    assert f"at theta_dot = {top['theta_dot']:.6g}" in first
+    before = out.read_bytes()
+    assert main(["sweep", *args]) == 0
+    assert "3 of 3 points" in capsys.readouterr().out and out.read_bytes() == before
