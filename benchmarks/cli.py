@@ -506,8 +506,8 @@ def _run(args, report) -> int:
 
 def cmd_bench(args) -> int:
     from .harness import run_bench
-    from .reports.build import build
-    from .store import BusyError
+    from .reports.build import build, conclusions, time_to_accuracy
+    from .store import BusyError, load_search
 
     out = Path(args.out)
     try:
@@ -519,6 +519,11 @@ def cmd_bench(args) -> int:
     out = done["out"]  # the folder as resolved at the start
     print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
           f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {build(out)}")
+    table = time_to_accuracy(done["frame"], load_search(out))
+    if not table.empty:
+        print(f"the cheapest run found for each case and target in {out} (CPU time, min of "
+              "repeats):")
+        print(conclusions(table, markdown=False), end="")
     return 0
 
 

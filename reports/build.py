@@ -423,8 +423,9 @@ def _markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def conclusions(table: pd.DataFrame) -> str:
-    """The README's findings, as sentences generated from the time-to-accuracy table."""
+def conclusions(table: pd.DataFrame, markdown: bool = True) -> str:
+    """The findings, as sentences generated from the time-to-accuracy table: a Markdown
+    list (the README, the report) or plain lines (the end of ``qrbench bench``)."""
     out = []
     for (case, target), g in table.groupby(["case", "target"], sort=True):
         ok = g.dropna(subset=["cpu_s_min"]).sort_values("cpu_s_min")
@@ -444,7 +445,8 @@ def conclusions(table: pd.DataFrame) -> str:
                    f"dt = {first['dt']:.3g} s, {first.cpu_s_min * 1e3:.3g} ms{valley}); "
                    f"{rest or 'no other solver reached it'}"
                    + "".join(f"; {x}" for x in left) + ".")
-    return "\n".join(out) + "\n"
+    text = "\n".join(out) + "\n"
+    return text if markdown else text.replace("**", "").replace("* ", "  ")
 
 
 def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",

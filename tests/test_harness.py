@@ -73,6 +73,15 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     assert (rows["ref_err"] == refs["mine"]["err"]).all()
     page = (out / "index.html").read_text()
     assert "quasi-static" in page and "mine" in page
+    # the bench ends with what it found: per target, the cheapest solver of the table
+    from qrbench.reports.build import time_to_accuracy
+    from qrbench.store import load_search
+
+    table = time_to_accuracy(rows, load_search(out)).dropna(subset=["cpu_s_min"])
+    summary = first.stdout.split("the cheapest run found for each case and target", 1)[1]
+    for target, g in table.groupby("target"):
+        best = g.sort_values("cpu_s_min").iloc[0]["solver"]
+        assert f"mine, {target:.2%}: cheapest {best} (" in summary, summary
     for section in SECTIONS:
         assert f'id="{section}"' in page, section
     assert not re.search(r'(src|href)\s*=\s*["\']?(https?:|//)', page)
