@@ -90,46 +90,95 @@ def mechanism_frames(mech: Mechanism, sol: Solution, magnify: float | None = Non
 
 def animate(mech: Mechanism, sol: Solution, path: str | Path, title: str,
             magnify: float | None = None, fps: int = 20) -> Path:  # fmt: skip
-    """A GIF of the mechanism moving over the run's snapshots (Pillow writer)."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    """A GIF of the mechanism moving over the run's snapshots. The fixed parts are drawn
+    once and each frame draws only the moving ones on a copy of them (a whole redraw per
+    frame, twice as matplotlib's writer does it, took 0.4 s a frame). A crank too small
+    to see at the rod's scale (r under 5 % of L) gets an inset around A at its own scale."""
+    from PIL import Image
 
     plt = pyplot()
     frames, factor = mechanism_frames(mech, sol, magnify)
+    fig, views, moving, clock = stage(mech, frames, f"{title}: deflection magnified x{factor:.3g}")
+    ax = views[0]
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+
+    def image(f) -> Image.Image:
+        fig.canvas.restore_region(background)
+        pose(mech, f, moving, clock)
+        for view, artists in zip(views, moving, strict=True):
+            for artist in artists:
+                view.draw_artist(artist)
+        ax.draw_artist(clock)
+        rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+        # a GIF frame is a palette image; FASTOCTREE is ten times quicker than median cut
+        return Image.fromarray(rgb).quantize(colors=64, method=Image.Quantize.FASTOCTREE)
+
+    first, rest = image(frames[0]), (image(f) for f in frames[1:])
+
+    def write(tmp: Path) -> None:
+        first.save(tmp, format="GIF", save_all=True, append_images=rest,
+                   duration=round(1000 / fps), loop=0)  # fmt: skip
+
+    out = atomic_write(path, write)
+    plt.close(fig)
+    return out
+
+
+def stage(mech: Mechanism, frames: list[dict], title: str):
+    """The animation's figure: the fixed parts (pins O and A, the guide, axes) and, per
+    view, the moving artists (crank, rod, pin, link, slider), with the clock. A crank too
+    small to see at the rod's scale (r under 5 % of L) gets a second view, an inset around
+    A at its own scale. Returns (figure, views, moving artists per view, clock)."""
+    plt = pyplot()
     unit = mech.length_unit
     reach = max(f["slider"][0] for f in frames)
     high = max(np.abs(f["rod"][:, 1]).max() for f in frames)
     high = max(high, mech.r, 0.05 * mech.L) * 1.6
-    left, right = -0.05 * mech.L, reach + 0.1 * mech.L
     fig, ax = plt.subplots(figsize=(9, 4.2))
-    ax.set_xlim(left, right)
+    ax.set_xlim(-0.05 * mech.L, reach + 0.1 * mech.L)
     ax.set_ylim(-high, high)
     ax.set_xlabel(f"x [{unit}]")
     ax.set_ylabel(f"y [{unit}] (stretched)")
-    ax.set_title(f"{title}: deflection magnified x{factor:.3g}")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.plot([0.0], [0.0], "ks", ms=6)  # the pin O
-    ax.plot([mech.H], [0.0], "k^", ms=7)  # the crank pivot A
-    ax.axhline(0.0, color="0.6", lw=0.6, ls="--")  # the slider's guide
-    (crank,) = ax.plot([], [], "C3-", lw=2.5, label="crank AJ")
-    (rod,) = ax.plot([], [], "C0-", lw=2, label="rod OB")
-    (pin,) = ax.plot([], [], "o", color="C3", ms=6, label="pin J")
-    (link,) = ax.plot([], [], "C2-", lw=2, label="link BC")
-    (slider,) = ax.plot([], [], "s", color="C2", ms=10, label="slider C")
-    clock = ax.text(0.02, 0.92, "", transform=ax.transAxes)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), fontsize=8, ncol=5, frameon=False)
+    views = [ax]
+    if mech.r < 0.05 * mech.L:
+        zoom = ax.inset_axes((0.03, 0.03, 0.2, 0.36))  # below the rod near O, barely deflected
+        zoom.set_xlim(mech.H - 3 * mech.r, mech.H + 3 * mech.r)
+        zoom.set_ylim(-3 * mech.r, 3 * mech.r)
+        zoom.set_aspect("equal", adjustable="box")
+        zoom.set_xticks([])
+        zoom.set_yticks([])
+        zoom.set_title(f"crank, r = {mech.r:.3g} {unit}", fontsize=7)
+        circle = np.linspace(0.0, 2 * math.pi, 100)
+        zoom.plot(mech.H + mech.r * np.cos(circle), mech.r * np.sin(circle), color="0.7", lw=0.6)
+        views.append(zoom)
+    moving = []
+    for view in views:
+        view.plot([0.0], [0.0], "ks", ms=6)  # the pin O
+        view.plot([mech.H], [0.0], "k^", ms=7)  # the crank pivot A
+        view.axhline(0.0, color="0.6", lw=0.6, ls="--")  # the slider's guide
+        moving.append([view.plot([], [], style, lw=lw, ms=ms, color=color, label=label,
+                                 animated=True)[0]
+                       for style, lw, ms, color, label in (
+                           ("-", 2.5, 0, "C3", "crank AJ"), ("-", 2, 0, "C0", "rod OB"),
+                           ("o", 0, 6, "C3", "pin J"), ("-", 2, 0, "C2", "link BC"),
+                           ("s", 0, 10, "C2", "slider C"))])  # fmt: skip
+    clock = ax.text(0.02, 0.92, "", transform=ax.transAxes, animated=True)
+    ax.legend(handles=moving[0], loc="upper center", bbox_to_anchor=(0.5, -0.18), fontsize=8,
+              ncol=5, frameon=False)  # fmt: skip
     fig.subplots_adjust(bottom=0.28)
+    return fig, views, moving, clock
 
-    def draw(i):
-        f = frames[i]
-        crank.set_data([mech.H, f["pin"][0]], [0.0, f["pin"][1]])
-        rod.set_data(f["rod"][:, 0], f["rod"][:, 1])
-        pin.set_data([f["pin"][0]], [f["pin"][1]])
-        link.set_data([f["tip"][0], f["slider"][0]], [f["tip"][1], f["slider"][1]])
-        slider.set_data([f["slider"][0]], [f["slider"][1]])
-        clock.set_text(f"t = {f['t']:.4f} s")
-        return crank, rod, pin, link, slider, clock
 
-    anim = FuncAnimation(fig, draw, frames=len(frames), blit=True)
-    out = atomic_write(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
-    plt.close(fig)
-    return out
+def pose(mech: Mechanism, frame: dict, moving: list, clock) -> None:
+    """Every view's moving artists (from ``stage``) and the clock at one frame."""
+    for crank, rod, pin, link, slider in moving:
+        crank.set_data([mech.H, frame["pin"][0]], [0.0, frame["pin"][1]])
+        rod.set_data(frame["rod"][:, 0], frame["rod"][:, 1])
+        pin.set_data([frame["pin"][0]], [frame["pin"][1]])
+        link.set_data([frame["tip"][0], frame["slider"][0]],
+                      [frame["tip"][1], frame["slider"][1]])  # fmt: skip
+        slider.set_data([frame["slider"][0]], [frame["slider"][1]])
+    clock.set_text(f"t = {frame['t']:.4f} s")
