@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import BUILTIN, DESCRIPTIONS, load_case
+from .cases import BUILTIN, DESCRIPTIONS, case_path, load_case
 from .core import base, planner
 from .core.base import SolverError
 from .core.mechanism import Mechanism, MechanismError
@@ -26,6 +26,10 @@ from .io import DamagedFile, atomic_write, atomic_write_table, check_writable, i
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+# the folder of bench, scan and report when no --out is given: relative, so under the
+# current folder (the repository's reports/out when run from its top, as make does)
+DEFAULT_OUT = "reports/out"
+WHERE = "a relative path is under the current folder"
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a run stopped by Ctrl-C
 
 
@@ -132,7 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"qrbench {__version__}")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
-    sub.add_parser("cases", help="list the built-in cases")
+    cases = sub.add_parser("cases", help="list the built-in cases, or copy one to edit")
+    cases.add_argument("--copy", nargs=2, metavar=("NAME", "FILE.toml"),
+                       help="write built-in case NAME to a new FILE.toml, a case file of your "
+                       "own to edit (an existing file is never replaced)")  # fmt: skip
     sub.add_parser("solvers", help="list the registered solvers")
 
     def common(p, dt_help=None):
@@ -181,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "longer than the work limit (steps x unknowns)")  # fmt: skip
     bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "
                            "the report")  # fmt: skip
-    bench.add_argument("--out", default="reports/out", help="output folder")
+    bench.add_argument("--out", default=DEFAULT_OUT, help=f"output folder, {WHERE}")
     bench.add_argument("--quick", action="store_true", help="the reduced matrix and search")
     bench.add_argument("--case", action="append", metavar="NAME|FILE.toml",
                        help="take part: a built-in case or a case file (repeatable; "
@@ -211,8 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
                       "list into FILE")
     scan.add_argument("--target", type=_positive_float, default=1e-3,
                       help="relative maximum error to reach")
-    scan.add_argument("--out", default="reports/out", help="output folder (rows are shared "
-                      "with qrbench bench)")  # fmt: skip
+    scan.add_argument("--out", default=DEFAULT_OUT, help="output folder, its rows shared with "
+                      f"qrbench bench; {WHERE}")  # fmt: skip
     scan.add_argument("--max-run-s", type=_positive_float, default=2.0,
                       help="CPU budget of one run [s]")
 
@@ -220,8 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "benches")  # fmt: skip
     comp.add_argument("old", help="output folder, results file, or commit in --history")
     comp.add_argument("new", help="output folder, results file, or commit in --history")
-    comp.add_argument("--history", default="reports/out/history.parquet",
-                      help="history table for commits")
+    comp.add_argument("--history", default=f"{DEFAULT_OUT}/history.parquet",
+                      help="history table for commits (the bench's "
+                      f"history.parquet; {WHERE})")  # fmt: skip
     comp.add_argument("--factor", type=_positive_float, default=1.1,
                       help="a ratio beyond this (or its inverse) is marked")
     comp.add_argument("--only-changed", action="store_true", help="list marked runs only")
@@ -257,7 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
     flo.add_argument("--chart", help="stability chart FILE.png")
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
-    report.add_argument("--out", default="reports/out", help="folder with results.csv")
+    report.add_argument("--out", default=DEFAULT_OUT,
+                        help=f"folder with results.csv; {WHERE}")
     report.add_argument("--export", help="also write the README's figures, tables and "
                         "conclusions into this folder")  # fmt: skip
     report.add_argument("--readme", help="with --export: replace the README's generated "
@@ -304,6 +313,8 @@ def _setup(args):
 
 
 def cmd_cases(args) -> int:
+    if args.copy:
+        return _copy_case(*args.copy)
     print(f"{'case':5} {'units':9} {'L':>8} {'H':>8} {'r':>8} {'EI':>11} {'rhoA':>10} "
           f"{'m_BC':>6} {'m_C':>5} {'theta_dot':>9}  description")  # fmt: skip
     for name in BUILTIN:
@@ -312,6 +323,23 @@ def cmd_cases(args) -> int:
             f"{name:5} {m.units:9} {m.L:8.5g} {m.H:8.5g} {m.r:8.5g} {m.EI:11.5g} "
             f"{m.rhoA:10.5g} {m.m_BC:6.4g} {m.m_C:5.3g} {m.theta_dot:9.4g}  {DESCRIPTIONS[name]}"
         )
+    return 0
+
+
+def _copy_case(name: str, target: str) -> int:
+    if name not in BUILTIN:
+        raise UsageError(f"--copy: {name!r} is no built-in case ({', '.join(BUILTIN)})")
+    if not target.endswith(".toml"):
+        raise UsageError(f"--copy: {target}: a case file ends in .toml")
+    text = case_path(name).read_text()
+    try:
+        with open(target, "x") as f:  # exclusive: a user's file is never replaced
+            f.write(text)
+    except FileExistsError:
+        raise UsageError(f"--copy: {target} exists; it is left as it is") from None
+    except OSError as exc:
+        raise UsageError(f"--copy: {target}: {exc.strerror}") from None
+    print(f"{target}: a copy of {name} to edit (qrbench run --case {target} ...)")
     return 0
 
 
@@ -536,6 +564,7 @@ def cmd_scan(args) -> int:
             text = dense_scan(Path(args.out), case, solver, args.target, args.max_run_s)["text"]
             print(text, flush=True)
             lines += text.splitlines()
+    print(f"rows in {Path(args.out).resolve()}")
     if args.export:
         md = "".join(f"* {line}\n" for line in lines)
         atomic_write(args.export, lambda tmp: tmp.write_text(md))

@@ -212,6 +212,9 @@ def test_run_plot_and_animation(tmp_path, capsys):
         assert im.format == "PNG" and im.size[0] >= 800 and im.size[1] >= 800
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames == 24 and im.size[0] >= 600
+        first = np.asarray(im.convert("RGB"))
+        im.seek(12)
+        assert (np.asarray(im.convert("RGB")) != first).any(1).any(1).sum() > 20  # it moves
     assert main(["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
                  "--animate", str(tmp_path / "x.mp4")]) == 2  # fmt: skip
     assert "expected a .gif file" in capsys.readouterr().err
@@ -268,3 +271,23 @@ def test_the_python_api_gives_plan_snapshots_peak_and_a_readable_solver_help(S0)
     for needed in ("Required class data", "grid_fields", "min_grid", "models_damping"):
         assert needed in text
     assert "steps_done" in pydoc.render_doc(qrbench.Raw, renderer=pydoc.plaintext)
+
+
+@pytest.mark.parametrize("case", ["S0", "S1", "L0"])
+def test_the_crank_is_seen_in_the_animation_whatever_its_size(case):
+    """The crank drawn at least 15 pixels long in some view of the animation: at the rod's
+    scale S0's and S1's (r = 0.6 % of L) took 3 pixels, hidden under the pin."""
+    from qrbench.cases import load_case
+    from qrbench.pictures import mechanism_frames, pose, stage
+
+    mech = load_case(case)
+    sol = base.get("fem")().solve(mech, "4,3", mech.period / 400, mech.period, snapshots=5)
+    frames, _ = mechanism_frames(mech, sol)
+    fig, views, moving, clock = stage(mech, frames, case)
+    pose(mech, frames[2], moving, clock)
+    fig.canvas.draw()
+    longest = 0.0
+    for view, (crank, *_rest) in zip(views, moving, strict=True):
+        ends = view.transData.transform(np.column_stack(crank.get_data()))
+        longest = max(longest, float(np.hypot(*(ends[1] - ends[0]))))
+    assert longest >= 15.0, longest

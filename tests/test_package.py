@@ -83,3 +83,34 @@ def test_every_cited_document_exists():
     assert (ROOT / "docs/MODEL.md").exists()
     assert not missing, missing
     assert not bare, bare
+
+
+def quick_start_commands() -> list[tuple[list[str], int]]:
+    """The README's quick-start commands after `make test`, continuation lines joined,
+    each with the exit code its comment names (0 unless it says "exit N")."""
+    import shlex
+
+    text = (ROOT / "README.md").read_text()
+    block = text.split("After either, the command-line tool is", 1)[1]
+    block = block.split("```sh\n", 1)[1].split("```", 1)[0].replace("\\\n", " ")
+    found = []
+    for line in block.splitlines():
+        command, _, comment = line.partition("#")
+        code = re.search(r"exit (\d)", comment)
+        found.append((shlex.split(command)[1:], int(code.group(1)) if code else 0))
+    return found
+
+
+def test_the_readme_quick_start_runs_on_a_fresh_clone(tmp_path, monkeypatch, capsys):
+    """Every command of the quick start but the bench (make bench's job) runs as written,
+    in order, in an empty folder: the case file it uses is made by an earlier line."""
+    from qrbench.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    commands = quick_start_commands()
+    assert len(commands) >= 12 and commands[0][0] == ["cases"]
+    for args, code in commands:
+        if args[0] == "bench":
+            continue
+        assert main(args) == code, (args, capsys.readouterr().err)
+    assert (tmp_path / "s1.gif").stat().st_size > 0 and (tmp_path / "l0_fft.csv").exists()
