@@ -7,6 +7,7 @@ STAMP := $(VENV)/.installed
 .PHONY: test bench bench-quick report readme scan bench-check bench-base lint install clean
 
 $(STAMP): pyproject.toml
+	@echo "make: installing the project and its test extras into $(VENV) (minutes the first time)"
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
@@ -25,8 +26,10 @@ $(PEERS): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[test,peers]' || echo "peer tool (exudyn) not installed"
 	touch $(PEERS)
 
+# pytest prints a dot per test and the share done at the end of each line; the slowest
+# ten tests are listed at the end
 test: lint $(PEERS)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=10
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out

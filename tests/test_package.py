@@ -12,6 +12,7 @@ import sysconfig
 from pathlib import Path
 
 import matplotlib
+import pandas as pd
 
 matplotlib.use("Agg")
 
@@ -114,3 +115,39 @@ def test_the_readme_quick_start_runs_on_a_fresh_clone(tmp_path, monkeypatch, cap
             continue
         assert main(args) == code, (args, capsys.readouterr().err)
     assert (tmp_path / "s1.gif").stat().st_size > 0 and (tmp_path / "l0_fft.csv").exists()
+
+
+def readme_block(after: str, kind: str) -> str:
+    """The first ```kind block of the README after the text ``after``."""
+    text = (ROOT / "README.md").read_text().split(after, 1)[1]
+    return text.split(f"```{kind}\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_readme_plugin_is_complete_and_runs(tmp_path, monkeypatch, capsys):
+    """The plug-in section's files as they stand, registered by their own pyproject's
+    entry point (pip's part done by hand: a dist-info with that entry point), then the
+    section's commands: a run and a quick bench in which it takes part."""
+    import shlex
+    import tomllib
+
+    from conftest import install_plugin
+
+    from qrbench.cli import main
+
+    section = "### Writing a plug-in"
+    project = tomllib.loads(readme_block(section, "toml"))
+    entries = project["project"]["entry-points"]["qrbench.solvers"]
+    source = readme_block(section, "python")
+    (name, target), = entries.items()
+    module = target.split(":")[0]
+    install_plugin(tmp_path, monkeypatch, project["project"]["name"], module, source,
+                   f"{name} = {target}")  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    commands = [shlex.split(line) for line in readme_block(section, "sh").splitlines()]
+    assert commands[0][:2] == ["pip", "install"]
+    for command in commands[1:]:
+        assert command[0] == "qrbench" and main(command[1:]) == 0, capsys.readouterr().err
+    rows = pd.read_csv(tmp_path / "mine" / "results.csv")
+    mine = rows[rows["solver"] == name]
+    assert len(mine) > 0 and (mine["status"] == "completed").all()
+    sys.modules.pop(module, None)
