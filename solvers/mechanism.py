@@ -20,6 +20,20 @@ MAX_CASE_BYTES = 65536  # a case file is a few dozen lines
 # the sizes a nonzero value may have: every method agrees to 1e-60 scalings of S1 (the
 # same problem), and fem failed at 1e160 (0 m), galerkin at m_C = 1e308
 MAGNITUDES = (1e-50, 1e50)
+# each field's unit in each unit system (for axis labels and tables)
+FIELD_UNITS = {
+    "SI": {"L": "m", "H": "m", "r": "m", "D": "m", "EI": "N m^2", "rhoA": "kg/m", "m_BC": "kg",
+           "m_C": "kg", "F": "N", "theta_dot": "rad/s", "eta": "s", "c": "kg/(m s)"},
+    "in-lbf-s": {"L": "in", "H": "in", "r": "in", "D": "in", "EI": "lbf in^2",
+                 "rhoA": "lbf s^2/in^2", "m_BC": "lbf s^2/in", "m_C": "lbf s^2/in", "F": "lbf",
+                 "theta_dot": "rad/s", "eta": "s", "c": "lbf s/in^2"},
+}  # fmt: skip
+
+
+def field_label(name: str, units: str) -> str:
+    """A mechanism field with its unit for an axis, e.g. 'theta_dot [rad/s]'."""
+    unit = FIELD_UNITS.get(units, {}).get(name)
+    return f"{name} [{unit}]" if unit else name
 
 
 class MechanismError(ValueError):

@@ -79,3 +79,22 @@ def test_stable_point_stays_bounded_over_a_long_run(S0):
     _, tip, diverged = g.advance(S0, "2", pm.dt, revs * 400, np.zeros(4), samples)
     peaks = np.abs(tip[1:]).reshape(revs, 400).max(axis=1)
     assert not diverged and peaks[-10:].max() < 1.3 * peaks[:10].max()
+
+
+def test_the_chart_joins_points_in_swept_order_with_units_and_a_readable_radius():
+    """Rows in the order they finished (a CSV written by several workers) drew a zig-zag;
+    the axis said theta_dot without its unit; radii 1e-8 from 1 drew 9-decimal ticks."""
+    import pandas as pd
+
+    from qrbench.sweep import chart_figure
+
+    speeds = np.array([160.0, 20.0, 340.0, 90.0, 500.0, 250.0])
+    frame = pd.DataFrame({"theta_dot": speeds, "spectral_radius": 1.0 + 1e-8 * np.sin(speeds),
+                          "periodic_max_abs_v_tip": 1e-4 * (1 + speeds / 100),
+                          "units": "SI"})  # fmt: skip
+    fig = chart_figure(frame, "test", "m")
+    top, bottom = fig.axes[:2]
+    for ax in (top, bottom):
+        assert np.all(np.diff(ax.lines[0].get_xdata()) > 0)
+    assert bottom.get_xlabel() == "theta_dot [rad/s]"
+    assert top.get_ylim() == pytest.approx((0.99, 1.01))
