@@ -147,8 +147,8 @@ class Result:
         returns the Axes."""
         import matplotlib.pyplot as plt
 
-        if ax is None:
-            _, ax = plt.subplots(figsize=(8, 3.5))
+        if ax is None:  # constrained: the axis labels stay inside the saved figure
+            _, ax = plt.subplots(figsize=(8, 3.5), layout="constrained")
         label = f"{self.case} {self.solver} {self.grid}, dt = {self.dt:g} s"
         if self.status == "diverged":
             label += f" (diverged at {self.t_diverged:.4g} s)"
@@ -156,7 +156,8 @@ class Result:
         ax.set_xlabel("t [s]")
         ax.set_ylabel(f"v(L, t) [{self.length_unit}]")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        # above the axes, off the data (inside, it covered a peak)
+        ax.legend(fontsize=8, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False)
         return ax
 
 

@@ -44,7 +44,7 @@ def run_figure(mech: Mechanism, sol: Solution, title: str):
     for k, t in enumerate(snaps):
         axes[2].plot(sol.x_snap[k], sol.v_snap[k], lw=0.8, color=colors[k], label=f"{t:.4g} s")
     if snaps.size:
-        axes[2].legend(fontsize=7, ncol=min(4, snaps.size), title="t")
+        legend_off_data(axes[2], fontsize=7, title="t")
     else:
         axes[2].text(0.5, 0.5, "this solver returns no whole-rod snapshots", ha="center",
                      transform=axes[2].transAxes)  # fmt: skip
@@ -54,6 +54,16 @@ def run_figure(mech: Mechanism, sol: Solution, title: str):
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useOffset=False)
     return fig
+
+
+def legend_off_data(ax, below: bool = False, **kw):
+    """A legend beside the axes (right of them), or ``below`` them for wide, short panels:
+    never over the data (a legend inside hid a peak or points in several figures)."""
+    if below:
+        ncol = kw.pop("ncol", 3)
+        return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=ncol,
+                         frameon=False, **kw)  # fmt: skip
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kw)
 
 
 def save_figure(fig, path: str | Path, dpi: int = 100, tight: bool = False) -> Path:

@@ -291,3 +291,21 @@ def test_the_crank_is_seen_in_the_animation_whatever_its_size(case):
         ends = view.transData.transform(np.column_stack(crank.get_data()))
         longest = max(longest, float(np.hypot(*(ends[1] - ends[0]))))
     assert longest >= 15.0, longest
+
+
+def test_result_plot_keeps_its_labels_in_the_figure_and_its_legend_off_the_data(S0, tmp_path):
+    """The README's API figure cut its x label and put the legend over a peak."""
+    import qrbench
+
+    res = qrbench.run(S0, "galerkin", "3", 1e-4, revolutions=1)
+    ax = res.plot()
+    fig = ax.figure
+    fig.savefig(tmp_path / "r.png")
+    renderer = fig.canvas.get_renderer()
+    box, legend = ax.get_window_extent(renderer), ax.get_legend().get_window_extent(renderer)
+    assert not box.overlaps(legend)
+    figure = fig.bbox
+    for text in (ax.xaxis.label, ax.yaxis.label, *ax.get_legend().get_texts()):
+        extent = text.get_window_extent(renderer)
+        assert figure.x0 <= extent.x0 and extent.x1 <= figure.x1
+        assert figure.y0 <= extent.y0 and extent.y1 <= figure.y1
