@@ -2,9 +2,11 @@
 network needed) built from the harness's stored results alone, so ``make report`` rebuilds
 it without rerunning anything.
 
-Sections: work-precision diagrams; time to accuracy; the paper's CPU-time claims beside
-ours; stability (Tables 1 and 2, predicted and observed); tip histories in the layout of
-Figs. 5-9 and spectra as Figs. 10-11; cost scaling with fitted exponents; the peer tool.
+Sections: what the rows say (generated findings); work-precision diagrams; time to
+accuracy; the paper's CPU-time claims beside ours; stability (Tables 1 and 2, predicted and
+observed); tip histories in the layout of Figs. 5-9 and spectra as Figs. 10-11; cost scaling
+with fitted exponents; the peer tool; crank-speed studies; timing over commits. A section
+without rows in the folder is left out and named in the contents.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ import html
 import io
 import json
 import math
+import re
 from functools import cache
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import matplotlib
@@ -31,11 +35,9 @@ from ..core.base import SolverError  # noqa: E402
 from ..core.signal import spectrum  # noqa: E402
 from ..io import atomic_write  # noqa: E402
 from ..matrix import Run  # noqa: E402
-from ..pictures import save_figure  # noqa: E402
+from ..pictures import legend_off_data, save_figure  # noqa: E402
 
 KNOWN_ORDER = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
-SECTIONS = ("work-precision", "time-to-accuracy", "paper-cpu", "stability", "histories",
-            "spectra", "scaling", "peer", "crank-speed", "over-commits")  # fmt: skip
 
 
 def solvers_in(frame: pd.DataFrame) -> list[str]:
@@ -112,9 +114,11 @@ def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
     """A pandas Styler table with readable headers and formatted numbers; rows flagged in
     ``highlight`` are shaded."""
     if frame.empty:
-        return "<p>(no rows)</p>"
+        return ""  # nothing to show: the report leaves the section out
     frame = frame.reset_index(drop=True)
     formats = {c: _column_format(frame[c]) for c in frame.columns}
+    if "target" in frame:  # relative errors the search aims at, as the findings say them
+        formats["target"] = "{:.2%}".format
     styler = frame.style.format(formats, escape="html").hide(axis="index")
     if highlight is not None:
         flags = highlight.reset_index(drop=True).tolist()
@@ -122,7 +126,9 @@ def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
                                            for _ in row], axis=1)  # fmt: skip
     styler = styler.relabel_index([NAMES.get(c, c.replace("_", " ")) for c in frame.columns],
                                   axis=1)  # fmt: skip
-    return styler.set_table_attributes('class="t"').to_html()
+    # a wide table scrolls within the page instead of running past its edge
+    table = styler.set_table_attributes('class="t"').to_html()
+    return f'<div class="wide">{table}</div>'
 
 
 def _floor(frame: pd.DataFrame) -> pd.Series:
@@ -178,7 +184,7 @@ def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = Non
     ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
     ax.set_title(f"{case}: work-precision over 5 revolutions")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=9)
+    legend_off_data(ax, fontsize=9)
     return fig
 
 
@@ -273,7 +279,7 @@ def stability(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
     crit = [c for c in ("crit_mu_f", "check_geometry_ok", "crit_mu_v1", "crit_mu_v2")
             if c in paper]  # fmt: skip
     table = paper[["solver", "options", "grid", "dt", *crit, "predicted_stable",
-                   "observed_stable", "status", "t_diverged"]].copy()  # fmt: skip
+                   "observed_stable", "status", "t_diverged", "err_max_rel"]].copy()  # fmt: skip
     table["paper_says_stable"] = table.apply(_paper_verdict, axis=1)
     table = table.sort_values(["solver", "options", "dt", "grid"],
                               ascending=[True, True, False, True])  # fmt: skip
@@ -326,7 +332,7 @@ def histories(out: Path, frame: pd.DataFrame) -> str:
         ax.set_ylabel(f"v(L, t) [{unit}]")
         ax.set_title(title)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        legend_off_data(ax, below=True, fontsize=7, ncol=2)
         parts.append(_png(fig))
     return "".join(parts)
 
@@ -349,7 +355,7 @@ def spectra(out: Path, frame: pd.DataFrame, refs: dict) -> str:
             f_ref, amp_ref = spectrum(data_ref["t"], data_ref["v"])
             ax.semilogy(f_ref / crank_hz, np.maximum(amp_ref, 1e-12), lw=0.6, alpha=0.7,
                         label="converged reference (fem)")  # fmt: skip
-        ax.legend(fontsize=7)
+        legend_off_data(ax, below=True, fontsize=7, ncol=2)
         # the paper's Fig. 11 reaches 140 times the crank frequency; no further than Nyquist
         ax.set_xlim(0, min(160.0, float(f.max()) / crank_hz))
         ax.set_ylim(max(amp.max() * 1e-7, 1e-12), amp.max() * 2)
@@ -377,7 +383,7 @@ def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     ok = completed(frame)
     ok = ok[(ok["case"] == "S0") & (ok["options"] == "")].copy()
     if ok.empty:
-        return "<p>(no S0 runs in this folder)</p>", pd.DataFrame()
+        return "", pd.DataFrame()
     ok["unknowns"] = [unknowns(s, g) for s, g in zip(ok["solver"], ok["grid"], strict=True)]
     ok["cpu_per_step_us"] = ok["cpu_s_min"] / ok["steps"] * 1e6
     fig, ax = plt.subplots(figsize=(11, 5))
@@ -397,13 +403,14 @@ def scaling(frame: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.grid(True, which="both", alpha=0.3)
     if rows:
-        ax.legend(fontsize=8)
+        legend_off_data(ax, fontsize=8)
     return _png(fig), pd.DataFrame(rows)
 
 
 CSS = """body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
 table.t{border-collapse:collapse;font-size:12px;margin:0.5em 0}
 table.t td,table.t th{border:1px solid #ccc;padding:2px 6px;text-align:right}
+table.t td{white-space:nowrap}.wide{overflow-x:auto}
 .fig{width:100%;margin:0.5em 0}.fig svg{width:100%;height:auto}
 h2{border-bottom:1px solid #ccc}"""
 
@@ -638,14 +645,14 @@ def crank_speed(out: Path) -> str:
                      "damping with the loss factor given at the first mode (eta = loss / "
                      "omega_1, docs/MODEL.md section 3).</p>"
                      + _png(loss_figure(by_case)) + _table(damped_frame(by_case)))
-    return "".join(parts) or "<p>(no Floquet studies in this output folder)</p>"
+    return "".join(parts)
 
 
 def over_commits(out: Path) -> str:
     """Each solver's representative run against the commits of ``history.parquet``."""
     hist = store.read_results(out / "history.parquet")
     if hist.empty:
-        return "<p>(no history in this output folder)</p>"
+        return ""
     order = hist.groupby("bench_label")["bench_time"].min().sort_values().index.tolist()
     fig, ax = plt.subplots(figsize=(11, 4))
     drawn = 0
@@ -659,83 +666,154 @@ def over_commits(out: Path) -> str:
         drawn += 1
     if not drawn:
         plt.close(fig)
-        return "<p>(no representative runs in the history)</p>"
+        return ""
     ax.set_xticks(range(len(order)), [b[:10] + ("*" if "dirty" in b else "") for b in order],
                   rotation=30, fontsize=7)  # fmt: skip
     ax.set_ylabel("CPU time [ms], minimum of repeats")
     ax.set_xlabel("commit (* uncommitted changes)")
     ax.set_title("Representative runs over commits")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    legend_off_data(ax, fontsize=7)
     return _png(fig)
 
 
 def build(out: Path, export_to: Path | None = None) -> Path:
     """Write ``out/index.html`` from ``out/results.csv`` and the stored histories (and the
-    README's excerpts to ``export_to``)."""
+    README's excerpts to ``export_to``): the findings first, a table of contents, then each
+    section that has something to show; the sections without rows in this folder are named
+    at the end of the contents instead of shown empty."""
     frame = store.require_columns(store.load_results(out), str(out / "results.csv"))
     searched = store.load_search(out)
     if export_to is not None:
         export(frame, out, export_to)
     ref_path = out / "references.json"
     refs = store.read_json(ref_path) if ref_path.exists() else {}
-    peer_rows = frame[frame["solver"] == "exudyn"]
     stab, flags = stability(frame)
     scale_fig, scale_table = scaling(frame)
+    tta = time_to_accuracy(frame, searched)
     ref_table = pd.DataFrame([{"case": c, "reference": " vs ".join(v["settings"]),
                                "sample_dt": v["sample_dt"], "estimated_error": v["err"]}
                               for c, v in refs.items()])  # fmt: skip
     v = frame.iloc[0] if not frame.empty else {}
-    space = ("<p>The search (<code>benchmarks/search.py</code>): for each case, solver and "
-             "target, every grid of the solver's ladder (<code>Solver.search_grids</code>) in "
-             "turn, steps dt = sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the "
-             "largest the scheme admits, halved until the target is met, then bisected; a "
-             "grid is left when the step stops mattering, and the walk ends when a run would "
-             "cost more than the best so far or than the budget per run. The table says how "
-             "many runs each search evaluated, over which grids and steps.</p>")
+    solvers = solvers_in(frame)
+    # title -> (what it shows, its body; an empty body leaves the section out)
     sections = {
-        "work-precision": ("1. Work-precision", "<p>Dots: the search's points; crosses: the "
-                           "paper's settings; lines: each solver's Pareto front. Hover a point "
-                           "for its run. Maximum error of v(L, t) over 5 revolutions "
-                           "against the reference, relative to max |v_ref|, against the solve's "
-                           "CPU time (minimum of repeats). Errors below the floor (a multiple of "
-                           "the reference's estimated error) are drawn at the floor.</p>"
-                           + _table(ref_table) + work_precision(frame)),
-        "time-to-accuracy": ("2. Time to accuracy: the cheapest run found by search",
-                             space + _table(time_to_accuracy(frame, searched))),
-        "paper-cpu": ("3. The paper's CPU-time claims", "<p>Section 5.1 reports 41 s, 406 s and "
-                      "569 s for these S0 runs; ours are the solve's CPU time on this machine, "
-                      "and the last rows compare at equal measured error.</p>"
-                      + _table(paper_cpu(frame))),
-        "stability": ("4. Stability: Tables 1 and 2", "<p>Predicted by each scheme's criterion, "
-                      "observed over 5 revolutions; rows where prediction, paper and "
-                      "observation disagree are highlighted.</p>" + _table(stab, flags)),
-        "histories": ("5. Tip deflection, Figs. 5-9", histories(out, frame)),
-        "spectra": ("5b. Tip spectra, Figs. 10-11", spectra(out, frame, refs)),
-        "scaling": ("6. Cost scaling", scale_fig + _table(scale_table)),
-        "peer": ("7. The peer tool (Exudyn)", _table(peer_rows[["case", "grid", "dt", "status",
-                 "cpu_s_min", "err_max_rel"]]) if not peer_rows.empty else
-                 "<p>Exudyn is not installed (<code>pip install .[peers]</code>), so the peer "
-                 "was not run.</p>"),
-        "crank-speed": ("8. Crank-speed studies: Floquet stability and periodic response",
-                        "<p>Spectral radius of the one-period map of the Galerkin equations "
-                        "(above 1: parametric resonance) and the amplitude of the periodic "
-                        "forced response found by shooting, against the crank speed.</p>"
-                        + crank_speed(out)),
-        "over-commits": ("9. Timing over commits", "<p>Each solver's representative run in "
-                         "every bench recorded in <code>history.parquet</code> "
-                         "(<code>qrbench compare OLD NEW</code> lists every run).</p>"
-                         + over_commits(out)),
+        "findings": ("What the rows say", FINDINGS, _findings(tta)),
+        "work-precision": ("Work-precision", WORK_PRECISION,
+                           (_table(ref_table) + work_precision(frame)) if not frame.empty else ""),
+        "time-to-accuracy": ("Time to accuracy: the cheapest run found by search", SEARCH,
+                             _table(tta)),
+        "paper-cpu": ("The paper's CPU-time claims", PAPER_CPU, _table(paper_cpu(frame))),
+        "stability": ("Stability: Tables 1 and 2", _stability_text(stab, flags),
+                      _table(stab, flags)),
+        "histories": ("Tip deflection, Figs. 5-9", "", histories(out, frame)),
+        "spectra": ("Tip spectra, Figs. 10-11", "", spectra(out, frame, refs)),
+        "scaling": ("Cost scaling", "", (scale_fig + _table(scale_table)) if scale_fig else ""),
+        "peer": ("The peer tool (Exudyn)", _peer_text(frame), _peer_table(frame)),
+        "crank-speed": ("Crank-speed studies: Floquet stability and periodic response",
+                        CRANK_SPEED, crank_speed(out)),
+        "over-commits": ("Timing over commits", OVER_COMMITS, over_commits(out)),
     }  # fmt: skip
+    shown = {k: s for k, s in sections.items() if s[2]}
+    missing = [t for k, (t, _, body) in sections.items() if not body and k != "findings"]
     esc = {k: html.escape(str(v.get(k, "?"))) for k in ("version", "commit", "machine")}
     meta = (f"project {esc['version']}, commit {esc['commit'][:10]}, {esc['machine']}, "
             f"numpy {v.get('numpy', '?')}, numba {v.get('numba', '?')}, Python "
-            f"{v.get('python', '?')}; {len(frame)} runs")
-    body = "".join(f'<h2 id="{k}">{html.escape(t)}</h2>{c}' for k, (t, c) in sections.items())
-    page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>qrbench report</title>"
-            f"<style>{CSS}</style></head><body><h1>qrbench: four methods on the flexible "
-            f"quick-return mechanism</h1><p>{meta}</p>{body}</body></html>")  # fmt: skip
+            f"{v.get('python', '?')}; {len(frame)} runs of "
+            f"{html.escape(', '.join(solvers) or 'no solver')}")
+    toc = "".join(f'<li><a href="#{k}">{html.escape(t)}</a></li>'
+                  for k, (t, _, _) in shown.items())  # fmt: skip
+    if missing:
+        toc += (f"<li>Not in this folder (no rows for them): "
+                f"{html.escape('; '.join(missing))}</li>")
+    body = "".join(f'<h2 id="{k}">{n}. {html.escape(t)}</h2>{intro}{content}'
+                   for n, (k, (t, intro, content)) in enumerate(shown.items(), 1))  # fmt: skip
+    count = len(solvers)
+    title = (f"qrbench: {count} method{'s' if count != 1 else ''} on the flexible quick-return "
+             "mechanism")  # fmt: skip
+    page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{title}</title>"
+            f"<style>{CSS}</style></head><body><h1>{title}</h1><p>{meta}</p>"
+            f"<h2>Contents</h2><ol class='toc'>{toc}</ol>{body}</body></html>")  # fmt: skip
     return atomic_write(out / "index.html", lambda tmp: tmp.write_text(page))
+
+
+FINDINGS = ("<p>Generated from the time-to-accuracy table below: per case and target error, "
+            "the cheapest run each method's search found, and how many times dearer the "
+            "others are.</p>")
+WORK_PRECISION = (
+    "<p>Dots: the search's points; crosses: the paper's settings; lines: each solver's Pareto "
+    "front. Hover a point for its run. Maximum error of v(L, t) over 5 revolutions against "
+    "the reference, relative to max |v_ref|, against the solve's CPU time (minimum of "
+    "repeats). Errors below the floor (a multiple of the reference's estimated error) are "
+    "drawn at the floor.</p>")
+SEARCH = (
+    "<p>The search (<code>benchmarks/search.py</code>): for each case, solver and target, "
+    "every grid of the solver's ladder (<code>Solver.search_grids</code>) in turn, steps dt = "
+    "sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the largest the scheme "
+    "admits, halved until the target is met, then bisected; a grid is left when the step "
+    "stops mattering, and the walk ends when a run would cost more than the best so far or "
+    "than the <em>budget per run</em>, the CPU seconds one searched run may take (runs past "
+    "it are not made). The table says how many runs each search evaluated, over which grids "
+    "and steps. <em>robust</em>: a smaller step on the same grid also meets the target (no: "
+    "the point sits in a valley where spatial and temporal errors cancel, a real result for "
+    "this case but not one to extrapolate).</p>")
+PAPER_CPU = (
+    "<p>Section 5.1 reports 41 s, 406 s and 569 s for these S0 runs; ours are the solve's CPU "
+    "time on this machine, and the last rows compare at equal measured error.</p>")
+CRANK_SPEED = (
+    "<p>Spectral radius of the one-period map of the Galerkin equations (above 1: parametric "
+    "resonance) and the amplitude of the periodic forced response found by shooting, against "
+    "the crank speed.</p>")
+OVER_COMMITS = (
+    "<p>Each solver's representative run in every bench recorded in "
+    "<code>history.parquet</code> (<code>qrbench compare OLD NEW</code> lists every run).</p>")
+
+
+def _findings(table: pd.DataFrame) -> str:
+    """The conclusions as an HTML list (their Markdown bold as strong)."""
+    if table.empty:
+        return ""
+    items = []
+    for line in conclusions(table).splitlines():
+        text = html.escape(line.removeprefix("* "))
+        items.append("<li>" + re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text) + "</li>")
+    return "<ul>" + "".join(items) + "</ul>"
+
+
+def _stability_text(table: pd.DataFrame, flags: pd.Series) -> str:
+    from ..harness import GROWTH
+
+    disagree = int(flags.sum())
+    said = (f"{disagree} row{'s' if disagree != 1 else ''} where they disagree "
+            f"{'are' if disagree != 1 else 'is'} shaded." if disagree else
+            "They agree in every row.")  # fmt: skip
+    return (f"<p>Predicted by each scheme's criterion, the paper's rule ((28)-(29), (33)-(34)) "
+            f"and what the run did over 5 revolutions: <em>observed stable</em> means it ran "
+            f"to the end with its tip within {GROWTH:g} times the reference's peak. {said} "
+            "Rows with <code>strict_geometry=true</code> are the paper's own fixed-grid "
+            "scheme, refused where the joint reaches a node (geometry (29) fails): forced "
+            "there, they complete but grow (their max error says how far), which is what "
+            "(29) predicts; the default scheme survives node crossings.</p>")
+
+
+def _peer_text(frame: pd.DataFrame) -> str:
+    if (frame["solver"] == "exudyn").any():
+        return ("<p>Exudyn's ANCF cables with a sliding joint, by case, elements, step and "
+                "Newton tolerance (<code>newton_rtol</code>).</p>")
+    try:
+        installed = version("exudyn")
+    except PackageNotFoundError:
+        return ("<p>Exudyn is not installed (<code>pip install .[peers]</code>), so the peer "
+                "was not run.</p>")
+    return (f"<p>Exudyn {html.escape(installed)} is installed but took no part in this bench "
+            "(<code>qrbench bench --solver exudyn ...</code> adds it).</p>")
+
+
+def _peer_table(frame: pd.DataFrame) -> str:
+    rows = frame[frame["solver"] == "exudyn"]
+    if rows.empty:
+        return " "  # the section still says whether the peer is installed
+    return _table(rows[["case", "grid", "dt", "options", "status", "cpu_s_min", "err_max_rel"]])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,7 +20,6 @@ import pytest
 
 from qrbench import matrix
 from qrbench.cases import case_path
-from qrbench.reports.build import SECTIONS
 
 CASE = case_path("S0").read_text().replace("theta_dot = 100.0", "theta_dot = 300.0")
 
@@ -82,8 +81,17 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     for target, g in table.groupby("target"):
         best = g.sort_values("cpu_s_min").iloc[0]["solver"]
         assert f"mine, {target:.2%}: cheapest {best} (" in summary, summary
-    for section in SECTIONS:
+    # the sections with rows, findings first; those without named, never shown empty
+    for section in ("findings", "work-precision", "time-to-accuracy"):
         assert f'id="{section}"' in page, section
+    assert page.index('id="findings"') < page.index('id="work-precision"')
+    assert "<h1>qrbench: 2 methods on" in page and "(no rows)" not in page
+    assert 'id="stability"' not in page and "Not in this folder" in page
+    import importlib.util  # the peer section says whether Exudyn is there, not a guess
+
+    peer = ("is installed but took no part" if importlib.util.find_spec("exudyn") else
+            "Exudyn is not installed")  # fmt: skip
+    assert peer in page
     assert not re.search(r'(src|href)\s*=\s*["\']?(https?:|//)', page)
 
     # nothing changed: nothing measured, the same rows

@@ -77,3 +77,48 @@ def matrix_run(frame, key):
 
     row = frame.set_index("key").loc[key]
     return Run(row["case"], row["solver"], row["grid"], float(row["dt"]))
+
+
+def test_the_stability_table_shades_exactly_the_rows_that_disagree_and_says_so():
+    """The text said disagreeing rows "are highlighted" whether or not any did: it now
+    counts them, and the shaded cells are those rows' (the paper's verdict is compared
+    with the variable grid's runs and the strict fixed grid's)."""
+    import re
+
+    from qrbench.reports.build import _stability_text, _table, stability
+
+    rows = pd.DataFrame({
+        "case": "S0", "tags": "paper", "solver": ["fdm-fixed", "fdm-fixed", "fdm-variable"],
+        "options": ["", "strict_geometry=true", ""], "grid": ["36", "37", "14,14"],
+        "dt": 5e-6, "crit_mu_f": [0.46, 0.49, np.nan], "check_geometry_ok": [True, False, None],
+        "crit_mu_v1": [np.nan, np.nan, 0.2], "crit_mu_v2": [np.nan, np.nan, 0.45],
+        "predicted_stable": [True, False, True], "observed_stable": [True, False, False],
+        "status": ["completed", "completed", "diverged"], "t_diverged": [np.nan, np.nan, 3e-4],
+        "err_max_rel": [0.01, 5.0, np.nan]})  # fmt: skip
+    table, flags = stability(rows)
+    # sorted: fdm-fixed 36, strict 37 (predicted, paper and run agree: unstable), then the
+    # variable grid's 14,14, predicted stable and diverged
+    assert flags.tolist() == [False, False, True]
+    html = _table(table, flags)
+    shaded = {int(r) for r in re.findall(r"row(\d+)_col\d+[^{]*\{\s*background: #fdd", html)}
+    assert shaded == {2}
+    assert "1 row where they disagree is shaded" in _stability_text(table, flags)
+    agree = rows.iloc[:2]
+    assert "agree in every row" in _stability_text(*stability(agree))
+
+
+def test_the_report_figures_keep_their_legends_off_the_data():
+    """Legends sat over points and peaks (work-precision, Figs. 5a, 6a, 9, the commits
+    chart): each is now beside or below its axes."""
+    from qrbench.reports.build import work_precision_figure
+
+    rng = np.random.default_rng(1)
+    n = 40
+    frame = pd.DataFrame({"case": "S0", "solver": rng.choice(["fem", "galerkin", "mine"], n),
+                          "tags": "search", "options": "", "run": "r", "ref_err": 1e-7,
+                          "cpu_s_min": 10 ** rng.uniform(-4, 0, n),
+                          "err_claim": 10 ** rng.uniform(-5, -1, n)})  # fmt: skip
+    fig = work_precision_figure(frame, "S0")
+    ax = fig.axes[0]
+    renderer = fig.canvas.get_renderer()
+    assert not ax.get_window_extent(renderer).overlaps(ax.get_legend().get_window_extent(renderer))
