@@ -19,8 +19,6 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .cases import load_case as _load_case
 from .core import base
 from .core.base import Solution, Solver, SolverError
@@ -69,61 +67,21 @@ class Result:
     length_unit: str  # m or in
     solution: Solution = field(repr=False)
 
-    @property
-    def t(self) -> np.ndarray:
-        return self.solution.t
-
-    @property
-    def v_tip(self) -> np.ndarray:
-        return self.solution.v_tip
-
-    @property
-    def x1(self) -> np.ndarray:
-        return self.solution.x1
-
-    @property
-    def status(self) -> str:
-        return self.solution.status
-
-    @property
-    def steps(self) -> int:
-        return self.solution.steps
-
-    @property
-    def cpu_s(self) -> float:
-        return self.solution.cpu_s
-
-    @property
-    def compile_s(self) -> float:
-        return self.solution.compile_s
-
-    @property
-    def t_diverged(self) -> float | None:
-        return self.solution.t_diverged
-
-    @property
-    def max_abs_v_tip(self) -> float:
-        return self.solution.max_abs_v_tip
-
-    @property
-    def beyond_model_range(self) -> bool:
-        return self.solution.beyond_model_range
-
-    @property
-    def t_snap(self) -> np.ndarray | None:
-        return self.solution.t_snap
-
-    @property
-    def x_snap(self) -> np.ndarray | None:
-        return self.solution.x_snap
-
-    @property
-    def v_snap(self) -> np.ndarray | None:
-        return self.solution.v_snap
-
-    @property
-    def snapshot_s(self) -> float:
-        return self.solution.snapshot_s
+    # the solution's fields, read through (see the class docstring for each)
+    t = property(lambda self: self.solution.t)
+    v_tip = property(lambda self: self.solution.v_tip)
+    x1 = property(lambda self: self.solution.x1)
+    status = property(lambda self: self.solution.status)
+    steps = property(lambda self: self.solution.steps)
+    t_diverged = property(lambda self: self.solution.t_diverged)
+    max_abs_v_tip = property(lambda self: self.solution.max_abs_v_tip)
+    beyond_model_range = property(lambda self: self.solution.beyond_model_range)
+    t_snap = property(lambda self: self.solution.t_snap)
+    x_snap = property(lambda self: self.solution.x_snap)
+    v_snap = property(lambda self: self.solution.v_snap)
+    cpu_s = property(lambda self: self.solution.cpu_s)
+    compile_s = property(lambda self: self.solution.compile_s)
+    snapshot_s = property(lambda self: self.solution.snapshot_s)
 
     @property
     def metadata(self) -> dict:
