@@ -4,12 +4,21 @@ package through a throwaway distribution on sys.path (the test double of the int
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 import textwrap
 
 import pytest
 
 from qrbench.cases import load_case
+
+
+def as_at_a_terminal() -> None:
+    """``preexec_fn`` of a child that is to get Ctrl-C: SIGINT back to its default, so its
+    Python installs the KeyboardInterrupt handler even where the tests themselves run with
+    SIGINT ignored (a background job of a non-interactive shell, ``cmd &``, inherits that,
+    and every Ctrl-C test then saw its child run on to the end)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="session")

@@ -16,6 +16,7 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import as_at_a_terminal
 
 from qrbench.cases import case_path, load_case
 from qrbench.cli import main
@@ -383,7 +384,8 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path, ar
     out = tmp_path / "part.csv"
     cmd = [sys.executable, "-m", "qrbench.cli", "run", "--case", "S0", "--solver", *args,
            "--out", str(out)]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=as_at_a_terminal)  # fmt: skip
     # wait for the run's own word that its loop is under way: its first progress line
     seen = []
     for line in proc.stderr:
@@ -562,7 +564,8 @@ def test_an_exudyn_run_shows_its_steps_and_stops_on_ctrl_c(tmp_path):
     run = subprocess.Popen(
         [sys.executable, "-c", code, "run", "--case", "L0", "--solver", "exudyn", "--grid",
          "16", "--dt", "2e-6", "--revolutions", "5", "--out", str(tmp_path / "x.csv"),
-         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=as_at_a_terminal)  # fmt: skip
     while True:  # the run's own progress lines, until one counts steps done
         line = run.stderr.readline()
         assert line, "the run ended without a progress line"

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import as_at_a_terminal
 
 from qrbench import matrix
 from qrbench.cases import case_path
@@ -28,7 +29,8 @@ def qrbench(*args, wait=True, **kw):
     cmd = [sys.executable, "-m", "qrbench.cli", *args]
     if not wait:
         return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True, **kw)  # fmt: skip
+                                start_new_session=True, preexec_fn=as_at_a_terminal,
+                                **kw)  # fmt: skip
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600, **kw)
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import as_at_a_terminal
 
 from qrbench import sweep
 from qrbench.cases import case_path, load_case
@@ -27,7 +28,8 @@ POINTS = 12
 def qrbench(*args, **kw):
     return subprocess.Popen([sys.executable, "-m", "qrbench.cli", *args],
                             start_new_session=True, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True, preexec_fn=as_at_a_terminal,
+                            **kw)  # fmt: skip
 
 
 def test_param_parsing():
