@@ -91,16 +91,21 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
 
 
 @numba.njit(**JIT)
-def tip_damping(v_m2, v_m1, v_m, v_prev, hp, k, rhoA, EI, fr, eta_k, c_v, f_prev):
-    """(what damping adds to ``tip_step``'s v(L), the tip's stiffness term f). The balance
-    fixes the whole shear, so Kelvin-Voigt acts on the free part alone,
-    f = k^2 EI d4_free / rhoA, against the level before's ``f_prev``; external damping on
-    the half cell, with v_t backward as in the interior."""
+def tip_damping(v_m2, v_m1, v_m, v_prev, hp, k, rhoA, EI, fr, eta_k, c_v, psi_prev):
+    """(what damping adds to ``tip_step``'s v(L), the tip's psi). The balance fixes the
+    whole shear, so Kelvin-Voigt acts on the free part of the stencil alone,
+    2 (v_{m-2} - 2 v_{m-1} + v_m) / hp^4 = 2 psi / hp, and psi = (...) / hp^3, about
+    -v'''(L), is what is differenced against the level before's ``psi_prev``: the free part
+    itself is about -2 v'''(L) / hp, and where hp moves with the joint (the variable grid) its
+    difference would carry -2 v'''(L) d(1/hp)/dt, a force eta EI v'''(L) x1_t / (L - x1)
+    on the tip that no grid refines away. External damping on the half cell, with v_t
+    backward as in the interior."""
     inv_h = 1.0 / hp
-    f = k * k * EI / rhoA * 2.0 * (v_m2 - 2.0 * v_m1 + v_m) * inv_h**4
+    psi = (v_m2 - 2.0 * v_m1 + v_m) * inv_h**3
     mu = rhoA + 2.0 * fr[TIP_M] * inv_h
     c = fr[TIP_C] * inv_h * k
-    return -rhoA * (eta_k * (f - f_prev) + c_v * (v_m - v_prev)) / (mu + c), f
+    f_rate = k * k * EI / rhoA * 2.0 * inv_h * (psi - psi_prev)
+    return -rhoA * (eta_k * f_rate + c_v * (v_m - v_prev)) / (mu + c), psi
 
 
 def with_damping(step, damp):

@@ -220,7 +220,8 @@ def state_size(N_f: int, damped: bool = False) -> int:
 
 
 def scratch(N_f: int) -> slice:
-    """Where a level's array keeps the stiffness terms of the level before (``damp``)."""
+    """Where a level's array keeps the stiffness terms of the level before (``damp``; the
+    tip's slot its psi, ``tip_damping``)."""
     return slice(N_f + 3, 2 * N_f + 4)
 
 

@@ -12,7 +12,8 @@ State layout, one array: region 1 nodes 0..n at 1..n+1 with ghosts u_{-1} at 0 a
 at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} at n+m+5;
 then the scratch of a damped run (``damp``), each node's stiffness term at the level before:
 region 1 at n+m+6..2n+m+6, region 2 at 2n+m+7..2n+2m+7; the slots of the joint node of each
-region hold that side's joint curvature instead (``kelvin_voigt_ghosts``).
+region hold that side's joint curvature instead (``kelvin_voigt_ghosts``), the tip's its psi
+(``tip_damping``).
 """
 
 from __future__ import annotations

@@ -39,3 +39,47 @@ class FrozenJointOrder:
         order = observed_order(hs, errs)
         print(f"{type(self).__name__}: observed order {order:.3f}, errors {errs}")
         assert abs(order - self.expected_order) < self.tolerance
+
+
+class RunOrder:
+    """A method's tip history against a converged reference run of another method, on a
+    ladder of grids each run at ``step_fraction`` of its own largest stable step; the order
+    fitted to the maximum errors in h (region 1's spacing) is asserted to reach
+    ``min_order``. A subclass names the case (a fixture), the fields it changes, the
+    solver and the ladder."""
+
+    min_order: float
+    case: str
+    fields: dict
+    solver: str
+    ladder: tuple[str, ...]
+    reference = ("fem", "16,12", 5e-6, {"time_order": 4})
+    revolutions = 1.0
+    step_fraction = 0.9
+    samples = 4001
+
+    def errors(self, mech):  # (h, max relative error of v(L, t)) per rung
+        from qrbench.core.base import get
+        from qrbench.core.planner import largest_dt
+        from qrbench.core.signal import relative_errors
+
+        T = self.revolutions * mech.period
+        name, grid, dt, options = self.reference
+        ref = get(name)(**options).solve(mech, grid, dt, T, samples=self.samples)
+        s = get(self.solver)()
+        hs, errs = [], []
+        for spec in self.ladder:
+            grid = s.parse_grid(spec)
+            dt = self.step_fraction * largest_dt(s, mech, grid)
+            sol = s.solve(mech, spec, dt, T, samples=self.samples)
+            assert sol.completed, spec
+            hs.append(1.0 / grid[0])
+            errs.append(relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0])
+        return hs, errs
+
+    def test_order(self, request):
+        mech = request.getfixturevalue(self.case).with_(**self.fields)
+        hs, errs = self.errors(mech)
+        order = observed_order(hs, errs)
+        print(f"{type(self).__name__}: observed order {order:.3f}, errors {errs}")
+        assert order >= self.min_order

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg as sl
+from orders import RunOrder
 from test_fdm import variable_operator
 
 from qrbench.cli import main
@@ -320,3 +321,23 @@ def test_the_designer_table_reads_the_studies():
     assert damped["crank speeds with radius > 1 [rad/s]"] == "none"
     assert damped["eta [s]"] == "2e-05"
     assert pipe_table(table).count("\n") == 4
+
+
+class TestKelvinVoigtOnTheVariableGrid(RunOrder):
+    """fdm-variable with a loss factor of 2 % at S1's first mode (its heavy link makes the
+    tip shear large) against fine fem: second order. The tip's Kelvin-Voigt rate once took
+    the free part of the tip stencil, about -2 v'''(L) / hp, across levels whose spacing hp
+    moves with the joint, a tip force eta EI v'''(L) x1_t / (L - x1) that no grid refines
+    away: the fitted order fell to about 0.7 on this ladder."""
+
+    min_order = 1.8
+    case = "S1"
+    fields = {"eta": 7.64171e-5}
+    solver = "fdm-variable"
+    ladder = ("18,12", "24,16", "36,24")
+
+
+class TestKelvinVoigtOnTheVariableGridUnderLoad(TestKelvinVoigtOnTheVariableGrid):
+    """The same with a slider load and twice the crank speed (the joint twice as fast)."""
+
+    fields = {"eta": 7.64171e-5, "F": 100.0, "theta_dot": 200.0}
