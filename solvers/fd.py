@@ -4,9 +4,10 @@ frozen-joint operator. The shared time loop is ``solvers.fd_march``.
 
 Damping (docs/MODEL.md, sections 3 and 5) stays explicit: the Kelvin-Voigt term
 EI eta v_txxxx is eta/k times the backward difference of each node's stiffness term, and the
-external c v_t is c times the backward difference of v; each grid adds them in a pass of its
-own after the undamped step (``with_damping``: a branch in the step's loop costs it a third
-of its speed), keeping each level's stiffness terms in the scratch entries of the next
+external c v_t is c times the backward difference of v. Each grid adds them in the loop of
+its own step: one compiled body (``advance``) with a ``damped`` flag that each of its two
+callers passes as a constant, so the undamped step keeps its speed and the damped one makes
+a single pass. Each level's stiffness terms are kept in the scratch entries of the next
 level's array. The price is a stricter step limit (``solvers.stability.damped_mu_limit``).
 """
 
@@ -106,18 +107,6 @@ def tip_damping(v_m2, v_m1, v_m, v_prev, hp, k, rhoA, EI, fr, eta_k, c_v, psi_pr
     c = fr[TIP_C] * inv_h * k
     f_rate = k * k * EI / rhoA * 2.0 * inv_h * (psi - psi_prev)
     return -rhoA * (eta_k * f_rate + c_v * (v_m - v_prev)) / (mu + c), psi
-
-
-def with_damping(step, damp):
-    """The step of a damped run: ``step``, then ``damp``'s backward-differenced damping
-    terms on the level it wrote (both with the step's signature)."""
-
-    @numba.njit(**{**JIT, "cache": False})  # a closure: numba cannot cache it
-    def damped_step(v, vp, vn, ipar, kin, k, fr, fr_next):
-        step(v, vp, vn, ipar, kin, k, fr, fr_next)
-        damp(v, vp, vn, ipar, kin, k, fr, fr_next)
-
-    return damped_step
 
 
 @numba.njit(**JIT)

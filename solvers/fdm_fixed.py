@@ -35,7 +35,7 @@ import numba
 import numpy as np
 
 from .base import Raw, Solver, SolverError, Verdict
-from .fd import PHI_T, PHI_TT, X1, d4, damping_coefficients, tip_damping, tip_step, with_damping
+from .fd import PHI_T, PHI_TT, X1, damping_coefficients, tip_damping, tip_step
 from .fd_march import run_march
 from .jit import JIT
 from .mechanism import Mechanism
@@ -120,18 +120,26 @@ def set_slaves(v, s, p, cubic):
     v[-1] = r1
 
 
-@numba.njit(**JIT)
-def step(v, vp, vn, ipar, kin, k, fr, fr_next):
+@numba.njit(**{**JIT, "inline": "always"})
+def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     """Eq. (21a) at the regular nodes, (A.1)-(A.2) beside the joint, the tip balance at L;
     then the slaves (A.3)-(A.4) at level j+1. ``ipar`` = (N_f, s, strict, s of this level,
-    s of the level before), s moved here, the last two kept for ``damp``."""
-    N, s, strict = ipar[0], ipar[1], ipar[2] != 0
+    s of the level before), s moved here. ``damped`` (a constant of each caller, so the
+    compiler drops the branches it does not take) adds the damping terms (``solvers.fd``) in
+    the same loop: each dynamic node's stiffness term of level j, stored at index
+    N_f + 3 + node of vn for the next step, against the one the array of level j holds. A
+    node that was a slave at level j-1 has none stored: it goes without the Kelvin-Voigt
+    rate for one step."""
+    N, s, strict, s_prev = ipar[0], ipar[1], ipar[2] != 0, ipar[4]
     L, EI, rhoA = kin[3], kin[5], kin[6]
+    eta_k, c_v = damping_coefficients(kin, k)
+    scr = N + 3
     h = L / N
     kk = k * k
     c_4 = kk * EI / (rhoA * h**4)
     c_0 = kk * fr[PHI_T] ** 2
     c_x = kk * fr[PHI_TT] * h
+    a_v, a_vp, a_f = 2.0 + c_0 - c_v, 1.0 - c_v, 1.0 + eta_k
     p = fr[X1] / h - s
     v[0] = -v[2]  # pinned O: v''(0) = 0
     v[N + 2] = 2.0 * v[N + 1] - v[N]  # v''(L) = 0
@@ -148,10 +156,35 @@ def step(v, vp, vn, ipar, kin, k, fr, fr_next):
             continue
         else:  # ``fd.d4`` written out: the call is not inlined and costs a third of the speed
             d4_i = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
-        vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - c_4 * d4_i
+        f = c_4 * d4_i
+        if damped:  # c_v (v - vp) and eta_k (f - f_prev) folded into the coefficients
+            vn[q] = a_v * v[q] - a_vp * vp[q] - c_x * x - a_f * f + eta_k * v[scr + i]
+            vn[scr + i] = f
+        else:
+            vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - f
     vn[N + 1] = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr)
+    if damped:
+        for i in (s_prev, s_prev + 1):  # slaves at j-1, if dynamic now: f_prev = f
+            if i != s and i != s + 1 and 0 < i < N:
+                vn[i + 1] += eta_k * (vn[scr + i] - v[scr + i])
+        dv, vn[scr + N] = tip_damping(v[N - 1], v[N], v[N + 1], vp[N + 1], h, k, rhoA, EI, fr,
+                                      eta_k, c_v, v[scr + N])  # fmt: skip
+        vn[N + 1] += dv
+        ipar[4] = s
     ipar[3] = s
     ipar[1] = next_slaves(vn, s, p, h, strict, fr_next)
+
+
+@numba.njit(**JIT)
+def step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """One step of an undamped run (``advance``)."""
+    advance(v, vp, vn, ipar, kin, k, fr, fr_next, False)
+
+
+@numba.njit(**JIT)
+def damped_step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """One step of a damped run (``advance``, the state with its scratch)."""
+    advance(v, vp, vn, ipar, kin, k, fr, fr_next, True)
 
 
 @numba.njit(**JIT)
@@ -172,36 +205,6 @@ def next_slaves(vn, s, p, h, strict, fr_next):
     return s_next
 
 
-@numba.njit(**JIT)
-def damp(v, vp, vn, ipar, kin, k, fr, fr_next):
-    """The damping terms (``solvers.fd``) on the level ``step`` just wrote, then its slaves
-    again: the stiffness term of each dynamic node of level j, stored at index N_f + 3 + node
-    of vn for the next step, against the one the array of level j holds. A node that was a
-    slave at level j-1 has none stored: it goes without the Kelvin-Voigt rate for one step."""
-    N, strict, s, s_prev = ipar[0], ipar[2] != 0, ipar[3], ipar[4]
-    ipar[4] = s
-    L, EI, rhoA = kin[3], kin[5], kin[6]
-    eta_k, c_v = damping_coefficients(kin, k)
-    scr = N + 3
-    h = L / N
-    c_4 = k * k * EI / (rhoA * h**4)
-    p = fr[X1] / h - s
-    d4_a, d4_b = joint_d4(v, s, p, strict)
-    for i in range(1, N):
-        if i == s or i == s + 1:
-            continue
-        q = i + 1
-        f = c_4 * (d4_a if i == s - 1 else d4_b if i == s + 2 else d4(v, q))
-        vn[scr + i] = f
-        f_prev = f if i == s_prev or i == s_prev + 1 else v[scr + i]
-        vn[q] -= eta_k * (f - f_prev) + c_v * (v[q] - vp[q])
-    dv, vn[scr + N] = tip_damping(v[N - 1], v[N], v[N + 1], vp[N + 1], h, k, rhoA, EI, fr,
-                                  eta_k, c_v, v[scr + N])  # fmt: skip
-    vn[N + 1] += dv
-    next_slaves(vn, s, p, h, strict, fr_next)
-
-
-damped_step = with_damping(step, damp)
 
 
 @numba.njit(**JIT)
@@ -220,8 +223,8 @@ def state_size(N_f: int, damped: bool = False) -> int:
 
 
 def scratch(N_f: int) -> slice:
-    """Where a level's array keeps the stiffness terms of the level before (``damp``; the
-    tip's slot its psi, ``tip_damping``)."""
+    """Where a level's array keeps the stiffness terms of the level before (``advance``;
+    the tip's slot its psi, ``tip_damping``)."""
     return slice(N_f + 3, 2 * N_f + 4)
 
 

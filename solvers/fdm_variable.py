@@ -10,7 +10,7 @@ with Kelvin-Voigt damping, slope and total-moment continuity (docs/MODEL.md, sec
 
 State layout, one array: region 1 nodes 0..n at 1..n+1 with ghosts u_{-1} at 0 and u_{n+1}
 at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} at n+m+5;
-then the scratch of a damped run (``damp``), each node's stiffness term at the level before:
+then the scratch of a damped run (``advance``), each node's stiffness term at the level before:
 region 1 at n+m+6..2n+m+6, region 2 at 2n+m+7..2n+2m+7; the slots of the joint node of each
 region hold that side's joint curvature instead (``kelvin_voigt_ghosts``), the tip's its psi
 (``tip_damping``).
@@ -29,11 +29,9 @@ from .fd import (
     X1,
     X1_T,
     X1_TT,
-    d4,
     damping_coefficients,
     tip_damping,
     tip_step,
-    with_damping,
 )
 from .fd_march import run_march
 from .jit import JIT
@@ -83,96 +81,6 @@ def joint_ghosts(u3, u2, u1, w1, w2, w3, rho):
 
 
 @numba.njit(**JIT)
-def step(v, vp, vn, ipar, kin, k, fr, fr_next):
-    """One explicit step of (B.1) in region 1 and (B.2) in region 2, central differences in
-    space, v_tt and v_xi central and v_xi_t backward in time as in eq. (30)."""
-    n, m = ipar[0], ipar[1]
-    L, EI, rhoA = kin[3], kin[5], kin[6]
-    aa = EI / rhoA  # a^2 of eq. (21)
-    x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
-    ell = L - x1
-    h1, h2 = 1.0 / n, 1.0 / m
-    o = n + 4  # index of w_0
-    # ghosts at level j: pinned O (v'' = 0), the joint (13e, f), the tip (v'' = 0)
-    v[0] = -v[2]
-    v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
-    ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
-    rho = x1 * iell * m * h1
-    # Kelvin-Voigt in a damped layout (``layout``; the frozen-operator probes pass the
-    # undamped one): the joint curvatures of the level before are kept in two scratch
-    # slots no node uses
-    if kin[ETA] > 0.0 and v.size == 2 * (n + m) + 8:
-        sc1, sc2 = n + m + 6, 2 * n + m + 7
-        g1, g2, vn[sc1 + n], vn[sc2] = kelvin_voigt_ghosts(
-            v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho, x1 * h1,
-            kin[ETA] / k, kin[ETA] * x1_t / (x1 * h1), v[sc1 + n], v[sc2])  # fmt: skip
-    else:
-        g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho)
-    v[n + 2] = g1
-    v[o - 1] = g2
-    # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient
-    kk = k * k
-    u1 = x1_t * ix1
-    c_mix = k * u1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
-    c_2 = kk * u1 * u1
-    c_1 = kk * (x1_tt * ix1 - 2.0 * u1 * u1) * 0.5
-    c_4 = kk * aa * (n * ix1) ** 4
-    c_x = kk * x1 * phi_tt * h1
-    c_0 = kk * phi_t**2
-    # a sliding window over v and vp keeps each value in a register for five nodes
-    a0, a1, a2, a3 = v[0], v[1], v[2], v[3]
-    b0, b1 = vp[1], vp[2]
-    xi = 0.0  # xi / h1, as a float: no integer conversion in the loop
-    for i in range(1, n):
-        xi += 1.0
-        a4 = v[i + 3]
-        b2 = vp[i + 2]
-        d1 = a3 - a1
-        d2 = a3 - 2.0 * a2 + a1
-        d4 = a4 - 4.0 * a3 + 6.0 * a2 - 4.0 * a1 + a0
-        vn[i + 1] = (
-            (2.0 + c_0) * a2
-            - b1
-            + xi * (c_mix * (d1 - b2 + b0) - xi * c_2 * d2 + c_1 * d1 - c_x)
-            - c_4 * d4
-        )
-        a0, a1, a2, a3 = a1, a2, a3, a4
-        b0, b1 = b1, b2
-    # (B.2) at eta = xi2 - 1 = (i - m) h2, physical x = x1 + i h2 (L - x1)
-    u2 = x1_t * iell
-    c_mix = k * u2
-    c_2 = kk * u2 * u2
-    c_1 = kk * (x1_tt * iell + 2.0 * u2 * u2) * 0.5
-    c_4 = kk * aa * (m * iell) ** 4
-    c_x = kk * phi_tt
-    a0, a1, a2, a3 = v[o - 1], v[o], v[o + 1], v[o + 2]
-    b0, b1 = vp[o], vp[o + 1]
-    e = -float(m)  # eta / h2, advanced as a float
-    x = x1  # the node's physical position
-    dx = h2 * ell
-    for i in range(1, m):
-        e += 1.0
-        x += dx
-        a4 = v[o + i + 2]
-        b2 = vp[o + i + 1]
-        d1 = a3 - a1
-        d2 = a3 - 2.0 * a2 + a1
-        d4 = a4 - 4.0 * a3 + 6.0 * a2 - 4.0 * a1 + a0
-        vn[o + i] = (
-            (2.0 + c_0) * a2
-            - b1
-            - e * (c_mix * (d1 - b2 + b0) + e * c_2 * d2 + c_1 * d1)
-            - c_x * x
-            - c_4 * d4
-        )
-        a0, a1, a2, a3 = a1, a2, a3, a4
-        b0, b1 = b1, b2
-    # the tip, where every convective coefficient of (B.2) vanishes
-    q = o + m
-    vn[q] = tip_step(v[q - 2], v[q - 1], v[q], vp[q], L, h2 * ell, k, rhoA, EI, fr)
-
-
-@numba.njit(**JIT)
 def slope(q, base, i, lo, hi):
     """Twice the xi-derivative, in units of 1/h, of the stored terms q[base + lo .. base + hi]
     at node i: central inside, second-order one-sided at the ends (first order or zero on the
@@ -187,47 +95,156 @@ def slope(q, base, i, lo, hi):
     return 0.0
 
 
-@numba.njit(**JIT)
-def damp(v, vp, vn, ipar, kin, k, fr, fr_next):
-    """The damping terms (``solvers.fd``) on the level ``step`` just wrote, with the material
-    rate at fixed x (v_t|x = v_t|xi + xi_t v_xi, xi_t = -xi x1_t/x1 in region 1 and
+@numba.njit(**{**JIT, "inline": "always"})
+def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
+    """One explicit step of (B.1) in region 1 and (B.2) in region 2, central differences in
+    space, v_tt and v_xi central and v_xi_t backward in time as in eq. (30).
+
+    ``damped`` (a constant of each caller, so the compiler drops the branches it does not
+    take) adds the damping terms (``solvers.fd``) in the same loops, with the material rate
+    at fixed x (v_t|x = v_t|xi + xi_t v_xi, xi_t = -xi x1_t/x1 in region 1 and
     (xi2 - 1) x1_t/(L - x1) in region 2): c v_t|x takes v_xi central; the Kelvin-Voigt term
-    eta (v_xxxx)_t|x takes the stiffness terms q of level j, stored in vn's scratch for the
-    next step, against those the array of level j holds, and their xi-derivative (``slope``;
-    region 1 from q(0) = 0, the scratch of node 0 that stays zero; region 2 short of the tip,
-    whose term is its own)."""
+    eta (v_xxxx)_t|x takes each node's stiffness term q of level j, stored in vn's scratch
+    for the next step, against the one the array of level j holds, and their xi-derivative
+    (``slope``: central, so a node's is added once its right neighbour's q is known; region 1
+    from q(0) = 0, the scratch of node 0 that stays zero; region 2 short of the tip, whose
+    term is its own)."""
     n, m = ipar[0], ipar[1]
     L, EI, rhoA = kin[3], kin[5], kin[6]
-    eta_k, c_v = damping_coefficients(kin, k)
-    eta = eta_k * k
-    x1, x1_t = fr[X1], fr[X1_T]
+    aa = EI / rhoA  # a^2 of eq. (21)
+    x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
-    o = n + 4
-    sc1, sc2 = n + m + 6, 2 * n + m + 7  # scratch of node 0 of each region
-    kk_aa = k * k * EI / rhoA
-    c4_1, c4_2 = kk_aa * (n / x1) ** 4, kk_aa * (m / ell) ** 4
+    h1, h2 = 1.0 / n, 1.0 / m
+    o = n + 4  # index of w_0
+    sc1, sc2 = n + m + 6, 2 * n + m + 7  # scratch of node 0 of each region (``layout``)
+    eta_k, c_v = damping_coefficients(kin, k)
+    if not damped:
+        eta_k, c_v = 0.0, 0.0
+    eta = eta_k * k
+    # ghosts at level j: pinned O (v'' = 0), the joint (13e, f), the tip (v'' = 0)
+    v[0] = -v[2]
+    v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
+    ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
+    rho = x1 * iell * m * h1
+    if damped and kin[ETA] > 0.0:
+        # Kelvin-Voigt: the joint curvatures of the level before are kept in two scratch
+        # slots no node uses
+        g1, g2, vn[sc1 + n], vn[sc2] = kelvin_voigt_ghosts(
+            v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho, x1 * h1,
+            kin[ETA] / k, kin[ETA] * x1_t / (x1 * h1), v[sc1 + n], v[sc2])  # fmt: skip
+    else:
+        g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho)
+    v[n + 2] = g1
+    v[o - 1] = g2
+    # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient, and the
+    # damping's c (v - vp) and eta_k (q - q_prev) into those of v, vp and q
+    kk = k * k
+    u1 = x1_t * ix1
+    c_mix = k * u1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
+    c_2 = kk * u1 * u1
+    c_1 = kk * (x1_tt * ix1 - 2.0 * u1 * u1) * 0.5 + 0.5 * u1 * k * c_v
+    c_4 = kk * aa * (n * ix1) ** 4
+    c_x = kk * x1 * phi_tt * h1
+    c_0 = kk * phi_t**2
+    c_a, c_b, c_q = 2.0 + c_0 - c_v, 1.0 - c_v, 1.0 + eta_k
+    w_q = 0.5 * u1 * eta  # the Kelvin-Voigt convective term per unit xi/h1 and slope
+    # a sliding window over v and vp keeps each value in a register for five nodes
+    a0, a1, a2, a3 = v[0], v[1], v[2], v[3]
+    b0, b1 = vp[1], vp[2]
+    qa, qb = 0.0, 0.0  # q of the two nodes before
+    held = first = 0.0  # a damped node's value, written once its slope of q is known
+    xi = 0.0  # xi / h1, as a float: no integer conversion in the loop
     for i in range(1, n):
-        vn[sc1 + i] = c4_1 * d4(v, i + 1)
+        xi += 1.0
+        a4 = v[i + 3]
+        b2 = vp[i + 2]
+        d1 = a3 - a1
+        d2 = a3 - 2.0 * a2 + a1
+        q = c_4 * (a4 - 4.0 * a3 + 6.0 * a2 - 4.0 * a1 + a0)
+        value = (
+            c_a * a2
+            - c_b * b1
+            + xi * (c_mix * (d1 - b2 + b0) - xi * c_2 * d2 + c_1 * d1 - c_x)
+            - c_q * q
+        )
+        if damped:  # the node before is written now, with its slope of q
+            vn[sc1 + i] = q
+            if i >= 2:
+                vn[i] = held + w_q * (xi - 1.0) * (q - qa)
+            held = value + eta_k * v[sc1 + i]
+            qa, qb = qb, q
+        else:
+            vn[i + 1] = value
+        a0, a1, a2, a3 = a1, a2, a3, a4
+        b0, b1 = b1, b2
+    if damped:
+        vn[n] = held + w_q * (n - 1) * slope(vn, sc1, n - 1, 0, n - 1)
+    # (B.2) at eta = xi2 - 1 = (i - m) h2, physical x = x1 + i h2 (L - x1)
+    u2 = x1_t * iell
+    c_mix = k * u2
+    c_2 = kk * u2 * u2
+    c_1 = kk * (x1_tt * iell + 2.0 * u2 * u2) * 0.5 + 0.5 * u2 * k * c_v
+    c_4 = kk * aa * (m * iell) ** 4
+    c_x = kk * phi_tt
+    w_q = 0.5 * u2 * eta
+    a0, a1, a2, a3 = v[o - 1], v[o], v[o + 1], v[o + 2]
+    b0, b1 = vp[o], vp[o + 1]
+    e = -float(m)  # eta / h2, advanced as a float
+    x = x1  # the node's physical position
+    dx = h2 * ell
     for i in range(1, m):
-        vn[sc2 + i] = c4_2 * d4(v, o + i)
-    u1, u2 = x1_t / x1, x1_t / ell
-    for i in range(1, n):
-        q = i + 1
-        convective = k * c_v * (v[q + 1] - v[q - 1]) + eta * slope(vn, sc1, i, 0, n - 1)
-        vn[q] -= (eta_k * (vn[sc1 + i] - v[sc1 + i]) + c_v * (v[q] - vp[q])
-                  - 0.5 * i * u1 * convective)  # fmt: skip
-    for i in range(1, m):
-        q = o + i
-        convective = k * c_v * (v[q + 1] - v[q - 1]) + eta * slope(vn, sc2, i, 1, m - 1)
-        vn[q] -= (eta_k * (vn[sc2 + i] - v[sc2 + i]) + c_v * (v[q] - vp[q])
-                  + 0.5 * (i - m) * u2 * convective)  # fmt: skip
+        e += 1.0
+        x += dx
+        a4 = v[o + i + 2]
+        b2 = vp[o + i + 1]
+        d1 = a3 - a1
+        d2 = a3 - 2.0 * a2 + a1
+        q = c_4 * (a4 - 4.0 * a3 + 6.0 * a2 - 4.0 * a1 + a0)
+        value = (
+            c_a * a2
+            - c_b * b1
+            - e * (c_mix * (d1 - b2 + b0) + e * c_2 * d2 + c_1 * d1)
+            - c_x * x
+            - c_q * q
+        )
+        if damped:  # as in region 1; node 1, one-sided, waits for the loop's end
+            vn[sc2 + i] = q
+            if i >= 3:
+                vn[o + i - 1] = held - w_q * (e - 1.0) * (q - qa)
+            if i == 1:
+                first = value + eta_k * v[sc2 + i]
+            else:
+                held = value + eta_k * v[sc2 + i]
+            qa, qb = qb, q
+        else:
+            vn[o + i] = value
+        a0, a1, a2, a3 = a1, a2, a3, a4
+        b0, b1 = b1, b2
+    if damped:
+        vn[o + 1] = first - w_q * (1 - m) * slope(vn, sc2, 1, 1, m - 1)
+        if m > 2:
+            vn[o + m - 1] = held + w_q * slope(vn, sc2, m - 1, 1, m - 1)
+    # the tip, where every convective coefficient of (B.2) vanishes
     q = o + m
-    dv, vn[sc2 + m] = tip_damping(v[q - 2], v[q - 1], v[q], vp[q], ell / m, k, rhoA, EI, fr,
-                                  eta_k, c_v, v[sc2 + m])  # fmt: skip
-    vn[q] += dv
+    vn[q] = tip_step(v[q - 2], v[q - 1], v[q], vp[q], L, h2 * ell, k, rhoA, EI, fr)
+    if damped:
+        dv, vn[sc2 + m] = tip_damping(v[q - 2], v[q - 1], v[q], vp[q], h2 * ell, k, rhoA, EI,
+                                      fr, eta_k, c_v, v[sc2 + m])  # fmt: skip
+        vn[q] += dv
 
 
-damped_step = with_damping(step, damp)
+@numba.njit(**JIT)
+def step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """One step of an undamped run (``advance``)."""
+    advance(v, vp, vn, ipar, kin, k, fr, fr_next, False)
+
+
+@numba.njit(**JIT)
+def damped_step(v, vp, vn, ipar, kin, k, fr, fr_next):
+    """One step of a damped run (``advance``, the state with its scratch)."""
+    advance(v, vp, vn, ipar, kin, k, fr, fr_next, True)
+
+
 
 
 @numba.njit(**JIT)
@@ -260,7 +277,7 @@ def layout(n: int, m: int, damped: bool = False) -> tuple[int, int, np.ndarray]:
 
 def scratch(n: int, m: int) -> slice:
     """Where a damped run's array of a level keeps the stiffness terms of the level before
-    (``damp``)."""
+    (``advance``)."""
     return slice(n + m + 6, 2 * (n + m) + 8)
 
 
