@@ -65,48 +65,35 @@ def damping_coefficients(kin, k):
     return kin[ETA] / k, k * kin[C_EXT] / kin[6]
 
 
-@numba.njit(**JIT)
-def d4(v, q):
-    """h^4 v'''' at index q: the five-point stencil of eq. (21a)."""
-    return v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
-
-
-@numba.njit(**JIT)
-def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr):
-    """v(L) at the next level from the PDE at the tip node with ghost nodes from
-    v''(L) = 0 and EI v'''(L) = M v_tt + C v_t + K v + P (see ``solvers.tip``).
+@numba.njit(**{**JIT, "inline": "always"})
+def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr, eta_k, c_v, psi_prev):
+    """(v(L) at the next level, the tip's psi) from the PDE at the tip node with ghost nodes
+    from v''(L) = 0 and EI v'''(L) = M v_tt + C v_t + K v + P (see ``solvers.tip``).
 
     With v''(L) = 0 and the shear ghost, the 5-point stencil at the tip reduces to
     2 (v_{m-2} - 2 v_{m-1} + v_m) / hp^4 + 2 v'''(L) / hp; the tip mass joins the half cell
     rhoA hp / 2, and v_t is the central difference, so the update stays explicit.
-    ``hp`` is the physical node spacing at the tip [length]. Damping: ``tip_damping``."""
+    ``hp`` is the physical node spacing at the tip [length].
+
+    Damping (``damping_coefficients``' eta_k and c_v, zeros for an undamped rod): the
+    balance fixes the whole shear, so Kelvin-Voigt acts on the free part of the stencil
+    alone, 2 psi / hp with psi = (v_{m-2} - 2 v_{m-1} + v_m) / hp^3, about -v'''(L). psi is
+    what is differenced against the level before's ``psi_prev``: the free part itself is
+    about -2 v'''(L) / hp, and where hp moves with the joint (the variable grid) its
+    difference would carry -2 v'''(L) d(1/hp)/dt, a force eta EI v'''(L) x1_t / (L - x1) on
+    the tip that no grid refines away. External damping on the half cell, with v_t backward
+    as in the interior."""
     phi_t, phi_tt = fr[PHI_T], fr[PHI_TT]
     M, C, K, P = fr[TIP_M], fr[TIP_C], fr[TIP_K], fr[TIP_P]
     inv_h = 1.0 / hp
-    d4_free = 2.0 * (v_m2 - 2.0 * v_m1 + v_m) * inv_h**4
+    psi = (v_m2 - 2.0 * v_m1 + v_m) * inv_h**3
+    d4_free = 2.0 * psi * inv_h
     # the balance times k^2: (mu + c) v+ = k^2 rhs + mu (2 v - v-) + c v-, one division
     mu = rhoA + 2.0 * M * inv_h
     c = C * inv_h * k
     rhs = rhoA * (-x_tip * phi_tt + phi_t**2 * v_m) - EI * d4_free - 2.0 * (K * v_m + P) * inv_h
-    return (k * k * rhs + mu * (2.0 * v_m - v_prev) + c * v_prev) / (mu + c)
-
-
-@numba.njit(**JIT)
-def tip_damping(v_m2, v_m1, v_m, v_prev, hp, k, rhoA, EI, fr, eta_k, c_v, psi_prev):
-    """(what damping adds to ``tip_step``'s v(L), the tip's psi). The balance fixes the
-    whole shear, so Kelvin-Voigt acts on the free part of the stencil alone,
-    2 (v_{m-2} - 2 v_{m-1} + v_m) / hp^4 = 2 psi / hp, and psi = (...) / hp^3, about
-    -v'''(L), is what is differenced against the level before's ``psi_prev``: the free part
-    itself is about -2 v'''(L) / hp, and where hp moves with the joint (the variable grid) its
-    difference would carry -2 v'''(L) d(1/hp)/dt, a force eta EI v'''(L) x1_t / (L - x1)
-    on the tip that no grid refines away. External damping on the half cell, with v_t
-    backward as in the interior."""
-    inv_h = 1.0 / hp
-    psi = (v_m2 - 2.0 * v_m1 + v_m) * inv_h**3
-    mu = rhoA + 2.0 * fr[TIP_M] * inv_h
-    c = fr[TIP_C] * inv_h * k
-    f_rate = k * k * EI / rhoA * 2.0 * inv_h * (psi - psi_prev)
-    return -rhoA * (eta_k * f_rate + c_v * (v_m - v_prev)) / (mu + c), psi
+    damping = eta_k * k * k * EI * 2.0 * inv_h * (psi - psi_prev) + rhoA * c_v * (v_m - v_prev)
+    return (k * k * rhs + mu * (2.0 * v_m - v_prev) + c * v_prev - damping) / (mu + c), psi
 
 
 @numba.njit(**JIT)

@@ -35,7 +35,7 @@ import numba
 import numpy as np
 
 from .base import Raw, Solver, SolverError, Verdict
-from .fd import PHI_T, PHI_TT, X1, damping_coefficients, tip_damping, tip_step
+from .fd import PHI_T, PHI_TT, X1, damping_coefficients, tip_step
 from .fd_march import run_march
 from .jit import JIT
 from .mechanism import Mechanism
@@ -154,7 +154,7 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
             d4_i = d4_b
         elif i == s or i == s + 1:
             continue
-        else:  # ``fd.d4`` written out: the call is not inlined and costs a third of the speed
+        else:  # the five-point stencil of eq. (21a)
             d4_i = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
         f = c_4 * d4_i
         if damped:  # c_v (v - vp) and eta_k (f - f_prev) folded into the coefficients
@@ -162,14 +162,13 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
             vn[scr + i] = f
         else:
             vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - f
-    vn[N + 1] = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr)
+    vn[N + 1], psi = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr, eta_k,
+                              c_v, v[scr + N] if damped else 0.0)  # fmt: skip
     if damped:
         for i in (s_prev, s_prev + 1):  # slaves at j-1, if dynamic now: f_prev = f
             if i != s and i != s + 1 and 0 < i < N:
                 vn[i + 1] += eta_k * (vn[scr + i] - v[scr + i])
-        dv, vn[scr + N] = tip_damping(v[N - 1], v[N], v[N + 1], vp[N + 1], h, k, rhoA, EI, fr,
-                                      eta_k, c_v, v[scr + N])  # fmt: skip
-        vn[N + 1] += dv
+        vn[scr + N] = psi
         ipar[4] = s
     ipar[3] = s
     ipar[1] = next_slaves(vn, s, p, h, strict, fr_next)
@@ -224,7 +223,7 @@ def state_size(N_f: int, damped: bool = False) -> int:
 
 def scratch(N_f: int) -> slice:
     """Where a level's array keeps the stiffness terms of the level before (``advance``;
-    the tip's slot its psi, ``tip_damping``)."""
+    the tip's slot its psi, ``solvers.fd.tip_step``)."""
     return slice(N_f + 3, 2 * N_f + 4)
 
 

@@ -13,7 +13,7 @@ at n+2; region 2 nodes 0..m at n+4..n+m+4 with ghosts w_{-1} at n+3 and w_{m+1} 
 then the scratch of a damped run (``advance``), each node's stiffness term at the level before:
 region 1 at n+m+6..2n+m+6, region 2 at 2n+m+7..2n+2m+7; the slots of the joint node of each
 region hold that side's joint curvature instead (``kelvin_voigt_ghosts``), the tip's its psi
-(``tip_damping``).
+(``solvers.fd.tip_step``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from .fd import (
     X1_T,
     X1_TT,
     damping_coefficients,
-    tip_damping,
     tip_step,
 )
 from .fd_march import run_march
@@ -69,8 +68,8 @@ def kelvin_voigt_ghosts(u3, u2, u1, w1, w2, w3, rho, H1, E, tau, K1p, K2p):
     R = (1.0 + E) * (rho * rho * B2 - B1) + tau * (C1 - rho**3 * C2) + E * H1 * H1 * (K1p - K2p)
     g2 = (S * a - R) / (rho * a + b)
     g1 = S - rho * g2
-    H2 = H1 / rho
-    return g1, g2, (B1 + 11.0 / 12.0 * g1) / (H1 * H1), (B2 + 11.0 / 12.0 * g2) / (H2 * H2)
+    iH1sq = 1.0 / (H1 * H1)  # H2 = H1 / rho
+    return g1, g2, (B1 + 11.0 / 12.0 * g1) * iH1sq, (B2 + 11.0 / 12.0 * g2) * rho * rho * iH1sq
 
 
 @numba.njit(**JIT)
@@ -126,12 +125,13 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     v[o + m + 1] = 2.0 * v[o + m] - v[o + m - 1]
     ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
     rho = x1 * iell * m * h1
+    u1 = x1_t * ix1
     if damped and kin[ETA] > 0.0:
         # Kelvin-Voigt: the joint curvatures of the level before are kept in two scratch
         # slots no node uses
         g1, g2, vn[sc1 + n], vn[sc2] = kelvin_voigt_ghosts(
             v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho, x1 * h1,
-            kin[ETA] / k, kin[ETA] * x1_t / (x1 * h1), v[sc1 + n], v[sc2])  # fmt: skip
+            eta_k, eta * u1 * n, v[sc1 + n], v[sc2])  # fmt: skip
     else:
         g1, g2 = joint_ghosts(v[n - 2], v[n - 1], v[n], v[o + 1], v[o + 2], v[o + 3], rho)
     v[n + 2] = g1
@@ -139,7 +139,6 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     # (B.1) at xi = i h1; every 1/h and 1/k is folded into a per-step coefficient, and the
     # damping's c (v - vp) and eta_k (q - q_prev) into those of v, vp and q
     kk = k * k
-    u1 = x1_t * ix1
     c_mix = k * u1  # k^2 (2 x1_t/x1) / (2 k), times xi/h1 = i below
     c_2 = kk * u1 * u1
     c_1 = kk * (x1_tt * ix1 - 2.0 * u1 * u1) * 0.5 + 0.5 * u1 * k * c_v
@@ -226,11 +225,10 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
             vn[o + m - 1] = held + w_q * slope(vn, sc2, m - 1, 1, m - 1)
     # the tip, where every convective coefficient of (B.2) vanishes
     q = o + m
-    vn[q] = tip_step(v[q - 2], v[q - 1], v[q], vp[q], L, h2 * ell, k, rhoA, EI, fr)
+    vn[q], psi = tip_step(v[q - 2], v[q - 1], v[q], vp[q], L, h2 * ell, k, rhoA, EI, fr, eta_k,
+                          c_v, v[sc2 + m] if damped else 0.0)  # fmt: skip
     if damped:
-        dv, vn[sc2 + m] = tip_damping(v[q - 2], v[q - 1], v[q], vp[q], h2 * ell, k, rhoA, EI,
-                                      fr, eta_k, c_v, v[sc2 + m])  # fmt: skip
-        vn[q] += dv
+        vn[sc2 + m] = psi
 
 
 @numba.njit(**JIT)

@@ -129,6 +129,46 @@ def test_cost_per_step_against_the_yardstick(benchmark, yardstick, name):
           f"exponent in the unknowns {exponent:.2f}")
 
 
+# grids whose damped step is timed against their undamped one: the paper's and twice as fine
+DAMPED_GRIDS = {"fdm-fixed": ("36", "72"), "fdm-variable": ("14,14", "28,28")}
+DAMPED_TARGET = 1.5  # the most a damped step may cost, in undamped steps (issue 26)
+DAMPED_STEPS = 200_000
+
+
+@pytest.mark.parametrize("name", list(DAMPED_GRIDS))
+def test_damped_step_against_the_undamped_one(benchmark, yardstick, name):
+    """CPU seconds per step of a damped run (S0 with Kelvin-Voigt eta = 1e-5 s and external
+    c = 60 kg/(m s), about 1 % of critical on the first two modes) and of the undamped run at
+    the same grid and step (0.9 of the damped limit), minimum of 31 runs of 200 000 steps
+    each, the three timed in turn with the yardstick; their ratio against the target."""
+    plain = load_case("S0")
+    damped = plain.with_(eta=1e-5, c=60.0)
+    s = base.get(name)()
+    info = {}
+    print(f"\n{name}: a damped step against an undamped one (S0, eta = 1e-5 s, c = 60)")
+    for grid in DAMPED_GRIDS[name]:
+        dt = 0.9 * s.stability(damped, s.parse_grid(grid), 1e-6).dt_max
+        runs = [lambda mech=mech, grid=grid, dt=dt: s.solve(mech, grid, dt, DAMPED_STEPS * dt)
+                for mech in (damped, plain)]  # fmt: skip
+        for run in runs:
+            run()  # compile, layouts
+        d = u = y = np.inf
+        for _ in range(31):  # the three in turn, so that each ratio sees one machine state
+            y = min(y, yardstick(1))
+            d = min(d, runs[0]().cpu_s / DAMPED_STEPS)
+            u = min(u, runs[1]().cpu_s / DAMPED_STEPS)
+        info[grid] = {"dt": dt, "damped_s_per_step": d, "undamped_s_per_step": u,
+                      "yardstick_s_per_step": y, "ratio": d / u}  # fmt: skip
+        print(f"  {grid} at {dt:.3g} s: damped {d * 1e9:.0f} ns, undamped {u * 1e9:.0f} ns: "
+              f"x{d / u:.2f} (target x{DAMPED_TARGET:g}); x{d / y:.1f} and x{u / y:.1f} the "
+              f"yardstick's {y * 1e9:.1f} ns")  # fmt: skip
+    grid = DAMPED_GRIDS[name][0]
+    dt = info[grid]["dt"]
+    benchmark.pedantic(s.solve, args=(damped, grid, dt, DAMPED_STEPS * dt), rounds=5,
+                       warmup_rounds=1)  # fmt: skip
+    benchmark.extra_info.update(info)
+
+
 def _results_folder() -> Path:
     return Path(os.environ.get("QRBENCH_RESULTS", Path(__file__).parents[2] / "reports" / "out"))
 
