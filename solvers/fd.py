@@ -6,8 +6,9 @@ Damping (docs/MODEL.md, sections 3 and 5) stays explicit: the Kelvin-Voigt term
 EI eta v_txxxx is eta/k times the backward difference of each node's stiffness term, and the
 external c v_t is c times the backward difference of v. Each grid adds them in the loop of
 its own step: one compiled body (``advance``) with a ``damped`` flag that each of its two
-callers passes as a constant, so the undamped step keeps its speed and the damped one makes
-a single pass. Each level's stiffness terms are kept in the scratch entries of the next
+callers (``step``, ``damped_step``: written out in each module, as numba caches no
+closure) passes as a constant, so the undamped step keeps its speed and the damped one
+makes a single pass. Each level's stiffness terms are kept in the scratch entries of the next
 level's array. The price is a stricter step limit (``solvers.stability.damped_mu_limit``).
 """
 
