@@ -53,7 +53,9 @@ class RunOrder:
     fields: dict
     solver: str
     ladder: tuple[str, ...]
-    reference = ("fem", "16,12", 5e-6, {"time_order": 4})
+    # time_order=2: a forward Newmark step, whose matrix damping only stiffens (the backward
+    # substep of time_order=4 can make it singular where tau < 2 eta)
+    reference = ("fem", "16,12", 1e-6, {"time_order": 2})
     revolutions = 1.0
     step_fraction = 0.9
     samples = 4001
