@@ -218,14 +218,28 @@ def _check_scheduler(address: str) -> None:
         raise SweepError(f"--scheduler: {address!r} answered, but not as a Dask scheduler")
 
 
+def early_cancel(record) -> bool:
+    """False for the one error distributed logs when Ctrl-C lands before its ``sync`` has a
+    future to cancel (its ``cancel`` reads the unassigned ``future``: a NameError that the
+    client's loop thread logs through tornado, a traceback above "qrbench: interrupted"
+    when the interrupt comes early enough); every other record passes."""
+    exc = record.exc_info[1] if record.exc_info else None
+    return not (isinstance(exc, NameError) and "'future'" in str(exc))
+
+
 def client_for(scheduler: str | None, workers: int | None = None):
     """A Dask client: the given scheduler, DASK_SCHEDULER_ADDRESS, or a LocalCluster of
     ``workers`` single-threaded worker processes (default: one per core) whose dashboard
     listens on loopback, its link printed. The LocalCluster speaks TLS with temporary
     credentials only this process holds: no other local process can run code on its
     workers (over plain TCP on loopback any could)."""
+    import logging
+
     from dask.distributed import Client, LocalCluster
 
+    tornado_log = logging.getLogger("tornado.application")
+    if early_cancel not in tornado_log.filters:
+        tornado_log.addFilter(early_cancel)
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
         _check_scheduler(address)
@@ -234,7 +248,6 @@ def client_for(scheduler: str | None, workers: int | None = None):
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             raise SweepError(f"--scheduler: cannot connect to {address!r} within "
                              f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
-    import logging
     import signal
     import threading
 

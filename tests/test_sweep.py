@@ -404,3 +404,33 @@ def test_the_same_study_resumes_from_either_table_and_names_its_peak(tmp_path, c
     before = out.read_bytes()
     assert main(["sweep", *args]) == 0
     assert "3 of 3 points" in capsys.readouterr().out and out.read_bytes() == before
+
+
+def test_distributeds_early_cancel_error_is_dropped_and_nothing_else():
+    """Ctrl-C before distributed's sync() has a future makes its cancel callback read the
+    unassigned ``future`` (seen in CI: the NameError's traceback above 'qrbench:
+    interrupted'); the client's filter drops exactly that record."""
+    import logging
+
+    from qrbench.sweep import early_cancel
+
+    def sync():  # the shape of distributed.utils.sync: cancel before the future exists
+        future: object
+
+        def cancel():
+            return future  # noqa: F821 - unassigned, as in distributed
+
+        return cancel
+
+    def record(exc):
+        return logging.LogRecord("tornado.application", logging.ERROR, __file__, 1,
+                                 "Exception in callback", None, (type(exc), exc, None))  # fmt: skip
+
+    try:
+        sync()()
+    except NameError as exc:
+        early = exc
+    assert not early_cancel(record(early))
+    assert early_cancel(record(NameError("name 'other' is not defined")))
+    assert early_cancel(record(RuntimeError("'future' went wrong")))
+    assert early_cancel(logging.LogRecord("x", logging.ERROR, __file__, 1, "plain", None, None))
