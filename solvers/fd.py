@@ -93,7 +93,9 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr, eta_k, c_v, ps
     mu = rhoA + 2.0 * M * inv_h
     c = C * inv_h * k
     rhs = rhoA * (-x_tip * phi_tt + phi_t**2 * v_m) - EI * d4_free - 2.0 * (K * v_m + P) * inv_h
-    damping = eta_k * k * k * EI * 2.0 * inv_h * (psi - psi_prev) + rhoA * c_v * (v_m - v_prev)
+    damping = 0.0  # an undamped caller's zeros drop this at compile time
+    if eta_k != 0.0 or c_v != 0.0:
+        damping = eta_k * k * k * EI * 2.0 * inv_h * (psi - psi_prev) + rhoA * c_v * (v_m - v_prev)
     return (k * k * rhs + mu * (2.0 * v_m - v_prev) + c * v_prev - damping) / (mu + c), psi
 
 

@@ -133,6 +133,8 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     N, s, strict, s_prev = ipar[0], ipar[1], ipar[2] != 0, ipar[4]
     L, EI, rhoA = kin[3], kin[5], kin[6]
     eta_k, c_v = damping_coefficients(kin, k)
+    if not damped:
+        eta_k, c_v = 0.0, 0.0
     scr = N + 3
     h = L / N
     kk = k * k
