@@ -159,11 +159,13 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
         else:  # the five-point stencil of eq. (21a)
             d4_i = v[q + 2] - 4.0 * v[q + 1] + 6.0 * v[q] - 4.0 * v[q - 1] + v[q - 2]
         f = c_4 * d4_i
-        if damped:  # c_v (v - vp) and eta_k (f - f_prev) folded into the coefficients
-            vn[q] = a_v * v[q] - a_vp * vp[q] - c_x * x - a_f * f + eta_k * v[scr + i]
+        # c_v (v - vp) and eta_k (f - f_prev) folded into the coefficients (1 and 2 + c_0
+        # when undamped)
+        value = a_v * v[q] - a_vp * vp[q] - c_x * x - a_f * f
+        if damped:
+            value += eta_k * v[scr + i]
             vn[scr + i] = f
-        else:
-            vn[q] = (2.0 + c_0) * v[q] - vp[q] - c_x * x - f
+        vn[q] = value
     vn[N + 1], psi = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr, eta_k,
                               c_v, v[scr + N] if damped else 0.0)  # fmt: skip
     if damped:
@@ -204,8 +206,6 @@ def next_slaves(vn, s, p, h, strict, fr_next):
     s_next = int(math.floor(fr_next[X1] / h))
     set_slaves(vn, s_next, fr_next[X1] / h - s_next, True)
     return s_next
-
-
 
 
 @numba.njit(**JIT)
