@@ -3,14 +3,19 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# setuptools' strict editable install: a tree of links to the source files under build/,
+# which static tools can read (the default import hook they cannot follow); it is made
+# anew when a file is added to or removed from a package folder (the folders' times)
+EDITABLE := --config-settings editable_mode=strict
+PACKAGE_DIRS := solvers benchmarks benchmarks/peers benchmarks/cases reports
 
 .PHONY: test bench bench-quick report readme scan bench-check bench-base lint install clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(PACKAGE_DIRS)
 	@echo "make: installing the project and its test extras into $(VENV) (minutes the first time)"
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[test]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -23,7 +28,7 @@ PEERS := $(VENV)/.peers
 # tests and benchmarks also install the optional peer tool (its agreement tests run); where
 # it cannot be installed they skip and the report says so
 $(PEERS): $(STAMP)
-	$(PY) -m pip install --quiet -e '.[test,peers]' || echo "peer tool (exudyn) not installed"
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[test,peers]' || echo "peer tool (exudyn) not installed"
 	touch $(PEERS)
 
 # pytest prints a dot per test and the share done at the end of each line; the slowest

@@ -1,10 +1,11 @@
 """qrbench: the flexible quick-return mechanism, four numerical methods and a fair benchmark.
 
-The Python API (``qrbench.api``): ``load_case``, ``solvers``, ``plan``, ``run`` and its
-``Result``, ``bench``;
+The Python API (``qrbench.api``): ``load_case``, ``available_solvers``, ``plan``, ``run``
+and its ``Result``, ``bench``;
 the solver interface for plug-ins: ``Solver``, ``Verdict``, ``Raw``; the model:
-``Mechanism``. The library itself is ``qrbench.core``; the harness, the CLI and the report
-sit on top (``qrbench.harness``, ``qrbench.cli``, ``qrbench.reports``). The model and every
+``Mechanism``. The library itself is ``qrbench.solvers`` (the folder solvers/); the registry, the
+harness, the CLI and the report sit on top (``qrbench.registry``, ``qrbench.runner``,
+``qrbench.cli``, ``qrbench.reports``). The model and every
 equation the code implements are in docs/MODEL.md of the repository.
 """
 
@@ -12,9 +13,10 @@ from importlib.metadata import PackageNotFoundError, version
 
 # absolute imports: pytest imports this file as "benchmarks" when it collects the speed
 # suites in benchmarks/suites/, and these must resolve to the installed qrbench all the same
-from qrbench.api import Result, bench, load_case, plan, run, solvers
-from qrbench.core.base import Raw, Solution, Solver, SolverError, Verdict
-from qrbench.core.mechanism import Mechanism, MechanismError
+from qrbench.api import Result, bench, load_case, plan, run
+from qrbench.registry import available_solvers
+from qrbench.solvers.base import Raw, Solution, Solver, SolverError, Verdict
+from qrbench.solvers.mechanism import Mechanism, MechanismError
 
 try:
     __version__ = version("qrbench")
@@ -22,4 +24,5 @@ except PackageNotFoundError:  # a source tree that is not installed
     __version__ = "unknown"
 
 __all__ = ["Mechanism", "MechanismError", "Raw", "Result", "Solution", "Solver", "SolverError",
-           "Verdict", "__version__", "bench", "load_case", "plan", "run", "solvers"]  # fmt: skip
+           "Verdict", "__version__", "available_solvers", "bench", "load_case", "plan",
+           "run"]  # fmt: skip

@@ -15,14 +15,13 @@ Times are in s, deflections in the case's length unit (``Result.length_unit``).
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .cases import load_case as _load_case
-from .core import base
-from .core.base import Solution, Solver, SolverError
-from .core.mechanism import Mechanism
+from qrbench import registry
+from qrbench.cases import load_case as _load_case
+from qrbench.solvers.base import Solution, Solver, SolverError
+from qrbench.solvers.mechanism import Mechanism
 
 
 def load_case(name_or_path: str | Path, **overrides) -> Mechanism:
@@ -30,19 +29,6 @@ def load_case(name_or_path: str | Path, **overrides) -> Mechanism:
     (e.g. ``theta_dot=150.0``); every value is checked as in a case file."""
     mech = _load_case(str(name_or_path))
     return mech.with_(**overrides) if overrides else mech
-
-
-def solvers() -> dict[str, type[Solver]]:
-    """Every registered solver, built-in and plug-in, by name. One that cannot be used (its
-    import fails, or two distributions claim its name) is left out with a warning saying
-    why, so one broken plug-in does not hide the others."""
-    found = {}
-    for name in sorted(base.available()):
-        try:
-            found[name] = base.get(name)
-        except SolverError as exc:
-            warnings.warn(str(exc), stacklevel=2)
-    return found
 
 
 @dataclass
@@ -129,7 +115,7 @@ def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, d
     mech = case if isinstance(case, Mechanism) else load_case(case)
     if mech.theta_dot == 0.0:
         raise SolverError("run: theta_dot = 0 has no crank revolution (give t_eval or a speed)")
-    method = solver if isinstance(solver, Solver) else base.get(solver)(**options)
+    method = solver if isinstance(solver, Solver) else registry.get(solver)(**options)
     spec = method.parse_grid(grid)
     t_end = revolutions * mech.period
     sol = method.solve(mech, spec, dt, t_end, samples=samples, snapshots=snapshots,
@@ -148,10 +134,10 @@ def plan(case: str | Path | Mechanism, solver: str | Solver, dt: float | None = 
     follows the three lowest modes to 2 %), in the ``dt`` column as for every row."""
     import pandas as pd
 
-    from .core import planner
+    from qrbench.solvers import planner
 
     mech = case if isinstance(case, Mechanism) else load_case(case)
-    method = solver if isinstance(solver, Solver) else base.get(solver)(**options)
+    method = solver if isinstance(solver, Solver) else registry.get(solver)(**options)
     if grid is not None:
         spec = method.parse_grid(grid)
         if dt is None:
@@ -172,7 +158,7 @@ def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | 
     are reused); returns the results table, one row per run (``cpu_s_min``, ``err_claim``,
     ``status``, ...). ``targets`` (relative errors) and ``max_run_s`` override the search
     settings of the matrix."""
-    from .harness import run_bench
+    from qrbench.runner import run_bench
 
     return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
                      targets=targets, max_run_s=max_run_s)["frame"]  # fmt: skip

@@ -5,7 +5,7 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
-from .core.mechanism import Mechanism, MechanismError
+from qrbench.solvers.mechanism import Mechanism, MechanismError
 
 BUILTIN = ("S0", "S1", "L0")
 

@@ -32,9 +32,9 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .identity import ROOT, git
-from .io import atomic_write
-from .matrix import representative
+from qrbench.identity import ROOT, git
+from qrbench.io import atomic_write
+from qrbench.matrix import representative
 
 GATE = Path(__file__).with_name("gate.toml")
 WORKER = Path(__file__).with_name("gate_worker.py")

@@ -17,12 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import BUILTIN, DESCRIPTIONS, case_path, load_case
-from .core import base, planner
-from .core.base import SolverError
-from .core.mechanism import Mechanism, MechanismError
-from .core.signal import spectrum
-from .io import DamagedFile, atomic_write, atomic_write_table, check_writable, is_special
+from qrbench import registry
+from qrbench.cases import BUILTIN, DESCRIPTIONS, case_path, load_case
+from qrbench.io import DamagedFile, atomic_write, atomic_write_table, check_writable, is_special
+from qrbench.solvers import base, planner
+from qrbench.solvers.base import SolverError
+from qrbench.solvers.mechanism import Mechanism, MechanismError
+from qrbench.solvers.signal import spectrum
 
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -129,7 +130,7 @@ def _targets(text: str) -> tuple[float, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from qrbench import __version__
 
     parser = _Parser(prog="qrbench", description=__doc__.split("\n\n")[0].replace("\n", " "),
                      epilog=__doc__.split("\n\n")[1].strip())
@@ -157,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
            "step, or for a scheme without a limit the step that follows the rod's three lowest "
            "modes to about 2 %% in period")
     plan.add_argument("--max-grid", type=_positive_int, help="largest grid integer to list "
-                      "(default: the solver's max_grid_default)")
+                      "(default: the solver's plan_bound)")
     plan.add_argument("--grid", help="one grid: its verdict and largest stable dt")
     plan.add_argument("--json", action="store_true", help="print JSON instead of a table "
                       "(dt_max null: the scheme has no step limit)")
@@ -304,7 +305,7 @@ def _split_settings(pairs: list[str], solver_cls) -> tuple[dict, dict]:
 
 
 def _setup(args):
-    solver_cls = base.get(args.solver)
+    solver_cls = registry.get(args.solver)
     mech_changes, opts = _split_settings(args.set, solver_cls)
     mech = load_case(args.case)
     if mech_changes:
@@ -344,9 +345,9 @@ def _copy_case(name: str, target: str) -> int:
 
 
 def cmd_solvers(args) -> int:
-    for name in sorted(base.available()):
+    for name in sorted(registry.available()):
         try:
-            cls = base.get(name)
+            cls = registry.get(name)
         except SolverError as exc:  # listed with the reason, the others still shown
             print(f"{name:14} unusable: {str(exc).removeprefix('solver: ')}")
             continue
@@ -472,7 +473,7 @@ def _run(args, report) -> int:
                        interruptible=True)  # fmt: skip
     title = f"{mech.name or args.case} {solver.name} {solver.grid_str(grid)}, dt = {args.dt:g} s"
     if args.plot or args.animate:
-        from . import pictures
+        from qrbench import pictures
 
         if args.plot:
             pictures.save_figure(pictures.run_figure(mech, _fewer_snapshots(sol, 8), title),
@@ -533,9 +534,9 @@ def _run(args, report) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .harness import run_bench
-    from .reports.build import build, conclusions, time_to_accuracy
-    from .store import BusyError, load_search
+    from qrbench.reports.build import build, conclusions, time_to_accuracy
+    from qrbench.runner import run_bench
+    from qrbench.store import BusyError, load_search
 
     out = Path(args.out)
     try:
@@ -556,7 +557,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_scan(args) -> int:
-    from .harness import dense_scan
+    from qrbench.scan import dense_scan
 
     lines = []
     for case in args.case:
@@ -572,7 +573,7 @@ def cmd_scan(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .compare import CompareError, main
+    from qrbench.compare import CompareError, main
 
     try:
         print(main(args.old, args.new, Path(args.history), args.factor, args.only_changed))
@@ -582,7 +583,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import run_sweep
+    from qrbench.sweep import run_sweep
 
     out = Path(args.out)
     _check_outputs(args.out)
@@ -600,7 +601,7 @@ def _peak(frame, params: list[str], unit: str) -> str:
     """The largest last-revolution tip amplitude among the study's completed points, and
     where it is (what a sweep is run to find); at the edge of a swept range, it says the
     peak may lie beyond."""
-    from .sweep import grid_points, point_key
+    from qrbench.sweep import grid_points, point_key
 
     points = grid_points(params)
     asked = {point_key(p) for p in points}
@@ -623,7 +624,7 @@ def _peak(frame, params: list[str], unit: str) -> str:
 def _points_done(frame, params: list[str]) -> str:
     """How many of the points the study asked for are in the file, and how many of those
     failed or diverged (a file may also hold points of an earlier, wider range)."""
-    from .sweep import grid_points, point_key
+    from qrbench.sweep import grid_points, point_key
 
     asked = {point_key(p) for p in grid_points(params)}
     mine = frame[frame["key"].isin(asked)] if not frame.empty else frame
@@ -632,11 +633,11 @@ def _points_done(frame, params: list[str]) -> str:
 
 
 def cmd_floquet(args) -> int:
-    from .sweep import draw_chart, grid_points, run_floquet
+    from qrbench.sweep import draw_chart, grid_points, run_floquet
 
     _check_outputs(args.out, args.chart)
     mech = load_case(args.case)
-    solver = base.get(args.solver)()
+    solver = registry.get(args.solver)()
     solver.parse_grid(args.grid)
     if not hasattr(solver, "advance"):
         raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
@@ -653,7 +654,7 @@ def cmd_floquet(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .reports.build import build
+    from qrbench.reports.build import build
 
     if not (Path(args.out) / "results.csv").exists():
         raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
@@ -661,7 +662,7 @@ def cmd_report(args) -> int:
         raise UsageError("--readme: needs --export (the folder of the generated blocks)")
     print(build(Path(args.out), Path(args.export) if args.export else None))
     if args.readme:
-        from .reports.build import splice_readme
+        from qrbench.reports.build import splice_readme
 
         print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
               f"{args.readme}")

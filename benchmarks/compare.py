@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import store
+from qrbench import store
 
 
 class CompareError(ValueError):
@@ -65,7 +65,7 @@ def _commit_label(rows: pd.DataFrame) -> str | None:
 
 
 def _git_rev(spec: str) -> str | None:
-    from .identity import git
+    from qrbench.identity import git
 
     return git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
 

@@ -1,13 +1,15 @@
-"""What a benchmark result is a result *of*: digests of the case's values, of the solver's
-code, of the measuring environment, and the commit and machine a row was measured on.
+"""What a benchmark result is a result *of*, in one place: the identity keys of rows,
+references, errors and sweep and Floquet studies, and the commit and machine a row was
+measured on.
 
 A stored row, reference, history or study is reused only while every digest in its key
-still matches; anything else is recomputed. The solver's code identity is, for a solver
-shipped with this project (the built-ins and the peer), a digest of the project's source it
-runs: its module and every project module it imports, transitively, found by reading the
-imports (no import side effects); for a plug-in, its distribution's name and version and a
-digest of its module file (with the project modules it imports, since the shared driver
-runs too), plus the versions of any distributions it lists in ``depends_on``.
+still matches; anything else is recomputed. Code enters a key as the digest of its syntax
+tree with docstrings left out (``ast.dump`` drops comments, blank lines and positions), so a
+docstring or comment fix re-measures nothing while a changed constant or statement does.
+The solver's code identity is the digest of its module and every module it imports,
+transitively, that belongs to this project or to the solver's own top-level package (found
+by reading the imports, with no import side effects); for a plug-in also its distribution's
+name and version, and the versions of any distributions it lists in ``depends_on``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from __future__ import annotations
 import ast
 import hashlib
 import importlib.util
-import inspect
 import json
 import os
 import platform
@@ -24,9 +25,13 @@ from dataclasses import asdict
 from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from .core import base
-from .core.mechanism import Mechanism
+from qrbench import registry
+from qrbench.solvers.mechanism import Mechanism
+
+if TYPE_CHECKING:
+    from qrbench.matrix import BenchCase, Run
 
 PROJECT_PACKAGES = ("qrbench",)
 SOURCE_DIRS = ("solvers", "benchmarks", "reports", "pyproject.toml")  # in the checkout
@@ -56,11 +61,62 @@ def _module_file(name: str) -> Path | None:
     return Path(spec.origin)
 
 
-def _imports(name: str, path: Path) -> set[str]:
-    """Absolute names of the modules ``name`` (at ``path``) imports, as written."""
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+def _without_docstrings(tree: ast.AST) -> ast.AST:
+    """``tree`` with the docstring of the module, every class and every function removed."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if (body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                    and isinstance(body[0].value.value, str)):  # fmt: skip
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+@cache
+def _tree(path: Path, mtime_ns: int) -> ast.Module:
+    return ast.parse(path.read_text(), str(path))
+
+
+def _parsed(path: Path) -> ast.Module:
+    return _tree(path, path.stat().st_mtime_ns)
+
+
+def syntax_digest(node: ast.AST) -> str:
+    """The digest of code's syntax tree without docstrings (comments and layout are not in
+    a tree): what the code does, not how it is written down."""
+    import copy
+
+    text = ast.dump(_without_docstrings(copy.deepcopy(node)))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def definitions_digest(module: str, names: tuple[str, ...]) -> str:
+    """The syntax digest of the top-level definitions ``names`` (functions, classes,
+    assignments) of ``module``, read from its file without importing it."""
+    path = _module_file(module)
+    if path is None:
+        raise ImportError(f"no source file for {module}")
+    found = {}
+    for node in _parsed(path).body:
+        if isinstance(node, ast.FunctionDef | ast.ClassDef):
+            defined = [node.name]
+        elif isinstance(node, ast.Assign):
+            defined = [n.id for t in node.targets for n in ast.walk(t) if isinstance(n, ast.Name)]
+        else:
+            continue
+        for name in set(defined) & set(names):
+            found[name] = syntax_digest(node)
+    missing = sorted(set(names) - set(found))
+    if missing:
+        raise ImportError(f"{module} defines no {missing[0]}")
+    return digest(sorted(found.items()))
+
+
+def _imports(name: str, tree: ast.Module, is_package: bool) -> set[str]:
+    """Absolute names of the modules ``name`` imports, as written."""
+    package = name if is_package else name.rpartition(".")[0]
     out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             out.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -75,9 +131,10 @@ def _imports(name: str, path: Path) -> set[str]:
     return out
 
 
-@cache
-def source_closure(module: str) -> tuple[tuple[str, str], ...]:
-    """(module, sha256 of its source) for ``module`` and every project module it imports."""
+def source_closure(module: str, roots: tuple[str, ...] = PROJECT_PACKAGES
+                   ) -> tuple[tuple[str, str], ...]:  # fmt: skip
+    """(module, syntax digest) for ``module`` and every module it imports, transitively,
+    under the top-level packages ``roots``."""
     seen: dict[str, str] = {}
     todo = [module]
     while todo:
@@ -87,9 +144,10 @@ def source_closure(module: str) -> tuple[tuple[str, str], ...]:
         path = _module_file(name)
         if path is None:
             continue
-        seen[name] = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-        for dep in _imports(name, path):
-            if dep.split(".")[0] in PROJECT_PACKAGES and dep not in seen:
+        tree = _parsed(path)
+        seen[name] = syntax_digest(tree)
+        for dep in _imports(name, tree, path.name == "__init__.py"):
+            if dep.split(".")[0] in roots and dep not in seen:
                 todo.append(dep)
     return tuple(sorted(seen.items()))
 
@@ -103,16 +161,15 @@ def _dist_version(name: str) -> str:
 
 def solver_identity(name: str, builtin: bool = False) -> dict:
     """The solver's code identity: its source digest and, for a plug-in, its distribution."""
-    ep = base.entry_point(name, builtin)
-    cls = base.get(name, builtin)
+    ep = registry.entry_point(name, builtin)
+    cls = registry.get(name, builtin)
     dist = getattr(ep, "dist", None)
-    dist_name = base.distribution(ep)
+    dist_name = registry.distribution(ep)
     ident = {"solver": name, "class": f"{cls.__module__}.{cls.__qualname__}"}
-    if dist_name.lower() != base.BUILT_IN:
+    if dist_name.lower() != registry.BUILT_IN:
         ident["distribution"] = f"{dist_name} {dist.version if dist is not None else '?'}"
-        own = Path(inspect.getfile(cls))
-        ident["module_file"] = hashlib.sha256(own.read_bytes()).hexdigest()[:16]
-    ident["source"] = digest(source_closure(cls.__module__))
+    own_package = cls.__module__.split(".")[0]
+    ident["source"] = digest(source_closure(cls.__module__, (*PROJECT_PACKAGES, own_package)))
     ident["depends_on"] = {d: _dist_version(d) for d in cls.depends_on}
     return ident
 
@@ -179,3 +236,55 @@ def provenance() -> dict:
             "machine": f"{env['cpu']} x{env['cores']}", "python": env["python"],
             "numpy": env["numpy"], "scipy": env["scipy"], "numba": env["numba"],
             "version": _dist_version("qrbench")}  # fmt: skip
+
+
+# ---- the keys -------------------------------------------------------------------------
+# what a row's measurement depends on besides the run: the timing and recording protocol
+PROTOCOL = digest(definitions_digest("qrbench.timing", ("timed_solves", "MIN_REPEATS")),
+                  definitions_digest("qrbench.runs", ("measure",)))  # fmt: skip
+# what a row's errors depend on besides the reference: the error metric and the judging
+METRIC = digest(definitions_digest("qrbench.solvers.signal", ("relative_errors",)),
+                definitions_digest("qrbench.references", ("judge", "GROWTH", "FLOOR")))
+
+
+def run_key(case: BenchCase, run: Run) -> str:
+    """The identity digest of a run's row: everything that determines it."""
+    solver = registry.solver_for(run.solver, run.options)
+    return digest({"case": case.digest, "solver": run.solver, "code": code_digest(run.solver),
+                   "grid": solver.grid_str(solver.parse_grid(run.grid)), "dt": f"{run.dt:.12g}",
+                   "options": registry.normal_options(solver.opts), "revolutions": case.revolutions,
+                   "sample_dt": case.sample_dt, "env": env_digest(), "protocol": PROTOCOL})
+
+
+def reference_key(case: BenchCase) -> str:
+    """The identity of a case's reference: its values, the built-in FEM's code, the
+    reference settings, sampling and length, and the machine's libraries."""
+    return digest(case.digest, code_digest("fem", builtin=True),
+                  [r.setting for r in case.reference], case.sample_dt, case.revolutions,
+                  env_digest())  # fmt: skip
+
+
+def error_key(case: BenchCase) -> str:
+    """What a row's errors depend on: the reference and the error metric."""
+    return digest(reference_key(case), METRIC)
+
+
+def reference_path(case: BenchCase, out: Path) -> Path:
+    """Where the case's reference is cached in the bench folder ``out``."""
+    return out / "cache" / f"reference_{case.label}_{reference_key(case)}.npz"
+
+
+def study_identity(mech: Mechanism, solver: str, grid: str, swept: list[str],
+                   **settings) -> dict:  # fmt: skip
+    """A sweep's or Floquet study's identity, in every row: the case's values, the solver
+    and its code, the grid, the swept fields and the study's own ``settings``."""
+    return {"case_digest": case_digest(mech), "solver": solver,
+            "code_digest": code_digest(solver), "grid": grid,
+            "swept": ",".join(sorted(swept)), **settings}  # fmt: skip
+
+
+def floquet_study_key(mech: Mechanism, solver: str, grid: str, params: list[str]) -> str:
+    """A report's Floquet study file: the case's values, the solver's code, grid, the
+    parameters, and the study code (``qrbench.sweep`` and what it imports)."""
+    return digest(case_digest(mech), code_digest(solver), grid, *params,
+                  source_closure("qrbench.sweep"))  # fmt: skip

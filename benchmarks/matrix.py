@@ -24,12 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .cases import BUILTIN, case_path, load_case
-from .core import base
-from .core.base import SolverError
-from .core.mechanism import Mechanism
-from .core.overhang import frequencies
-from .identity import case_digest
+from qrbench.cases import BUILTIN, case_path, load_case
+from qrbench.identity import case_digest
+from qrbench.registry import normal_options
+from qrbench.solvers import base
+from qrbench.solvers.base import SolverError
+from qrbench.solvers.mechanism import Mechanism
+from qrbench.solvers.overhang import frequencies
 
 REVOLUTIONS = 5
 # the search's candidate steps are sample_dt / d for d on this ladder: whole numbers about
@@ -62,14 +63,6 @@ class Run:
         return ",".join(f"{k}={v}" for k, v in self.options)
 
 
-def _option_text(value) -> str:
-    return str(value).lower() if isinstance(value, bool) else str(value)
-
-
-def normal_options(options: dict) -> tuple[tuple[str, str], ...]:
-    return tuple(sorted((str(k), _option_text(v)) for k, v in options.items()))
-
-
 def options_from_text(text: str) -> tuple[tuple[str, str], ...]:
     """'time_order=4' (``Run.options_text``, the rows' options column) -> the options."""
     return normal_options(dict(p.split("=", 1) for p in text.split(",") if p))
@@ -98,6 +91,10 @@ class BenchCase:
     @property
     def digest(self) -> str:
         return case_digest(self.mech)
+
+    @property
+    def revolutions(self) -> int:
+        return REVOLUTIONS
 
     @property
     def t_end(self) -> float:
@@ -228,7 +225,7 @@ def representative() -> dict[str, Run]:
 
 def default_solvers() -> list[str]:
     """The solvers of the built-in matrix: those this project ships, where installed."""
-    from .peers.exudyn_ancf import available
+    from qrbench.peers.exudyn_ancf import available
 
     names = ["fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol"]
     return names + (["exudyn"] if available() else [])

@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.base import Solution
-from .core.kinematics import kinematics
-from .core.mechanism import Mechanism
-from .io import atomic_write
+from qrbench.io import atomic_write
+from qrbench.solvers.base import Solution
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.mechanism import Mechanism
 
 
 def pyplot():

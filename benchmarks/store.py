@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .io import DamagedFile, atomic_write
+from qrbench.io import DamagedFile, atomic_write
 
 TEXT_COLUMNS = ("key", "run", "case", "case_digest", "case_source", "solver", "code_digest",
                 "grid", "options", "tags", "units", "length_unit", "status", "reason",

@@ -28,14 +28,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .cases import load_case
-from .core import base, floquet
-from .core.base import SolverError
-from .core.mechanism import Mechanism, field_label
-from .core.progress import Progress
-from .core.signal import spectrum
-from .harness import solver_for, within_limit
-from .io import atomic_write, atomic_write_table
+from qrbench import registry
+from qrbench.cases import load_case
+from qrbench.identity import floquet_study_key, study_identity
+from qrbench.io import atomic_write, atomic_write_table
+from qrbench.registry import solver_for
+from qrbench.solvers import floquet
+from qrbench.solvers.base import SolverError
+from qrbench.solvers.mechanism import Mechanism, field_label
+from qrbench.solvers.progress import Progress
+from qrbench.solvers.signal import spectrum
+from qrbench.timing import within_limit
 
 PEAKS = 3  # dominant spectral peaks recorded per point
 MAX_POINTS = 100_000  # per study, over every swept parameter together
@@ -88,6 +91,11 @@ def grid_points(specs: list[str]) -> list[dict[str, float]]:
             for combo in itertools.product(*(v for _, v in axes))]  # fmt: skip
 
 
+def swept(params: list[str]) -> list[str]:
+    """The fields a study's parameters sweep."""
+    return [parse_param(p)[0] for p in params]
+
+
 def point_key(point: dict[str, float]) -> str:
     """A point's identity: its values exactly (JSON writes a float's shortest repr, which
     reads back to the same float), so points 1e-13 apart are two points."""
@@ -95,21 +103,11 @@ def point_key(point: dict[str, float]) -> str:
 
 
 SAMPLES_PER_REV = 2000  # tip samples per crank revolution of each point
-def _study(mech: Mechanism, solver: str, grid: str, params: list[str], **settings) -> dict:
-    """A study's identity, in every row: the case's values, the solver and its code, the
-    grid, the swept fields and the study's own ``settings``."""
-    from .identity import case_digest, code_digest
-
-    return {"case_digest": case_digest(mech), "solver": solver,
-            "code_digest": code_digest(solver), "grid": grid,
-            "swept": ",".join(sorted(parse_param(p)[0] for p in params)), **settings}
-
-
 def study_of(mech: Mechanism, solver: str, grid: str, dt: float, revolutions: float,
              params: list[str]) -> dict:  # fmt: skip
-    """The identity of a sweep: ``_study`` with its step, length and sampling."""
-    return _study(mech, solver, grid, params, dt=float(dt), revolutions=float(revolutions),
-                  samples_per_rev=SAMPLES_PER_REV)
+    """The identity of a sweep: ``identity.study_identity`` with its step, length and sampling."""
+    return study_identity(mech, solver, grid, swept(params), dt=float(dt),
+                          revolutions=float(revolutions), samples_per_rev=SAMPLES_PER_REV)
 
 
 def _difference(done: pd.DataFrame, study: dict) -> str | None:
@@ -176,7 +174,7 @@ def run_points(case, mech, solver, grid, dt, revolutions, points, study) -> list
 
 def read_rows(out: Path) -> pd.DataFrame:
     """The sweep's rows so far (.parquet or .csv by suffix; none when absent)."""
-    from .store import read_table
+    from qrbench.store import read_table
 
     if not out.exists():
         return pd.DataFrame()
@@ -306,7 +304,7 @@ def run_sweep(out: Path, case: str, solver: str, grid: str, dt: float, revolutio
               workers: int | None = None) -> pd.DataFrame:  # fmt: skip
     """Run every point of this sweep not yet in ``out`` (see ``run_study``)."""
     pts = grid_points(params)
-    base.get(solver)().parse_grid(grid)  # bad input fails here, before any cluster starts
+    registry.get(solver)().parse_grid(grid)  # bad input fails here, before any cluster starts
     mech = load_case(case)
     study = study_of(mech, solver, grid, dt, revolutions, params)
     task = functools.partial(run_points, case, mech, solver, grid, dt, revolutions,
@@ -320,7 +318,7 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
     as batches finish. A file of another study is refused (``restart``: its rows are
     dropped and the study starts over); a second writer of the same file waits for the
     first, then resumes; a worker that dies fails its batch's points with the reason."""
-    from .store import BENCH_TABLES, exclusive
+    from qrbench.store import BENCH_TABLES, exclusive
 
     out = out.resolve()  # once: a link replaced meanwhile does not split the rows
     if out.name in BENCH_TABLES and (out.parent / "rows").is_dir():
@@ -419,8 +417,9 @@ def default_steps(solver, mech: Mechanism, grid) -> int:
 
 def floquet_study_of(mech: Mechanism, solver: str, grid: str, params: list[str],
                      steps: int | None) -> dict:  # fmt: skip
-    """The identity of a Floquet study: ``_study`` with its steps per period."""
-    return _study(mech, solver, grid, params, steps="default" if steps is None else int(steps))
+    """The identity of a Floquet study: ``identity.study_identity`` with its steps per period."""
+    return study_identity(mech, solver, grid, swept(params),
+                          steps="default" if steps is None else int(steps))
 
 
 def floquet_point(case: str, mech: Mechanism, solver: str, grid: str, steps: int | None,
@@ -484,13 +483,13 @@ def swept_fields(frame: pd.DataFrame) -> list[str]:
 
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
     """The stability chart and the periodic amplitude against the parameters, as PNG."""
-    from .pictures import save_figure
+    from qrbench.pictures import save_figure
 
     return save_figure(chart_figure(frame, title, unit), path, dpi=90, tight=True)
 
 
 def chart_figure(frame: pd.DataFrame, title: str, unit: str):
-    from .pictures import pyplot
+    from qrbench.pictures import pyplot
 
     plt = pyplot()
     params = swept_fields(frame)
@@ -540,7 +539,7 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
 def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
     """The designer's view: per case (a column), the periodic tip amplitude and the
     spectral radius against the crank speed, one line per loss factor."""
-    from .pictures import pyplot
+    from qrbench.pictures import pyplot
 
     fig, axes = pyplot().subplots(2, len(frames), figsize=(6 * len(frames), 7), sharex="col",
                                   squeeze=False)  # fmt: skip
@@ -583,18 +582,9 @@ STUDIES = {**CHARTS, **DESIGN}
 
 def study_params(case: str, sweep: str, loss: float) -> list[str]:
     """A report study's parameters: the sweep, and the eta of its loss factor if damped."""
-    from .core.overhang import loss_factor_eta
+    from qrbench.solvers.overhang import loss_factor_eta
 
     return [sweep, f"eta={float(loss_factor_eta(load_case(case), loss))!r}"] if loss else [sweep]
-
-
-def study_key(case: str, solver: str, grid: str, params: list[str]) -> str:
-    """A Floquet study's identity: the case's values, the solver's code, grid, the
-    parameters, and the source of this module and the Floquet code it runs."""
-    from .identity import case_digest, code_digest, digest, source_closure
-
-    return digest(case_digest(load_case(case)), code_digest(solver), grid, *params,
-                  source_closure(__name__))  # fmt: skip
 
 
 def studies(out: Path, quick: bool, fresh_after: float = 0.0) -> dict[str, Path]:
@@ -604,7 +594,8 @@ def studies(out: Path, quick: bool, fresh_after: float = 0.0) -> dict[str, Path]
     paths = {}
     for name, (case, solver, grid, full, coarse, loss) in STUDIES.items():
         params = study_params(case, coarse if quick else full, loss)
-        path = out / f"floquet_{case}_{study_key(case, solver, grid, params)}.csv"
+        key = floquet_study_key(load_case(case), solver, grid, params)
+        path = out / f"floquet_{case}_{key}.csv"
         if not path.exists() or path.stat().st_mtime < fresh_after:
             frame = floquet_chart(case, solver, grid, params)
             atomic_write(path, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))

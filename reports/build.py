@@ -29,13 +29,12 @@ import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from .. import matrix, store  # noqa: E402
-from ..core import base  # noqa: E402
-from ..core.base import SolverError  # noqa: E402
-from ..core.signal import spectrum  # noqa: E402
-from ..io import atomic_write  # noqa: E402
-from ..matrix import Run  # noqa: E402
-from ..pictures import legend_off_data, save_figure  # noqa: E402
+from qrbench import matrix, registry, store  # noqa: E402
+from qrbench.io import atomic_write  # noqa: E402
+from qrbench.matrix import Run  # noqa: E402
+from qrbench.pictures import legend_off_data, save_figure  # noqa: E402
+from qrbench.solvers.base import SolverError  # noqa: E402
+from qrbench.solvers.signal import spectrum  # noqa: E402
 
 KNOWN_ORDER = ("fdm-fixed", "fdm-variable", "fem", "galerkin", "exudyn")
 
@@ -133,7 +132,7 @@ def _table(frame: pd.DataFrame, highlight: pd.Series | None = None) -> str:
 
 def _floor(frame: pd.DataFrame) -> pd.Series:
     """The smallest error a run may claim: a multiple of its case's reference error."""
-    from ..harness import FLOOR
+    from qrbench.references import FLOOR
 
     return FLOOR * frame["ref_err"]
 
@@ -373,7 +372,7 @@ def unknowns(solver: str, grid: str) -> int:
     no longer installed."""
     g = tuple(int(x) for x in str(grid).split(","))
     try:
-        return base.get(solver)().size(g)
+        return registry.get(solver)().size(g)
     except SolverError:
         return sum(g)
 
@@ -547,13 +546,13 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     atomic_write(folder / "paper_cpu.md", lambda tmp: tmp.write_text(claims_md))
     study = _latest_studies(out).get("S0")
     if study is not None:
-        from ..sweep import draw_chart
+        from qrbench.sweep import draw_chart
 
         chart = store.read_table(study)
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
     by_case = loss_studies(out)
     if by_case:
-        from ..sweep import loss_figure
+        from qrbench.sweep import loss_figure
 
         save_figure(loss_figure(by_case), folder / "damped_response.png", dpi=90, tight=True)
         table = pipe_table(damped_frame(by_case))
@@ -563,7 +562,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
 def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
     """The current designer studies (``sweep.DESIGN``) of each case run at more than one
     loss factor, by case and loss factor."""
-    from ..sweep import DESIGN
+    from qrbench.sweep import DESIGN
 
     found: dict[str, dict[float, pd.DataFrame]] = {}
     for name, path in _latest_studies(out).items():
@@ -624,7 +623,7 @@ def pipe_table(frame: pd.DataFrame) -> str:
 def crank_speed(out: Path) -> str:
     """The Floquet charts of the harness's undamped studies (``studies.json``), then each
     case's periodic response and spectral radius at every loss factor studied."""
-    from ..sweep import DESIGN, chart_figure, loss_figure
+    from qrbench.sweep import DESIGN, chart_figure, loss_figure
 
     parts = []
     for name, path in _latest_studies(out).items():
@@ -781,7 +780,7 @@ def _findings(table: pd.DataFrame) -> str:
 
 
 def _stability_text(table: pd.DataFrame, flags: pd.Series) -> str:
-    from ..harness import GROWTH
+    from qrbench.references import GROWTH
 
     disagree = int(flags.sum())
     said = (f"{disagree} row{'s' if disagree != 1 else ''} where they disagree "

@@ -19,32 +19,19 @@ import os
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from typing import ClassVar
 
 import numpy as np
 
 from .kinematics import kinematics
+from .loop import STOP
 from .mechanism import DAMPING, Mechanism
-
-ENTRY_POINT_GROUP = "qrbench.solvers"
-BUILT_IN = "qrbench"  # the distribution whose solvers are the built-ins
 
 Grid = tuple[int, ...]
 MAX_STEPS = 2e9  # no run takes more steps than this
 SMALL_DEFLECTION = 0.1  # of L: beyond it the model's linear beam theory does not hold
 MAX_GRID_INTEGER = 10**6  # nor a grid integer larger than this (a million nodes per region)
-# the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
-# an interrupted run (Ctrl-C) stops within a moment and keeps what it computed; there they
-# also write the step they are at into STOP[1], for the progress of a long run
-STOP = np.zeros(2, np.int64)
-STOP_EVERY = 1024
 PROGRESS_AFTER_S = 2.0  # a run still going after this long shows its progress on stderr
-# the compiled loops check every node (or modal coordinate) against the divergence bound
-# this often and at the last step, on the step count alone: checked at the sample steps, a
-# run's verdict depended on how many samples it was asked for (fdm-variable-4 at 1.01 of
-# its limit "completed" with 11 and diverged with 101)
-NODE_CHECK_EVERY = 64
 MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
 MEMORY_FRACTION = 0.5  # of the machine's memory a run may plan to hold without --force
@@ -139,11 +126,11 @@ class Solver(ABC):
         min_grid: the smallest grid, one integer per field
 
     Optional class data (defaults in brackets):
-        max_grid_default: the planner's bound per grid integer [40]
-        max_grid, max_grid_reason: the largest grid resolved, and why [None: no limit]
+        plan_bound: the planner's bound per grid integer [40]
+        grid_limit, grid_limit_reason: the largest grid resolved, and why [None: no limit]
         options: option name -> default; a value's type is enforced [{}]
         search_options: option name -> values the frontier search tries [{}]
-        search_max: the largest grid integer the search's ladder reaches [max_grid_default]
+        search_bound: the largest grid integer the search's ladder reaches [plan_bound]
         depends_on: distributions whose version is part of the solver's identity [()]
         models_damping: the Mechanism damping fields (eta, c) the method models [()]
 
@@ -156,16 +143,16 @@ class Solver(ABC):
     grid_fields: ClassVar[tuple[str, ...]]  # names of the grid-spec integers, in order
     grid_help: ClassVar[str]
     min_grid: ClassVar[Grid]
-    max_grid_default: ClassVar[int] = 40  # planner bound per grid integer
+    plan_bound: ClassVar[int] = 40  # planner bound per grid integer
     # the largest grid the method resolves (None: no limit), with the reason for refusing
-    max_grid: ClassVar[Grid | None] = None
-    max_grid_reason: ClassVar[str] = ""
+    grid_limit: ClassVar[Grid | None] = None
+    grid_limit_reason: ClassVar[str] = ""
     options: ClassVar[dict[str, object]] = {}  # option name -> default (its type is enforced)
     # the cost-frontier search: option values it tries as a further axis (name -> values),
-    # the largest grid integer its ladder reaches (default max_grid_default), and
+    # the largest grid integer its ladder reaches (default plan_bound), and
     # distributions whose version is part of the solver's identity (e.g. a wrapped tool)
     search_options: ClassVar[dict[str, tuple]] = {}
-    search_max: ClassVar[int | None] = None
+    search_bound: ClassVar[int | None] = None
     depends_on: ClassVar[tuple[str, ...]] = ()
     # the structural damping fields of Mechanism (eta, c) the method models
     models_damping: ClassVar[tuple[str, ...]] = ()
@@ -211,10 +198,10 @@ class Solver(ABC):
             if value > MAX_GRID_INTEGER:
                 raise SolverError(f"grid: {name} must be <= {MAX_GRID_INTEGER:.0e} for any "
                                   f"solver, got {value:.3g}")  # fmt: skip
-        for name, value, high in zip(cls.grid_fields, grid, cls.max_grid or (), strict=False):
+        for name, value, high in zip(cls.grid_fields, grid, cls.grid_limit or (), strict=False):
             if value > high:
                 raise SolverError(f"grid: {name} must be <= {high} for {cls.name}, got "
-                                  f"{value} ({cls.max_grid_reason})")  # fmt: skip
+                                  f"{value} ({cls.grid_limit_reason})")  # fmt: skip
         return grid
 
     @staticmethod
@@ -222,10 +209,11 @@ class Solver(ABC):
         return ",".join(str(g) for g in grid)
 
     @classmethod
-    def candidate_grids(cls, max_grid: int | None = None):
-        """Every grid from ``min_grid`` up to ``max_grid`` in each integer, for the planner;
-        a bound below ``min_grid`` or one listing more than 100 000 grids is refused."""
-        top = max_grid or cls.max_grid_default
+    def candidate_grids(cls, bound: int | None = None):
+        """Every grid from ``min_grid`` up to ``bound`` (default ``plan_bound``) in each
+        integer, for the planner; a bound below ``min_grid`` or one listing more than
+        100 000 grids is refused."""
+        top = bound or cls.plan_bound
         if top < max(cls.min_grid):
             raise SolverError(f"max-grid: {top} is below the smallest grid of {cls.name} "
                               f"({cls.grid_str(cls.min_grid)})")  # fmt: skip
@@ -248,8 +236,8 @@ class Solver(ABC):
     def search_grids(self, mech: Mechanism) -> list[Grid]:
         """The grids the cost-frontier search walks, coarsest first: the total size grows by
         about 1.25 per rung from ``min_grid``, split as ``grid_weights``, up to
-        ``search_max`` (default ``max_grid_default``) in the largest integer."""
-        top = self.search_max or self.max_grid_default
+        ``search_bound`` (default ``plan_bound``) in the largest integer."""
+        top = self.search_bound or self.plan_bound
         weights = np.asarray(self.grid_weights(mech), float)
         weights = weights / weights.max()
         low = np.asarray(self.min_grid)
@@ -564,52 +552,3 @@ def _coerce_option(solver: str, key: str, value, default):
         return kind(value)
     except (TypeError, ValueError):
         raise SolverError(f"{key}: must be {kind.__name__} for {solver}, got {value!r}") from None
-
-
-def distribution(ep) -> str:
-    """The name of the distribution that registers an entry point."""
-    dist = getattr(ep, "dist", None)
-    return dist.metadata["Name"] if dist is not None else "an unknown distribution"
-
-
-def available() -> dict[str, list]:
-    """Registered solver names -> their entry points (loaded lazily by ``get``): one each,
-    or more where distributions claim a name alike, which ``get`` refuses."""
-    by_name: dict[str, list] = {}
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        by_name.setdefault(ep.name, []).append(ep)
-    return by_name
-
-
-def entry_point(name: str, builtin: bool = False):
-    """The one entry point registered under ``name``. A name registered by two
-    distributions is refused, naming both: neither may silently replace the other.
-    ``builtin`` takes the one this project ships under that name, whatever plug-ins claim
-    it too (references are always computed by the built-in)."""
-    eps = available()
-    if name not in eps:
-        known = ", ".join(sorted(eps)) or "none installed"
-        raise SolverError(f"solver: unknown {name!r} (available: {known})")
-    candidates = eps[name]
-    if builtin:
-        candidates = [ep for ep in candidates if distribution(ep).lower() == BUILT_IN]
-        if not candidates:
-            raise SolverError(f"solver: {name!r} is not one of {BUILT_IN}'s own solvers")
-    if len(candidates) > 1:
-        dists = " and ".join(sorted(distribution(ep) for ep in candidates))
-        raise SolverError(f"solver: {name!r} is registered by both {dists}; solver names "
-                          "must be unique (uninstall or rename one)")  # fmt: skip
-    return candidates[0]
-
-
-def get(name: str, builtin: bool = False) -> type[Solver]:
-    """The solver class registered under ``name`` (``entry_point`` says which)."""
-    ep = entry_point(name, builtin)
-    try:
-        cls = ep.load()
-    except Exception as exc:  # a plug-in's import may fail in any way; it is named, not raised
-        raise SolverError(f"solver: {name!r} ({distribution(ep)}) cannot be loaded: "
-                          f"{type(exc).__name__}: {exc}") from None  # fmt: skip
-    if not (isinstance(cls, type) and issubclass(cls, Solver)):
-        raise SolverError(f"solver: entry point {name!r} is not a Solver subclass")
-    return cls

@@ -1,6 +1,6 @@
-"""Pieces both finite-difference grids share: the kinematic frame of a step, the tip node
-with the corrected tip balance (13h), the damping terms, the divergence test, and the
-frozen-joint operator. The shared time loop is ``solvers.fd_march``.
+"""Pieces both finite-difference grids share: the tip node with the corrected tip balance
+(13h), the damping terms, and the frozen-joint operator. The shared time loop is
+``solvers.fd_march``.
 
 Damping (docs/MODEL.md, sections 3 and 5) stays explicit: the Kelvin-Voigt term
 EI eta v_txxxx is eta/k times the backward difference of each node's stiffness term, and the
@@ -18,52 +18,26 @@ import numba
 import numpy as np
 
 from .jit import JIT
-from .kinematics import link_state, rod_state_sc
-from .tip import tip_coefficients
-
-# indices into the frame tuple returned by ``frame``
-X1, X1_T, X1_TT, PHI_T, PHI_TT, TIP_M, TIP_C, TIP_K, TIP_P = range(9)
-# indices of the damping eta [s] and c [mass/(length s)] in ``kin_params``
-ETA, C_EXT = 10, 11
-
-
-@numba.njit(**JIT)
-def frame(t, kin):
-    """Kinematics at t and the tip coefficients (zeros for a free tip).
-
-    ``kin`` = (theta_dot, r, H, L, D, EI, rhoA, m_BC, m_C, F) of the mechanism."""
-    theta = kin[0] * t
-    return frame_sc(np.sin(theta), np.cos(theta), kin)
-
-
-@numba.njit(**JIT)
-def frame_sc(s, c, kin):
-    """``frame`` from s, c = sin(theta), cos(theta) of the crank angle."""
-    theta_dot, r, H, L, D = kin[0], kin[1], kin[2], kin[3], kin[4]
-    m_BC, m_C, F = kin[7], kin[8], kin[9]
-    x1, x1_t, x1_tt, sp, cp, phi_t, phi_tt = rod_state_sc(s, c, theta_dot, r, H)
-    if m_BC > 0.0 or m_C > 0.0 or F != 0.0:
-        beta, beta_t, beta_tt = link_state(sp, cp, phi_t, phi_tt, L, D)
-        M, C, K, P = tip_coefficients(
-            m_BC, m_C, F, L, D, sp, cp, phi_t, phi_tt, beta, beta_t, beta_tt
-        )
-    else:
-        M, C, K, P = 0.0, 0.0, 0.0, 0.0
-    return (x1, x1_t, x1_tt, phi_t, phi_tt, M, C, K, P)
-
-
-@numba.njit(**JIT)
-def frozen_frame(x1, tip_mass=0.0):
-    """``frame`` with the joint frozen at x1 [length] and the crank at rest: every rate and
-    every tip coefficient zero but the tip mass M [mass] (the frozen-joint checks)."""
-    return (x1, 0.0, 0.0, 0.0, 0.0, tip_mass, 0.0, 0.0, 0.0)
+from .kinematics import (
+    K_C,
+    K_ETA,
+    K_RHOA,
+    PHI_T,
+    PHI_TT,
+    TIP_C,
+    TIP_K,
+    TIP_M,
+    TIP_P,
+    frozen_frame,
+    kin_params,
+)
 
 
 @numba.njit(**JIT)
 def damping_coefficients(kin, k):
     """(eta / k, k c / rhoA) for a step of k [s]: the factors of the backward differences of
     the stiffness term and of v (zeros for an undamped rod)."""
-    return kin[ETA] / k, k * kin[C_EXT] / kin[6]
+    return kin[K_ETA] / k, k * kin[K_C] / kin[K_RHOA]
 
 
 @numba.njit(**{**JIT, "inline": "always"})
@@ -103,15 +77,6 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr, eta_k, c_v, ps
 def out_of_bounds(value, bound):
     """True for NaN, infinity or |value| > bound."""
     return not (abs(value) <= bound)
-
-
-def kin_params(mech) -> np.ndarray:
-    """The mechanism as the float vector the compiled loops read (``frame`` the first ten;
-    the damping eta, c last)."""
-    return np.array(
-        [mech.theta_dot, mech.r, mech.H, mech.L, mech.D, mech.EI, mech.rhoA,
-         mech.m_BC, mech.m_C, mech.F, mech.eta, mech.c]
-    )  # fmt: skip
 
 
 def frozen_operator(

@@ -14,9 +14,18 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .base import NODE_CHECK_EVERY, STOP, STOP_EVERY, Raw
-from .fd import X1, frame, frame_sc, kin_params, out_of_bounds
+from .base import Raw
 from .jit import JIT
+from .kinematics import K_THETA_DOT, X1, frame, frame_sc, kin_params
+from .loop import (
+    STOP,
+    any_beyond,
+    node_check_due,
+    record,
+    snapshot_due,
+    stop_asked,
+    tip_diverged,
+)
 
 RESYNC = 256
 
@@ -28,9 +37,9 @@ def march(
     step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
     out_tip, out_x, out_v, peak, stop, three_level,
 ):  # fmt: skip
-    """Run ``n_steps`` steps from rest at t = 0; returns (steps done, diverged). A nonzero
-    ``stop[0]`` (``base.STOP``) ends the run early, seen every ``STOP_EVERY`` steps; ``peak[0]``
-is raised to the largest |v(L)| of every step.
+    """Run ``n_steps`` steps from rest at t = 0 to the contract of ``solvers.loop`` (the stop
+    flag ``stop``, the divergence rule, samples and snapshots); returns (steps done,
+    diverged), ``peak[0]`` raised to the largest |v(L)| of every step.
 
     ``step(v, vp, vn, ipar, kin, k, frame_j, frame_j1)`` writes level j+1 into vn from
     levels j (v) and j-1 (vp) (a one-step scheme, ``three_level`` False, may use vp as its
@@ -40,23 +49,19 @@ is raised to the largest |v(L)| of every step.
     f0 = frame(0.0, kin)
     # the crank angle advances by a fixed rotation, re-anchored to sin/cos every RESYNC
     # steps, so rounding drifts by less than RESYNC ulps
-    rot_s, rot_c = np.sin(kin[0] * k), np.cos(kin[0] * k)
+    rot_s, rot_c = np.sin(kin[K_THETA_DOT] * k), np.cos(kin[K_THETA_DOT] * k)
     s_th, c_th = 0.0, 1.0
-    s_i, p_i = 0, 0
-    if sample_steps.size and sample_steps[0] == 0:
-        out_tip[0] = 0.0
-        s_i = 1
+    s_i, p_i = record(0, sample_steps, 0, 0.0, out_tip), 0
     for j in range(n_steps):
-        if j % STOP_EVERY == 0:
-            stop[1] = j
-            if stop[0] != 0:
-                return j, False
+        if stop_asked(j, stop):
+            return j, False
         if (j + 1) % RESYNC == 0:
-            s_th, c_th = np.sin(kin[0] * (j + 1) * k), np.cos(kin[0] * (j + 1) * k)
+            theta = kin[K_THETA_DOT] * (j + 1) * k
+            s_th, c_th = np.sin(theta), np.cos(theta)
         else:
             s_th, c_th = s_th * rot_c + c_th * rot_s, c_th * rot_c - s_th * rot_s
         f1 = frame_sc(s_th, c_th, kin)
-        if p_i < snap_steps.size and snap_steps[p_i] == j:
+        if snapshot_due(p_i, snap_steps, j):
             snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
             p_i += 1
         step(v, vp, vn, ipar, kin, k, f0, f1)
@@ -66,17 +71,12 @@ is raised to the largest |v(L)| of every step.
                 vn[q] *= 0.5
         vp, v, vn = v, vn, vp
         f0 = f1
-        if out_of_bounds(v[tip], v_bound):
+        if tip_diverged(v[tip], v_bound, peak):
             return j + 1, True
-        peak[0] = max(peak[0], abs(v[tip]))
-        if (j + 1) % NODE_CHECK_EVERY == 0 or j + 1 == n_steps:
-            for q in range(size):
-                if out_of_bounds(v[q], v_bound):
-                    return j + 1, True
-        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
-            out_tip[s_i] = v[tip]
-            s_i += 1
-    if p_i < snap_steps.size and snap_steps[p_i] == n_steps:
+        if node_check_due(j + 1, n_steps) and any_beyond(v, 0, 1, v_bound):
+            return j + 1, True
+        s_i = record(s_i, sample_steps, j + 1, v[tip], out_tip)
+    if snapshot_due(p_i, snap_steps, n_steps):
         snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
     return n_steps, False
 

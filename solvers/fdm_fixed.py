@@ -35,9 +35,10 @@ import numba
 import numpy as np
 
 from .base import Raw, Solver, SolverError, Verdict
-from .fd import PHI_T, PHI_TT, X1, damping_coefficients, tip_step
+from .fd import damping_coefficients, tip_step
 from .fd_march import run_march
 from .jit import JIT
+from .kinematics import K_EI, K_L, K_RHOA, PHI_T, PHI_TT, X1
 from .mechanism import Mechanism
 from .stability import geometry_ok, i_r, k_max, mu_f, mu_violations
 
@@ -131,7 +132,7 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     node that was a slave at level j-1 has none stored: it goes without the Kelvin-Voigt
     rate for one step."""
     N, s, strict, s_prev = ipar[0], ipar[1], ipar[2] != 0, ipar[4]
-    L, EI, rhoA = kin[3], kin[5], kin[6]
+    L, EI, rhoA = kin[K_L], kin[K_EI], kin[K_RHOA]
     eta_k, c_v = damping_coefficients(kin, k)
     if not damped:
         eta_k, c_v = 0.0, 0.0
@@ -212,7 +213,7 @@ def next_slaves(vn, s, p, h, strict, fr_next):
 def snapshot(v, x1, ipar, kin, x_row, v_row):
     N = ipar[0]
     for i in range(N + 1):
-        x_row[i] = i * kin[3] / N
+        x_row[i] = i * kin[K_L] / N
         v_row[i] = v[i + 1]
 
 
@@ -243,8 +244,8 @@ class FixedGrid(Solver):
     grid_fields = ("N_f",)
     grid_help = "'N_f' (intervals over L, e.g. '36')"
     min_grid = (5,)
-    max_grid_default = 70
-    search_max = 300
+    plan_bound = 70
+    search_bound = 300
     options = {"strict_geometry": False}
     models_damping = ("eta", "c")
 

@@ -22,18 +22,10 @@ import numba
 import numpy as np
 
 from .base import Raw, Solver, Verdict
-from .fd import (
-    ETA,
-    PHI_T,
-    PHI_TT,
-    X1,
-    X1_T,
-    X1_TT,
-    damping_coefficients,
-    tip_step,
-)
+from .fd import damping_coefficients, tip_step
 from .fd_march import run_march
 from .jit import JIT
+from .kinematics import K_EI, K_ETA, K_L, K_RHOA, PHI_T, PHI_TT, X1, X1_T, X1_TT
 from .mechanism import Mechanism
 from .stability import k_max, mu_v1, mu_v2, mu_violations
 
@@ -109,7 +101,7 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     from q(0) = 0, the scratch of node 0 that stays zero; region 2 short of the tip, whose
     term is its own)."""
     n, m = ipar[0], ipar[1]
-    L, EI, rhoA = kin[3], kin[5], kin[6]
+    L, EI, rhoA = kin[K_L], kin[K_EI], kin[K_RHOA]
     aa = EI / rhoA  # a^2 of eq. (21)
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
@@ -126,7 +118,7 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
     ix1, iell = 1.0 / x1, 1.0 / ell  # divisions dominate the short loops: two per step
     rho = x1 * iell * m * h1
     u1 = x1_t * ix1
-    if damped and kin[ETA] > 0.0:
+    if damped and kin[K_ETA] > 0.0:
         # Kelvin-Voigt: the joint curvatures of the level before are kept in two scratch
         # slots no node uses
         g1, g2, vn[sc1 + n], vn[sc2] = kelvin_voigt_ghosts(
@@ -250,7 +242,7 @@ def mapped_snapshot(v, x1, ipar, kin, o1, o2, x_row, v_row):
     """The nodes of both mapped regions at their physical x, region 1's node 0 at index o1
     of the state and region 2's at o2 (the joint, shared, taken from region 1)."""
     n, m = ipar[0], ipar[1]
-    ell = kin[3] - x1
+    ell = kin[K_L] - x1
     for i in range(n + 1):
         x_row[i] = i * x1 / n
         v_row[i] = v[o1 + i]
@@ -286,8 +278,8 @@ class VariableGrid(Solver):
     grid_fields = ("n", "m")
     grid_help = "'n,m' (intervals in regions 1 and 2, e.g. '14,14')"
     min_grid = (2, 2)
-    max_grid_default = 40
-    search_max = 200
+    plan_bound = 40
+    search_bound = 200
     models_damping = ("eta", "c")
 
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:

@@ -53,10 +53,26 @@ import numba
 import numpy as np
 
 from .base import Raw, Verdict
-from .fd import PHI_T, PHI_TT, TIP_C, TIP_K, TIP_M, TIP_P, X1, X1_T, X1_TT, frame, kin_params
 from .fd_march import run_march
 from .fdm_variable import VariableGrid, mapped_snapshot
 from .jit import JIT
+from .kinematics import (
+    K_EI,
+    K_L,
+    K_RHOA,
+    K_THETA_DOT,
+    PHI_T,
+    PHI_TT,
+    TIP_C,
+    TIP_K,
+    TIP_M,
+    TIP_P,
+    X1,
+    X1_T,
+    X1_TT,
+    frame,
+    kin_params,
+)
 from .mechanism import Mechanism
 
 RK4_REACH = 2.0 * math.sqrt(2.0)  # RK4's stability interval on the imaginary axis
@@ -206,7 +222,7 @@ def joint_ghosts(y, ws, o1, o2, n, rho, sigma):
 def rates(y, K, ws, n, m, kin, k, fr):
     """The stage increments K = k (v_t, v_tt) scaled as the state, (p, k^2 v_tt), from the
     deflections and scaled rates in y (whose ghosts it writes first)."""
-    L, EI, rhoA = kin[3], kin[5], kin[6]
+    L, EI, rhoA = kin[K_L], kin[K_EI], kin[K_RHOA]
     aa = EI / rhoA
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
@@ -324,7 +340,7 @@ def operator(kin: np.ndarray, grid, fr) -> np.ndarray:
 @functools.lru_cache(maxsize=4096)
 def _spectrum(kin: tuple, grid) -> tuple[float, float]:
     kin = np.array(kin)
-    period = 2.0 * math.pi / kin[0]
+    period = 2.0 * math.pi / kin[K_THETA_DOT]
     mu = np.concatenate([np.linalg.eigvals(operator(kin, grid, frame(t, kin)))
                          for t in (0.0, 0.5 * period)])  # fmt: skip
     return float(np.max(np.abs(mu))), float(np.max(mu.real))
@@ -348,8 +364,8 @@ class VariableGrid4(VariableGrid):
     name = "fdm-variable-4"
     grid_help = "'n,m' (intervals in regions 1 and 2, n >= 3 and m >= 6, e.g. '8,8')"
     min_grid = (3, 6)
-    max_grid_default = 24
-    search_max = 120
+    plan_bound = 24
+    search_bound = 120
     models_damping = ()
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:

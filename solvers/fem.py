@@ -31,8 +31,14 @@ import math
 import numba
 import numpy as np
 
-from .base import NODE_CHECK_EVERY, STOP, STOP_EVERY, Raw, Solver, Verdict
-from .fd import (
+from .base import Raw, Solver, Verdict
+from .jit import JIT
+from .kinematics import (
+    K_C,
+    K_EI,
+    K_ETA,
+    K_L,
+    K_RHOA,
     PHI_T,
     PHI_TT,
     TIP_C,
@@ -46,7 +52,15 @@ from .fd import (
     frozen_frame,
     kin_params,
 )
-from .jit import JIT
+from .loop import (
+    STOP,
+    any_beyond,
+    node_check_due,
+    record,
+    snapshot_due,
+    stop_asked,
+    tip_diverged,
+)
 from .mechanism import Mechanism
 from .newmark import correct, predict, substeps
 
@@ -217,7 +231,7 @@ def assemble(c1, c2, n1, n2, kin, fr, wm, wd, wk, dpp, vpp, S, rhs, w):
     a step h; (1, 0, 0): the mass matrix) and rhs = f - D v - K d, with d and v padded by BW
     zeros at each end (``dpp``, ``vpp``); ``w``: a (9, 4) work array. Nothing of M, D, K
     is stored but this sum."""
-    L, EI, rhoA, eta, cv = kin[3], kin[5], kin[6], kin[10], kin[11]
+    L, EI, rhoA, eta, cv = kin[K_L], kin[K_EI], kin[K_RHOA], kin[K_ETA], kin[K_C]
     x1, x1_t, x1_tt, phi_t, phi_tt = fr[X1], fr[X1_T], fr[X1_TT], fr[PHI_T], fr[PHI_TT]
     ell = L - x1
     # region 1: s = x1, xi_t = -xi x1_t/x1, x = xi x1
@@ -324,9 +338,9 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
     nodal deflections over physical x at ``snap_steps``. Every work array is made once.
     ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
     frequency checks). The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite
-    at a step, or any nodal deflection does at a node check (``base.NODE_CHECK_EVERY``);
-    ``peak[0]`` is raised to the largest |v(L)| of every step. Returns (steps done,
-    diverged)."""
+    at a step, or any nodal deflection does at a node check (``solvers.loop``, whose
+    contract the loop keeps); ``peak[0]`` is raised to the largest |v(L)| of every step.
+    Returns (steps done, diverged)."""
     nd = d.size
     S = np.zeros((nd, 2 * BW + 1))
     rhs = np.zeros(nd)
@@ -348,18 +362,13 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
     vp[:] = v
     acceleration(c1, c2, n1, n2, kin, frame_at(0.0), dpp, vpp, S, rhs, w)
     acc[:] = rhs
-    s_i, p_i = 0, 0
-    if sample_steps.size and sample_steps[0] == 0:
-        out_tip[0] = d[tip]
-        s_i = 1
-    if snap_steps.size and snap_steps[0] == 0:
-        snapshot(d, n1, n2, frame_at(0.0)[X1], kin[3], out_x[0], out_v[0])
+    s_i, p_i = record(0, sample_steps, 0, d[tip], out_tip), 0
+    if snapshot_due(0, snap_steps, 0):
+        snapshot(d, n1, n2, frame_at(0.0)[X1], kin[K_L], out_x[0], out_v[0])
         p_i = 1
     for j in range(n_steps):
-        if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
-            stop[1] = j
-            if stop[0] != 0:
-                return j, False
+        if stop_asked(j, stop):
+            return j, False
         prev = 0.0
         for end in ends:
             h = (end - prev) * dt
@@ -372,18 +381,13 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
             band_solve(S, rhs)
             acc[:] = rhs
             correct(dp, vp, acc, h, d, v)
-        if not (abs(d[tip]) <= v_bound):
+        if tip_diverged(d[tip], v_bound, peak):
             return j + 1, True
-        peak[0] = max(peak[0], abs(d[tip]))
-        if (j + 1) % NODE_CHECK_EVERY == 0 or j + 1 == n_steps:
-            for i in range(0, nd, 2):
-                if not (abs(d[i]) <= v_bound):
-                    return j + 1, True
-        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
-            out_tip[s_i] = d[tip]
-            s_i += 1
-        if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
-            snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[3], out_x[p_i], out_v[p_i])
+        if node_check_due(j + 1, n_steps) and any_beyond(d, 0, 2, v_bound):  # deflections
+            return j + 1, True
+        s_i = record(s_i, sample_steps, j + 1, d[tip], out_tip)
+        if snapshot_due(p_i, snap_steps, j + 1):
+            snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[K_L], out_x[p_i], out_v[p_i])
             p_i += 1
     return n_steps, False
 
@@ -403,8 +407,8 @@ class MovingNodeFEM(Solver):
     grid_fields = ("n1", "n2")
     grid_help = "'n1,n2' (elements in regions 1 and 2, e.g. '3,3')"
     min_grid = (1, 1)
-    max_grid_default = 12
-    search_max = 48
+    plan_bound = 12
+    search_bound = 48
     models_damping = ("eta", "c")
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}

@@ -36,10 +36,12 @@ import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import NODE_CHECK_EVERY, STOP, STOP_EVERY, Raw, Solver, SolverError, Verdict
-from .fd import (
-    C_EXT,
-    ETA,
+from .base import Raw, Solver, SolverError, Verdict
+from .jit import JIT
+from .kinematics import (
+    K_C,
+    K_ETA,
+    K_RHOA,
     PHI_T,
     PHI_TT,
     TIP_C,
@@ -52,9 +54,17 @@ from .fd import (
     frame,
     frozen_frame,
     kin_params,
+    kinematics,
 )
-from .jit import JIT
-from .kinematics import kinematics
+from .loop import (
+    STOP,
+    any_beyond,
+    node_check_due,
+    record,
+    snapshot_due,
+    stop_asked,
+    tip_diverged,
+)
 from .mechanism import Mechanism
 from .newmark import correct, predict, substeps
 from .overhang import modes
@@ -70,6 +80,7 @@ TABLE_TOL = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2
              "Gamma": 2e-4}  # fmt: skip
 # |int rhoA Y_i Y_j + M_0 y_i y_j - delta_ij| every mode meets at every knot
 ORTHO_TOL = 1e-8
+FINITE = float(np.finfo(np.float64).max)  # |q| <= this: q is finite
 
 
 def quadrature(mech: Mechanism, x1: float):
@@ -302,15 +313,16 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint there with every
     rate and the tip load zero (for frequency checks). The run diverges when |v(L)| exceeds
     ``v_bound`` or turns non-finite at a step, or any modal coordinate is non-finite at a
-    node check (``base.NODE_CHECK_EVERY``); ``peak[0]`` is raised to the largest |v(L)| of every
-    step. Every work array is made once, before the loop. Returns (steps done, diverged)."""
+    node check (``solvers.loop``, whose contract the loop keeps); ``peak[0]`` is raised to the
+    largest |v(L)| of every step. Every work array is made once, before the loop. Returns
+    (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
     S = np.zeros((n, n))
     acc, qp, qdp = np.zeros(n), np.zeros(n), np.zeros(n)
     oy, o_gamma = offsets(n)[5:]
     n_der = n * n + n  # G and y1
-    damp = (kin[C_EXT] / kin[6], kin[ETA])  # (c / rhoA, eta) as the modal equations use them
+    damp = (kin[K_C] / kin[K_RHOA], kin[K_ETA])  # (c / rhoA, eta) as the modal equations use them
     n_val = Q if damp[0] != 0.0 or damp[1] != 0.0 else o_gamma  # Gamma only with damping
 
     def frame_at(t):
@@ -322,18 +334,14 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     _interp(coef, lo, dx, fr[X1], n_val, n_der, val, der)
     _system(n, m0, damp, val, der, fr, 0.0, 0.0, qd, q, S, acc)
     lu_solve(S, acc)
-    s_i, p_i = 0, 0
-    if sample_steps.size and sample_steps[0] == 0:
-        out_tip[0] = np.dot(val[oy : oy + n], q)
-        s_i = 1
-    if snap_steps.size and snap_steps[0] == 0:
+    s_i = record(0, sample_steps, 0, np.dot(val[oy : oy + n], q), out_tip)
+    p_i = 0
+    if snapshot_due(0, snap_steps, 0):
         out_q[0, :] = q
         p_i = 1
     for j in range(n_steps):
-        if j % STOP_EVERY == 0:  # base.STOP: where the run is; nonzero [0]: asked to end
-            stop[1] = j
-            if stop[0] != 0:
-                return j, False
+        if stop_asked(j, stop):
+            return j, False
         prev = 0.0
         for end in ends:
             h = (end - prev) * dt
@@ -347,17 +355,13 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
         tip = 0.0
         for i in range(n):
             tip += val[oy + i] * q[i]
-        if not (abs(tip) <= v_bound):
+        if tip_diverged(tip, v_bound, peak):
             return j + 1, True
-        peak[0] = max(peak[0], abs(tip))
-        if (j + 1) % NODE_CHECK_EVERY == 0 or j + 1 == n_steps:
-            for i in range(n):
-                if not np.isfinite(q[i]):
-                    return j + 1, True
-        if s_i < sample_steps.size and sample_steps[s_i] == j + 1:
-            out_tip[s_i] = tip
-            s_i += 1
-        if p_i < snap_steps.size and snap_steps[p_i] == j + 1:
+        # modal coordinates are no deflections: the rule holds them to finite values only
+        if node_check_due(j + 1, n_steps) and any_beyond(q, 0, 1, FINITE):
+            return j + 1, True
+        s_i = record(s_i, sample_steps, j + 1, tip, out_tip)
+        if snapshot_due(p_i, snap_steps, j + 1):
             out_q[p_i, :] = q
             p_i += 1
     return n_steps, False
@@ -370,7 +374,7 @@ class ModalGalerkin(Solver):
     grid_fields = ("modes",)
     grid_help = "'N' (number of modes, e.g. '6')"
     min_grid = (1,)
-    max_grid_default = 12
+    plan_bound = 12
     snapshot_points = 101
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}

@@ -32,7 +32,7 @@ def nearest_stable(
     solver: Solver, mech: Mechanism, grid: Grid, dt: float, count: int = 3
 ) -> list[str]:
     """The ``count`` stable grids closest to ``grid`` (L1 distance, then coarser first)."""
-    top = max(max(grid) * 2, solver.max_grid_default)
+    top = max(max(grid) * 2, solver.plan_bound)
     try:
         candidates = list(solver.candidate_grids(top))
     except SolverError:  # too many to list: no suggestion rather than a search of hours

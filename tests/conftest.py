@@ -41,8 +41,8 @@ PLUGIN = '''
 import math
 import numpy as np
 from qrbench import Raw, Solver, Verdict
-from qrbench.core.kinematics import kinematics
-from qrbench.core.overhang import quasi_static
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.overhang import quasi_static
 
 GAIN = 1.0  # a constant the tests edit, as a developer edits a solver
 
@@ -52,7 +52,7 @@ class QuasiStatic(Solver):
     grid_fields = ("points",)
     grid_help = "'points' (any positive integer; unused)"
     min_grid = (1,)
-    max_grid_default = 3
+    plan_bound = 3
     options = {"scale": 1.0}
     search_options = {}
 

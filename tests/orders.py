@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qrbench.core import overhang
+from qrbench.solvers import overhang
 
 
 def observed_order(hs, errs):
@@ -61,9 +61,9 @@ class RunOrder:
     samples = 4001
 
     def errors(self, mech):  # (h, max relative error of v(L, t)) per rung
-        from qrbench.core.base import get
-        from qrbench.core.planner import largest_dt
-        from qrbench.core.signal import relative_errors
+        from qrbench.registry import get
+        from qrbench.solvers.planner import largest_dt
+        from qrbench.solvers.signal import relative_errors
 
         T = self.revolutions * mech.period
         name, grid, dt, options = self.reference

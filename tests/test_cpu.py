@@ -23,7 +23,7 @@ import sys, numpy as np, qrbench
 mech = qrbench.load_case("S1")
 out = {}
 for name, grid, dt in %r:
-    sol = qrbench.solvers()[name]().solve(mech, grid, dt, 5 * mech.period, samples=2001)
+    sol = qrbench.available_solvers()[name]().solve(mech, grid, dt, 5 * mech.period, samples=2001)
     out[name] = sol.v_tip
 np.savez(sys.argv[1], **out)
 """
@@ -38,7 +38,8 @@ def test_the_generic_target_gives_this_machines_results(tmp_path):
     generic = np.load(out)
     mech = qrbench.load_case("S1")
     for name, grid, dt in RUNS:
-        here = qrbench.solvers()[name]().solve(mech, grid, dt, 5 * mech.period, samples=2001)
+        solver = qrbench.available_solvers()[name]()
+        here = solver.solve(mech, grid, dt, 5 * mech.period, samples=2001)
         diff = np.abs(generic[name] - here.v_tip).max() / np.abs(here.v_tip).max()
         print(f"{name}: generic target against this machine's {diff:.1e}")
         assert diff < AGREE, name

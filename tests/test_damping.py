@@ -15,12 +15,13 @@ from orders import RunOrder
 from test_fdm import variable_operator
 
 from qrbench.cli import main
-from qrbench.core import fd, fem, floquet, overhang
-from qrbench.core import fdm_fixed as ff
-from qrbench.core import fdm_variable as fv
-from qrbench.core.base import SolverError, get
-from qrbench.core.planner import largest_dt
-from qrbench.core.signal import relative_errors
+from qrbench.registry import get
+from qrbench.solvers import fd, fem, floquet, overhang
+from qrbench.solvers import fdm_fixed as ff
+from qrbench.solvers import fdm_variable as fv
+from qrbench.solvers.base import SolverError
+from qrbench.solvers.planner import largest_dt
+from qrbench.solvers.signal import relative_errors
 
 ETA, C = 1e-5, 60.0  # about 1 % of critical on S0's first two modes
 
@@ -247,7 +248,7 @@ def test_negative_damping_is_refused(S0):
 def test_the_curvature_rate_table_is_consistent(S0):
     """Gamma_ij = int EI Y_i'' dY_j''/dx1: since int EI Y_i'' Y_j'' = omega_i^2 delta_ij for
     every x1, Gamma + Gamma^T is diagonal, d(omega^2)/dx1; and int EI Y''^2 is omega^2."""
-    from qrbench.core import galerkin
+    from qrbench.solvers import galerkin
 
     d = 1e-4 * S0.L
     q = galerkin.modal_quantities(S0, S0.H, 4)

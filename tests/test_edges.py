@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 from conftest import as_at_a_terminal
 
+from qrbench import registry
 from qrbench.cases import case_path, load_case
 from qrbench.cli import main
 
@@ -126,7 +127,7 @@ def test_a_bench_folder_is_resolved_once_and_must_be_a_folder(tmp_path, capsys):
     """The bench resolves its folder at the start (a link replaced mid-bench once split
     the rows between two folders); a file, or a folder holding a table that no bench
     wrote, is refused in one line."""
-    from qrbench.harness import bench_folder
+    from qrbench.runner import bench_folder
 
     target = tmp_path / "a"
     target.mkdir()
@@ -197,10 +198,10 @@ def test_a_response_beyond_the_small_deflection_range_is_flagged(capsys):
 def test_sample_times_past_the_end_are_named_as_such(S0):
     """t_eval beyond t_end is refused as outside the run (it was called "not a whole number
     of steps")."""
-    from qrbench.core import base
+    from qrbench.solvers import base
 
     with pytest.raises(base.SolverError, match=r"must lie within \[0, t_end"):
-        base.get("fem")().solve(S0, "2,2", 1e-4, 0.01, t_eval=np.array([0.0, 0.02]))
+        registry.get("fem")().solve(S0, "2,2", 1e-4, 0.01, t_eval=np.array([0.0, 0.02]))
 
 
 ROW = {"run": "S0 fem 2,2 0.0001", "case": "S0", "solver": "fem", "grid": "2,2", "dt": 1e-4,
@@ -261,7 +262,7 @@ def test_plan_runs_its_eigensolves_on_one_blas_thread(monkeypatch, capsys):
     the machine's other work: `plan --solver fdm-variable-4 --max-grid 40` took minutes)."""
     from threadpoolctl import threadpool_info
 
-    from qrbench.core import planner
+    from qrbench.solvers import planner
 
     seen = []
     real = planner.plan
@@ -322,7 +323,7 @@ def test_a_damaged_cache_entry_is_made_again_and_said(tmp_path, capsys):
 def test_no_writable_numba_cache_falls_back_with_one_warning(monkeypatch, capsys):
     import numba
 
-    from qrbench.core import jit
+    from qrbench.solvers import jit
 
     monkeypatch.setattr(jit, "_writable", lambda folder: False)
     monkeypatch.setattr(numba.config, "CACHE_DIR", "")
@@ -333,9 +334,8 @@ def test_no_writable_numba_cache_falls_back_with_one_warning(monkeypatch, capsys
 
 
 def test_a_solver_without_profiles_asked_for_snapshots(plugin_solver, S0):
-    from qrbench.core import base
 
-    sol = base.get(plugin_solver)().solve(S0, "1", 1e-4, S0.period, snapshots=5)
+    sol = registry.get(plugin_solver)().solve(S0, "1", 1e-4, S0.period, snapshots=5)
     assert sol.completed and sol.t_snap.size == 0
 
 
@@ -354,16 +354,16 @@ def test_plan_json_is_valid_json_with_null_for_no_step_limit(capsys):
 
 
 def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
-    from qrbench import harness
+    from qrbench import timing
     from qrbench.matrix import bench_case
 
     case = bench_case("S0")
-    solver = harness.solver_for("galerkin", ())
-    monkeypatch.setattr(harness, "MIN_TOTAL_S", 0.0)
-    _, plain, _ = harness._timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
+    solver = registry.solver_for("galerkin", ())
+    monkeypatch.setattr(timing, "MIN_TOTAL_S", 0.0)
+    _, plain, _ = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
                                         case.sample_dt)  # fmt: skip
     monkeypatch.setenv("QRBENCH_SLOWDOWN", "3")
-    _, slowed, _ = harness._timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
+    _, slowed, _ = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
                                          case.sample_dt)  # fmt: skip
     assert min(slowed[1:]) > 2.0 * min(plain)
 
@@ -421,7 +421,7 @@ def test_few_samples_of_a_long_run_take_no_memory():
     of candidate strides it once built took 8 GB for 2 samples of 6e7 steps."""
     code = (
         "import resource; resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))\n"
-        "from qrbench.core.base import _even_steps\n"
+        "from qrbench.solvers.base import _even_steps\n"
         "print(_even_steps(2_000_000_000, 2).tolist(), _even_steps(1_999_999_973, 11)[:2].tolist())"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
@@ -434,7 +434,7 @@ def test_the_samples_asked_for_are_what_a_run_gives_within_a_quarter():
     to keep the samples uniform); now the count is within a factor 1.25 of the request, the
     samples are uniform but for a shorter last interval, and end at the last step (where
     the stride is at least 4 steps: a whole stride of 1 to 3 steps cannot hit every count)."""
-    from qrbench.core.base import _even_steps
+    from qrbench.solvers.base import _even_steps
 
     for n in range(1000, 20000, 397):
         for count in (2, 51, 777, 4001):
@@ -450,9 +450,8 @@ def test_a_divergence_verdict_does_not_depend_on_the_samples_asked_for(S0):
     """Just above its step limit fdm-variable-4 diverges, at the same step whatever the
     samples (the interior nodes were checked only at sample steps: with 11 samples the run
     'completed' at 0.095 m, with 101 it diverged)."""
-    from qrbench.core import base
 
-    solver = base.get("fdm-variable-4")()
+    solver = registry.get("fdm-variable-4")()
     dt = 1.01 * solver.stability(S0, (8, 8), 1e-6).dt_max
     runs = [solver.solve(S0, "8,8", dt, 5 * S0.period, samples=k) for k in (2, 11, 101)]
     assert {r.status for r in runs} == {"diverged"}
@@ -460,11 +459,10 @@ def test_a_divergence_verdict_does_not_depend_on_the_samples_asked_for(S0):
 
 
 def test_the_peak_is_taken_over_every_step_not_the_samples(S0):
-    from qrbench.core import base
 
     for name, grid, dt in (("fem", "3,3", 5e-5), ("galerkin", "2", 5e-5),
                            ("fdm-fixed", "36", 5e-6)):  # fmt: skip
-        solver = base.get(name)()
+        solver = registry.get(name)()
         dense = solver.solve(S0, grid, dt, 5 * S0.period, samples=4001)
         two = solver.solve(S0, grid, dt, 5 * S0.period, samples=2)
         assert two.t.size <= 3
@@ -478,9 +476,8 @@ def test_one_divergence_rule_the_solvers_bound(S0, name, grid):
     """fem, galerkin and scipy-mol stop where the finite differences do: at |v(L)| beyond
     the solver's divergence bound (fem and galerkin once compared with L whatever the
     bound; scipy-mol's integrator stops at the event)."""
-    from qrbench.core import base
 
-    solver = base.get(name)()
+    solver = registry.get(name)()
 
     class Tight(type(solver)):
         def divergence_bound(self, mech):
@@ -495,7 +492,7 @@ def test_galerkin_refuses_modes_its_tables_cannot_resolve(capsys, monkeypatch):
     refinement cannot resolve within its knot budget, and modes that are no longer
     orthonormal (here made so on purpose past the fifth), are refused in one line naming
     the measured cause."""
-    from qrbench.core import galerkin, overhang
+    from qrbench.solvers import galerkin, overhang
 
     args = ["run", "--case", "S0", "--solver", "galerkin", "--grid", "8", "--dt", "5e-5"]
     monkeypatch.setattr(galerkin, "MAX_KNOTS", 90)  # one refinement (43 to 85 knots) allowed
@@ -526,7 +523,7 @@ def test_a_solver_that_reports_no_steps_still_shows_it_is_under_way(plugin_solve
 
     import qr_plugin
 
-    from qrbench.core import base
+    from qrbench.solvers import base
 
     shown = threading.Event()
 
@@ -559,7 +556,7 @@ def test_an_exudyn_run_shows_its_steps_and_stops_on_ctrl_c(tmp_path):
     pytest.importorskip("exudyn")
     import signal
 
-    code = ("import sys; import qrbench.core.base as b; b.PROGRESS_AFTER_S = 0.0; "
+    code = ("import sys; import qrbench.solvers.base as b; b.PROGRESS_AFTER_S = 0.0; "
             "from qrbench.cli import main; sys.exit(main(sys.argv[1:]))")  # fmt: skip
     run = subprocess.Popen(
         [sys.executable, "-c", code, "run", "--case", "L0", "--solver", "exudyn", "--grid",
@@ -585,8 +582,8 @@ def test_plan_without_a_step_gives_the_largest_stable_one_and_what_a_step_resolv
     step; an implicit method's at the step that follows the three lowest modes to 2 %,
     with each mode's omega dt; and a fem grid of 2000,2000 answers (it once took more than
     10 minutes). Without --grid, --dt is asked for in one line."""
-    from qrbench.core import planner
-    from qrbench.core.fdm_fixed import FixedGrid
+    from qrbench.solvers import planner
+    from qrbench.solvers.fdm_fixed import FixedGrid
 
     S0 = load_case("S0")
     assert main(["plan", "--case", "S0", "--solver", "fdm-fixed", "--grid", "36"]) == 0

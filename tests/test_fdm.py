@@ -11,12 +11,12 @@ import pytest
 from orders import FrozenJointOrder, observed_order
 
 from qrbench.cli import main
-from qrbench.core import fd, overhang
-from qrbench.core import fdm_fixed as ff
-from qrbench.core import fdm_variable as fv
-from qrbench.core.base import get
-from qrbench.core.kinematics import kinematics
-from qrbench.core.signal import relative_errors
+from qrbench.registry import get
+from qrbench.solvers import fd, overhang
+from qrbench.solvers import fdm_fixed as ff
+from qrbench.solvers import fdm_variable as fv
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.signal import relative_errors
 
 
 def variable_operator(mech, n, m, x1, tip_mass=0.0):

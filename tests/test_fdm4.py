@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from orders import FrozenJointOrder, observed_order
 
-from qrbench.core import fd, overhang
-from qrbench.core import fdm_variable4 as f4
-from qrbench.core.base import get
-from qrbench.core.fd import kin_params
-from qrbench.core.planner import plan
 from qrbench.matrix import bench_case
+from qrbench.registry import get
+from qrbench.solvers import fd, overhang
+from qrbench.solvers import fdm_variable4 as f4
+from qrbench.solvers.kinematics import kin_params
+from qrbench.solvers.planner import plan
 
 
 def frozen_operator(mech, grid, x1, tip_mass=0.0):

@@ -10,10 +10,10 @@ import pytest
 import scipy.linalg as sl
 from orders import FrozenJointOrder
 
-from qrbench.core import fem, overhang
-from qrbench.core.base import get
-from qrbench.core.kinematics import kinematics
-from qrbench.core.signal import relative_errors
+from qrbench.registry import get
+from qrbench.solvers import fem, overhang
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.signal import relative_errors
 
 
 def frozen_frequencies(mech, grid, x1, count, tip_mass=0.0):
@@ -100,7 +100,7 @@ def test_predicted_stability_is_unconditional(S0):
 def test_the_constant_integrals_take_memory_in_proportion_to_the_elements():
     """Assembled straight into band storage: 100 000 elements take a few MB (dense
     assembly took 1.6 TB there, and fem at 3000,3000 spent minutes in setup)."""
-    from qrbench.core import fem
+    from qrbench.solvers import fem
 
     A0, *_, e2 = fem.region_integrals(100_000, 0.0)
     assert A0.shape == (200_002, 2 * fem.BW + 1) and e2.shape == (200_002,)
@@ -114,7 +114,7 @@ def test_the_top_frequency_of_a_large_grid_is_the_dense_one_from_lanczos(S1):
     """Above DENSE_EIGEN_DOFS the highest frequency comes from ARPACK on sparse matrices,
     equal to the dense eigensolve; so a verdict at 2000,2000 is immediate (the dense one
     took 100 s and 1.5 GB, and `plan --grid 2000,2000` more than 10 minutes)."""
-    from qrbench.core import fem
+    from qrbench.solvers import fem
 
     grid = (150, 90)
     assert 2 * sum(grid) > fem.DENSE_EIGEN_DOFS

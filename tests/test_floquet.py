@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qrbench.core import floquet, overhang
-from qrbench.core.base import SolverError, get
+from qrbench.registry import get
+from qrbench.solvers import floquet, overhang
+from qrbench.solvers.base import SolverError
 
 UNSTABLE_TD = 1719.4  # S0 inside the principal parametric resonance 2 omega_1 (galerkin, 2)
 

@@ -11,9 +11,9 @@ import pytest
 import scipy.linalg as sl
 from orders import observed_order
 
-from qrbench.core import fem, galerkin, overhang
-from qrbench.core.base import get
-from qrbench.core.signal import relative_errors
+from qrbench.registry import get
+from qrbench.solvers import fem, galerkin, overhang
+from qrbench.solvers.signal import relative_errors
 
 
 def test_closed_form_basis_against_an_independent_fem_eigen_solve(S0):

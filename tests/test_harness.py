@@ -342,12 +342,12 @@ def test_bench_workers_run_one_blas_thread_on_their_core():
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from qrbench import harness
+    from qrbench import workers
 
     ctx = mp.get_context("fork")
     cores = ctx.Manager().Queue()
     cores.put(0)
-    with ProcessPoolExecutor(1, mp_context=ctx, initializer=harness._pin,
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=workers.pin,
                              initargs=(cores, None, os.getpid())) as pool:  # fmt: skip
         threads = pool.submit(_blas_threads, None).result()
     assert threads and all(n == 1 for n in threads)

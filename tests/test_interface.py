@@ -11,11 +11,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from qrbench import registry
 from qrbench.cli import main
-from qrbench.core import base
-from qrbench.core.kinematics import kinematics
-from qrbench.core.overhang import quasi_static
 from qrbench.io import atomic_write
+from qrbench.solvers import base
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.overhang import quasi_static
 
 BUILTIN = ("fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol",
            "exudyn")  # fmt: skip
@@ -31,17 +32,17 @@ def test_every_builtin_solver_is_registered_under_its_own_name():
     declared = {ep.name for ep in distribution("qrbench").entry_points
                 if ep.group == "qrbench.solvers"}  # fmt: skip
     assert declared == set(BUILTIN)
-    names = set(base.available())
+    names = set(registry.available())
     for name in BUILTIN:
         if name == "exudyn" and not available():
             continue
-        cls = base.get(name)
+        cls = registry.get(name)
         assert name in names and issubclass(cls, base.Solver) and cls.name == name
 
 
 def test_a_plugin_outside_the_repo_is_found_and_runs(plugin_solver, S0, tmp_path, capsys):
-    assert plugin_solver in base.available()
-    cls = base.get(plugin_solver)
+    assert plugin_solver in registry.available()
+    cls = registry.get(plugin_solver)
     sol = cls().solve(S0, "1", 1e-5, S0.period, samples=51)
     assert sol.completed and sol.steps == round(S0.period / 1e-5)
     # uniform samples that end at the last step (6283 = 61 x 103 steps: a stride of 103)
@@ -140,7 +141,7 @@ def test_console_script_cases_lists_units():
                      ("scipy-mol", "8,6")]
 )  # fmt: skip
 def test_snapshots_are_over_physical_x(S1, solver, grid):
-    s = base.get(solver)()
+    s = registry.get(solver)()
     sol = s.solve(S1, grid, 5e-6, S1.period, samples=101, snapshots=11)
     assert sol.x_snap.shape[0] == sol.v_snap.shape[0] == sol.t_snap.size
     assert 9 <= sol.t_snap.size <= 11  # at most the requested count, uniform in time
@@ -225,7 +226,7 @@ def test_the_solve_time_leaves_out_making_the_snapshot_profiles(S0, monkeypatch)
     after the timed solve, their CPU time is ``snapshot_s``, not part of ``cpu_s`` (with
     --animate they once made a 3 ms solve read 1.7 s). A clock that jumps 1 s at each
     modal evaluation shows where they fall."""
-    from qrbench.core import galerkin
+    from qrbench.solvers import galerkin
 
     jump = [0.0]
     clock = base.time.process_time
@@ -252,8 +253,8 @@ def test_the_python_api_gives_plan_snapshots_peak_and_a_readable_solver_help(S0)
     import pydoc
 
     import qrbench
-    from qrbench.core import planner
-    from qrbench.core.fdm_fixed import FixedGrid
+    from qrbench.solvers import planner
+    from qrbench.solvers.fdm_fixed import FixedGrid
 
     one = qrbench.plan("S0", "fdm-fixed", grid="36")
     assert one["stable"].tolist() == [True]
@@ -281,7 +282,7 @@ def test_the_crank_is_seen_in_the_animation_whatever_its_size(case):
     from qrbench.pictures import mechanism_frames, pose, stage
 
     mech = load_case(case)
-    sol = base.get("fem")().solve(mech, "4,3", mech.period / 400, mech.period, snapshots=5)
+    sol = registry.get("fem")().solve(mech, "4,3", mech.period / 400, mech.period, snapshots=5)
     frames, _ = mechanism_frames(mech, sol)
     fig, views, moving, clock = stage(mech, frames, case)
     pose(mech, frames[2], moving, clock)

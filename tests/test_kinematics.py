@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qrbench.core.kinematics import NAMES, kinematics
+from qrbench.solvers.kinematics import NAMES, kinematics
 
 # 8th-order central difference weights for the first derivative, offsets 1..4
 W8 = np.array([4 / 5, -1 / 5, 4 / 105, -1 / 280])

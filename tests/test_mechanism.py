@@ -10,7 +10,7 @@ import pytest
 
 from qrbench.cases import BUILTIN, load_case
 from qrbench.cli import main
-from qrbench.core.mechanism import Mechanism, MechanismError
+from qrbench.solvers.mechanism import Mechanism, MechanismError
 
 GOOD = {
     "units": '"SI"', "L": "1.0", "H": "0.59997", "r": "0.0059997", "D": "1.2",

@@ -42,7 +42,7 @@ def test_the_distribution_installs_only_the_qrbench_package(tmp_path):
     assert top == {"qrbench"}, top
     files = [line.split(",")[0] for line in record.read_text().splitlines()]
     assert not [f for f in files if Path(f).name.startswith("test_")], files
-    assert {"qrbench/core/fem.py", "qrbench/harness.py", "qrbench/reports/build.py",
+    assert {"qrbench/solvers/fem.py", "qrbench/runner.py", "qrbench/reports/build.py",
             "qrbench/cases/S0.toml", "qrbench/matrix.toml"} <= set(files)  # fmt: skip
     code = ("import importlib.util as u, qrbench; print(qrbench.__file__); "
             "print(qrbench.load_case('S0').L); "

@@ -9,10 +9,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from qrbench.core.base import SolverError, get
-from qrbench.core.signal import relative_errors
 from qrbench.matrix import bench_case
 from qrbench.peers.exudyn_ancf import ExudynANCF, axial_stiffness
+from qrbench.registry import get
+from qrbench.solvers.base import SolverError
+from qrbench.solvers.signal import relative_errors
 
 
 def _vs_fem_on_its_grid(case: str, samples: int, **options) -> float:

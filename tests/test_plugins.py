@@ -15,13 +15,14 @@ import pytest
 from conftest import install_plugin
 
 import qrbench
-from qrbench import harness
+from qrbench import references, registry, runner
 from qrbench.cli import main
-from qrbench.core import base
-from qrbench.core.fem import MovingNodeFEM
+from qrbench.matrix import bench_case
+from qrbench.solvers import base
+from qrbench.solvers.fem import MovingNodeFEM
 
 FAKE_FEM = '''
-from qrbench.core.fem import MovingNodeFEM
+from qrbench.solvers.fem import MovingNodeFEM
 
 class FakeFem(MovingNodeFEM):
     def integrate(self, *args):
@@ -41,7 +42,8 @@ import threading
 
 import numpy as np
 from qrbench import Raw
-from qrbench.core.galerkin import ModalGalerkin
+from qrbench.solvers.galerkin import ModalGalerkin
+from qrbench import registry
 
 class Misbehaving(ModalGalerkin):
     """galerkin, broken on purpose by its option ``mode``."""
@@ -98,10 +100,10 @@ def one_line(capsys) -> str:
 
 def test_a_plugin_taking_a_builtin_name_is_refused_naming_both(fake_fem, capsys):
     with pytest.raises(base.SolverError, match="registered by both qrbench and qrdup"):
-        base.get("fem")
+        registry.get("fem")
     assert main(["run", "--solver", "fem", *RUN]) == 2
     assert "'fem' is registered by both qrbench and qrdup" in one_line(capsys)
-    assert base.get("fem", builtin=True) is MovingNodeFEM
+    assert registry.get("fem", builtin=True) is MovingNodeFEM
     assert main(["solvers"]) == 0
     listed = capsys.readouterr().out
     assert "fem            unusable: 'fem' is registered by both" in listed
@@ -109,8 +111,8 @@ def test_a_plugin_taking_a_builtin_name_is_refused_naming_both(fake_fem, capsys)
 
 
 def test_references_are_computed_by_the_builtin_whatever_claims_its_name(fake_fem, tmp_path):
-    case = harness.bench_case("S0")
-    ref = harness.reference(case, tmp_path)
+    case = bench_case("S0")
+    ref = references.reference(case, tmp_path)
     assert ref["err"] < 1e-2 and 1.4e-4 < ref["peak"] < 1.8e-4  # S0's 1.59e-4, not 0.14
 
 
@@ -119,7 +121,7 @@ def test_a_plugin_that_cannot_be_imported_hides_no_other_solver(tmp_path, monkey
                    "broken = qr_broken:Solver")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        found = qrbench.solvers()
+        found = qrbench.available_solvers()
     assert "broken" not in found and {"fem", "galerkin", "fdm-fixed"} <= set(found)
     assert any("needs a library that is not installed" in str(w.message) for w in caught)
     assert main(["solvers"]) == 0
@@ -183,7 +185,7 @@ def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp
     other; NaN at large steps is a divergence, and the search goes on to the steps where
     the runs complete."""
     monkeypatch.setenv("QRBENCH_RUN_LIMIT_S", "2")
-    got = harness.run_bench(tmp_path, cases=["S0"], solvers=[misbehaving], quick=True,
+    got = runner.run_bench(tmp_path, cases=["S0"], solvers=[misbehaving], quick=True,
                             workers=1, studies=False)  # fmt: skip
     rows = got["frame"]
     mode = rows["options"].str.extract(r"mode=(\w+)")[0]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from qrbench.core.progress import Progress
+from qrbench.solvers.progress import Progress
 
 
 class Terminal(io.StringIO):

@@ -8,9 +8,9 @@ import json
 import pytest
 
 from qrbench.cli import main
-from qrbench.core import stability
-from qrbench.core.base import get
-from qrbench.core.planner import largest_dt, nearest_stable
+from qrbench.registry import get
+from qrbench.solvers import stability
+from qrbench.solvers.planner import largest_dt, nearest_stable
 
 # Table 1: k, N_f, mu_f, geometry (29) satisfied, stable
 TABLE_1 = [

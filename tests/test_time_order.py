@@ -15,8 +15,9 @@ import pytest
 import scipy.linalg as sl
 from orders import observed_order
 
-from qrbench.core import fem, floquet, newmark
-from qrbench.core.base import SolverError, get
+from qrbench.registry import get
+from qrbench.solvers import fem, floquet, newmark
+from qrbench.solvers.base import SolverError
 
 ORDERS = (2, 4)
 

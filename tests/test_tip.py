@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from qrbench.core.tip import tip_coefficients
+from qrbench.solvers.tip import tip_coefficients
 
 
 @pytest.fixture(scope="module")

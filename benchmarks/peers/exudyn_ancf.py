@@ -32,9 +32,10 @@ import math
 
 import numpy as np
 
-from ..core.base import STOP, Raw, Solver, SolverError, Verdict
-from ..core.kinematics import kinematics
-from ..core.mechanism import Mechanism
+from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.loop import STOP
+from qrbench.solvers.mechanism import Mechanism
 
 # aluminium's density in each unit system, for the axial stiffness only: kg/m^3, and
 # lbf s^2/in^4 (1 lbf s^2/in^4 = 175.1268 kg / (0.0254 m)^3 = 1.068688e7 kg/m^3)
@@ -56,7 +57,7 @@ class ExudynANCF(Solver):
     grid_fields = ("elements",)
     grid_help = "'n' (ANCF cable elements over L, e.g. '16')"
     min_grid = (2,)
-    max_grid_default = 64
+    plan_bound = 64
     depends_on = ("exudyn",)
     options = {"newton_rtol": 1e-6}
     search_options = {"newton_rtol": (1e-6, 1e-4)}

@@ -10,7 +10,7 @@ tolerance is rtol times the rod length L: a deflection's scale); the step never 
 ``--dt`` (max_step). They are stepped as solve_ivp steps them, samples taken from each
 step's dense output as its ``t_eval`` does; stepping here rather than calling solve_ivp
 is what lets a run apply the project's rules at every step: the divergence test on v(L)
-(and on the nodal deflections at samples), the largest |v(L)|, and an interrupt (base.STOP)
+(and on the nodal deflections at samples), the largest |v(L)|, and an interrupt (loop.STOP)
 that keeps the samples so far. A run whose integrator gives up (its step underflows) is
 recorded as diverged at the time it reached. The grid spec is fem's, ``n1,n2``.
 """
@@ -21,10 +21,11 @@ import math
 
 import numpy as np
 
-from ..core import fem
-from ..core.base import STOP, Raw, Solver, SolverError, Verdict
-from ..core.fd import frame, kin_params
-from ..core.mechanism import Mechanism
+from qrbench.solvers import fem
+from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
+from qrbench.solvers.kinematics import frame, kin_params
+from qrbench.solvers.loop import STOP
+from qrbench.solvers.mechanism import Mechanism
 
 METHODS = ("Radau", "BDF", "DOP853")
 
@@ -36,8 +37,8 @@ class ScipyMOL(Solver):
     name = "scipy-mol"
     grid_fields, grid_help, min_grid = FEM.grid_fields, FEM.grid_help, FEM.min_grid
     models_damping = FEM.models_damping
-    max_grid_default = 12
-    search_max = 32
+    plan_bound = 12
+    search_bound = 32
     depends_on = ("scipy",)
     options = {"method": "Radau", "rtol": 1e-6}
     search_options = {"method": METHODS, "rtol": (1e-4, 1e-6, 1e-8)}

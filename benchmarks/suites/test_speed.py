@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from qrbench import registry
 from qrbench.cases import load_case
-from qrbench.core import base
-from qrbench.harness import solver_for
 from qrbench.matrix import options_from_text
+from qrbench.registry import solver_for
 
 YARDSTICK_STEPS = 62_832  # five revolutions of S0 at 5e-6 s
 
@@ -36,7 +36,7 @@ PAPER = [
 @pytest.mark.parametrize("solver, grid, dt, paper_s", PAPER, ids=[p[0] for p in PAPER])
 def test_s0_five_revolutions(benchmark, solver, grid, dt, paper_s):
     mech = load_case("S0")
-    s = base.get(solver)()
+    s = registry.get(solver)()
     t_end = 5 * mech.period
     s.solve(mech, grid, dt, t_end)  # compile or load from cache outside the timing
     sol = benchmark.pedantic(s.solve, args=(mech, grid, dt, t_end), rounds=15, iterations=1,
@@ -44,7 +44,7 @@ def test_s0_five_revolutions(benchmark, solver, grid, dt, paper_s):
     assert sol.completed
     benchmark.extra_info.update({"case": "S0", "grid": grid, "dt": dt, "paper_s": paper_s,
                                  "solve_cpu_s": sol.cpu_s, "setup_s": sol.setup_s})  # fmt: skip
-    fresh = base.get(solver)().solve(mech, grid, dt, t_end)  # a new solver sets up anew
+    fresh = registry.get(solver)().solve(mech, grid, dt, t_end)  # a new solver sets up anew
     print(f"\n{solver} {grid}: one-off setup {fresh.setup_s:.3f} s cpu (galerkin: its tables)")
 
 
@@ -106,14 +106,14 @@ def test_cost_per_step_against_the_yardstick(benchmark, yardstick, name):
     grids, marked, target = COST_GRIDS[name]
     table, ratios = {}, {}
     for order in (2, 4):
-        s = base.get(name)(time_order=order)
+        s = registry.get(name)(time_order=order)
         pairs = [_per_step_s(s, mech, g, 2e-5, yardstick) for g in grids]
         table[order] = [m for m, _ in pairs]
         ratios[order] = [m / y for m, y in pairs]
     y = min(y for m, y in pairs)
-    sizes = [base.get(name)().size(base.get(name).parse_grid(g)) for g in grids]
+    sizes = [registry.get(name)().size(registry.get(name).parse_grid(g)) for g in grids]
     exponent = float(np.polyfit(np.log(sizes), np.log(table[2]), 1)[0])
-    benchmark.pedantic(base.get(name)().solve, args=(mech, marked, 2e-5, mech.period), rounds=5,
+    benchmark.pedantic(registry.get(name)().solve, args=(mech, marked, 2e-5, mech.period), rounds=5,
                        warmup_rounds=1)  # fmt: skip
     benchmark.extra_info.update({"grids": list(grids), "yardstick_s_per_step": y,
                                  "s_per_step": {str(k): v for k, v in table.items()},
@@ -143,7 +143,7 @@ def test_damped_step_against_the_undamped_one(benchmark, yardstick, name):
     each, the three timed in turn with the yardstick; their ratio against the target."""
     plain = load_case("S0")
     damped = plain.with_(eta=1e-5, c=60.0)
-    s = base.get(name)()
+    s = registry.get(name)()
     info = {}
     print(f"\n{name}: a damped step against an undamped one (S0, eta = 1e-5 s, c = 60)")
     for grid in DAMPED_GRIDS[name]:

@@ -1,0 +1,227 @@
+"""A whole bench: the selected matrix (search chains and fixed runs) as tasks in the worker
+pool, each case's reference first; rows merged by identity and with the folder's earlier
+rows that still hold; the tables, manifest, history and references written; and the
+Floquet studies of a full bench. One bench writes a folder at a time (``store.exclusive``)."""
+
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+import pandas as pd
+
+from qrbench import registry, store
+from qrbench.frontier import not_searched, option_axes, search_task
+from qrbench.identity import commit, error_key, reference_path, run_key
+from qrbench.io import atomic_write
+from qrbench.matrix import (
+    Run,
+    SearchSpec,
+    bench_case,
+    default_solvers,
+    fixed_runs,
+    options_from_text,
+    search_spec,
+)
+from qrbench.references import reference
+from qrbench.runs import fixed_task
+from qrbench.solvers.base import SolverError
+from qrbench.solvers.progress import Progress
+from qrbench.sweep import studies as floquet_studies
+from qrbench.workers import pool_of, stopped_on_interrupt, usable_cores
+
+
+def _task_name(fn, args) -> str:
+    if fn is search_task:
+        return f"search {args[0].label} {args[1]}" + "".join(f" {k}={v}" for k, v in args[2])
+    return args[1].setting
+
+
+def _in_pool(pool: ProcessPoolExecutor, tasks: list, done, crashed: bool = False) -> list:
+    """Run ``tasks`` in ``pool``, handing each outcome to ``done``. A
+    worker that dies (a plug-in's segfault) breaks the pool and every task still in it:
+    those are returned, to be run again each alone; run alone (``crashed``), the task
+    whose worker dies is the one that killed it, and its outcome says so."""
+    left = []
+    futures = {pool.submit(fn, *args): (fn, args) for fn, args in tasks}
+    for fut in as_completed(futures):
+        fn, args = futures[fut]
+        try:
+            r, f = fut.result()
+        except BrokenProcessPool as exc:
+            if not crashed:
+                left.append((fn, args))
+                continue
+            if fn is not search_task:
+                raise SolverError(f"{_task_name(fn, args)}: its worker died ({exc})") from None
+            reason = f"its worker process died ({type(exc).__name__}: a crash, e.g. SIGSEGV)"
+            r, f = [], not_searched(*args[:4], reason)
+        done(fn, args, r, f)
+    return left
+
+
+def _merge(rows: list[dict]) -> pd.DataFrame:
+    """One row per run identity, with the union of the tags of every task that used it."""
+    by_key: dict[str, dict] = {}
+    for row in rows:
+        if row["key"] in by_key:
+            first = by_key[row["key"]]
+            first["tags"] = " ".join(sorted(set(first["tags"].split()) | set(row["tags"].split())))
+            first["measured"] = first["measured"] or row["measured"]
+        else:
+            by_key[row["key"]] = dict(row)
+    return _ordered(pd.DataFrame(list(by_key.values())))
+
+
+def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows in a fixed order (case, solver, options, grid, step), whatever order they
+    finished in, so an unchanged bench writes an unchanged table."""
+    if frame.empty:
+        return frame
+    grid = frame["grid"].map(lambda g: tuple(int(x) for x in str(g).split(",")))
+    order = sorted(range(len(frame)), key=lambda i: (
+        frame["case"].iat[i], frame["solver"].iat[i], frame["options"].iat[i], grid.iat[i],
+        -frame["dt"].iat[i]))  # fmt: skip
+    return frame.iloc[order].reset_index(drop=True)
+
+
+def still_valid(frame: pd.DataFrame) -> pd.Series:
+    """Which stored rows still describe the current code, case values and reference."""
+    ok = []
+    for row in frame.itertuples():
+        try:
+            case = bench_case(row.case_source)
+            run = Run(case.label, row.solver, row.grid, float(row.dt),
+                      options_from_text(row.options))
+            ok.append(run_key(case, run) == row.key and row.error_key == error_key(case))
+        except (SolverError, ValueError, OSError):
+            ok.append(False)
+    return pd.Series(ok, index=frame.index, dtype=bool)
+
+
+def select(cases: list[str] | None, solvers: list[str] | None):
+    """The cases and solver names taking part (default: the built-in matrix)."""
+    from qrbench.cases import BUILTIN
+
+    chosen = [bench_case(c) for c in (cases or BUILTIN)]
+    names = list(dict.fromkeys(solvers or default_solvers()))
+    for name in names:
+        registry.get(name)  # an unknown name is a one-line error here
+    return chosen, names
+
+
+def bench_folder(out: Path) -> Path:
+    """The bench's folder, resolved once (a link to it replaced during the bench changes
+    nothing); refused in one line when it is a file, or holds a table of another writer."""
+    out = Path(out).resolve()
+    if out.exists() and not out.is_dir():
+        raise SolverError(f"--out: {out} is a file; a bench writes a folder")
+    if out.is_dir() and not (out / "rows").is_dir():
+        foreign = [n for n in store.BENCH_TABLES if (out / n).exists()]
+        if foreign:
+            raise SolverError(f"--out: {out / foreign[0]} was not written by a bench (the "
+                              "folder has no rows/); choose another folder")  # fmt: skip
+    return out
+
+
+def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | None = None,
+              quick: bool = False, workers: int | None = None, refresh: bool = False,
+              wait: bool = True, studies: bool | None = None,
+              targets: tuple[float, ...] | None = None,
+              max_run_s: float | None = None) -> dict:  # fmt: skip
+    """Run the selected matrix into ``out``; returns the results frame and counts.
+    ``targets`` and ``max_run_s`` override the search settings of ``matrix.toml``."""
+    chosen, names = select(cases, solvers)
+    labels = {c.label: c for c in chosen}
+    fresh_after = time.time() if refresh else 0.0
+    out = bench_folder(out)
+    with store.exclusive(out, wait) as lock_fd:
+        # what the bench will read and extend at its end is read now: a damaged file is
+        # named before any work, not after (DamagedFile)
+        store.load_results(out)
+        store.load_search(out)
+        store.read_results(out / "history.parquet")
+        workers = workers or len(usable_cores())
+        tasks = []
+        for case in chosen:
+            for name in names:
+                spec = search_spec(name, quick)
+                spec = SearchSpec(targets if targets is not None else spec.targets,
+                                  max_run_s or spec.max_run_s)  # fmt: skip
+                if spec.targets:
+                    for opts in option_axes(name):
+                        tasks.append((search_task, (case, name, opts, spec.targets,
+                                                    spec.max_run_s, out, fresh_after)))  # fmt: skip
+        for run in fixed_runs(quick):
+            if run.case in labels and run.solver in names:
+                tasks.append((fixed_task, (labels[run.case], run, out, fresh_after)))
+        rows: list[dict] = []
+        found: list[dict] = []
+        progress = Progress(len(tasks), f"bench {out}", unit="task")
+
+        def done(fn, args, r, f) -> None:
+            rows.extend(r)
+            found.extend(f)
+            progress.update(f"{_task_name(fn, args)} ({len(rows)} rows)")
+
+        with stopped_on_interrupt(pool_of(workers, lock_fd)) as pool:
+            for case in chosen:
+                reference(case, out, fresh_after, pool)
+            left = _in_pool(pool, tasks, done)
+        for task in left:  # a worker died and broke the pool: each of its tasks alone
+            with stopped_on_interrupt(pool_of(1, lock_fd)) as alone:
+                _in_pool(alone, [task], done, crashed=True)
+        progress.close()
+        frame = _merge(rows)
+        counts = {"measured": int(frame["measured"].sum()), "runs": len(frame)}
+        frame = _with_previous(out, frame.drop(columns="measured"), chosen, names)
+        store.write_table(frame, out, "results")
+        searched = _searched_with_previous(out, pd.DataFrame(found), frame, chosen, names)
+        store.write_table(searched, out, "search")
+        store.write_manifest(out, frame, searched)
+        store.append_history(out, frame, commit()["label"])
+        meta = {c.label: {"err": reference(c, out)["err"], "sample_dt": c.sample_dt,
+                          "settings": [r.setting for r in c.reference],
+                          "file": reference_path(c, out).name} for c in chosen}
+        text = json.dumps(meta, indent=1)
+        atomic_write(out / "references.json", lambda tmp: tmp.write_text(text))
+        if studies if studies is not None else (cases is None and solvers is None):
+            floquet_studies(out, quick, fresh_after)
+    return {"frame": frame, "search": searched, "out": out, **counts}
+
+
+def _ran(chosen, names) -> set[tuple[str, str]]:
+    return {(c.label, n) for c in chosen for n in names}
+
+
+def _others(frame: pd.DataFrame, ran) -> pd.Series:
+    return pd.Series([(c, s) not in ran for c, s in zip(frame["case"], frame["solver"],
+                                                          strict=True)], index=frame.index)
+
+
+def _searched_with_previous(out: Path, found: pd.DataFrame, frame: pd.DataFrame, chosen,
+                            names) -> pd.DataFrame:  # fmt: skip
+    """This bench's search outcomes, plus earlier ones of pairs whose rows were kept."""
+    old = store.load_search(out)
+    if old.empty:
+        return found
+    kept = set(zip(frame["case"], frame["solver"], strict=True))
+    old = old[_others(old, _ran(chosen, names))]
+    old = old[[(c, s) in kept for c, s in zip(old["case"], old["solver"], strict=True)]]
+    return pd.concat([old, found], ignore_index=True) if not old.empty else found
+
+
+def _with_previous(out: Path, frame: pd.DataFrame, chosen, names) -> pd.DataFrame:
+    """This bench's rows, plus the folder's earlier rows of the (case, solver) pairs this
+    bench did not run, where they are still valid."""
+    old = store.load_results(out)
+    if old.empty or "case_source" not in old:
+        return frame
+    keep = old[_others(old, _ran(chosen, names))]
+    if keep.empty:
+        return frame
+    keep = keep[still_valid(keep)]
+    return _ordered(pd.concat([keep, frame], ignore_index=True)) if not keep.empty else frame

@@ -1,0 +1,90 @@
+"""The bench's worker processes: one per core, each pinned to its own core with one BLAS
+thread, dying with the bench, killed at once on Ctrl-C."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+
+
+@contextmanager
+def stopped_on_interrupt(pool: ProcessPoolExecutor):
+    """The pool, shut down on leaving; on Ctrl-C its workers (which ignore SIGINT, so no
+    traceback of theirs is printed) are killed at once instead of finishing their tasks
+    (a task killed mid-run leaves no row: rows are written whole)."""
+    interrupted = False
+    try:
+        yield pool
+    except KeyboardInterrupt:
+        interrupted = True
+        for proc in list(pool._processes.values()):  # no public way to stop a running task
+            proc.kill()
+        raise
+    finally:
+        pool.shutdown(wait=not interrupted, cancel_futures=interrupted)
+
+
+# ---- the whole bench --------------------------------------------------------------------
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` ends, however it ends (a bench killed with kill -9
+    once left its workers measuring and writing rows without the folder's lock): the
+    kernel's parent-death signal on Linux, else a thread watching the parent's pid."""
+    import signal
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, signal.SIGKILL, 0, 0, 0) != 0:  # PR_SET_PDEATHSIG
+            raise OSError(ctypes.get_errno(), "prctl")
+    except (OSError, AttributeError):
+        import threading
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:  # the parent ended before the signal was asked for
+        os._exit(1)
+
+
+def pin(cores, lock_fd, parent: int) -> None:
+    """Worker initializer: die with the bench; take one core for this process alone, and
+    one BLAS thread (the pool the fork inherits has a thread per core of the machine;
+    pinned to one core, they spin against each other: a scipy-mol run whose Radau
+    factorizes 110 x 110 matrices took 73 s of CPU instead of 0.6 s); drop the folder
+    lock's descriptor (the parent holds the lock)."""
+    import signal
+
+    from threadpoolctl import threadpool_limits
+
+    die_with_parent(parent)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the bench's to handle
+    if lock_fd is not None:
+        os.close(lock_fd)
+    core = cores.get()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {core})
+    threadpool_limits(1)
+
+
+def usable_cores() -> list[int]:
+    """The cores this process may run on."""
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
+
+
+def pool_of(count: int, lock_fd: int | None) -> ProcessPoolExecutor:
+    """A pool of ``count`` forked workers, each pinned to its own core of ``usable_cores``
+    (round robin), holding no copy of the folder lock's descriptor ``lock_fd``."""
+    ctx = mp.get_context("fork")
+    cores = ctx.Queue()
+    available = usable_cores()
+    for i in range(count):
+        cores.put(available[i % len(available)])
+    return ProcessPoolExecutor(count, mp_context=ctx, initializer=pin,
+                               initargs=(cores, lock_fd, os.getpid()))  # fmt: skip

@@ -1,0 +1,87 @@
+"""The skeleton every compiled time loop shares: the stop flag it polls, the divergence
+rule it applies, and the recording of tip samples and snapshots. Each helper is compiled
+into the loop that calls it (``inline="always"``), so the rule lives here once at no cost.
+
+The contract of a loop (``Solver.integrate``): from rest at theta = 0, step j takes the
+state from t = j dt to (j + 1) dt; the tip value after step j is the sample of step index
+j + 1 when that index is in ``sample_steps`` (index 0 is the rest state); a snapshot of
+step index i is the state at t = i dt. The run has diverged at the first step whose tip
+value is beyond ``v_bound`` or not finite, or at a node check (every NODE_CHECK_EVERY steps
+and at the last) that finds any unknown so; it returns (steps done, diverged).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .jit import JIT
+
+# the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
+# an interrupted run (Ctrl-C) stops within a moment and keeps what it computed; there they
+# also write the step they are at into STOP[1], for the progress of a long run
+STOP = np.zeros(2, np.int64)
+STOP_EVERY = 1024
+# the loops check every unknown against the divergence bound this often and at the last
+# step, on the step count alone: checked at the sample steps, a run's verdict depended on
+# how many samples it was asked for (fdm-variable-4 at 1.01 of its limit "completed" with 11
+# and diverged with 101)
+NODE_CHECK_EVERY = 64
+
+INLINE = {**JIT, "inline": "always"}
+
+
+@numba.njit(**INLINE)
+def stop_asked(j, stop):
+    """Before step j: record the step for the progress display and say whether the run is
+    asked to end (looked at every STOP_EVERY steps)."""
+    if j % STOP_EVERY == 0:
+        stop[1] = j
+        return stop[0] != 0
+    return False
+
+
+@numba.njit(**INLINE)
+def beyond(value, bound):
+    """True for NaN, infinity or |value| > bound (the divergence rule of one value)."""
+    return not (abs(value) <= bound)
+
+
+@numba.njit(**INLINE)
+def tip_diverged(tip, bound, peak):
+    """The divergence rule on the tip value after a step; ``peak[0]`` is raised to |tip|."""
+    if beyond(tip, bound):
+        return True
+    peak[0] = max(peak[0], abs(tip))
+    return False
+
+
+@numba.njit(**INLINE)
+def node_check_due(done, n_steps):
+    """Whether the unknowns are checked after ``done`` steps."""
+    return done % NODE_CHECK_EVERY == 0 or done == n_steps
+
+
+@numba.njit(**INLINE)
+def any_beyond(values, start, stride, bound):
+    """The divergence rule on ``values[start::stride]``."""
+    for i in range(start, values.size, stride):
+        if beyond(values[i], bound):
+            return True
+    return False
+
+
+@numba.njit(**INLINE)
+def record(index, steps, step, value, out):
+    """Store ``value`` as the sample of step index ``step`` if it is the next one asked for
+    (``steps[index]``); returns the index of the next sample."""
+    if index < steps.size and steps[index] == step:
+        out[index] = value
+        return index + 1
+    return index
+
+
+@numba.njit(**INLINE)
+def snapshot_due(index, steps, step):
+    """Whether step index ``step`` is the next snapshot asked for (``steps[index]``)."""
+    return index < steps.size and steps[index] == step
