@@ -20,8 +20,10 @@ $(STAMP): pyproject.toml $(PACKAGE_DIRS)
 
 install: $(STAMP)
 
+# ruff, then the import layers of pyproject.toml ([tool.importlinter])
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/lint-imports --no-cache
 
 PEERS := $(VENV)/.peers
 

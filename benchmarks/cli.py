@@ -21,7 +21,7 @@ from qrbench import registry
 from qrbench.cases import BUILTIN, DESCRIPTIONS, case_path, load_case
 from qrbench.io import DamagedFile, atomic_write, atomic_write_table, check_writable, is_special
 from qrbench.solvers import base, planner
-from qrbench.solvers.base import SolverError
+from qrbench.solvers.base import PeriodicStepper, SolverError
 from qrbench.solvers.mechanism import Mechanism, MechanismError
 from qrbench.solvers.signal import spectrum
 
@@ -345,11 +345,9 @@ def _copy_case(name: str, target: str) -> int:
 
 
 def cmd_solvers(args) -> int:
-    for name in sorted(registry.available()):
-        try:
-            cls = registry.get(name)
-        except SolverError as exc:  # listed with the reason, the others still shown
-            print(f"{name:14} unusable: {str(exc).removeprefix('solver: ')}")
+    for name, cls in registry.survey().items():
+        if isinstance(cls, SolverError):  # listed with the reason, the others still shown
+            print(f"{name:14} unusable: {str(cls).removeprefix('solver: ')}")
             continue
         opts = ", ".join(f"{k}={v}" for k, v in cls.options.items()) or "no options"
         print(f"{name:14} grid {cls.grid_help}; {opts}")
@@ -639,7 +637,7 @@ def cmd_floquet(args) -> int:
     mech = load_case(args.case)
     solver = registry.get(args.solver)()
     solver.parse_grid(args.grid)
-    if not hasattr(solver, "advance"):
+    if not isinstance(solver, PeriodicStepper):
         raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
     grid_points(args.param)  # bad values fail here, before any cluster starts
     out = Path(args.out)

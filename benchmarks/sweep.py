@@ -409,9 +409,9 @@ def _outcomes(client, futures: dict):
 
 
 def default_steps(solver, mech: Mechanism, grid) -> int:
-    """Steps per crank period that resolve the top retained mode (omega dt <= 0.5)."""
-    crit = solver.stability(mech, solver.parse_grid(grid), 1.0).criteria
-    w_max = crit.get("omega_max_dt", 0.0)  # with dt = 1, the criterion is omega_max itself
+    """Steps per crank period that resolve the top retained mode (omega dt <= 0.5), at
+    least 200."""
+    w_max = solver.highest_frequency(mech, solver.parse_grid(grid)) or 0.0
     return max(200, int(math.ceil(mech.period * w_max / 0.5)))
 
 

@@ -157,6 +157,18 @@ class Solver(ABC):
     # the structural damping fields of Mechanism (eta, c) the method models
     models_damping: ClassVar[tuple[str, ...]] = ()
 
+    def __init_subclass__(cls, **kwargs):
+        """Hold a concrete subclass to the contract where it is defined: a missing or
+        malformed class datum fails here, naming it, instead of as an AttributeError in
+        whatever command first reads it. A class that still leaves a hook abstract (a base
+        for other methods) is checked where its concrete subclasses are."""
+        super().__init_subclass__(**kwargs)
+        if any(getattr(getattr(cls, hook), "__isabstractmethod__", False)
+               for hook in ("stability", "integrate")):  # fmt: skip
+            return
+        for problem in _contract_problems(cls):
+            raise ContractError(f"{cls.__module__}.{cls.__qualname__}: {problem}")
+
     def check_model(self, mech: Mechanism) -> None:
         """Refuse a mechanism this method would not model faithfully (damping it ignores)."""
         for name in DAMPING:
@@ -278,6 +290,12 @@ class Solver(ABC):
         ``snapshot_s``), so the solve time is the time loop's whatever the output asks for.
         Default: the profiles ``integrate`` returned."""
         return raw.x_snap, raw.v_snap
+
+    def highest_frequency(self, mech: Mechanism, grid: Grid) -> float | None:
+        """The highest natural frequency [rad/s] the grid resolves, with the joint frozen at
+        its mean position, where the method knows it (None: it does not say). Default:
+        None."""
+        return None
 
     def setup(self, mech: Mechanism, grid: Grid) -> None:
         """One-off preparation for (mechanism, grid) before the timed loop, such as modal
@@ -438,6 +456,67 @@ class Solver(ABC):
             max_abs_v_tip=peak,
             beyond_model_range=peak > SMALL_DEFLECTION * mech.L,
         )
+
+
+class ContractError(TypeError):
+    """A Solver subclass that breaks the solver contract (missing or malformed class data)."""
+
+
+def _contract_problems(cls) -> list[str]:
+    """What is wrong with the class data of a concrete Solver subclass (nothing: [])."""
+    problems = []
+    for attr, what in (("name", "the registry name, e.g. 'fem'"),
+                       ("grid_fields", "names of the grid-spec integers, e.g. ('N_1', 'N_2')"),
+                       ("grid_help", "what a grid spec is, for messages"),
+                       ("min_grid", "the smallest grid, one integer per field")):  # fmt: skip
+        if not hasattr(cls, attr):
+            problems.append(f"class attribute {attr} is missing ({what})")
+    if problems:
+        return problems
+    fields, low = cls.grid_fields, cls.min_grid
+    if not (isinstance(cls.name, str) and cls.name):
+        problems.append(f"name must be a non-empty string, got {cls.name!r}")
+    if not (isinstance(fields, tuple) and fields and all(isinstance(f, str) for f in fields)):
+        problems.append(f"grid_fields must be a non-empty tuple of names, got {fields!r}")
+    elif not (isinstance(low, tuple) and len(low) == len(fields)
+              and all(isinstance(g, int) and g >= 1 for g in low)):  # fmt: skip
+        problems.append(f"min_grid must be {len(fields)} integers >= 1 (one per grid field "
+                        f"{', '.join(fields)}), got {low!r}")
+    elif cls.grid_limit is not None and len(cls.grid_limit) != len(fields):
+        problems.append(f"grid_limit must have one integer per grid field, got "
+                        f"{cls.grid_limit!r}")
+    if not isinstance(cls.grid_help, str):
+        problems.append(f"grid_help must be a string, got {cls.grid_help!r}")
+    if not isinstance(cls.options, dict):
+        problems.append(f"options must be a dict of name -> default, got {cls.options!r}")
+    else:
+        unknown = sorted(set(cls.search_options) - set(cls.options))
+        if unknown:
+            problems.append(f"search_options names {unknown[0]!r}, which is not an option")
+    if not (isinstance(cls.plan_bound, int) and cls.plan_bound >= 1):
+        problems.append(f"plan_bound must be an integer >= 1, got {cls.plan_bound!r}")
+    if cls.search_bound is not None and not isinstance(cls.search_bound, int):
+        problems.append(f"search_bound must be an integer or None, got {cls.search_bound!r}")
+    bad = sorted(set(cls.models_damping) - set(DAMPING))
+    if bad:
+        problems.append(f"models_damping names {bad[0]!r}, not one of {', '.join(DAMPING)}")
+    return problems
+
+
+class PeriodicStepper(ABC):
+    """The capability Floquet studies need (``solvers.floquet``): a solver whose discrete
+    system is advanced by a map affine in its state, from any state at theta = 0. A method
+    offers it by subclassing this beside ``Solver``."""
+
+    @abstractmethod
+    def state_size(self, grid) -> int:
+        """The length of the state vector ``advance`` takes and returns."""
+
+    @abstractmethod
+    def advance(self, mech: Mechanism, grid, dt: float, n_steps: int, state: np.ndarray,
+                sample_steps: np.ndarray | None = None, frozen_x1: float = 0.0):  # fmt: skip
+        """From ``state`` at theta = 0, ``n_steps`` steps of dt [s] on: (state, the tip
+        values at ``sample_steps``, diverged). ``frozen_x1`` > 0 freezes the joint there."""
 
 
 def _interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:

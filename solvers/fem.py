@@ -31,7 +31,7 @@ import math
 import numba
 import numpy as np
 
-from .base import Raw, Solver, Verdict
+from .base import PeriodicStepper, Raw, Solver, Verdict
 from .jit import JIT
 from .kinematics import (
     K_C,
@@ -400,7 +400,7 @@ def snapshot(d, n1, n2, x1, L, x_row, v_row):
         v_row[i] = d[2 * i]
 
 
-class MovingNodeFEM(Solver):
+class MovingNodeFEM(Solver, PeriodicStepper):
     """Moving-node cubic Hermite elements; grid spec ``n1,n2`` (elements per region)."""
 
     name = "fem"
@@ -432,8 +432,11 @@ class MovingNodeFEM(Solver):
         run checks that no numerical growth appears (``tests/test_fem.py``). A parametric
         resonance of the mechanism itself would be physics, not the integrator.
         ``omega_max_dt`` says how coarsely the highest element mode is resolved."""
-        w_max = omega_max(mech, grid)
+        w_max = self.highest_frequency(mech, grid)
         return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
+
+    def highest_frequency(self, mech: Mechanism, grid) -> float:
+        return omega_max(mech, grid)
 
     def free_dofs(self, grid) -> np.ndarray:
         """DOFs not held at zero (``free_dofs`` of the grid spec)."""

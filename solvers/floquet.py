@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Solver, SolverError
+from .base import PeriodicStepper, Solver, SolverError
 from .mechanism import Mechanism
 
 
@@ -42,10 +42,10 @@ class PeriodMap:
 
 def period_map(solver: Solver, mech: Mechanism, grid, steps: int, scale: float = 1e-6,
                **advance_options) -> PeriodMap:  # fmt: skip
-    """Phi and z_p of ``solver`` (it must offer ``advance`` and ``state_size``) with
+    """Phi and z_p of ``solver`` (a ``PeriodicStepper``) with
     ``steps`` Newmark steps per crank period. Unit states are scaled by ``scale`` so that no
     column trips the divergence bound; the map is affine, so the scale cancels."""
-    if not hasattr(solver, "advance"):
+    if not isinstance(solver, PeriodicStepper):
         raise SolverError(f"floquet: {solver.name} has no period map (use galerkin or fem)")
     if mech.theta_dot <= 0.0:
         raise SolverError("floquet: theta_dot must be > 0 (the coefficients' period)")

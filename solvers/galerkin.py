@@ -36,7 +36,7 @@ import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .base import Raw, Solver, SolverError, Verdict
+from .base import PeriodicStepper, Raw, Solver, SolverError, Verdict
 from .jit import JIT
 from .kinematics import (
     K_C,
@@ -367,7 +367,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     return n_steps, False
 
 
-class ModalGalerkin(Solver):
+class ModalGalerkin(Solver, PeriodicStepper):
     """Time-dependent overhanging-beam modes; grid spec ``N`` (number of modes)."""
 
     name = "galerkin"
@@ -402,9 +402,13 @@ class ModalGalerkin(Solver):
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Average acceleration: unconditionally stable for frozen coefficients, so dt is an
         accuracy choice; ``omega_max_dt`` says how coarsely the highest mode is resolved."""
-        n = grid[0]
-        w_max = math.sqrt(self.table(mech, n).flat[:, offsets(n)[2] + n - 1].max())
+        w_max = self.highest_frequency(mech, grid)
         return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
+
+    def highest_frequency(self, mech: Mechanism, grid) -> float:
+        """The top retained mode's largest frequency over the joint's travel [rad/s]."""
+        n = grid[0]
+        return math.sqrt(self.table(mech, n).flat[:, offsets(n)[2] + n - 1].max())
 
     def advance(self, mech: Mechanism, grid, dt: float, n_steps: int, state: np.ndarray,
                 sample_steps: np.ndarray | None = None, frozen_x1: float = 0.0):  # fmt: skip

@@ -43,7 +43,6 @@ import threading
 import numpy as np
 from qrbench import Raw
 from qrbench.solvers.galerkin import ModalGalerkin
-from qrbench import registry
 
 class Misbehaving(ModalGalerkin):
     """galerkin, broken on purpose by its option ``mode``."""
@@ -204,3 +203,44 @@ def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp
     assert len(crashed) and crashed["reason"].str.contains("worker process died").all()
     assert not (mode == "crash").any()
     assert set(mode) == {"raise", "stability", "nan", "sleep"}
+
+
+BARE = '''
+import math
+from qrbench import Raw, Solver, Verdict
+
+class Bare(Solver):
+    name = "bare"
+    grid_fields = ("points",)
+    min_grid = (1,)  # grid_help left out
+
+    def stability(self, mech, grid, dt):
+        return Verdict(stable=True, dt_max=math.inf)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
+        return Raw(None, None, None, n_steps, False)
+'''
+
+
+def test_a_plugin_missing_class_data_is_listed_unusable_naming_it(tmp_path, monkeypatch,
+                                                                   capsys):  # fmt: skip
+    install_plugin(tmp_path, monkeypatch, "qr-bare", "qr_bare", BARE, "bare = qr_bare:Bare")
+    assert main(["solvers"]) == 0
+    out = capsys.readouterr().out
+    assert "bare           unusable: 'bare' (qr-bare) cannot be loaded: ContractError: " \
+           "qr_bare.Bare: class attribute grid_help is missing" in out
+    assert "galerkin       grid" in out and "Traceback" not in out
+    assert main(["run", "--solver", "bare", *RUN]) == 2
+    assert "class attribute grid_help is missing" in one_line(capsys)
+
+
+def test_the_solver_contract_is_checked_where_a_class_is_defined():
+    with pytest.raises(base.ContractError, match="min_grid must be 2 integers >= 1"):
+        class Wrong(MovingNodeFEM):
+            min_grid = (1,)
+    with pytest.raises(base.ContractError, match="search_options names 'order'"):
+        class Unknown(MovingNodeFEM):
+            search_options = {"order": (2, 4)}
+
+    class Partial(base.Solver):  # a hook left abstract: a base for others, not checked
+        name = "partial"

@@ -1,0 +1,110 @@
+"""What re-measures a row: the code's syntax, not how it is written down. A docstring or
+comment fix changes no key; a changed constant changes exactly the keys of the solvers whose
+code holds it; a plug-in's identity covers the helper modules of its package."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BUILTINS = ("fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol")
+# every row of a bench is keyed by run_key, which holds code_digest: equal digests, equal
+# keys, nothing re-measured; one run per solver shows it for the keys themselves
+KEYS = textwrap.dedent("""
+    import json, sys
+    from qrbench.identity import code_digest, run_key
+    from qrbench.matrix import Run, bench_case
+    case = bench_case("S0")
+    grids = {"fdm-fixed": "36", "fdm-variable": "14,14", "fdm-variable-4": "8,8", "fem": "3,3",
+             "galerkin": "4", "scipy-mol": "3,3"}
+    names = sys.argv[1:]
+    print(json.dumps({n: [code_digest(n), run_key(case, Run("S0", n, grids.get(n, "2"), 5e-5))]
+                      for n in names}))
+""")
+
+
+def _keys(path: Path, names) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(path)}
+    done = subprocess.run([sys.executable, "-c", KEYS, *names], env=env, capture_output=True,
+                          text=True, timeout=300, check=True)  # fmt: skip
+    return json.loads(done.stdout)
+
+
+def _copy(tmp_path: Path) -> Path:
+    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
+    shutil.copytree(ROOT / "benchmarks", tmp_path / "qrbench", ignore=skip)
+    shutil.copytree(ROOT / "solvers", tmp_path / "qrbench" / "solvers", ignore=skip)
+    shutil.copytree(ROOT / "reports", tmp_path / "qrbench" / "reports", ignore=skip)
+    return tmp_path
+
+
+def _edit(path: Path, old: str, new: str) -> None:
+    text = path.read_text()
+    assert old in text, old
+    path.write_text(text.replace(old, new, 1))
+
+
+def test_docstrings_and_comments_change_no_key_and_a_constant_exactly_its_solvers(tmp_path):
+    tree = _copy(tmp_path)
+    assert _keys(tree, ["fem"])["fem"][0]  # the copy is what runs: its digests are read
+    before = _keys(tree, BUILTINS)
+    fixed = tree / "qrbench" / "solvers" / "fdm_fixed.py"
+    _edit(fixed, '"""', '"""A docstring fixed, and\n')  # the module's docstring
+    _edit(fixed, "BAND = 0.025", "# a comment, and a blank line\n\nBAND = 0.025")
+    _edit(tree / "qrbench" / "solvers" / "base.py", "    def solve(",
+          "    # the driver, documented anew\n    def solve(")
+    assert _keys(tree, BUILTINS) == before
+    _edit(fixed, "BAND = 0.025", "BAND = 0.026")
+    after = _keys(tree, BUILTINS)
+    changed = {n for n in BUILTINS if after[n] != before[n]}
+    assert changed == {"fdm-fixed"}, changed
+    assert all(a != b for a, b in zip(after["fdm-fixed"], before["fdm-fixed"], strict=True))
+
+
+PLUGIN_INIT = '"""A plug-in package."""\n'
+PLUGIN_PARAMS = '"""Its constants."""\n\nGAIN = 1.0\n'
+PLUGIN_SOLVER = '''
+import math
+
+import numpy as np
+
+from qrbench import Raw, Solver, Verdict
+from .params import GAIN
+
+
+class Crude(Solver):
+    name = "crude"
+    grid_fields = ("points",)
+    grid_help = "'points' (unused)"
+    min_grid = (1,)
+
+    def stability(self, mech, grid, dt):
+        return Verdict(stable=True, dt_max=math.inf)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
+        return Raw(GAIN * np.zeros(sample_steps.size), None, None, n_steps, False)
+'''
+
+
+def test_a_plugins_identity_covers_the_helper_modules_of_its_package(tmp_path):
+    pkg = tmp_path / "crude_qr"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(PLUGIN_INIT)
+    (pkg / "params.py").write_text(PLUGIN_PARAMS)
+    (pkg / "solver.py").write_text(PLUGIN_SOLVER)
+    info = tmp_path / "crude_qr-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: crude-qr\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[qrbench.solvers]\ncrude = crude_qr.solver:Crude\n")
+    before = _keys(tmp_path, ["crude", "fem"])
+    _edit(pkg / "params.py", '"""Its constants."""', '"""Its constants, documented."""')
+    assert _keys(tmp_path, ["crude", "fem"]) == before
+    _edit(pkg / "params.py", "GAIN = 1.0", "GAIN = 2.0")
+    after = _keys(tmp_path, ["crude", "fem"])
+    assert after["crude"][0] != before["crude"][0] and after["fem"] == before["fem"]

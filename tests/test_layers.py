@@ -1,0 +1,74 @@
+"""The layout as tools see it: the import layers of pyproject.toml hold (and an upward import
+breaks them), and go-to-definition follows qrbench's imports into the working tree."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+LINT = Path(sys.executable).with_name("lint-imports")
+
+
+def _tree(tmp_path: Path) -> Path:
+    """qrbench as installed (benchmarks/ with solvers/ and reports/ inside), copied."""
+    pkg = tmp_path / "qrbench"
+    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
+    shutil.copytree(ROOT / "benchmarks", pkg, ignore=skip)
+    shutil.copytree(ROOT / "solvers", pkg / "solvers", ignore=skip)
+    shutil.copytree(ROOT / "reports", pkg / "reports", ignore=skip)
+    return tmp_path
+
+
+def _lint(path: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(path)}
+    return subprocess.run([str(LINT), "--config", str(ROOT / "pyproject.toml"), "--no-cache"],
+                          cwd=path, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("upward", [None, "import qrbench.timing", "from qrbench import registry"])
+def test_the_library_imports_nothing_above_it(tmp_path, upward):
+    tree = _tree(tmp_path)
+    if upward:
+        base = tree / "qrbench" / "solvers" / "base.py"
+        base.write_text(base.read_text() + f"\n{upward}  # noqa\n")
+    done = _lint(tree)
+    if upward is None:
+        assert done.returncode == 0, done.stdout
+        assert "2 kept, 0 broken" in done.stdout
+    else:
+        assert done.returncode == 1, done.stdout
+        assert "qrbench.solvers is not allowed to import qrbench." in done.stdout
+
+
+def test_a_new_module_needs_a_layer(tmp_path):
+    tree = _tree(tmp_path)
+    (tree / "qrbench" / "stray.py").write_text("X = 1\n")
+    done = _lint(tree)
+    assert done.returncode != 0 and "stray" in done.stdout + done.stderr
+
+
+def test_go_to_definition_reaches_the_working_tree():
+    import jedi
+
+    code = ("from qrbench.solvers.fem import MovingNodeFEM\n"
+            "from qrbench.registry import solver_for\n"
+            "MovingNodeFEM\nsolver_for\n")  # fmt: skip
+    script = jedi.Script(code, path=ROOT / "tests" / "probe.py",
+                         project=jedi.Project(ROOT))  # fmt: skip
+    fem = script.goto(3, 0, follow_imports=True)
+    assert [d.name for d in fem] == ["MovingNodeFEM"]
+    assert Path(fem[0].module_path).resolve() == ROOT / "solvers" / "fem.py"
+    # a cross-folder import of benchmarks/ (the registry imports the library's base)
+    reg = script.goto(4, 0, follow_imports=True)
+    assert Path(reg[0].module_path).resolve() == ROOT / "benchmarks" / "registry.py"
+    registry = jedi.Script(path=ROOT / "benchmarks" / "registry.py", project=jedi.Project(ROOT))
+    line = next(i for i, t in enumerate((ROOT / "benchmarks" / "registry.py").read_text()
+                                        .splitlines(), 1) if t.startswith("from qrbench.solvers"))
+    solver = registry.goto(line, len("from qrbench.solvers.base import "), follow_imports=True)
+    assert Path(solver[0].module_path).resolve() == ROOT / "solvers" / "base.py"
