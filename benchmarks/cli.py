@@ -20,7 +20,7 @@ import numpy as np
 from qrbench import registry
 from qrbench.cases import BUILTIN, DESCRIPTIONS, case_path, load_case
 from qrbench.io import DamagedFile, atomic_write, atomic_write_table, check_writable, is_special
-from qrbench.solvers import base, planner
+from qrbench.solvers import driver, planner
 from qrbench.solvers.base import PeriodicStepper, SolverError
 from qrbench.solvers.mechanism import Mechanism, MechanismError
 from qrbench.solvers.signal import spectrum
@@ -467,7 +467,7 @@ def _run(args, report) -> int:
         raise UsageError("--revolutions needs theta_dot > 0")
     snapshots = args.frames if args.animate else (8 if args.plot else 0)
     sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
-                       snapshots=snapshots, max_work=None if args.force else base.WORK_LIMIT,
+                       snapshots=snapshots, max_work=None if args.force else driver.WORK_LIMIT,
                        interruptible=True)  # fmt: skip
     title = f"{mech.name or args.case} {solver.name} {solver.grid_str(grid)}, dt = {args.dt:g} s"
     if args.plot or args.animate:
@@ -525,7 +525,7 @@ def _run(args, report) -> int:
                "resonance?), not the scheme's" if verdict.stable and sol.status == "diverged"
                else "the numbers are the linear model's, not the rod's")  # fmt: skip
         print(f"qrbench: max |v_tip| = {max_abs / mech.L:.0%} of L, beyond the small-deflection "
-              f"model's range ({base.SMALL_DEFLECTION:.0%} of L): {why}", file=sys.stderr)
+              f"model's range ({driver.SMALL_DEFLECTION:.0%} of L): {why}", file=sys.stderr)
     if sol.status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_DIVERGED if sol.status == "diverged" else 0

@@ -16,7 +16,7 @@ from test_fdm import variable_operator
 
 from qrbench.cli import main
 from qrbench.registry import get
-from qrbench.solvers import fd, fem, floquet, overhang
+from qrbench.solvers import fd, fem, fem_frozen, floquet, overhang
 from qrbench.solvers import fdm_fixed as ff
 from qrbench.solvers import fdm_variable as fv
 from qrbench.solvers.base import SolverError
@@ -38,7 +38,7 @@ def frozen_modes(name, mech, n):
     if name == "galerkin":
         omega = np.sqrt(get("galerkin")().table(mech, int(n)).at(mech.H)["Omega2"])
         return omega, np.eye(int(n))
-    M, K = fem.frozen_matrices(mech, fem.MovingNodeFEM.parse_grid(n), mech.H)
+    M, K = fem_frozen.frozen_matrices(mech, fem.MovingNodeFEM.parse_grid(n), mech.H)
     w2, V = sl.eigh(K, M)
     return np.sqrt(w2), V
 
@@ -248,12 +248,12 @@ def test_negative_damping_is_refused(S0):
 def test_the_curvature_rate_table_is_consistent(S0):
     """Gamma_ij = int EI Y_i'' dY_j''/dx1: since int EI Y_i'' Y_j'' = omega_i^2 delta_ij for
     every x1, Gamma + Gamma^T is diagonal, d(omega^2)/dx1; and int EI Y''^2 is omega^2."""
-    from qrbench.solvers import galerkin
+    from qrbench.solvers import galerkin_table
 
     d = 1e-4 * S0.L
-    q = galerkin.modal_quantities(S0, S0.H, 4)
-    rate = (galerkin.modal_quantities(S0, S0.H + d, 4)["Omega2"]
-            - galerkin.modal_quantities(S0, S0.H - d, 4)["Omega2"]) / (2 * d)  # fmt: skip
+    q = galerkin_table.modal_quantities(S0, S0.H, 4)
+    rate = (galerkin_table.modal_quantities(S0, S0.H + d, 4)["Omega2"]
+            - galerkin_table.modal_quantities(S0, S0.H - d, 4)["Omega2"]) / (2 * d)  # fmt: skip
     sym = q["Gamma"] + q["Gamma"].T
     np.testing.assert_allclose(sym, np.diag(rate), atol=1e-4 * np.abs(rate).max())
 

@@ -421,8 +421,8 @@ def test_few_samples_of_a_long_run_take_no_memory():
     of candidate strides it once built took 8 GB for 2 samples of 6e7 steps."""
     code = (
         "import resource; resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))\n"
-        "from qrbench.solvers.base import _even_steps\n"
-        "print(_even_steps(2_000_000_000, 2).tolist(), _even_steps(1_999_999_973, 11)[:2].tolist())"
+        "from qrbench.solvers.driver import even_steps\n"
+        "print(even_steps(2_000_000_000, 2).tolist(), even_steps(1_999_999_973, 11)[:2].tolist())"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-300:]
@@ -434,11 +434,11 @@ def test_the_samples_asked_for_are_what_a_run_gives_within_a_quarter():
     to keep the samples uniform); now the count is within a factor 1.25 of the request, the
     samples are uniform but for a shorter last interval, and end at the last step (where
     the stride is at least 4 steps: a whole stride of 1 to 3 steps cannot hit every count)."""
-    from qrbench.solvers.base import _even_steps
+    from qrbench.solvers.driver import even_steps
 
     for n in range(1000, 20000, 397):
         for count in (2, 51, 777, 4001):
-            steps = _even_steps(n, count)
+            steps = even_steps(n, count)
             gaps = np.diff(steps)
             assert steps[0] == 0 and steps[-1] == n
             assert (gaps[:-1] == gaps[0]).all() and 0 < gaps[-1] <= gaps[0]
@@ -492,11 +492,11 @@ def test_galerkin_refuses_modes_its_tables_cannot_resolve(capsys, monkeypatch):
     refinement cannot resolve within its knot budget, and modes that are no longer
     orthonormal (here made so on purpose past the fifth), are refused in one line naming
     the measured cause."""
-    from qrbench.solvers import galerkin, overhang
+    from qrbench.solvers import galerkin_table, overhang
 
     args = ["run", "--case", "S0", "--solver", "galerkin", "--grid", "8", "--dt", "5e-5"]
-    monkeypatch.setattr(galerkin, "MAX_KNOTS", 90)  # one refinement (43 to 85 knots) allowed
-    monkeypatch.setitem(galerkin.TABLE_TOL, "G", 1e-10)
+    monkeypatch.setattr(galerkin_table, "MAX_KNOTS", 90)  # one refinement (43 to 85 knots) allowed
+    monkeypatch.setitem(galerkin_table.TABLE_TOL, "G", 1e-10)
     assert main(args) == 2
     assert "x1-table of G is resolved to" in one_line(capsys)
     monkeypatch.undo()
@@ -507,7 +507,7 @@ def test_galerkin_refuses_modes_its_tables_cannot_resolve(capsys, monkeypatch):
         out[1][5:] += 1e-6 * out[1][0]
         return out
 
-    monkeypatch.setattr(galerkin, "modes", skewed)
+    monkeypatch.setattr(galerkin_table, "modes", skewed)
     assert main(args) == 2
     assert "mode 6 departs from orthonormality" in one_line(capsys)
 
@@ -523,7 +523,7 @@ def test_a_solver_that_reports_no_steps_still_shows_it_is_under_way(plugin_solve
 
     import qr_plugin
 
-    from qrbench.solvers import base
+    from qrbench.solvers import driver
 
     shown = threading.Event()
 
@@ -534,7 +534,7 @@ def test_a_solver_that_reports_no_steps_still_shows_it_is_under_way(plugin_solve
             return super().write(text)
 
     log = Log()
-    monkeypatch.setattr(base, "PROGRESS_AFTER_S", 0.0)
+    monkeypatch.setattr(driver, "PROGRESS_AFTER_S", 0.0)
     monkeypatch.setattr(sys, "stderr", log)
     plain = qr_plugin.QuasiStatic.integrate
 
@@ -556,7 +556,7 @@ def test_an_exudyn_run_shows_its_steps_and_stops_on_ctrl_c(tmp_path):
     pytest.importorskip("exudyn")
     import signal
 
-    code = ("import sys; import qrbench.solvers.base as b; b.PROGRESS_AFTER_S = 0.0; "
+    code = ("import sys; import qrbench.solvers.driver as d; d.PROGRESS_AFTER_S = 0.0; "
             "from qrbench.cli import main; sys.exit(main(sys.argv[1:]))")  # fmt: skip
     run = subprocess.Popen(
         [sys.executable, "-c", code, "run", "--case", "L0", "--solver", "exudyn", "--grid",

@@ -14,8 +14,9 @@ from orders import FrozenJointOrder, observed_order
 from qrbench.matrix import bench_case
 from qrbench.registry import get
 from qrbench.solvers import fd, overhang
+from qrbench.solvers import fd4_stencils as stencils
 from qrbench.solvers import fdm_variable4 as f4
-from qrbench.solvers.kinematics import kin_params
+from qrbench.solvers.kinematics import frame, kin_params
 from qrbench.solvers.planner import plan
 
 
@@ -27,13 +28,13 @@ def frozen_operator(mech, grid, x1, tip_mass=0.0):
 
 
 def test_stencils_are_the_textbook_ones():
-    np.testing.assert_allclose(6 * f4.D4C, [-1, 12, -39, 56, -39, 12, -1])
-    np.testing.assert_allclose(12 * f4.D2C, [-1, 16, -30, 16, -1])
-    np.testing.assert_allclose(12 * f4.D1C, [1, -8, 0, 8, -1])
+    np.testing.assert_allclose(6 * stencils.D4C, [-1, 12, -39, 56, -39, 12, -1])
+    np.testing.assert_allclose(12 * stencils.D2C, [-1, 16, -30, 16, -1])
+    np.testing.assert_allclose(12 * stencils.D1C, [1, -8, 0, 8, -1])
     # the joint's and the tip's one-sided stencils: exact on every polynomial their points
     # determine (the d-th derivative of x^p at 0 is d! for p = d, else 0)
-    for rows, offsets, orders in ((f4.JOINT, range(-5, 3), range(1, 6)),
-                                  (f4.TIP, range(-5, 4), (2, 3, 6))):  # fmt: skip
+    for rows, offsets, orders in ((stencils.JOINT, range(-5, 3), range(1, 6)),
+                                  (stencils.TIP, range(-5, 4), (2, 3, 6))):  # fmt: skip
         x = np.array(offsets, dtype=float)
         for w, d in zip(rows, orders, strict=True):
             for p in range(x.size):
@@ -55,7 +56,7 @@ def test_the_semi_discrete_spectrum_is_neutral(request, case):
     for grid in ((6, 6), (12, 16), (16, 12), (32, 32)):
         assert get("fdm-variable-4")().stability(mech, grid, 1e-9).checks["closure_ok"]
         for theta in (0.0, 1.0, 2.0, np.pi):
-            mu = np.linalg.eigvals(f4.operator(kin, grid, f4.frame(theta / mech.theta_dot, kin)))
+            mu = np.linalg.eigvals(f4.operator(kin, grid, frame(theta / mech.theta_dot, kin)))
             bound = 1e-12 * np.abs(mu).max() if theta in (0.0, np.pi) else 10.0 * rate
             assert mu.real.max() < bound, (grid, theta, mu.real.max())
 

@@ -11,13 +11,13 @@ import scipy.linalg as sl
 from orders import FrozenJointOrder
 
 from qrbench.registry import get
-from qrbench.solvers import fem, overhang
+from qrbench.solvers import fem, fem_frozen, fem_matrices, overhang
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.signal import relative_errors
 
 
 def frozen_frequencies(mech, grid, x1, count, tip_mass=0.0):
-    M, K = fem.frozen_matrices(mech, grid, x1, tip_mass)
+    M, K = fem_frozen.frozen_matrices(mech, grid, x1, tip_mass)
     return np.sqrt(np.sort(sl.eigh(K, M, eigvals_only=True))[:count])
 
 
@@ -100,11 +100,10 @@ def test_predicted_stability_is_unconditional(S0):
 def test_the_constant_integrals_take_memory_in_proportion_to_the_elements():
     """Assembled straight into band storage: 100 000 elements take a few MB (dense
     assembly took 1.6 TB there, and fem at 3000,3000 spent minutes in setup)."""
-    from qrbench.solvers import fem
 
-    A0, *_, e2 = fem.region_integrals(100_000, 0.0)
-    assert A0.shape == (200_002, 2 * fem.BW + 1) and e2.shape == (200_002,)
-    offset = np.arange(2 * fem.BW + 1) - fem.BW  # band column -> j - i
+    A0, *_, e2 = fem_matrices.region_integrals(100_000, 0.0)
+    assert A0.shape == (200_002, 2 * fem_matrices.BW + 1) and e2.shape == (200_002,)
+    offset = np.arange(2 * fem_matrices.BW + 1) - fem_matrices.BW  # band column -> j - i
     values = (np.arange(A0.shape[0])[:, None] % 2 == 0) & (offset % 2 == 0)
     # the nodal-value shape functions sum to 1 on every element: int 1 * 1 over the region
     assert abs(A0[values].sum() - 1.0) < 1e-9
@@ -114,12 +113,11 @@ def test_the_top_frequency_of_a_large_grid_is_the_dense_one_from_lanczos(S1):
     """Above DENSE_EIGEN_DOFS the highest frequency comes from ARPACK on sparse matrices,
     equal to the dense eigensolve; so a verdict at 2000,2000 is immediate (the dense one
     took 100 s and 1.5 GB, and `plan --grid 2000,2000` more than 10 minutes)."""
-    from qrbench.solvers import fem
 
     grid = (150, 90)
-    assert 2 * sum(grid) > fem.DENSE_EIGEN_DOFS
-    M, K = fem.frozen_matrices(S1, grid, S1.H)
+    assert 2 * sum(grid) > fem_frozen.DENSE_EIGEN_DOFS
+    M, K = fem_frozen.frozen_matrices(S1, grid, S1.H)
     dense = np.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
-    assert abs(fem.omega_max(S1, grid) / dense - 1.0) < 1e-9
+    assert abs(fem_frozen.omega_max(S1, grid) / dense - 1.0) < 1e-9
     verdict = fem.MovingNodeFEM().stability(S1, (2000, 2000), 5e-5)
     assert verdict.stable and verdict.criteria["omega_max_dt"] > 1e6

@@ -12,51 +12,51 @@ import scipy.linalg as sl
 from orders import observed_order
 
 from qrbench.registry import get
-from qrbench.solvers import fem, galerkin, overhang
+from qrbench.solvers import fem_frozen, galerkin_table, overhang
 from qrbench.solvers.signal import relative_errors
 
 
 def test_closed_form_basis_against_an_independent_fem_eigen_solve(S0):
     w = overhang.frequencies(S0, S0.H, 4)
-    M, K = fem.frozen_matrices(S0, (32, 32), S0.H)
+    M, K = fem_frozen.frozen_matrices(S0, (32, 32), S0.H)
     found = np.sqrt(np.sort(sl.eigh(K, M, eigvals_only=True))[:4])
     np.testing.assert_allclose(found, w, rtol=1e-5)
 
 
 def test_frozen_modal_frequencies_are_the_closed_form_ones(S0):
-    q = galerkin.modal_quantities(S0, S0.H, 4)
+    q = galerkin_table.modal_quantities(S0, S0.H, 4)
     np.testing.assert_allclose(np.sqrt(q["Omega2"]), overhang.frequencies(S0, S0.H, 4),
                                rtol=1e-12)  # fmt: skip
     # the modes are orthonormal in rhoA and their stiffness is diagonal: check by quadrature
-    x, w = galerkin.quadrature(S0, S0.H)
+    x, w = galerkin_table.quadrature(S0, S0.H)
     _, Y = overhang.modes(S0, S0.H, 4, x, w)
     np.testing.assert_allclose((Y * S0.rhoA * w) @ Y.T, np.eye(4), atol=1e-10)
 
 
 def test_mode_rate_is_antisymmetric_and_converged(S0):
-    q = galerkin.modal_quantities(S0, S0.H, 5)
+    q = galerkin_table.modal_quantities(S0, S0.H, 5)
     assert np.abs(q["G"] + q["G"].T).max() < 1e-7 * np.abs(q["G"]).max()
-    coarse = galerkin.DX1
+    coarse = galerkin_table.DX1
     try:
-        galerkin.DX1 = coarse * 10
-        q10 = galerkin.modal_quantities(S0, S0.H, 5)
+        galerkin_table.DX1 = coarse * 10
+        q10 = galerkin_table.modal_quantities(S0, S0.H, 5)
     finally:
-        galerkin.DX1 = coarse
+        galerkin_table.DX1 = coarse
     assert np.abs(q10["G"] - q["G"]).max() < 1e-6 * np.abs(q["G"]).max()
 
 
 @pytest.mark.parametrize("case", ["S0", "L0"])
 def test_tables_interpolate_to_tolerance(request, case):
     mech = request.getfixturevalue(case)
-    tab = galerkin.ModalTable(mech, 4)
+    tab = galerkin_table.ModalTable(mech, 4)
     mids = 0.5 * (tab.knots[:-1] + tab.knots[1:])
     # H, y1 and Gamma are built from the x1-rates of the modes and vary fastest; they only enter
     # multiplied by x1_t, so they get a looser bound
     tol = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2e-4,
            "Gamma": 2e-4}
     for x1 in mids[:: max(1, mids.size // 6)]:
-        direct, interp = galerkin.modal_quantities(mech, x1, 4), tab.at(x1)
-        for k in galerkin.NAMES:
+        direct, interp = galerkin_table.modal_quantities(mech, x1, 4), tab.at(x1)
+        for k in galerkin_table.NAMES:
             scale = np.abs(direct[k]).max()
             assert np.abs(interp[k] - direct[k]).max() < tol[k] * scale, (case, x1, k)
 

@@ -14,7 +14,7 @@ import pytest
 from qrbench import registry
 from qrbench.cli import main
 from qrbench.io import atomic_write
-from qrbench.solvers import base
+from qrbench.solvers import base, driver
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.overhang import quasi_static
 
@@ -229,8 +229,8 @@ def test_the_solve_time_leaves_out_making_the_snapshot_profiles(S0, monkeypatch)
     from qrbench.solvers import galerkin
 
     jump = [0.0]
-    clock = base.time.process_time
-    monkeypatch.setattr(base.time, "process_time", lambda: clock() + jump[0])
+    clock = driver.time.process_time
+    monkeypatch.setattr(driver.time, "process_time", lambda: clock() + jump[0])
     modes = galerkin.modes
 
     def timed_modes(*args, **kw):

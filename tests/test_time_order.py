@@ -16,7 +16,7 @@ import scipy.linalg as sl
 from orders import observed_order
 
 from qrbench.registry import get
-from qrbench.solvers import fem, floquet, newmark
+from qrbench.solvers import fem, fem_frozen, floquet, newmark
 from qrbench.solvers.base import SolverError
 
 ORDERS = (2, 4)
@@ -25,7 +25,7 @@ ORDERS = (2, 4)
 def frozen_system(name, mech, grid, x1):
     """M and K of the frozen semi-discrete system over the state's coordinates."""
     if name == "fem":
-        return fem.frozen_matrices(mech, fem.MovingNodeFEM.parse_grid(grid), x1)
+        return fem_frozen.frozen_matrices(mech, fem.MovingNodeFEM.parse_grid(grid), x1)
     (n,) = get("galerkin").parse_grid(grid)
     table = get("galerkin")().table(mech, n)
     return np.eye(n), np.diag(table.at(x1)["Omega2"])

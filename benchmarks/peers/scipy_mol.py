@@ -2,10 +2,10 @@
 
 The semi-discretization is fem's (moving-node cubic Hermite elements, ``solvers.fem``): the
 state y = (z, z_t) over the free DOFs, and y' = (z_t, M^-1 (f - D z_t - K z)) from the same
-assembly and banded solve as fem's own time loop (``fem.derivative``). The integration is
+assembly and banded solve as fem's own time loop (``fem_matrices.derivative``). The integration is
 scipy's adaptive integrators, the classes ``scipy.integrate.solve_ivp`` runs, with the
 option ``method`` (Radau, BDF: implicit, with the Jacobian [[0, I], [-M^-1 K, -M^-1 D]]
-from ``fem.matrices``; DOP853: explicit) to the relative tolerance ``rtol`` (the absolute
+from ``fem_frozen.matrices``; DOP853: explicit) to the relative tolerance ``rtol`` (the absolute
 tolerance is rtol times the rod length L: a deflection's scale); the step never exceeds
 ``--dt`` (max_step). They are stepped as solve_ivp steps them, samples taken from each
 step's dense output as its ``t_eval`` does; stepping here rather than calling solve_ivp
@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from qrbench.solvers import fem
+from qrbench.solvers import fem, fem_frozen, fem_matrices
 from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
 from qrbench.solvers.kinematics import frame, kin_params
 from qrbench.solvers.loop import STOP
@@ -72,21 +72,22 @@ class ScipyMOL(Solver):
         import scipy.integrate
 
         n1, n2 = grid
-        c1, c2 = fem.constants(n1, n2)
+        c1, c2 = fem_matrices.constants(n1, n2)
         kin = kin_params(mech)
         free = self.fem.free_dofs(grid)
         nf, nd = free.size, 2 * (n1 + n2 + 1)
         tip = int(np.searchsorted(free, 2 * (n1 + n2)))
-        work = (np.zeros(nd + 2 * fem.BW), np.zeros(nd + 2 * fem.BW),
-                np.zeros((nd, 2 * fem.BW + 1)), np.zeros(nd), np.zeros((9, 4)))  # fmt: skip
+        bw = fem_matrices.BW
+        work = (np.zeros(nd + 2 * bw), np.zeros(nd + 2 * bw), np.zeros((nd, 2 * bw + 1)),
+                np.zeros(nd), np.zeros((9, 4)))  # fmt: skip
         out = np.zeros(2 * nf)
 
         def rhs(t, y):
-            fem.derivative(t, y, free, c1, c2, n1, n2, kin, *work, out)
+            fem_matrices.derivative(t, y, free, c1, c2, n1, n2, kin, *work, out)
             return out.copy()
 
         def jac(t, y):
-            M, D, K = fem.matrices(grid, kin, frame(t, kin))
+            M, D, K = fem_frozen.matrices(grid, kin, frame(t, kin))
             J = np.zeros((2 * nf, 2 * nf))
             J[:nf, nf:] = np.eye(nf)
             J[nf:] = -np.linalg.solve(M, np.hstack((K, D)))
