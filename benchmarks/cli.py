@@ -631,7 +631,9 @@ def _points_done(frame, params: list[str]) -> str:
 
 
 def cmd_floquet(args) -> int:
-    from qrbench.sweep import draw_chart, grid_points, run_floquet
+    from qrbench.floquet_studies import run_floquet
+    from qrbench.reports.figures import draw_chart
+    from qrbench.sweep import grid_points
 
     _check_outputs(args.out, args.chart)
     mech = load_case(args.case)

@@ -285,6 +285,6 @@ def study_identity(mech: Mechanism, solver: str, grid: str, swept: list[str],
 
 def floquet_study_key(mech: Mechanism, solver: str, grid: str, params: list[str]) -> str:
     """A report's Floquet study file: the case's values, the solver's code, grid, the
-    parameters, and the study code (``qrbench.sweep`` and what it imports)."""
+    parameters, and the study code (``qrbench.floquet_studies`` and what it imports)."""
     return digest(case_digest(mech), code_digest(solver), grid, *params,
-                  source_closure("qrbench.sweep"))  # fmt: skip
+                  source_closure("qrbench.floquet_studies"))  # fmt: skip

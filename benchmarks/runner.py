@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from qrbench import registry, store
+from qrbench.floquet_studies import studies as floquet_studies
 from qrbench.frontier import not_searched, option_axes, search_task
 from qrbench.identity import commit, error_key, reference_path, run_key
 from qrbench.io import atomic_write
@@ -30,7 +31,6 @@ from qrbench.references import reference
 from qrbench.runs import fixed_task
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.progress import Progress
-from qrbench.sweep import studies as floquet_studies
 from qrbench.workers import pool_of, stopped_on_interrupt, usable_cores
 
 

@@ -546,13 +546,13 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     atomic_write(folder / "paper_cpu.md", lambda tmp: tmp.write_text(claims_md))
     study = _latest_studies(out).get("S0")
     if study is not None:
-        from qrbench.sweep import draw_chart
+        from qrbench.reports.figures import draw_chart
 
         chart = store.read_table(study)
         draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
     by_case = loss_studies(out)
     if by_case:
-        from qrbench.sweep import loss_figure
+        from qrbench.reports.figures import loss_figure
 
         save_figure(loss_figure(by_case), folder / "damped_response.png", dpi=90, tight=True)
         table = pipe_table(damped_frame(by_case))
@@ -560,9 +560,9 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
 
 
 def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
-    """The current designer studies (``sweep.DESIGN``) of each case run at more than one
+    """The current designer studies (``floquet_studies.DESIGN``) of each case run at more than one
     loss factor, by case and loss factor."""
-    from qrbench.sweep import DESIGN
+    from qrbench.floquet_studies import DESIGN
 
     found: dict[str, dict[float, pd.DataFrame]] = {}
     for name, path in _latest_studies(out).items():
@@ -623,7 +623,8 @@ def pipe_table(frame: pd.DataFrame) -> str:
 def crank_speed(out: Path) -> str:
     """The Floquet charts of the harness's undamped studies (``studies.json``), then each
     case's periodic response and spectral radius at every loss factor studied."""
-    from qrbench.sweep import DESIGN, chart_figure, loss_figure
+    from qrbench.floquet_studies import DESIGN
+    from qrbench.reports.figures import chart_figure, loss_figure
 
     parts = []
     for name, path in _latest_studies(out).items():

@@ -274,7 +274,7 @@ def test_damping_bounds_the_resonance_and_closes_the_parametric_zone(S0):
     amplitude falls with the loss factor, and by far more than beside it (at 0.7 omega_1);
     the principal parametric zone near 2 omega_1 (spectral radius 1.026 undamped) closes at
     a loss factor of 2 %, while 0.5 % only narrows it."""
-    from qrbench.sweep import floquet_point
+    from qrbench.floquet_studies import floquet_point
 
     omega_1 = overhang.frequencies(S0, S0.H, 1)[0]
     out = {}

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 from conftest import as_at_a_terminal
 
-from qrbench import sweep
+from qrbench import cluster, sweep
 from qrbench.cases import case_path, load_case
 
 BIN = Path(sys.executable).parent
@@ -253,7 +253,7 @@ def test_the_sweep_cluster_refuses_a_client_without_its_credentials():
     process cannot run code on its workers, over plain TCP or TLS (it once could)."""
     from dask.distributed import Client
 
-    client = sweep.client_for(None, workers=1)
+    client = cluster.client_for(None, workers=1)
     try:
         address = client.scheduler.address
         assert address.startswith("tls://") and client.submit(sum, [1, 2]).result() == 3
@@ -261,7 +261,7 @@ def test_the_sweep_cluster_refuses_a_client_without_its_credentials():
             with pytest.raises(Exception):  # noqa: B017 - refused, whichever way it says so
                 Client(intruder, timeout="3s").run(os.getpid)
     finally:
-        sweep.close_quietly(client)
+        cluster.close_quietly(client)
 
 
 def _fails_the_first_time(marker: str, points: list[dict]) -> list[dict]:
@@ -412,7 +412,7 @@ def test_distributeds_early_cancel_error_is_dropped_and_nothing_else():
     interrupted'); the client's filter drops exactly that record."""
     import logging
 
-    from qrbench.sweep import early_cancel
+    from qrbench.cluster import early_cancel
 
     def sync():  # the shape of distributed.utils.sync: cancel before the future exists
         future: object
