@@ -29,11 +29,9 @@ def _check_scheduler(address: str) -> None:
     from dask.utils import parse_timedelta
     from distributed.comm import connect
 
-
     if "://" in address and not address.startswith("tcp://"):
         return
     limit = parse_timedelta(CONNECT_TIMEOUT)
-
 
     async def identity():
         comm = await connect(address, timeout=limit)
@@ -42,7 +40,6 @@ def _check_scheduler(address: str) -> None:
             return await comm.read()
         finally:
             comm.abort()
-
 
     try:
         reply = asyncio.run(asyncio.wait_for(identity(), limit))
@@ -72,7 +69,6 @@ def client_for(scheduler: str | None, workers: int | None = None):
 
     from dask.distributed import Client, LocalCluster
 
-
     tornado_log = logging.getLogger("tornado.application")
     if early_cancel not in tornado_log.filters:
         tornado_log.addFilter(early_cancel)
@@ -86,7 +82,6 @@ def client_for(scheduler: str | None, workers: int | None = None):
                              f"{CONNECT_TIMEOUT} ({type(exc).__name__}: {exc})") from None
     import signal
     import threading
-
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
     # the worker processes start with Ctrl-C ignored (inherited): the sweep handles it and
@@ -114,7 +109,6 @@ def close_quietly(client) -> None:
     """Close the client and a cluster it started; a heartbeat or comm error while the
     workers shut down is no result of the sweep and prints nothing."""
     import logging
-
 
     cluster = getattr(client, "cluster", None)
     quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
@@ -146,7 +140,6 @@ def outcomes(client, futures: dict):
     """(points, rows, None) for each task as it finishes, (points, None, reason) for one that
     raised or that waits on a cluster which has had no worker for NO_WORKER_S seconds
     (QRBENCH_NO_WORKER_S): a sweep that lost every worker once waited forever."""
-
 
     limit = float(os.environ.get("QRBENCH_NO_WORKER_S", NO_WORKER_S))
     pending = set(futures)

@@ -117,7 +117,6 @@ def study_params(case: str, sweep: str, loss: float) -> list[str]:
     """A report study's parameters: the sweep, and the eta of its loss factor if damped."""
     from qrbench.solvers.overhang import loss_factor_eta
 
-
     return [sweep, f"eta={float(loss_factor_eta(load_case(case), loss))!r}"] if loss else [sweep]
 
 

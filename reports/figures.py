@@ -23,12 +23,10 @@ def swept_fields(frame: pd.DataFrame) -> list[str]:
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
     """The stability chart and the periodic amplitude against the parameters, as PNG."""
 
-
     return save_figure(chart_figure(frame, title, unit), path, dpi=90, tight=True)
 
 
 def chart_figure(frame: pd.DataFrame, title: str, unit: str):
-
 
     plt = pyplot()
     params = swept_fields(frame)
@@ -78,7 +76,6 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
 def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
     """The designer's view: per case (a column), the periodic tip amplitude and the
     spectral radius against the crank speed, one line per loss factor."""
-
 
     fig, axes = pyplot().subplots(2, len(frames), figsize=(6 * len(frames), 7), sharex="col",
                                   squeeze=False)  # fmt: skip

@@ -53,7 +53,6 @@ def matrices(grid, kin: np.ndarray, fr, sparse: bool = False):
 def _band_to_sparse(band: np.ndarray):
     from scipy.sparse import csr_matrix
 
-
     i, o, j = _band_entries(band.shape[0])
     return csr_matrix((band[i, o], (i, j)), shape=(band.shape[0],) * 2)
 
@@ -78,7 +77,6 @@ def omega_max(mech: Mechanism, grid) -> float:
         M, K = frozen_matrices(mech, grid, mech.H)
         return math.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
     from scipy.sparse.linalg import eigsh
-
 
     M, K = frozen_matrices(mech, grid, mech.H, sparse=True)
     top = eigsh(K.tocsc(), k=1, M=M.tocsc(), which="LA", return_eigenvectors=False)[0]

@@ -64,18 +64,15 @@ def region_integrals(n: int, xi0: float):
     r = np.broadcast_to(rows[:, :, None], (n, 4, 4))
     o = BW + rows[:, None, :] - rows[:, :, None]
 
-
     def band(P, Q, weight) -> np.ndarray:
         out = np.zeros((nd, 2 * BW + 1))
         np.add.at(out, (r, o), np.einsum("aq,bq,eq->eab", P, Q, weight))
         return out
 
-
     def vector(P, weight) -> np.ndarray:
         out = np.zeros(nd)
         np.add.at(out, rows, np.einsum("aq,eq->ea", P, weight))
         return out
-
 
     return (band(N, N, w), band(N, dN, w * c), band(dN, N, w * c), band(dN, dN, w * c * c),
             band(d2N, d2N, w), band(d2N, d3N, w * c), vector(N, w), vector(N, w * xi),
@@ -90,7 +87,6 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
     the vectors ``dpp``, ``vpp`` padded by BW zeros at each end; the first ``shared`` rows
     (the joint node, shared with the region before) add to what is there, the rest are
     overwritten. ``cst``: the region's constant integrals (see ``constants``).
-
 
     Entry (i, j) scales the constant integrals by s_i s_j with s_i = 1 for a value DOF and
     s for a slope DOF, and by the slope indicators d_i, d_j; so every coefficient depends

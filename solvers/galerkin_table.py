@@ -62,7 +62,6 @@ def modal_quantities(mech: Mechanism, x1: float, count: int) -> dict[str, np.nda
                             curvature=True, near=np.sqrt(omega / mech.a))  # fmt: skip
         return Ys[:, xs.size :], Ysxx[:, xs.size :]
 
-
     (Yp, Yp_xx), (Ym, Ym_xx) = shifted(x1 + h), shifted(x1 - h)
     dY, dYxx = (Yp - Ym) / (2.0 * h), (Yp_xx - Ym_xx) / (2.0 * h)
     rw = mech.rhoA * w
@@ -109,14 +108,12 @@ class ModalTable:
     for the loop: coefficient array (4, knots - 1, Q) over a grid from ``lo`` with step
     ``dx``.
 
-
     The knots follow the modes: starting from KNOTS (more for a long stroke), the spacing is
     halved until the spline through every other knot, compared at the knots it skips,
     shows the table's own error (1/16 of that difference, the spline being fourth-order)
     below TABLE_TOL of each quantity's size; a table that stays unresolved at MAX_KNOTS, or
     modes that are no longer orthonormal to ORTHO_TOL, are refused (SolverError) with the
     measured cause."""
-
 
     def __init__(self, mech: Mechanism, count: int, knots: int | None = None):
         lo, hi = mech.H - mech.r, mech.H + mech.r
@@ -151,7 +148,6 @@ class ModalTable:
         self.coef = np.ascontiguousarray(self.spline.c)
         self.lo, self.dx = lo, self.knots[1] - self.knots[0]
 
-
     def _resolution(self) -> tuple[str, float]:
         """The quantity with the largest estimated spline error, and that error over its
         tolerance (<= 1: resolved)."""
@@ -170,7 +166,6 @@ class ModalTable:
             if part > error:
                 worst, error = k, part
         return worst, error
-
 
     def at(self, x1: float) -> dict[str, np.ndarray]:
         """The interpolated quantities at x1 (for tests and snapshots)."""

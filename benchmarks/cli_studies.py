@@ -1,0 +1,150 @@
+"""The commands about many runs: ``bench``, ``scan``, ``compare``, ``sweep``, ``floquet``
+and ``report``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from qrbench import registry
+from qrbench.cases import load_case
+from qrbench.cli_args import UsageError, check_outputs
+from qrbench.io import atomic_write
+from qrbench.solvers.base import PeriodicStepper
+
+
+def cmd_bench(args) -> int:
+    from qrbench.reports.build import build, conclusions, time_to_accuracy
+    from qrbench.runner import run_bench
+    from qrbench.store import BusyError, load_search
+
+    out = Path(args.out)
+    try:
+        done = run_bench(out, cases=args.case, solvers=args.solver, quick=args.quick,
+                         workers=args.workers, refresh=args.refresh, wait=not args.no_wait,
+                         targets=args.targets, max_run_s=args.max_run_s)  # fmt: skip
+    except BusyError as exc:
+        raise UsageError(str(exc)) from None
+    out = done["out"]  # the folder as resolved at the start
+    print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
+          f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {build(out)}")
+    table = time_to_accuracy(done["frame"], load_search(out))
+    if not table.empty:
+        print(f"the cheapest run found for each case and target in {out} (CPU time, min of "
+              "repeats):")
+        print(conclusions(table, markdown=False), end="")
+    return 0
+
+
+def cmd_scan(args) -> int:
+    from qrbench.scan import dense_scan
+
+    lines = []
+    for case in args.case:
+        for solver in args.solver:
+            text = dense_scan(Path(args.out), case, solver, args.target, args.max_run_s)["text"]
+            print(text, flush=True)
+            lines += text.splitlines()
+    print(f"rows in {Path(args.out).resolve()}")
+    if args.export:
+        md = "".join(f"* {line}\n" for line in lines)
+        atomic_write(args.export, lambda tmp: tmp.write_text(md))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from qrbench.compare import CompareError, main
+
+    try:
+        print(main(args.old, args.new, Path(args.history), args.factor, args.only_changed))
+    except CompareError as exc:
+        raise UsageError(str(exc)) from None
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from qrbench.sweep import run_sweep
+
+    out = Path(args.out)
+    check_outputs(args.out)
+    mech = load_case(args.case)
+    frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
+                      args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
+    print(f"{_points_done(frame, args.param)} in {out}")
+    peak = _peak(frame, args.param, mech.length_unit)
+    if peak:
+        print(peak)
+    return 0
+
+
+def _peak(frame, params: list[str], unit: str) -> str:
+    """The largest last-revolution tip amplitude among the study's completed points, and
+    where it is (what a sweep is run to find); at the edge of a swept range, it says the
+    peak may lie beyond."""
+    from qrbench.sweep import grid_points, point_key
+
+    points = grid_points(params)
+    asked = {point_key(p) for p in points}
+    if frame.empty:
+        return ""
+    done = frame[frame["key"].isin(asked) & (frame["status"] == "completed")]
+    if done.empty:
+        return ""
+    top = done.loc[done["max_abs_v_tip_last_rev"].idxmax()]
+    names = sorted(points[0])
+    at = ", ".join(f"{n} = {top[n]:.6g}" for n in names)
+    edges = [n for n in names if len({p[n] for p in points}) > 2
+             and top[n] in (min(p[n] for p in points), max(p[n] for p in points))]  # fmt: skip
+    beyond = (f"; at the edge of the swept {', '.join(edges)}: the peak may lie beyond"
+              if edges else "")  # fmt: skip
+    return (f"peak: max |v_tip| over the last revolution {top['max_abs_v_tip_last_rev']:.4g} "
+            f"{unit} at {at} (of {len(done)} completed points){beyond}")
+
+
+def _points_done(frame, params: list[str]) -> str:
+    """How many of the points the study asked for are in the file, and how many of those
+    failed or diverged (a file may also hold points of an earlier, wider range)."""
+    from qrbench.sweep import grid_points, point_key
+
+    asked = {point_key(p) for p in grid_points(params)}
+    mine = frame[frame["key"].isin(asked)] if not frame.empty else frame
+    failed = int((mine["status"] != "completed").sum()) if not mine.empty else 0
+    return f"{len(mine)} of {len(asked)} points ({failed} failed or diverged)"
+
+
+def cmd_floquet(args) -> int:
+    from qrbench.floquet_studies import run_floquet
+    from qrbench.reports.figures import draw_chart
+    from qrbench.sweep import grid_points
+
+    check_outputs(args.out, args.chart)
+    mech = load_case(args.case)
+    solver = registry.get(args.solver)()
+    solver.parse_grid(args.grid)
+    if not isinstance(solver, PeriodicStepper):
+        raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
+    grid_points(args.param)  # bad values fail here, before any cluster starts
+    out = Path(args.out)
+    frame = run_floquet(out, args.case, args.solver, args.grid, args.param, args.steps,
+                        args.scheduler, args.restart, args.workers)  # fmt: skip
+    if args.chart:
+        title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
+        draw_chart(frame, Path(args.chart), title, mech.length_unit)
+    worst = frame["spectral_radius"].max()
+    print(f"{_points_done(frame, args.param)} in {out}; largest spectral radius {worst:.6g}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from qrbench.reports.build import build
+
+    if not (Path(args.out) / "results.csv").exists():
+        raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
+    if args.readme and not args.export:
+        raise UsageError("--readme: needs --export (the folder of the generated blocks)")
+    print(build(Path(args.out), Path(args.export) if args.export else None))
+    if args.readme:
+        from qrbench.reports.build import splice_readme
+
+        print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
+              f"{args.readme}")
+    return 0
