@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # which static tools can read (the default import hook they cannot follow); it is made
 # anew when a file is added to or removed from a package folder (the folders' times)
 EDITABLE := --config-settings editable_mode=strict
-PACKAGE_DIRS := solvers benchmarks benchmarks/peers benchmarks/cases reports
+PACKAGE_DIRS := solvers benchmarks benchmarks/peers benchmarks/cases reports reports/templates
 
 .PHONY: test bench bench-quick report readme scan bench-check bench-base lint install clean
 

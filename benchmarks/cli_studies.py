@@ -13,7 +13,8 @@ from qrbench.solvers.base import PeriodicStepper
 
 
 def cmd_bench(args) -> int:
-    from qrbench.reports.build import build, conclusions, time_to_accuracy
+    from qrbench.reports.analysis import conclusions, time_to_accuracy
+    from qrbench.reports.build import build
     from qrbench.runner import run_bench
     from qrbench.store import BusyError, load_search
 
@@ -143,7 +144,7 @@ def cmd_report(args) -> int:
         raise UsageError("--readme: needs --export (the folder of the generated blocks)")
     print(build(Path(args.out), Path(args.export) if args.export else None))
     if args.readme:
-        from qrbench.reports.build import splice_readme
+        from qrbench.reports.markdown import splice_readme
 
         print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
               f"{args.readme}")

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from qrbench import registry
 from qrbench.cases import BUILTIN, case_path, load_case
 from qrbench.identity import case_digest
 from qrbench.registry import normal_options
@@ -225,7 +226,4 @@ def representative() -> dict[str, Run]:
 
 def default_solvers() -> list[str]:
     """The solvers of the built-in matrix: those this project ships, where installed."""
-    from qrbench.peers.exudyn_ancf import available
-
-    names = ["fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol"]
-    return names + (["exudyn"] if available() else [])
+    return registry.builtin_names()

@@ -64,6 +64,38 @@ def get(name: str, builtin: bool = False) -> type[Solver]:
     return cls
 
 
+def _rank(name: str, eps: dict[str, list]) -> tuple:
+    """The paper's methods (``qrbench.solvers``) first, then the peers this project wraps
+    (``qrbench.peers``), then plug-ins and names no longer installed, each by name."""
+    value = eps[name][0].value if name in eps else ""
+    group = 0 if value.startswith("qrbench.solvers.") else 1 if value.startswith("qrbench.") else 2
+    return group, name
+
+
+def ordered(names) -> list[str]:
+    """``names`` in the order tables and figures show solvers (``_rank``)."""
+    eps = available()
+    return sorted(dict.fromkeys(names), key=lambda n: _rank(n, eps))
+
+
+def builtin_names() -> list[str]:
+    """The solvers this project ships whose ``depends_on`` distributions are installed (the
+    built-in matrix), in ``ordered`` order."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    names = []
+    for name, eps in available().items():
+        if not any(distribution(ep).lower() == BUILT_IN for ep in eps):
+            continue
+        try:
+            for dist in get(name, builtin=True).depends_on:
+                version(dist)
+        except (SolverError, PackageNotFoundError):
+            continue
+        names.append(name)
+    return ordered(names)
+
+
 def survey() -> dict[str, type[Solver] | SolverError]:
     """Every registered name -> its class, or the error that makes it unusable."""
     found: dict[str, type[Solver] | SolverError] = {}

@@ -1,5 +1,7 @@
-"""The report's figures of studies: a Floquet chart (spectral radius and periodic amplitude
-against the swept parameter) and the damped response at each loss factor."""
+"""The report's figures, each a matplotlib figure drawn from frames the analysis made: work
+precision, tip histories (Figs. 5-9) and spectra (Figs. 10-11), cost scaling, timing over
+commits, a Floquet chart (spectral radius and periodic amplitude against the swept
+parameter) and the damped response at each loss factor."""
 
 from __future__ import annotations
 
@@ -8,8 +10,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from qrbench.pictures import pyplot, save_figure
+from qrbench import matrix, store
+from qrbench.pictures import legend_off_data, pyplot, save_figure
+from qrbench.reports.analysis import floor, pareto, solvers_in, stored_history, tagged
 from qrbench.solvers.mechanism import field_label
+from qrbench.solvers.signal import spectrum
 from qrbench.sweep import SWEEPABLE
 
 
@@ -95,4 +100,154 @@ def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
+    return fig
+
+
+def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = None):
+    """Every search point of the case (dots) and the paper's settings (crosses); lines join
+    each solver's Pareto front of the search points. Each point's gid is entered in
+    ``titles`` with its run, for hover labels."""
+    fig, ax = pyplot().subplots(figsize=(11, 6.5))
+    sub = ok[ok["case"] == case]
+    for k, solver in enumerate(solvers_in(sub)):
+        color = f"C{k}"
+        s = sub[sub["solver"] == solver]
+        found = s[tagged(s, "search")]
+        paper = s[tagged(s, "paper") & (s["options"] == "")]
+        if found.empty and paper.empty:
+            continue
+        if not found.empty:
+            front = pareto(found)
+            ax.loglog(front["cpu_s_min"], front["err_claim"], "-", color=color, label=solver)
+        for kind, rows, style in (("search", found, dict(marker="o", ms=3.5, alpha=0.55)),
+                                  ("paper", paper, dict(marker="x", ms=7))):  # fmt: skip
+            for r in rows.itertuples():
+                gid = f"pt-{case}-{len(titles or {})}"
+                ax.loglog([r.cpu_s_min], [r.err_claim], ls="none", color=color, gid=gid,
+                          **style)  # fmt: skip
+                if titles is not None:
+                    titles[gid] = (f"{r.run} ({kind}): error {r.err_claim:.3g}, "
+                                   f"{r.cpu_s_min * 1e3:.3g} ms")
+        if found.empty:
+            ax.plot([], [], "x", color=color, label=f"{solver} (paper's settings)")
+    if not sub.empty:
+        ax.axhline(floor(sub).min(), color="grey", lw=0.8, ls=":",
+                   label="reference error floor")  # fmt: skip
+    ax.margins(0.06)
+    ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
+    ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
+    ax.set_title(f"{case}: work-precision over 5 revolutions")
+    ax.grid(True, which="both", alpha=0.3)
+    legend_off_data(ax, fontsize=9)
+    return fig
+
+
+def history_figures(out: Path, frame: pd.DataFrame) -> list:
+    """The tip histories in the layout of the paper's Figs. 5-9 (``matrix.figures``), one
+    figure each that has a stored history to draw."""
+    figs = []
+    for title, runs in matrix.figures().items():
+        fig, ax = pyplot().subplots(figsize=(11, 3.8))
+        drawn, unit = 0, ""
+        for run in runs:
+            data, row = stored_history(out, frame, run)
+            if data is None:
+                continue
+            unit = matrix.bench_case(run.case).mech.length_unit
+            label = f"{run.solver} {run.grid} k={run.dt:g}"
+            if run.options:
+                label += " (as printed)"
+            if row["status"] == "diverged":
+                label += f", diverged at {row['t_diverged']:.3g} s"
+            ax.plot(data["t"], data["v"], lw=0.8, label=label)
+            drawn += 1
+        if not drawn:
+            pyplot().close(fig)
+            continue
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"v(L, t) [{unit}]")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        legend_off_data(ax, below=True, fontsize=7, ncol=2)
+        figs.append(fig)
+    return figs
+
+
+def spectrum_figures(out: Path, frame: pd.DataFrame, refs: dict) -> list:
+    """The tip spectra of the paper's Figs. 10-11 (``matrix.spectra``) beside the converged
+    reference's, one figure each that has a stored history."""
+    figs = []
+    for title, run in matrix.spectra().items():
+        data, row = stored_history(out, frame, run)
+        if data is None:
+            continue
+        f, amp = spectrum(data["t"], data["v"])
+        crank_hz = matrix.bench_case(run.case).mech.theta_dot / (2 * np.pi)
+        fig, ax = pyplot().subplots(figsize=(11, 3.8))
+        ax.semilogy(f / crank_hz, np.maximum(amp, 1e-12), lw=0.8,
+                    label=f"{run.solver} {run.grid}, k = {run.dt:g} s (the paper's setting)")
+        ref_file = refs.get(run.case, {}).get("file")
+        ref_path = store.inside(out, f"cache/{ref_file}") if ref_file else None
+        data_ref = store.load_npz(ref_path) if ref_path is not None else None
+        if data_ref is not None:
+            f_ref, amp_ref = spectrum(data_ref["t"], data_ref["v"])
+            ax.semilogy(f_ref / crank_hz, np.maximum(amp_ref, 1e-12), lw=0.6, alpha=0.7,
+                        label="converged reference (fem)")  # fmt: skip
+        legend_off_data(ax, below=True, fontsize=7, ncol=2)
+        # the paper's Fig. 11 reaches 140 times the crank frequency; no further than Nyquist
+        ax.set_xlim(0, min(160.0, float(f.max()) / crank_hz))
+        ax.set_ylim(max(amp.max() * 1e-7, 1e-12), amp.max() * 2)
+        ax.set_xlabel("frequency / crank frequency")
+        ax.set_ylabel(f"amplitude [{matrix.bench_case(run.case).mech.length_unit}]")
+        ax.set_title(f"{title}: {run.solver} {run.grid}, FFT over 5 revolutions")
+        ax.grid(alpha=0.3)
+        figs.append(fig)
+    return figs
+
+
+def scaling_figure(points: pd.DataFrame, fits: pd.DataFrame):
+    """CPU time per step against unknowns (``analysis.scaling``), per solver with its
+    fitted exponent."""
+    import matplotlib.ticker
+
+    fig, ax = pyplot().subplots(figsize=(11, 5))
+    for fit in fits.itertuples():
+        s = points[points["solver"] == fit.solver]
+        ax.loglog(s["unknowns"], s["cpu_per_step_us"], "o-",
+                  label=f"{fit.solver} (exponent {fit.fitted_exponent:.2f})")  # fmt: skip
+    ax.set_xlabel("unknowns")
+    ax.set_ylabel("CPU time per step [us]")
+    ax.set_title("S0: cost per step against size")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())  # no crowded minor labels
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.grid(True, which="both", alpha=0.3)
+    if not fits.empty:
+        legend_off_data(ax, fontsize=8)
+    return fig
+
+
+def over_commits_figure(hist: pd.DataFrame):
+    """Each solver's representative run against the commits of ``history.parquet`` (None
+    when none of them is in it)."""
+    order = hist.groupby("bench_label")["bench_time"].min().sort_values().index.tolist()
+    fig, ax = pyplot().subplots(figsize=(11, 4))
+    drawn = 0
+    for solver, run in matrix.representative().items():
+        s = hist[hist["run"] == run.setting].sort_values("bench_time", kind="stable")
+        s = s.drop_duplicates("bench_label", keep="last")
+        if s.empty:
+            continue
+        x = [order.index(b) for b in s["bench_label"]]
+        ax.plot(x, s["cpu_s_min"] * 1e3, "o-", label=f"{solver}: {run.setting}")
+        drawn += 1
+    if not drawn:
+        pyplot().close(fig)
+        return None
+    ax.set_xticks(range(len(order)), [b[:10] + ("*" if "dirty" in b else "") for b in order],
+                  rotation=30, fontsize=7)  # fmt: skip
+    ax.set_ylabel("CPU time [ms], minimum of repeats")
+    ax.set_xlabel("commit (* uncommitted changes)")
+    ax.set_title("Representative runs over commits")
+    ax.grid(alpha=0.3)
+    legend_off_data(ax, fontsize=7)
     return fig

@@ -75,7 +75,7 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     page = (out / "index.html").read_text()
     assert "quasi-static" in page and "mine" in page
     # the bench ends with what it found: per target, the cheapest solver of the table
-    from qrbench.reports.build import time_to_accuracy
+    from qrbench.reports.analysis import time_to_accuracy
     from qrbench.store import load_search
 
     table = time_to_accuracy(rows, load_search(out)).dropna(subset=["cpu_s_min"])

@@ -43,7 +43,8 @@ def test_the_distribution_installs_only_the_qrbench_package(tmp_path):
     files = [line.split(",")[0] for line in record.read_text().splitlines()]
     assert not [f for f in files if Path(f).name.startswith("test_")], files
     assert {"qrbench/solvers/fem.py", "qrbench/runner.py", "qrbench/reports/build.py",
-            "qrbench/cases/S0.toml", "qrbench/matrix.toml"} <= set(files)  # fmt: skip
+            "qrbench/reports/templates/report.html", "qrbench/cases/S0.toml",
+            "qrbench/matrix.toml"} <= set(files)  # fmt: skip
     code = ("import importlib.util as u, qrbench; print(qrbench.__file__); "
             "print(qrbench.load_case('S0').L); "
             "print([u.find_spec(n) is None for n in ('solvers', 'benchmarks', 'reports')])")

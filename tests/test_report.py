@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from qrbench.reports.build import higher_order_verdict
+from qrbench.reports.analysis import higher_order_verdict
 
 
 def test_the_fourth_order_verdict_reads_the_cheapest_runs():
@@ -44,7 +44,7 @@ def test_a_case_label_is_escaped_and_no_stored_name_leads_outside_the_folder(
     from qrbench import store
     from qrbench.cases import case_path
     from qrbench.cli import main
-    from qrbench.reports import build
+    from qrbench.reports import analysis
 
     label = "<img src=x onerror=alert(1)>"
     case = tmp_path / f"{label}.toml"
@@ -67,7 +67,7 @@ def test_a_case_label_is_escaped_and_no_stored_name_leads_outside_the_folder(
     frame = store.load_results(out)
     run = matrix_run(frame, key)
     capsys.readouterr()
-    assert build._history(out, frame, run) == (None, None)
+    assert analysis.stored_history(out, frame, run) == (None, None)
     assert "leads outside the folder" in capsys.readouterr().err
     assert secret not in opened and store.inside(out, "histories/a.npz") is not None
 
@@ -85,7 +85,8 @@ def test_the_stability_table_shades_exactly_the_rows_that_disagree_and_says_so()
     with the variable grid's runs and the strict fixed grid's)."""
     import re
 
-    from qrbench.reports.build import _stability_text, _table, stability
+    from qrbench.reports.analysis import stability
+    from qrbench.reports.build import _stability_text, html_table
 
     rows = pd.DataFrame({
         "case": "S0", "tags": "paper", "solver": ["fdm-fixed", "fdm-fixed", "fdm-variable"],
@@ -99,7 +100,7 @@ def test_the_stability_table_shades_exactly_the_rows_that_disagree_and_says_so()
     # sorted: fdm-fixed 36, strict 37 (predicted, paper and run agree: unstable), then the
     # variable grid's 14,14, predicted stable and diverged
     assert flags.tolist() == [False, False, True]
-    html = _table(table, flags)
+    html = html_table(table, flags)
     shaded = {int(r) for r in re.findall(r"row(\d+)_col\d+[^{]*\{\s*background: #fdd", html)}
     assert shaded == {2}
     assert "1 row where they disagree is shaded" in _stability_text(table, flags)
@@ -110,7 +111,7 @@ def test_the_stability_table_shades_exactly_the_rows_that_disagree_and_says_so()
 def test_the_report_figures_keep_their_legends_off_the_data():
     """Legends sat over points and peaks (work-precision, Figs. 5a, 6a, 9, the commits
     chart): each is now beside or below its axes."""
-    from qrbench.reports.build import work_precision_figure
+    from qrbench.reports.figures import work_precision_figure
 
     rng = np.random.default_rng(1)
     n = 40

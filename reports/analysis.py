@@ -1,0 +1,312 @@
+"""The report's analysis: functions from the results frame (and the search outcomes,
+studies and references the bench stored) to frames and sentences, no drawing and no HTML,
+so each can be tested on its own. Solvers appear in ``registry.ordered`` order."""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from qrbench import matrix, registry, store
+from qrbench.floquet_studies import DESIGN
+from qrbench.references import FLOOR
+from qrbench.solvers.base import SolverError
+
+
+def solvers_in(frame: pd.DataFrame) -> list[str]:
+    """The solvers present, in the registry's order (the paper's methods, the peers, then
+    plug-ins)."""
+    return registry.ordered(frame["solver"]) if not frame.empty else []
+
+
+def tagged(frame: pd.DataFrame, tag: str) -> pd.Series:
+    return frame["tags"].fillna("").str.split().apply(lambda t: tag in t)
+
+
+def floor(frame: pd.DataFrame) -> pd.Series:
+    """The smallest error a run may claim: a multiple of its case's reference error."""
+    return FLOOR * frame["ref_err"]
+
+
+def completed(frame: pd.DataFrame) -> pd.DataFrame:
+    """Runs that reached the end, with ``err_claim`` the error they may claim."""
+    return frame[frame["status"] == "completed"].copy()
+
+
+def pareto(s: pd.DataFrame) -> pd.DataFrame:
+    """The runs no cheaper run beats in error, cheapest first."""
+    s = s.sort_values("cpu_s_min")
+    return s[s["err_claim"] < s["err_claim"].cummin().shift(fill_value=np.inf)]
+
+
+def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
+    """Per case, target and solver: the cheapest search point within the target, its CPU
+    time and its ratio to the fastest solver, with what the search covered. ``robust`` is
+    False where a smaller step on the same grid misses the target: the point sits in a
+    valley where spatial and temporal errors cancel."""
+    ok = completed(frame)
+    ok = ok[tagged(ok, "search")]
+    ok_all = frame[tagged(frame, "search")].assign(
+        err_claim=lambda f: f["err_claim"].where(f["status"] == "completed", np.inf))
+    rows = []
+    for (case, target), group in searched.groupby(["case", "target"], sort=True):
+        for solver in solvers_in(group):
+            spaces = group[group["solver"] == solver]  # one search per option combination
+            space = spaces.iloc[0]
+            s = ok[(ok["case"] == case) & (ok["solver"] == solver) & (ok["err_claim"] <= target)]
+            row = {"case": case, "target": target, "solver": solver, "grid": "not reached",
+                   "dt": np.nan, "options": "", "err_claim": np.nan, "cpu_s_min": np.nan,
+                   "searched_runs": int(spaces["points"].sum()),
+                   "grids": " / ".join(dict.fromkeys(spaces["grids_evaluated"])),
+                   "dt_range": " / ".join(dict.fromkeys(spaces["dt_range"])),
+                   "max_run_s": space["max_run_s"],
+                   "robust": np.nan}  # fmt: skip
+            mine = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)]
+            if s.empty and not mine.empty and (mine["status"] == "failed").all():
+                row["grid"] = "cannot run this case"
+            if not s.empty:
+                best = s.sort_values("cpu_s_min").iloc[0]
+                same = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)
+                              & (ok_all["grid"] == best["grid"])
+                              & (ok_all["options"] == best["options"])
+                              & (ok_all["dt"] < best["dt"])]  # fmt: skip
+                row.update(grid=best["grid"], dt=best["dt"], options=best["options"],
+                           err_claim=best["err_claim"], cpu_s_min=best["cpu_s_min"],
+                           robust=bool((same["err_claim"] <= target).all()))
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    if not table.empty:
+        fastest = table.groupby(["case", "target"])["cpu_s_min"].transform("min")
+        table.insert(8, "x_fastest", table["cpu_s_min"] / fastest)
+    return table
+
+
+def paper_cpu(frame: pd.DataFrame) -> pd.DataFrame:
+    ok = completed(frame)
+    s0 = ok[(ok["case"] == "S0") & (ok["options"] == "")]
+    rows = []
+    for claim, paper_s in matrix.paper_cpu().items():
+        r = s0[s0["run"] == claim.setting]
+        if r.empty:
+            continue
+        r = r.iloc[0]
+        rows.append({"solver": claim.solver, "setting": f"{claim.grid} @ {claim.dt:g} s",
+                     "paper_cpu_s": paper_s, "our_cpu_s": r["cpu_s_min"],
+                     "speedup": paper_s / r["cpu_s_min"],
+                     "our_err_max_rel": r["err_claim"]})  # fmt: skip
+    table = pd.DataFrame(rows)
+    if not table.empty:
+        # at equal error: the cheapest search point of each solver reaching the worst of them
+        target = table["our_err_max_rel"].max()
+        found = s0[tagged(s0, "search")]
+        for solver in solvers_in(found):
+            s = found[(found["solver"] == solver) & (found["err_claim"] <= target)]
+            if not s.empty:
+                best = s.sort_values("cpu_s_min").iloc[0]
+                table.loc[len(table)] = {
+                    "solver": solver, "setting": f"cheapest within {target:.2%}: "
+                    f"{best['grid']} @ {best['dt']:.3g} s", "paper_cpu_s": np.nan,
+                    "our_cpu_s": best["cpu_s_min"], "speedup": np.nan,
+                    "our_err_max_rel": best["err_claim"]}  # fmt: skip
+    return table
+
+
+def stability(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.Series]:
+    """Tables 1 and 2 with the paper's verdict, our prediction and what the run did."""
+    paper = frame[(frame["case"] == "S0") & tagged(frame, "paper")
+                  & frame["solver"].isin(["fdm-fixed", "fdm-variable"])].copy()  # fmt: skip
+    if paper.empty:
+        return pd.DataFrame(), pd.Series(dtype=bool)
+    crit = [c for c in ("crit_mu_f", "check_geometry_ok", "crit_mu_v1", "crit_mu_v2")
+            if c in paper]  # fmt: skip
+    table = paper[["solver", "options", "grid", "dt", *crit, "predicted_stable",
+                   "observed_stable", "status", "t_diverged", "err_max_rel"]].copy()  # fmt: skip
+    table["paper_says_stable"] = table.apply(_paper_verdict, axis=1)
+    table = table.sort_values(["solver", "options", "dt", "grid"],
+                              ascending=[True, True, False, True])  # fmt: skip
+    # the paper's verdict belongs to its own scheme: compare it with strict runs of the fixed
+    # grid and with every run of the variable grid
+    mine = table["predicted_stable"] != table["observed_stable"]
+    theirs = (table["paper_says_stable"] != table["observed_stable"]) & (
+        (table["solver"] == "fdm-variable") | (table["options"] != "")
+    )
+    return table, (mine | theirs).reset_index(drop=True)
+
+
+def _paper_verdict(row) -> bool:
+    """The paper's rule: (28) and (29) for the fixed grid, (33) and (34) for the variable."""
+    if row["solver"] == "fdm-fixed":
+        return bool(row["crit_mu_f"] < 0.5 and row["check_geometry_ok"])
+    return bool(row["crit_mu_v1"] < 0.5 and row["crit_mu_v2"] < 0.5)
+
+
+@cache
+def unknowns(solver: str, grid: str) -> int:
+    """The run's unknowns (``Solver.size``); the sum of the grid's integers for a solver
+    no longer installed."""
+    g = tuple(int(x) for x in str(grid).split(","))
+    try:
+        return registry.get(solver)().size(g)
+    except SolverError:
+        return sum(g)
+
+
+def conclusions(table: pd.DataFrame, markdown: bool = True) -> str:
+    """The findings, as sentences generated from the time-to-accuracy table: a Markdown
+    list (the README, the report) or plain lines (the end of ``qrbench bench``)."""
+    out = []
+    for (case, target), g in table.groupby(["case", "target"], sort=True):
+        ok = g.dropna(subset=["cpu_s_min"]).sort_values("cpu_s_min")
+        left = [f"{what}: {', '.join(g[g['grid'] == flag]['solver'])}"
+                for what, flag in (("not reached", "not reached"),
+                                   ("cannot run the case", "cannot run this case"))
+                if (g["grid"] == flag).any()]  # fmt: skip
+        if ok.empty:
+            out.append(f"* {case}, {target:.2%}: no solver reached it within the budget.")
+            continue
+        first = ok.iloc[0]
+        rest = "; ".join(f"{r.solver} x{r.x_fastest:.1f}" for r in ok.iloc[1:].itertuples())
+        valley = "" if first.robust else ", in a valley where spatial and temporal errors cancel"
+        options = f", {first.options}" if first.options else ""
+        out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid}{options} "
+                   f"at "
+                   f"dt = {first['dt']:.3g} s, {first.cpu_s_min * 1e3:.3g} ms{valley}); "
+                   f"{rest or 'no other solver reached it'}"
+                   + "".join(f"; {x}" for x in left) + ".")
+    text = "\n".join(out) + "\n"
+    return text if markdown else text.replace("**", "").replace("* ", "  ")
+
+
+def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
+                         rivals: tuple[str, ...] = ("fem", "galerkin"),
+                         targets: tuple[float, ...] = (1e-3, 1e-4)) -> str:  # fmt: skip
+    """Does ``solver`` (the fourth-order grid) beat each of ``rivals`` at ``targets`` on any
+    case? One line per case and target from the time-to-accuracy table (each method's
+    cheapest run found by its own search), and the answer."""
+    lines, beaten = [], {r: [] for r in rivals}
+    for (case, target), g in table.groupby(["case", "target"], sort=True):
+        if not any(math.isclose(target, t) for t in targets):
+            continue
+        cpu = dict(zip(g["solver"], g["cpu_s_min"], strict=True))
+        mine = cpu.get(solver, math.nan)
+        if not math.isfinite(mine):
+            lines.append(f"* {case}, {target:.2%}: {solver} did not reach it.")
+            continue
+        row = g[g["solver"] == solver].iloc[0]
+        parts = []
+        for rival in rivals:
+            theirs = cpu.get(rival, math.nan)
+            if not math.isfinite(theirs):
+                parts.append(f"{rival} did not reach it")
+                beaten[rival].append(f"{case} {target:.2%}")
+                continue
+            parts.append(f"x{mine / theirs:.2f} {rival}'s {theirs * 1e3:.3g} ms")
+            if mine < theirs:
+                beaten[rival].append(f"{case} {target:.2%}")
+        lines.append(f"* {case}, {target:.2%}: {solver} {row['grid']} at dt = {row['dt']:.3g} s, "
+                     f"{mine * 1e3:.3g} ms: " + ", ".join(parts) + ".")
+    answer = "; ".join(f"beats {rival} on {', '.join(where) if where else 'no case'}"
+                       for rival, where in beaten.items())  # fmt: skip
+    return "\n".join(lines) + f"\n\nAt {' and '.join(f'{t:.2%}' for t in targets)}, {solver} " \
+        f"{answer}.\n"
+
+
+def latest_studies(out: Path) -> dict[str, Path]:
+    path = out / "studies.json"
+    try:
+        names = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    paths = {case: store.inside(out, name) for case, name in names.items()}
+    return {case: p for case, p in paths.items() if p is not None and p.exists()}
+
+
+def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
+    """The current designer studies (``floquet_studies.DESIGN``) of each case run at more than one
+    loss factor, by case and loss factor."""
+    found: dict[str, dict[float, pd.DataFrame]] = {}
+    for name, path in latest_studies(out).items():
+        if name in DESIGN:
+            case, *_, loss = DESIGN[name]
+            found.setdefault(case, {})[loss] = store.read_table(path, dtype={"grid": str})
+    return {case: by_loss for case, by_loss in found.items() if len(by_loss) > 1}
+
+
+def _zones(theta_dot: np.ndarray, unstable: np.ndarray) -> str:
+    """The crank-speed ranges where ``unstable`` holds, as 'a-b' items."""
+    spans, start = [], None
+    for x, bad in zip(theta_dot, unstable, strict=True):
+        if bad and start is None:
+            start = x
+        if bad:
+            end = x
+        elif start is not None:
+            spans.append((start, end))
+            start = None
+    if start is not None:
+        spans.append((start, end))
+    return ", ".join(f"{a:g}" if a == b else f"{a:g}-{b:g}" for a, b in spans) or "none"
+
+
+def damped_frame(by_case: dict[str, dict[float, pd.DataFrame]]) -> pd.DataFrame:
+    """Per case and loss factor: the largest periodic tip amplitude and where, the largest
+    spectral radius and where, the parametric-resonance zones (radius > 1), and where the
+    linear model's periodic amplitude passes the rod length (no small deflection)."""
+    rows = []
+    for case, by_loss in by_case.items():
+        for loss, f in sorted(by_loss.items()):
+            f = f[f["status"] == "completed"].sort_values("theta_dot")
+            amp, rad, speed = f["periodic_max_abs_v_tip"], f["spectral_radius"], f["theta_dot"]
+            unstable = (rad > 1.0 + 1e-6).to_numpy()
+            rows.append({
+                "case": case, "loss factor": f"{loss:.1%}",
+                "eta [s]": f"{f['eta'].iloc[0]:.3g}" if "eta" in f else "0",
+                "largest periodic max abs v_tip": f"{amp.max():.3g} {f['length_unit'].iloc[0]}",
+                "amplitude peak at theta_dot [rad/s]": f"{speed[amp.idxmax()]:g}",
+                "largest spectral radius": f"{rad.max():.4f}",
+                "radius peak at theta_dot [rad/s]": f"{speed[rad.idxmax()]:g}",
+                "crank speeds with radius > 1 [rad/s]": _zones(speed.to_numpy(), unstable),
+                "crank speeds with amplitude > L [rad/s]":
+                    _zones(speed.to_numpy(), f["periodic_beyond_bound"].astype(bool).to_numpy()),
+            })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def stored_history(out: Path, frame: pd.DataFrame, run: matrix.Run):
+    """The stored tip history of ``run`` and its row, or (None, None) when the folder has
+    none."""
+    row = frame[frame["run"] == run.setting]
+    if row.empty or not row.iloc[0]["history"]:
+        return None, None
+    path = store.inside(out, row.iloc[0]["history"])
+    data = store.load_npz(path) if path is not None else None
+    return (data, row.iloc[0]) if data is not None else (None, None)
+
+
+def scaling(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """CPU time per step against the number of unknowns on S0's ladders: the cheapest point
+    of each solver at each size, and per solver with two sizes or more the exponent of a
+    power law fitted to them."""
+    ok = completed(frame)
+    ok = ok[(ok["case"] == "S0") & (ok["options"] == "")].copy()
+    points, fits = [], []
+    if ok.empty:
+        return pd.DataFrame(), pd.DataFrame()
+    ok["unknowns"] = [unknowns(s, g) for s, g in zip(ok["solver"], ok["grid"], strict=True)]
+    ok["cpu_per_step_us"] = ok["cpu_s_min"] / ok["steps"] * 1e6
+    for solver in solvers_in(ok):
+        s = ok[ok["solver"] == solver].groupby("unknowns")["cpu_per_step_us"].min()
+        if s.size < 2:
+            continue
+        p = np.polyfit(np.log(s.index.to_numpy(float)), np.log(s.to_numpy()), 1)[0]
+        fits.append({"solver": solver, "unknowns": f"{s.index.min()}-{s.index.max()}",
+                     "fitted_exponent": p})  # fmt: skip
+        points.append(pd.DataFrame({"solver": solver, "unknowns": s.index,
+                                    "cpu_per_step_us": s.to_numpy()}))  # fmt: skip
+    return (pd.concat(points, ignore_index=True) if points else pd.DataFrame(),
+            pd.DataFrame(fits))

@@ -1,0 +1,105 @@
+"""The report's Markdown: one table writer (``pipe_table``) for every README block, the
+blocks themselves (``export``: figures, tables and sentences from the results in a bench
+folder), and their splicing into the README (``splice_readme``)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from qrbench import store
+from qrbench.io import atomic_write
+from qrbench.pictures import save_figure
+from qrbench.reports.analysis import (
+    completed,
+    conclusions,
+    damped_frame,
+    higher_order_verdict,
+    latest_studies,
+    loss_studies,
+    paper_cpu,
+    time_to_accuracy,
+)
+from qrbench.reports.figures import draw_chart, loss_figure, work_precision_figure
+
+
+def pipe_table(frame: pd.DataFrame) -> str:
+    """A frame of text cells as a Markdown table."""
+    head = "| " + " | ".join(frame.columns) + " |"
+    rule = "|" + "---|" * len(frame.columns)
+    body = ["| " + " | ".join(map(str, row)) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join([head, rule, *body]) + "\n"
+
+
+def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """The time-to-accuracy table (``analysis.time_to_accuracy``) as the README's text."""
+    rows = []
+    for r in table.itertuples():
+        space = f"{r.searched_runs} runs, grids {r.grids}, dt {r.dt_range} s"
+        cells = {"case": r.case, "target": f"{r.target:.2%}", "solver": r.solver}
+        if r.grid in ("not reached", "cannot run this case"):
+            cells.update({"grid": r.grid, "options": "", "dt [s]": "", "error": "",
+                          "CPU [ms]": "", "x fastest": ""})  # fmt: skip
+        else:
+            cells.update({"grid": r.grid + ("" if r.robust else " (valley)"),
+                          "options": r.options, "dt [s]": f"{r.dt:.3g}",
+                          "error": f"{r.err_claim:.2g}", "CPU [ms]": f"{r.cpu_s_min * 1e3:.3g}",
+                          "x fastest": f"{r.x_fastest:.2f}"})  # fmt: skip
+        rows.append({**cells, "searched": space})
+    return pd.DataFrame(rows)
+
+
+def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
+    """The paper's CPU-time claims beside ours (``analysis.paper_cpu``) as text."""
+    return pd.DataFrame([{
+        "solver": r.solver, "setting": r.setting,
+        "paper [s]": f"{r.paper_cpu_s:g}" if np.isfinite(r.paper_cpu_s) else "",
+        "ours [ms]": f"{r.our_cpu_s * 1e3:.3g}",
+        "speed-up": f"{r.speedup:,.0f}" if np.isfinite(r.speedup) else "",
+        "our error": f"{r.our_err_max_rel:.2%}"} for r in claims.itertuples()])  # fmt: skip
+
+
+def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
+    """The README's blocks: S0's work-precision figure, the time-to-accuracy table, the
+    generated conclusions, the fourth-order verdict, the paper's CPU claims, S0's Floquet
+    chart and the damped response, from the results in ``out``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    save_figure(work_precision_figure(completed(frame), "S0"), folder / "work_precision_S0.png",
+                dpi=90, tight=True)  # fmt: skip
+    table = time_to_accuracy(frame, store.load_search(out))
+    texts = {"time_to_accuracy": pipe_table(time_to_accuracy_cells(table)),
+             "conclusions": conclusions(table), "fourth_order": higher_order_verdict(table),
+             "paper_cpu": pipe_table(paper_cpu_cells(paper_cpu(frame)))}  # fmt: skip
+    study = latest_studies(out).get("S0")
+    if study is not None:
+        chart = store.read_table(study)
+        draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
+    by_case = loss_studies(out)
+    if by_case:
+        save_figure(loss_figure(by_case), folder / "damped_response.png", dpi=90, tight=True)
+        texts["damped_response"] = pipe_table(damped_frame(by_case))
+    for name, text in texts.items():
+        atomic_write(folder / f"{name}.md", lambda tmp, text=text: tmp.write_text(text))
+
+
+def splice_readme(readme: Path, folder: Path) -> int:
+    """Replace each block ``<!-- qrbench:NAME -->`` ... ``<!-- /qrbench:NAME -->`` of the
+    README by the Markdown file of that name (plus its suffix) in ``folder``; returns how
+    many blocks were replaced."""
+    text = readme.read_text()
+    count = 0
+
+    def fill(m: re.Match) -> str:
+        nonlocal count
+        path = folder / f"{m.group(1)}.md"
+        if not path.exists():
+            return m.group(0)
+        count += 1
+        return f"<!-- qrbench:{m.group(1)} -->\n{path.read_text()}<!-- /qrbench:{m.group(1)} -->"
+
+    new = re.sub(r"<!-- qrbench:([\w-]+) -->\n.*?<!-- /qrbench:\1 -->", fill, text, flags=re.S)
+    atomic_write(readme, lambda tmp: tmp.write_text(new))
+    return count
