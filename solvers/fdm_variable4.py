@@ -74,9 +74,7 @@ from .kinematics import (
     kin_params,
 )
 from .mechanism import Mechanism
-
-RK4_REACH = 2.0 * math.sqrt(2.0)  # RK4's stability interval on the imaginary axis
-GROWTH_TOL = 1e-9  # real parts up to this fraction of rho are rounding (seen: 3e-16)
+from .stability import GROWTH_TOL, RK4_REACH, rk4_violations
 
 
 @numba.njit(**JIT)
@@ -325,25 +323,14 @@ class VariableGrid4(VariableGrid):
     models_damping = ()
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
-        """RK4 is stable while k rho < 2 sqrt(2), rho the operator's computed spectral
-        radius, on a grid whose operator has no growing mode (``closure_ok``; none: no
-        step helps). Both from ``spectrum``."""
+        """The conditions of ``stability.rk4_violations`` (k rho < 2 sqrt(2) on a grid whose
+        operator has no growing mode, ``closure_ok``), rho and the growth from
+        ``spectrum``."""
         rho, growth = spectrum(mech, grid)
-        k_rho = dt * rho
         closure_ok = growth <= GROWTH_TOL * rho
-        violated = []
-        if not closure_ok:
-            n, m = grid
-            ratio = (mech.H * m) / (n * (mech.L - mech.H))
-            violated.append(f"closure_ok = false: the joint's closure at H1/H2 = {ratio:.3g} "
-                            f"(mean joint) has modes growing at {growth:.4g} 1/s, "
-                            f"{growth / rho:.2g} of rho: use spacings closer to equal "
-                            "(docs/MODEL.md section 5)")  # fmt: skip
-        if k_rho >= RK4_REACH:
-            violated.append(f"k_rho = {k_rho:.4f} >= {RK4_REACH:.4f} (RK4 on the imaginary "
-                            "axis; rho the computed spectral radius: docs/MODEL.md section 5)")
-        return Verdict(stable=not violated, criteria={"k_rho": k_rho},
-                       checks={"closure_ok": closure_ok}, violated=tuple(violated),
+        return Verdict(stable=closure_ok and dt * rho < RK4_REACH,
+                       criteria={"k_rho": dt * rho}, checks={"closure_ok": closure_ok},
+                       violated=tuple(rk4_violations(mech, grid, dt, rho, growth)),
                        dt_max=RK4_REACH / rho if closure_ok else 0.0)  # fmt: skip
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:

@@ -13,6 +13,8 @@ import math
 from .mechanism import Mechanism
 
 MU_LIMIT = 0.5  # eqs. (28), (33), (34)
+RK4_REACH = 2.0 * math.sqrt(2.0)  # RK4's stability interval on the imaginary axis
+GROWTH_TOL = 1e-9  # real parts up to this fraction of rho are rounding (seen: 3e-16)
 
 
 def mu_f(mech: Mechanism, N_f: int, k: float) -> float:
@@ -72,3 +74,22 @@ def k_max(mech: Mechanism, h: float) -> float:
     quad = 16.0 * mech.a**2 / h**4
     lin = 2.0 * (quad * mech.eta + mech.c / mech.rhoA)
     return 8.0 / (lin + math.sqrt(lin * lin + 16.0 * quad))
+
+
+def rk4_violations(mech: Mechanism, grid, k: float, rho: float, growth: float) -> list[str]:
+    """The fourth-order variable grid's conditions, each broken one said: RK4 is stable
+    while k rho < 2 sqrt(2), rho [1/s] the semi-discrete operator's spectral radius, on a
+    grid whose operator has no growing mode (largest real part ``growth`` [1/s] within
+    rounding of zero; where it has one, no step helps)."""
+    violated = []
+    if growth > GROWTH_TOL * rho:
+        n, m = grid
+        ratio = (mech.H * m) / (n * (mech.L - mech.H))
+        violated.append(f"closure_ok = false: the joint's closure at H1/H2 = {ratio:.3g} "
+                        f"(mean joint) has modes growing at {growth:.4g} 1/s, "
+                        f"{growth / rho:.2g} of rho: use spacings closer to equal "
+                        "(docs/MODEL.md section 5)")  # fmt: skip
+    if k * rho >= RK4_REACH:
+        violated.append(f"k_rho = {k * rho:.4f} >= {RK4_REACH:.4f} (RK4 on the imaginary "
+                        "axis; rho the computed spectral radius: docs/MODEL.md section 5)")
+    return violated
