@@ -1,6 +1,6 @@
 """Where benchmark results live in an output folder, and who may write them.
 
-* ``rows/<key>.json``: one measured run, named by its identity digest (``harness.run_key``);
+* ``rows/<key>.json``: one measured run, named by its identity digest (``identity.run_key``);
   ``histories/<key>.npz`` its tip history. A run whose file exists is not measured again; a
   damaged file is a cache miss.
 * ``manifest.json``: which stored rows make up the folder's results (the latest bench per

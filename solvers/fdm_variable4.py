@@ -275,7 +275,7 @@ def unknowns(n: int, m: int) -> np.ndarray:
 
 def operator(kin: np.ndarray, grid, fr) -> np.ndarray:
     """The matrix J of y_t = J y + f over the moving nodes' (v, v_t) at the frame ``fr``
-    (``solvers.fd.frame``) of the mechanism's ``kin_params``, read off ``rates`` itself
+    (``kinematics.frame``) of the mechanism's ``kin_params``, read off ``rates`` itself
     with k = 1 (the increments are then (v_t, v_tt)); the forcing (-x phi_tt and the tip's
     P) is left out."""
     n, m = grid

@@ -33,7 +33,7 @@ def band_to_dense(band: np.ndarray) -> np.ndarray:
 
 def matrices(grid, kin: np.ndarray, fr, sparse: bool = False):
     """Dense M, D, K of M z_tt + D z_t + K z = f over the free DOFs at the frame ``fr``
-    (``solvers.fd.frame``) of the mechanism's ``kin_params``; ``sparse``: as scipy CSR
+    (``kinematics.frame``) of the mechanism's ``kin_params``; ``sparse``: as scipy CSR
     matrices, in memory and time proportional to the elements."""
     n1, n2 = grid
     c1, c2 = constants(n1, n2)

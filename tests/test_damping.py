@@ -16,7 +16,7 @@ from test_fdm import variable_operator
 
 from qrbench.cli import main
 from qrbench.registry import get
-from qrbench.solvers import fd, fem, fem_frozen, floquet, overhang
+from qrbench.solvers import fd, fem, fem_frozen, floquet, kinematics, overhang
 from qrbench.solvers import fdm_fixed as ff
 from qrbench.solvers import fdm_variable as fv
 from qrbench.solvers.base import SolverError
@@ -88,8 +88,8 @@ def explicit_decay(name, mech, grid, mode, periods):
         prepare(v)
     solver = get(name)()
     k = 0.5 * largest_dt(solver, mech, solver.parse_grid(grid))
-    kin = fd.kin_params(mech)
-    frozen = fd.frozen_frame(x1)
+    kin = kinematics.kin_params(mech)
+    frozen = kinematics.frozen_frame(x1)
     at_rest = np.zeros(size)  # level 0's stiffness terms stand for level -1's: v_t = 0
     step(v, v.copy(), at_rest, ipar.copy(), kin, k, frozen, frozen)
     v[terms] = at_rest[terms]

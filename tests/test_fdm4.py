@@ -16,13 +16,13 @@ from qrbench.registry import get
 from qrbench.solvers import fd, overhang
 from qrbench.solvers import fd4_stencils as stencils
 from qrbench.solvers import fdm_variable4 as f4
-from qrbench.solvers.kinematics import frame, kin_params
+from qrbench.solvers.kinematics import frame, frozen_frame, kin_params
 from qrbench.solvers.planner import plan
 
 
 def frozen_operator(mech, grid, x1, tip_mass=0.0):
     """A of v_tt = A v over the moving nodes, the joint frozen at x1 and the crank at rest."""
-    J = f4.operator(kin_params(mech), grid, fd.frozen_frame(x1, tip_mass))
+    J = f4.operator(kin_params(mech), grid, frozen_frame(x1, tip_mass))
     half = J.shape[0] // 2
     return J[half:, :half]
 
