@@ -36,8 +36,8 @@ from qrbench.identity import ROOT, git
 from qrbench.io import atomic_write
 from qrbench.matrix import representative
 
-GATE = Path(__file__).with_name("gate.toml")
-WORKER = Path(__file__).with_name("gate_worker.py")
+GATE = Path(__file__).resolve().with_name("gate.toml")  # the checkout's file, not its link
+WORKER = Path(__file__).resolve().with_name("gate_worker.py")
 THRESHOLD = 1.5  # head / base minimum CPU time above which a solver fails
 PAIRS = 3  # fresh (head, base) process pairs
 ROUNDS = 8  # ABBA rounds per solver and pair

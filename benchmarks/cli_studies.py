@@ -81,7 +81,8 @@ def _peak(frame, params: list[str], unit: str) -> str:
     """The largest last-revolution tip amplitude among the study's completed points, and
     where it is (what a sweep is run to find); at the edge of a swept range, it says the
     peak may lie beyond."""
-    from qrbench.sweep import grid_points, point_key
+    from qrbench.identity import point_key
+    from qrbench.sweep import grid_points
 
     points = grid_points(params)
     asked = {point_key(p) for p in points}
@@ -104,7 +105,8 @@ def _peak(frame, params: list[str], unit: str) -> str:
 def _points_done(frame, params: list[str]) -> str:
     """How many of the points the study asked for are in the file, and how many of those
     failed or diverged (a file may also hold points of an earlier, wider range)."""
-    from qrbench.sweep import grid_points, point_key
+    from qrbench.identity import point_key
+    from qrbench.sweep import grid_points
 
     asked = {point_key(p) for p in grid_points(params)}
     mine = frame[frame["key"].isin(asked)] if not frame.empty else frame

@@ -13,13 +13,13 @@ import numpy as np
 import pandas as pd
 
 from qrbench.cases import load_case
-from qrbench.identity import floquet_study_key, study_identity
+from qrbench.identity import floquet_study_key, point_key, study_identity
 from qrbench.io import atomic_write
 from qrbench.registry import solver_for
 from qrbench.solvers import floquet
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.mechanism import Mechanism
-from qrbench.sweep import grid_points, point_key, run_study, swept
+from qrbench.sweep import grid_points, run_study, swept
 from qrbench.timing import within_limit
 
 

@@ -1,6 +1,6 @@
 """What a benchmark result is a result *of*, in one place: the identity keys of rows,
-references, errors and sweep and Floquet studies, and the commit and machine a row was
-measured on.
+references, errors, sweep and Floquet studies and their points, and the commit and machine
+a row was measured on.
 
 A stored row, reference, history or study is reused only while every digest in its key
 still matches; anything else is recomputed. Code enters a key as the digest of its syntax
@@ -281,6 +281,12 @@ def study_identity(mech: Mechanism, solver: str, grid: str, swept: list[str],
     return {"case_digest": case_digest(mech), "solver": solver,
             "code_digest": code_digest(solver), "grid": grid,
             "swept": ",".join(sorted(swept)), **settings}  # fmt: skip
+
+
+def point_key(point: dict[str, float]) -> str:
+    """A point's identity: its values exactly (JSON writes a float's shortest repr, which
+    reads back to the same float), so points 1e-13 apart are two points."""
+    return json.dumps(dict(sorted(point.items())))
 
 
 def floquet_study_key(mech: Mechanism, solver: str, grid: str, params: list[str]) -> str:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-import json
 import math
 from dataclasses import fields
 from pathlib import Path
@@ -30,7 +29,7 @@ import pandas as pd
 from qrbench import registry
 from qrbench.cases import load_case
 from qrbench.cluster import SweepError, batches, client_for, close_quietly, outcomes
-from qrbench.identity import study_identity
+from qrbench.identity import point_key, study_identity
 from qrbench.io import atomic_write_table
 from qrbench.registry import solver_for
 from qrbench.solvers.mechanism import Mechanism
@@ -87,12 +86,6 @@ def grid_points(specs: list[str]) -> list[dict[str, float]]:
 def swept(params: list[str]) -> list[str]:
     """The fields a study's parameters sweep."""
     return [parse_param(p)[0] for p in params]
-
-
-def point_key(point: dict[str, float]) -> str:
-    """A point's identity: its values exactly (JSON writes a float's shortest repr, which
-    reads back to the same float), so points 1e-13 apart are two points."""
-    return json.dumps(dict(sorted(point.items())))
 
 
 SAMPLES_PER_REV = 2000  # tip samples per crank revolution of each point

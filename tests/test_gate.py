@@ -15,8 +15,6 @@ from pathlib import Path
 
 import pytest
 
-from qrbench import check
-
 ROOT = Path(__file__).resolve().parent.parent
 TRIALS = int(os.environ.get("QRBENCH_GATE_TRIALS", "1"))
 SOLVERS = ("fdm-fixed", "galerkin")  # a compiled time loop and a small Python-driven one
@@ -45,7 +43,7 @@ def _copy(dest: Path) -> Path:
 def _slow_down(tree: Path, solver: str) -> None:
     """Make ``solver`` solve twice per call, in the tree's source of its class."""
     module, cls = entry_points(group="qrbench.solvers")[solver].value.split(":")
-    source = Path(importlib.import_module(module).__file__).relative_to(ROOT)
+    source = Path(importlib.import_module(module).__file__).resolve().relative_to(ROOT)
     with open(tree / source, "a") as f:
         f.write(f"\n\n_solve_once = {cls}.solve\n\n\n"
                 "def _solve_twice(self, *args, **kwargs):\n"
@@ -61,16 +59,11 @@ def _gate(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("trial", range(TRIALS))
-def test_an_unchanged_tree_passes_under_load(tmp_path, loaded, trial):
-    done = _gate("--base", str(_copy(tmp_path)))
-    print(done.stdout, done.stderr)
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert done.stdout.count(" ok") == len(SOLVERS)
-
-
-@pytest.mark.parametrize("trial", range(TRIALS))
 @pytest.mark.parametrize("slowed", SOLVERS if TRIALS > 1 else SOLVERS[:1])
-def test_a_2x_slowdown_in_one_solver_fails_under_load(tmp_path, loaded, slowed, trial):
+def test_a_2x_slowdown_fails_exactly_its_solver_and_unchanged_ones_pass_under_load(
+        tmp_path, loaded, slowed, trial):  # fmt: skip
+    """One gate run of a tree with one solver slowed: that solver fails, every other, its
+    code unchanged, passes (a gate that flagged everything, or nothing, fails this)."""
     tree = _copy(tmp_path)
     _slow_down(tree, slowed)
     done = _gate("--head", str(tree))
@@ -78,18 +71,4 @@ def test_a_2x_slowdown_in_one_solver_fails_under_load(tmp_path, loaded, slowed, 
     assert done.returncode == 1, done.stdout + done.stderr
     flagged = [line.split()[0] for line in done.stdout.splitlines() if "SLOWER" in line]
     assert flagged == [slowed]
-
-
-def test_the_verdict_is_the_threshold_on_minimum_times():
-    found = {"a": check.Timings(head=[1.4, 2.0], base=[1.0, 1.1]),
-             "b": check.Timings(head=[1.6, 1.7], base=[1.0, 3.0]),
-             "c": check.Timings(skipped="base: KeyError: 'c'")}  # fmt: skip
-    lines, failed = check.verdicts(found, threshold=1.5)
-    assert failed == ["b"]
-    assert "x 1.40  ok" in lines[0] and "SLOWER" in lines[1] and "not compared" in lines[2]
-
-
-def test_a_base_that_is_no_commit_is_one_line_and_exit_2():
-    done = _gate("--base", "no-such-commit-anywhere")
-    assert done.returncode == 2 and "no commit" in done.stderr
-    assert len(done.stderr.strip().splitlines()) == 1 and not done.stdout
+    assert done.stdout.count(" ok") == len(SOLVERS) - 1

@@ -50,23 +50,6 @@ def _edit(path: Path, old: str, new: str) -> None:
     path.write_text(text.replace(old, new, 1))
 
 
-def test_docstrings_and_comments_change_no_key_and_a_constant_exactly_its_solvers(tmp_path):
-    tree = _copy(tmp_path)
-    assert _keys(tree, ["fem"])["fem"][0]  # the copy is what runs: its digests are read
-    before = _keys(tree, BUILTINS)
-    fixed = tree / "qrbench" / "solvers" / "fdm_fixed.py"
-    _edit(fixed, '"""', '"""A docstring fixed, and\n')  # the module's docstring
-    _edit(fixed, "BAND = 0.025", "# a comment, and a blank line\n\nBAND = 0.025")
-    _edit(tree / "qrbench" / "solvers" / "base.py", "    def solve(",
-          "    # the driver, documented anew\n    def solve(")
-    assert _keys(tree, BUILTINS) == before
-    _edit(fixed, "BAND = 0.025", "BAND = 0.026")
-    after = _keys(tree, BUILTINS)
-    changed = {n for n in BUILTINS if after[n] != before[n]}
-    assert changed == {"fdm-fixed"}, changed
-    assert all(a != b for a, b in zip(after["fdm-fixed"], before["fdm-fixed"], strict=True))
-
-
 PLUGIN_INIT = '"""A plug-in package."""\n'
 PLUGIN_PARAMS = '"""Its constants."""\n\nGAIN = 1.0\n'
 PLUGIN_SOLVER = '''
@@ -92,19 +75,40 @@ class Crude(Solver):
 '''
 
 
-def test_a_plugins_identity_covers_the_helper_modules_of_its_package(tmp_path):
-    pkg = tmp_path / "crude_qr"
+def _plugin(path: Path) -> Path:
+    """A plug-in package ``crude_qr`` whose solver imports its constants from a helper."""
+    pkg = path / "crude_qr"
     pkg.mkdir()
     (pkg / "__init__.py").write_text(PLUGIN_INIT)
     (pkg / "params.py").write_text(PLUGIN_PARAMS)
     (pkg / "solver.py").write_text(PLUGIN_SOLVER)
-    info = tmp_path / "crude_qr-0.1.dist-info"
+    info = path / "crude_qr-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: crude-qr\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text("[qrbench.solvers]\ncrude = crude_qr.solver:Crude\n")
-    before = _keys(tmp_path, ["crude", "fem"])
+    return pkg
+
+
+def test_docstrings_change_no_key_and_a_constant_exactly_its_solvers_plugin_helpers_too(
+        tmp_path):  # fmt: skip
+    """Built-ins (a copy of the project's source) and a plug-in package side by side: a
+    docstring and comment pass over a solver, the shared base and the plug-in's helper
+    module changes no key; a constant changed in fdm-fixed's module and in the plug-in's
+    helper changes exactly those two solvers' keys."""
+    tree = _copy(tmp_path)
+    pkg = _plugin(tree)
+    names = (*BUILTINS, "crude")
+    before = _keys(tree, names)
+    fixed = tree / "qrbench" / "solvers" / "fdm_fixed.py"
+    _edit(fixed, '"""', '"""A docstring fixed, and\n')  # the module's docstring
+    _edit(fixed, "BAND = 0.025", "# a comment, and a blank line\n\nBAND = 0.025")
+    _edit(tree / "qrbench" / "solvers" / "base.py", "    def solve(",
+          "    # the driver, documented anew\n    def solve(")
     _edit(pkg / "params.py", '"""Its constants."""', '"""Its constants, documented."""')
-    assert _keys(tmp_path, ["crude", "fem"]) == before
+    assert _keys(tree, names) == before
+    _edit(fixed, "BAND = 0.025", "BAND = 0.026")
     _edit(pkg / "params.py", "GAIN = 1.0", "GAIN = 2.0")
-    after = _keys(tmp_path, ["crude", "fem"])
-    assert after["crude"][0] != before["crude"][0] and after["fem"] == before["fem"]
+    after = _keys(tree, names)
+    changed = {n for n in names if after[n] != before[n]}
+    assert changed == {"fdm-fixed", "crude"}, changed
+    assert all(a != b for a, b in zip(after["fdm-fixed"], before["fdm-fixed"], strict=True))

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 from conftest import as_at_a_terminal
 
-from qrbench import cluster, sweep
+from qrbench import cluster, identity, sweep
 from qrbench.cases import case_path, load_case
 
 BIN = Path(sys.executable).parent
@@ -50,8 +50,8 @@ def test_point_keys_are_exact_and_the_cap_counts_every_axis():
     """Points 1e-13 apart are distinct points (keys once rounded to 12 decimals merged 861
     points into 738 on resume); the cap on points is on the study, not per axis."""
     pts = sweep.grid_points(["eta=0:4e-12:1e-13", "theta_dot=100:300:10"])
-    assert len(pts) == 41 * 21 == len({sweep.point_key(p) for p in pts})
-    assert sweep.point_key({"eta": 1e-13}) != sweep.point_key({"eta": 2e-13})
+    assert len(pts) == 41 * 21 == len({identity.point_key(p) for p in pts})
+    assert identity.point_key({"eta": 1e-13}) != identity.point_key({"eta": 2e-13})
     with pytest.raises(sweep.SweepError, match="100 x 1001 x 1001 = 100200100 points"):
         sweep.grid_points(["r=0.001:0.1:0.001", "eta=0:1e-4:1e-7", "theta_dot=1:1001:1"])
 
@@ -270,7 +270,7 @@ def _fails_the_first_time(marker: str, points: list[dict]) -> list[dict]:
         seen = f"{marker}{p['theta_dot']}"
         first = not os.path.exists(seen)
         open(seen, "a").close()
-        rows.append({"key": sweep.point_key(p), **p, "status": "failed" if first else
+        rows.append({"key": identity.point_key(p), **p, "status": "failed" if first else
                      "completed", "reason": "a lost worker" if first else ""})  # fmt: skip
     return rows
 
