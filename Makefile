@@ -34,9 +34,10 @@ $(PEERS): $(STAMP)
 	touch $(PEERS)
 
 # pytest prints a dot per test and the share done at the end of each line; the slowest
-# ten tests are listed at the end
+# ten tests are listed at the end. The test files run in parallel, one worker per core, a
+# file's tests together in one worker (their module fixtures built once)
 test: lint $(PEERS)
-	$(PY) -m pytest -q --durations=10
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=10
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
