@@ -74,19 +74,18 @@ def _without_docstrings(tree: ast.AST) -> ast.AST:
 
 @cache
 def _tree(path: Path, mtime_ns: int) -> ast.Module:
-    return ast.parse(path.read_text(), str(path))
+    return _without_docstrings(ast.parse(path.read_text(), str(path)))
 
 
 def _parsed(path: Path) -> ast.Module:
+    """The module's syntax tree without docstrings, parsed once per version of the file."""
     return _tree(path, path.stat().st_mtime_ns)
 
 
 def syntax_digest(node: ast.AST) -> str:
-    """The digest of code's syntax tree without docstrings (comments and layout are not in
-    a tree): what the code does, not how it is written down."""
-    import copy
-
-    text = ast.dump(_without_docstrings(copy.deepcopy(node)))
+    """The digest of a syntax tree from ``_parsed`` (no docstrings; comments and layout
+    are not in a tree): what the code does, not how it is written down."""
+    text = ast.dump(node)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

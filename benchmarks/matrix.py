@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from qrbench import registry
 from qrbench.cases import BUILTIN, case_path, load_case
 from qrbench.identity import case_digest
 from qrbench.registry import normal_options
@@ -222,8 +221,3 @@ def paper_cpu() -> dict[Run, float]:
 
 def representative() -> dict[str, Run]:
     return {name: parse_run(r) for name, r in _document()["representative"].items()}
-
-
-def default_solvers() -> list[str]:
-    """The solvers of the built-in matrix: those this project ships, where installed."""
-    return registry.builtin_names()

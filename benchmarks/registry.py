@@ -5,7 +5,7 @@ instance per process and settings for the harness, its workers and sweeps."""
 from __future__ import annotations
 
 import warnings
-from importlib.metadata import entry_points
+from importlib.metadata import PackageNotFoundError, entry_points, version
 
 from qrbench.solvers.base import Solver, SolverError
 
@@ -81,8 +81,6 @@ def ordered(names) -> list[str]:
 def builtin_names() -> list[str]:
     """The solvers this project ships whose ``depends_on`` distributions are installed (the
     built-in matrix), in ``ordered`` order."""
-    from importlib.metadata import PackageNotFoundError, version
-
     names = []
     for name, eps in available().items():
         if not any(distribution(ep).lower() == BUILT_IN for ep in eps):

@@ -22,7 +22,6 @@ from qrbench.matrix import (
     Run,
     SearchSpec,
     bench_case,
-    default_solvers,
     fixed_runs,
     options_from_text,
     search_spec,
@@ -107,7 +106,7 @@ def select(cases: list[str] | None, solvers: list[str] | None):
     from qrbench.cases import BUILTIN
 
     chosen = [bench_case(c) for c in (cases or BUILTIN)]
-    names = list(dict.fromkeys(solvers or default_solvers()))
+    names = list(dict.fromkeys(solvers or registry.builtin_names()))
     for name in names:
         registry.get(name)  # an unknown name is a one-line error here
     return chosen, names
