@@ -16,7 +16,8 @@ regular for every p, so the 1/p and 1/(1-p) weights of (A.1)-(A.2) on the slaves
 Two schemes:
 
 * default (beyond the paper): curvature continuity from four-point interpolants (the
-  three-point curvature of (A.4) is O(h) and costs the scheme its second order); the slave
+  three-point curvature of (A.4) is O(h) and costs the scheme its second order), with
+  Kelvin-Voigt damping the continuity of the total moment instead (``slave_ratios``); the slave
   ratios fed to (A.1)-(A.2), so every stencil stays regular; and a slave pair that is kept
   while -BAND <= p <= 1 + BAND and then moved to the pair around the joint, the node leaving
   the pair starting its equation of motion from its interpolated values at both time levels.
@@ -38,7 +39,7 @@ from .base import Raw, Solver, SolverError, Verdict
 from .fd import damping_coefficients, tip_step
 from .fd_march import run_march
 from .jit import JIT
-from .kinematics import K_EI, K_L, K_RHOA, PHI_T, PHI_TT, X1
+from .kinematics import K_EI, K_L, K_RHOA, PHI_T, PHI_TT, X1, X1_T
 from .mechanism import Mechanism
 from .stability import geometry_ok, i_r, k_max, mu_f, mu_violations
 
@@ -51,33 +52,40 @@ BAND = 0.025
 
 
 @numba.njit(**JIT)
-def slave_ratios(v_m2, v_m1, v_p2, v_p3, p, cubic):
-    """(v_s / p, v_{s+1} / (p - 1)) from slope and curvature continuity at x1 = (s + p) h,
-    given the dynamic values v_{s-2}, v_{s-1}, v_{s+2}, v_{s+3}; both ratios are regular
-    for -1 < p < 2, so the slaves vanish as the joint reaches them.
+def slave_ratios(v_m2, v_m1, v_p2, v_p3, p, cubic, e=0.0, a=0.0, jump_prev=0.0):
+    """(v_s / p, v_{s+1} / (p - 1), jump) from slope and curvature continuity at
+    x1 = (s + p) h, given the dynamic values v_{s-2}, v_{s-1}, v_{s+2}, v_{s+3}; both ratios
+    are regular for -1 < p < 2, so the slaves vanish as the joint reaches them.
 
     ``cubic=False``: (A.3)-(A.4) as printed, three-point interpolants (17) on both sides.
     ``cubic=True``: slope (A.3) as printed, curvature from four-point interpolants through
     (s-2, s-1, s, x1) and (x1, s+1, s+2, s+3); the three-point curvature is only O(h) and
-    makes the whole scheme first order."""
+    makes the whole scheme first order. With Kelvin-Voigt damping the curvature condition
+    is the continuity of the total moment (docs/MODEL.md, section 3): the jump
+    J = v''(x1-) - v''(x1+) obeys (1 + E) J - tau [v'''] = E J_prev, backward in time,
+    with E = eta / k and tau = eta x1_t; in units of h (``jump`` = h^2 J) that is
+    jump = e jump_prev + a h^3 [v'''], e = E / (1 + E) and a = tau / (h (1 + E)), both zero
+    for the elastic rod (13f). The cubics' [v'''] is what carries the jump: the three-point
+    scheme has none, so it returns jump 0."""
     if not cubic:
         A = v_m1 / (1.0 + p)
         B = v_p2 / (2.0 - p)
-        return (2.0 * A - B) / 3.0, (A - 2.0 * B) / 3.0
-    den = 4.0 * p * p - 4.0 * p - 11.0
-    r0 = (
-        -(p - 2.0) * (2.0 * p + 1.0) / (p + 2.0) * v_m2
-        + (6.0 * p * p - 9.0 * p - 8.0) / (p + 1.0) * v_m1
-        - (2.0 * p * p - 9.0 * p + 11.0) / (p - 2.0) * v_p2
-        + (p - 2.0) * (2.0 * p - 3.0) / (p - 3.0) * v_p3
-    ) / den
-    r1 = (
-        (p + 1.0) * (2.0 * p + 1.0) / (p + 2.0) * v_m2
-        - (2.0 * p * p + 5.0 * p + 4.0) / (p + 1.0) * v_m1
-        + (6.0 * p * p - 3.0 * p - 11.0) / (p - 2.0) * v_p2
-        - (p + 1.0) * (2.0 * p - 3.0) / (p - 3.0) * v_p3
-    ) / den
-    return r0, r1
+        return (2.0 * A - B) / 3.0, (A - 2.0 * B) / 3.0, 0.0
+    # h^2 [v''] and h^3 [v'''] = (r0, r1 terms) + the known terms; tests/test_stencils.py
+    # derives every coefficient from eq. (17) and its four-point analogue
+    c_known = (4.0 * (v_m1 - v_p2) - (2.0 * p + 1.0) / (p + 2.0) * v_m2
+               + (2.0 * p - 3.0) / (p - 3.0) * v_p3)  # fmt: skip
+    t_known = 3.0 * (2.0 * v_m1 / (p + 1.0) - 2.0 * v_p2 / (p - 2.0) - v_m2 / (p + 2.0)
+                     + v_p3 / (p - 3.0))  # fmt: skip
+    # slope (A.3): m00 r0 + m01 r1 = b0; the moment: m10 r0 + m11 r1 = b1
+    m00, m01 = -(1.0 + p), 2.0 - p
+    b0 = -(p / (p + 1.0) * v_m1 + (p - 1.0) / (p - 2.0) * v_p2)
+    m10, m11 = 3.0 * a - (2.0 * p + 3.0), 2.0 * p - 5.0 - 3.0 * a
+    b1 = e * jump_prev - c_known + a * t_known
+    det = m00 * m11 - m01 * m10
+    r0 = (b0 * m11 - m01 * b1) / det
+    r1 = (m00 * b1 - m10 * b0) / det
+    return r0, r1, e * jump_prev + a * (t_known + 3.0 * (r1 - r0))
 
 
 @numba.njit(**JIT)
@@ -111,14 +119,16 @@ def joint_d4(v, s, p, strict):
 
 
 @numba.njit(**JIT)
-def set_slaves(v, s, p, cubic):
+def set_slaves(v, s, p, cubic, e=0.0, a=0.0, jump_prev=0.0):
     """Write v_s and v_{s+1} (array indices s+1, s+2) from the dynamic nodes around them,
-    and their ratios v_s/p, v_{s+1}/(p-1) in the state's last two entries for joint_d4."""
-    r0, r1 = slave_ratios(v[s - 1], v[s], v[s + 3], v[s + 4], p, cubic)
+    and their ratios v_s/p, v_{s+1}/(p-1) in the state's last two entries for joint_d4;
+    returns the joint's curvature jump (``slave_ratios``)."""
+    r0, r1, jump = slave_ratios(v[s - 1], v[s], v[s + 3], v[s + 4], p, cubic, e, a, jump_prev)
     v[s + 1] = p * r0
     v[s + 2] = (p - 1.0) * r1
     v[-2] = r0
     v[-1] = r1
+    return jump
 
 
 @numba.njit(**{**JIT, "inline": "always"})
@@ -169,14 +179,19 @@ def advance(v, vp, vn, ipar, kin, k, fr, fr_next, damped):
         vn[q] = value
     vn[N + 1], psi = tip_step(v[N - 1], v[N], v[N + 1], vp[N + 1], L, h, k, rhoA, EI, fr, eta_k,
                               c_v, v[scr + N] if damped else 0.0)  # fmt: skip
+    ipar[3] = s
     if damped:
         for i in (s_prev, s_prev + 1):  # slaves at j-1, if dynamic now: f_prev = f
             if i != s and i != s + 1 and 0 < i < N:
                 vn[i + 1] += eta_k * (vn[scr + i] - v[scr + i])
         vn[scr + N] = psi
         ipar[4] = s
-    ipar[3] = s
-    ipar[1] = next_slaves(vn, s, p, h, strict, fr_next)
+        jump_at = scr + N + 1
+        e = eta_k / (1.0 + eta_k)
+        a = eta_k * k * fr_next[X1_T] / (h * (1.0 + eta_k))
+        ipar[1], vn[jump_at] = next_slaves(vn, s, p, h, strict, fr_next, e, a, v[jump_at])
+    else:
+        ipar[1], _ = next_slaves(vn, s, p, h, strict, fr_next, 0.0, 0.0, 0.0)
 
 
 @numba.njit(**JIT)
@@ -192,21 +207,22 @@ def damped_step(v, vp, vn, ipar, kin, k, fr, fr_next):
 
 
 @numba.njit(**JIT)
-def next_slaves(vn, s, p, h, strict, fr_next):
-    """Write the slaves at level j+1 and return their pair: the printed scheme still uses
-    p_j (and moves the pair to floor(x1/h) at every step), the default p_{j+1} (and moves
-    the pair once the joint leaves it by more than BAND)."""
+def next_slaves(vn, s, p, h, strict, fr_next, e, a, jump_prev):
+    """Write the slaves at level j+1 and return their pair and the joint's curvature jump
+    (``slave_ratios``, whose e, a and jump_prev of level j are passed through): the printed
+    scheme still uses p_j (and moves the pair to floor(x1/h) at every step), the default
+    p_{j+1} (and moves the pair once the joint leaves it by more than BAND)."""
     if strict:
         set_slaves(vn, s, p, False)
-        return int(math.floor(fr_next[X1] / h))
+        return int(math.floor(fr_next[X1] / h)), 0.0
     p_next = fr_next[X1] / h - s
-    set_slaves(vn, s, p_next, True)
+    jump = set_slaves(vn, s, p_next, True, e, a, jump_prev)
     if -BAND <= p_next <= 1.0 + BAND:
-        return s
+        return s, jump
     # the node leaving the pair starts its equation of motion from these interpolated values
     s_next = int(math.floor(fr_next[X1] / h))
-    set_slaves(vn, s_next, fr_next[X1] / h - s_next, True)
-    return s_next
+    jump = set_slaves(vn, s_next, fr_next[X1] / h - s_next, True, e, a, jump_prev)
+    return s_next, jump
 
 
 @numba.njit(**JIT)
@@ -219,9 +235,10 @@ def snapshot(v, x1, ipar, kin, x_row, v_row):
 
 def state_size(N_f: int, damped: bool = False) -> int:
     """Nodes 0..N_f at 1..N_f+1, ghosts at 0 and N_f+2, in a damped run the scratch of
-    nodes 0..N_f at N_f+3..2 N_f+3 (``scratch``), then the two slave ratios. (Undamped runs
-    go without: the longer arrays alone cost the step a third of its speed.)"""
-    return 2 * N_f + 6 if damped else N_f + 5
+    nodes 0..N_f at N_f+3..2 N_f+3 (``scratch``) and the joint's curvature jump at
+    2 N_f+4, then the two slave ratios. (Undamped runs go without: the longer arrays alone
+    cost the step a third of its speed.)"""
+    return 2 * N_f + 7 if damped else N_f + 5
 
 
 def scratch(N_f: int) -> slice:
@@ -251,6 +268,16 @@ class FixedGrid(Solver):
 
     def size(self, grid) -> int:
         return grid[0] - 1  # interior nodes
+
+    def check_model(self, mech: Mechanism) -> None:
+        """Also refuse Kelvin-Voigt damping in the printed scheme: its three-point slaves
+        carry no v''', so they can only impose the elastic curvature continuity (13f), not
+        the continuity of the total moment (``slave_ratios``)."""
+        super().check_model(mech)
+        if self.opts["strict_geometry"] and mech.eta > 0.0:
+            raise SolverError(f"fdm-fixed with strict_geometry=true does not model "
+                              f"Kelvin-Voigt damping eta = {mech.eta:g} (its slaves keep the "
+                              f"elastic joint condition); drop the option or set eta to 0")
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Eq. (28) mu_f < 0.5 (less with damping, ``damped_mu_limit``); eq. (29) in the

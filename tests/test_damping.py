@@ -343,3 +343,28 @@ class TestKelvinVoigtOnTheVariableGridUnderLoad(TestKelvinVoigtOnTheVariableGrid
     """The same with a slider load and twice the crank speed (the joint twice as fast)."""
 
     fields = {"eta": 7.64171e-5, "F": 100.0, "theta_dot": 200.0}
+
+
+class TestKelvinVoigtOnTheFixedGrid(TestKelvinVoigtOnTheVariableGrid):
+    """fdm-fixed with the same loss factor and a small crank (r = 0.05 m, where its
+    discretization error no longer hides the joint's): its slaves meet the moment condition.
+    With the elastic curvature continuity (13f) there the error stalled near 3e-3 on this
+    ladder (fitted order about 0.6)."""
+
+    fields = {"eta": 7.64171e-5, "r": 0.05}
+    solver = "fdm-fixed"
+    ladder = ("36", "48", "72")
+
+
+def test_the_printed_fixed_grid_refuses_kelvin_voigt_damping(S0, capsys):
+    """Its three-point slaves could only keep the elastic joint condition: one line, exit 2
+    (external damping it models)."""
+    strict = get("fdm-fixed")(strict_geometry=True)
+    with pytest.raises(SolverError, match="does not model Kelvin-Voigt damping"):
+        strict.solve(S0.with_(eta=1e-5), "36", 5e-6, 0.01)
+    assert strict.solve(S0.with_(c=1.0), "36", 5e-6, 0.01).completed
+    assert main(["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "24", "--dt", "2e-6",
+                 "--set", "eta=1e-5", "--set", "strict_geometry=true", "--revolutions",
+                 "0.1"]) == 2  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "strict_geometry=true" in err

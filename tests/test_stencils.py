@@ -40,23 +40,32 @@ def test_a3_a4_from_equal_slope_and_curvature():
     f = sp.lambdify((vm1, v2, P), (sol[v0] / P, sol[v1] / (P - 1)))
     for p in (0.01, 0.3, 0.5, 0.77, 0.999):
         ours = slave_ratios(9.0, 0.3, -1.7, 5.0, p, False)  # v_{s-2}, v_{s+3} unused here
-        np.testing.assert_allclose(ours, f(0.3, -1.7, p), rtol=1e-13)
+        np.testing.assert_allclose(ours[:2], f(0.3, -1.7, p), rtol=1e-13)
+        assert ours[2] == 0.0  # quadratics carry no third derivative, so no moment jump
 
 
-def test_four_point_curvature_slaves():
-    """The default scheme keeps (A.3) and takes the curvature from cubic interpolants."""
+@pytest.mark.parametrize("e, a, jump_prev", [(0.0, 0.0, 0.0), (0.7, 0.0, 0.3),
+                                               (0.9, 0.02, -0.4), (0.4, -0.05, 0.0)])
+def test_four_point_curvature_slaves(e, a, jump_prev):
+    """The default scheme keeps (A.3) and takes the curvature from cubic interpolants. With
+    Kelvin-Voigt damping its curvature jump c = h^2 [v''] obeys the moment condition
+    c = e c_prev + a h^3 [v'''] (e = a = c_prev = 0: the elastic (13f))."""
     vm2, vm1, v0, v1, v2, v3 = sp.symbols("vm2 vm1 v0 v1 v2 v3")
-    s1 = sum(w * f for w, f in zip(lagrange_weights([-1, 0, P], P, 1), [vm1, v0, 0], strict=True))
-    s2 = sum(w * f for w, f in zip(lagrange_weights([P, 1, 2], P, 1), [0, v1, v2], strict=True))
-    c1 = sum(w * f for w, f in zip(lagrange_weights([-2, -1, 0, P], P, 2), [vm2, vm1, v0, 0],
-                                   strict=True))  # fmt: skip
-    c2 = sum(w * f for w, f in zip(lagrange_weights([P, 1, 2, 3], P, 2), [0, v1, v2, v3],
-                                   strict=True))  # fmt: skip
-    sol = sp.solve([s1 - s2, c1 - c2], [v0, v1], dict=True)[0]
-    f = sp.lambdify((vm2, vm1, v2, v3, P), (sol[v0] / P, sol[v1] / (P - 1)))
+    left, right = ([-2, -1, 0, P], [vm2, vm1, v0, 0]), ([P, 1, 2, 3], [0, v1, v2, v3])
+
+    def jump(sides, order):  # left minus right: the interpolants' derivative at the joint
+        (lp, lv), (rp, rv) = sides
+        return (sum(w * f for w, f in zip(lagrange_weights(lp, P, order), lv, strict=True))
+                - sum(w * f for w, f in zip(lagrange_weights(rp, P, order), rv, strict=True)))
+
+    slope = jump((([-1, 0, P], [vm1, v0, 0]), ([P, 1, 2], [0, v1, v2])), 1)
+    curv, third = jump((left, right), 2), jump((left, right), 3)
+    sol = sp.solve([slope, curv - (e * jump_prev + a * third)], [v0, v1], dict=True)[0]
+    f = sp.lambdify((vm2, vm1, v2, v3, P), (sol[v0] / P, sol[v1] / (P - 1), curv.subs(sol)))
     for p in (-0.05, 0.01, 0.4, 0.77, 0.999, 1.05):
         args = (0.8, 0.3, -1.7, 0.4)
-        np.testing.assert_allclose(slave_ratios(*args, p, True), f(*args, p), rtol=1e-12)
+        np.testing.assert_allclose(slave_ratios(*args, p, True, e, a, jump_prev), f(*args, p),
+                                   rtol=1e-10, atol=1e-11)  # fmt: skip
 
 
 def test_a1_a2_are_five_point_lagrange_fourth_derivatives():
@@ -76,7 +85,7 @@ def test_polynomials_are_reproduced(p):
     assert abs(q(p)) < 1e-12
     # one quadratic serves both regions, so the slaves must lie on it, in both schemes
     for cubic in (False, True):
-        r0, r1 = slave_ratios(q(-2.0), q(-1.0), q(2.0), q(3.0), p, cubic)
+        r0, r1, _ = slave_ratios(q(-2.0), q(-1.0), q(2.0), q(3.0), p, cubic)
         assert np.allclose((p * r0, (p - 1) * r1), (q(0.0), q(1.0)), atol=1e-12)
     # a quartic vanishing at the joint: (A.1) and (A.2) give its exact fourth derivative
     quartic = np.polynomial.Polynomial.fromroots([p, *rng.normal(size=3)]) * rng.normal()
