@@ -25,8 +25,6 @@ stable and energy-conserving for frozen coefficients, so dt is chosen by accurac
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
@@ -59,7 +57,7 @@ from .loop import (
     tip_diverged,
 )
 from .mechanism import Mechanism
-from .newmark import correct, predict, substeps
+from .newmark import correct, predict, substeps, verdict
 
 
 @numba.njit(**JIT)
@@ -159,13 +157,11 @@ class MovingNodeFEM(Solver, PeriodicStepper):
         return 2 * sum(grid)  # nodal values and slopes, less the two pinned values
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
-        """Average acceleration is unconditionally stable for frozen coefficients; the
-        coefficients here vary with the crank, slowly against the rod's periods, and a long
-        run checks that no numerical growth appears (``tests/test_fem.py``). A parametric
-        resonance of the mechanism itself would be physics, not the integrator.
-        ``omega_max_dt`` says how coarsely the highest element mode is resolved."""
-        w_max = self.highest_frequency(mech, grid)
-        return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
+        """``newmark.verdict``: the coefficients here vary with the crank, slowly against
+        the rod's periods, and a long run checks that no numerical growth appears
+        (``tests/test_fem.py``). A parametric resonance of the mechanism itself would be
+        physics, not the integrator."""
+        return verdict(mech, self.highest_frequency(mech, grid), dt, self.opts["time_order"])
 
     def highest_frequency(self, mech: Mechanism, grid) -> float:
         return omega_max(mech, grid)

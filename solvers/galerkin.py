@@ -66,7 +66,7 @@ from .loop import (
     tip_diverged,
 )
 from .mechanism import Mechanism
-from .newmark import correct, predict, substeps
+from .newmark import correct, predict, substeps, verdict
 from .overhang import modes
 from .tip import reference_mass
 
@@ -240,10 +240,8 @@ class ModalGalerkin(Solver, PeriodicStepper):
         return grid[0]  # modal coordinates
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
-        """Average acceleration: unconditionally stable for frozen coefficients, so dt is an
-        accuracy choice; ``omega_max_dt`` says how coarsely the highest mode is resolved."""
-        w_max = self.highest_frequency(mech, grid)
-        return Verdict(stable=True, criteria={"omega_max_dt": w_max * dt}, dt_max=math.inf)
+        """``newmark.verdict`` with the top retained mode."""
+        return verdict(mech, self.highest_frequency(mech, grid), dt, self.opts["time_order"])
 
     def highest_frequency(self, mech: Mechanism, grid) -> float:
         """The top retained mode's largest frequency over the joint's travel [rad/s]."""

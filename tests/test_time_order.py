@@ -127,3 +127,42 @@ def test_the_composition_is_symmetric_and_fourth_order():
     lengths = np.diff(np.r_[0.0, ends])
     np.testing.assert_allclose(lengths, lengths[::-1], atol=1e-15)  # symmetric
     assert ends[-1] == 1.0 and lengths[2] < 0.0
+
+
+
+def test_the_damped_composition_is_predicted_stable_where_its_backward_substep_is_definite(S0):
+    """With Kelvin-Voigt damping the middle substep h = (1 - 4 s) dt < 0 of time_order=4
+    has the Newmark matrix M + h/2 D + h^2/4 K of the method's own frozen M, D, K: the
+    verdict says unstable where that matrix is indefinite (a gap of steps, stable steps on
+    both sides), runs there blow up, and runs either side of it, or at time_order=2, do
+    not. (On this case a run once reached 67 % of L flagged as predicted stable.)"""
+    from qrbench.solvers.kinematics import frozen_frame, kin_params
+    from qrbench.solvers.tip import reference_mass
+
+    mech, grid = S0.with_(m_BC=8.58, eta=3.8e-5), "16,12"
+    s4, s2 = get("fem")(time_order=4), get("fem")(time_order=2)
+    g = fem.MovingNodeFEM.parse_grid(grid)
+    M, D, K = fem_frozen.matrices(g, kin_params(mech),
+                                  frozen_frame(mech.H, reference_mass(mech)))  # fmt: skip
+    Mi = np.linalg.inv(sl.cholesky(M, lower=True))
+
+    def definite(dt):
+        h = (1.0 - 4.0 * newmark.SUZUKI) * dt
+        A = Mi @ (M + h / 2 * D + h * h / 4 * K) @ Mi.T
+        return np.linalg.eigvalsh((A + A.T) / 2).min() > 0.0
+
+    gap = [4.9e-6, 4.95e-6, 4.99e-6, 5e-6]
+    beside = [3e-9, 1.5e-4, 2.5e-4]
+    for dt in gap + beside + [5e-8, 1e-6, 9e-5]:
+        assert s4.stability(mech, g, dt).stable == definite(dt), dt
+    assert not any(s4.stability(mech, g, dt).stable for dt in gap)
+    assert "time_order=2" in s4.stability(mech, g, 5e-6).violated[0]
+    assert s2.stability(mech, g, 5e-6).stable
+    assert s4.stability(S0, g, 5e-6).stable  # undamped: no condition
+
+    T = mech.period
+    statuses = [s4.solve(mech, grid, dt, T, samples=200).status for dt in gap]
+    assert "diverged" in statuses, statuses
+    assert s2.solve(mech, grid, 5e-6, T, samples=200).completed
+    for dt in beside[1:]:
+        assert s4.solve(mech, grid, dt, T, samples=200).completed, dt
