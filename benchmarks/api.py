@@ -21,6 +21,8 @@ from pathlib import Path
 from qrbench import registry
 from qrbench.cases import load_case as _load_case
 from qrbench.solvers.base import Solution, Solver, SolverError
+from qrbench.solvers.estimate import ErrorEstimate
+from qrbench.solvers.estimate import estimate_error as estimate_run_error
 from qrbench.solvers.mechanism import Mechanism
 
 
@@ -52,6 +54,7 @@ class Result:
     units: str  # the case's unit system: SI or in-lbf-s
     length_unit: str  # m or in
     solution: Solution = field(repr=False)
+    error_estimate: ErrorEstimate | None = None  # asked for with estimate_error=True
 
     # the solution's fields, read through (see the class docstring for each)
     t = property(lambda self: self.solution.t)
@@ -107,11 +110,14 @@ class Result:
 
 def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, dt: float,
         revolutions: float = 5.0, t_eval=None, samples: int = 4001, snapshots: int = 0,
-        **options) -> Result:  # fmt: skip
+        estimate_error: bool = False, **options) -> Result:  # fmt: skip
     """Integrate from rest at theta = 0 over ``revolutions`` crank revolutions with step dt
     [s]. Samples: about ``samples`` uniform ones ending at t_end, or the times ``t_eval``
     [s] (whole numbers of steps). ``options`` are the solver's (e.g. strict_geometry=True).
-    The scheme's stability is not checked here: ``Solver.stability`` predicts it."""
+    The scheme's stability is not checked here: ``Solver.stability`` predicts it.
+    ``estimate_error``: also estimate the run's relative max error of v_tip from the
+    method's own refinement (``Result.error_estimate``, ``qrbench.solvers.estimate``;
+    the refinement runs cost a few times the run, ``cost_ratio`` says how many)."""
     mech = case if isinstance(case, Mechanism) else load_case(case)
     if mech.theta_dot == 0.0:
         raise SolverError("run: theta_dot = 0 has no crank revolution (give t_eval or a speed)")
@@ -120,9 +126,11 @@ def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, d
     t_end = revolutions * mech.period
     sol = method.solve(mech, spec, dt, t_end, samples=samples, snapshots=snapshots,
                        t_eval=t_eval)  # fmt: skip
+    estimate = estimate_run_error(method, mech, spec, dt, sol) if estimate_error else None
     return Result(case=mech.name or "case", solver=method.name, grid=method.grid_str(spec),
                   dt=dt, options=dict(method.opts), units=mech.units,
-                  length_unit=mech.length_unit, solution=sol)  # fmt: skip
+                  length_unit=mech.length_unit, solution=sol,
+                  error_estimate=estimate)  # fmt: skip
 
 
 def plan(case: str | Path | Mechanism, solver: str | Solver, dt: float | None = None,

@@ -188,6 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--magnify", type=_positive_float, help="deflection magnification of "
                      "the animation (default: the largest deflection drawn at 5 %% of L)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
+    run.add_argument("--estimate-error", action="store_true", help="also estimate the run's "
+                     "relative max error of v_tip from the method's own refinement (extra "
+                     "runs at 2 dt, dt/2 and a coarser and a finer grid: a few times the "
+                     "run's cost, printed)")  # fmt: skip
     run.add_argument("--force", action="store_true", help="run even if predicted unstable or "
                      "longer than the work limit (steps x unknowns)")  # fmt: skip
     bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "

@@ -16,6 +16,7 @@ from qrbench.cli_args import EXIT_DIVERGED, EXIT_INTERRUPTED, UsageError, check_
 from qrbench.io import atomic_write_table
 from qrbench.solvers import driver, planner
 from qrbench.solvers.base import SolverError
+from qrbench.solvers.estimate import estimate_error
 from qrbench.solvers.mechanism import Mechanism
 from qrbench.solvers.signal import spectrum
 
@@ -172,6 +173,13 @@ def _fewer_snapshots(sol, count: int):
                                v_snap=sol.v_snap[pick])  # fmt: skip
 
 
+def _estimate_line(e) -> str:
+    if e.status != "ok":
+        return f"{e.status} ({e.why})"
+    return (f"{e.total:.2g} relative max error of v_tip (temporal {e.temporal:.2g}, spatial "
+            f"{e.spatial:.2g}; {e.why})")
+
+
 def cmd_run(args) -> int:
     """``run``; with ``--json`` whatever the solver prints goes to stderr, so stdout holds
     the JSON alone (a plug-in's prints once broke it)."""
@@ -240,6 +248,9 @@ def _run(args, report) -> int:
         "predicted_stable": verdict.stable,
         "beyond_model_range": sol.beyond_model_range,
     }
+    estimate = estimate_error(solver, mech, grid, args.dt, sol) if args.estimate_error else None
+    if estimate is not None:
+        summary.update(estimate.as_dict())
     if args.json:
         print(json.dumps(summary), file=report)
     else:
@@ -249,6 +260,8 @@ def _run(args, report) -> int:
             f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
             f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu", file=report
         )
+        if estimate is not None:
+            print(f"error estimate: {_estimate_line(estimate)}", file=report)
         if summary["snapshots"]:
             print(f"{summary['snapshots']} whole-rod snapshots: recorded in the time loop, "
                   f"their profiles made in {sol.snapshot_s * 1e3:.1f} ms cpu after it (not "

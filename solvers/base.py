@@ -222,6 +222,26 @@ class Solver(ABC):
         None."""
         return None
 
+    def error_orders(self) -> tuple[float | None, float | None]:
+        """(temporal, spatial): the orders of the tip history's error in dt and in the grid
+        spacing, for the run's error estimate (``solvers.estimate``); None where the method
+        does not know it (the estimate then uses the order it observes). Default: neither."""
+        return None, None
+
+    def refined_grid(self, grid: Grid, factor: float) -> Grid | None:
+        """The grid with its spacing divided by ``factor`` (2: twice as fine, 0.5: twice as
+        coarse), for the error estimate; None where there is none. Default: every integer
+        times factor, None below ``min_grid``, beyond ``grid_limit`` or for a grid without
+        integers (then no estimate is made)."""
+        if not grid:
+            return None
+        out = tuple(math.floor(g * factor + 0.5) for g in grid)
+        if out == tuple(grid) or any(g < low for g, low in zip(out, self.min_grid, strict=True)):
+            return None
+        if self.grid_limit and any(g > top for g, top in zip(out, self.grid_limit, strict=True)):
+            return None
+        return out
+
     def setup(self, mech: Mechanism, grid: Grid) -> None:
         """One-off preparation for (mechanism, grid) before the timed loop, such as modal
         tables; cached by the solver as it sees fit. Default: nothing."""

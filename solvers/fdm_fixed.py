@@ -269,6 +269,11 @@ class FixedGrid(Solver):
     def size(self, grid) -> int:
         return grid[0] - 1  # interior nodes
 
+    def error_orders(self):
+        """Central differences in time; in space second order (the printed scheme's
+        three-point curvature at the joint: first)."""
+        return 2.0, 1.0 if self.opts["strict_geometry"] else 2.0
+
     def check_model(self, mech: Mechanism) -> None:
         """Also refuse Kelvin-Voigt damping in the printed scheme: its three-point slaves
         carry no v''', so they can only impose the elastic curvature continuity (13f), not

@@ -288,6 +288,10 @@ class VariableGrid(Solver):
     def size(self, grid) -> int:
         return sum(grid) - 1  # interior nodes of both regions
 
+    def error_orders(self):
+        """Central differences in time and in both mapped coordinates."""
+        return 2.0, 2.0
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths (less
         with damping, ``damped_mu_limit``)."""

@@ -322,6 +322,10 @@ class VariableGrid4(VariableGrid):
     search_bound = 120
     models_damping = ()
 
+    def error_orders(self):
+        """RK4 in time, seven-point differences in space."""
+        return 4.0, 4.0
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """The conditions of ``stability.rk4_violations`` (k rho < 2 sqrt(2) on a grid whose
         operator has no growing mode, ``closure_ok``), rho and the growth from

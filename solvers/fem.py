@@ -156,6 +156,11 @@ class MovingNodeFEM(Solver, PeriodicStepper):
     def size(self, grid) -> int:
         return 2 * sum(grid)  # nodal values and slopes, less the two pinned values
 
+    def error_orders(self):
+        """The Newmark step's order; cubic Hermite elements, whose frequencies converge at
+        order 4 (``tests/test_fem.py``)."""
+        return float(self.opts["time_order"]), 4.0
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """``newmark.verdict``: the coefficients here vary with the crank, slowly against
         the rod's periods, and a long run checks that no numerical growth appears

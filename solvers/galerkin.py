@@ -239,6 +239,11 @@ class ModalGalerkin(Solver, PeriodicStepper):
     def size(self, grid) -> int:
         return grid[0]  # modal coordinates
 
+    def error_orders(self):
+        """The Newmark step's order; the modal truncation has no fixed order in the mode
+        count, so the estimate observes it."""
+        return float(self.opts["time_order"]), None
+
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """``newmark.verdict`` with the top retained mode."""
         return verdict(mech, self.highest_frequency(mech, grid), dt, self.opts["time_order"])

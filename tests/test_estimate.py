@@ -1,0 +1,118 @@
+"""The a-posteriori error estimate of one run (``solvers.estimate``): Richardson on
+synthetic power laws (exact), then on real runs against a converged reference of another
+method, a run outside its asymptotic range, a wrong order, and plug-ins."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from qrbench import api
+from qrbench.cli import main
+from qrbench.registry import get
+from qrbench.solvers.estimate import estimate_error, richardson
+from qrbench.solvers.planner import largest_dt
+from qrbench.solvers.signal import relative_errors
+
+
+@pytest.mark.parametrize("p", [1.5, 2.0, 4.0])
+@pytest.mark.parametrize("r", [(2.0, 1.0, 0.5), (1.0, 0.5, 0.25), (2.1, 1.0, 0.52)])
+def test_richardson_recovers_a_power_law(p, r):
+    """v_i = v* + E r_i^p w: E and p come back exactly, with the order known or not."""
+    E = 3e-3
+    d = (E * abs(r[0] ** p - r[1] ** p), E * abs(r[1] ** p - r[2] ** p))
+    for known in (p, None):
+        fam = richardson(r, d, known)
+        assert not fam.why
+        assert fam.error == pytest.approx(E, rel=1e-9) and fam.order == pytest.approx(p)
+
+
+def test_richardson_refuses_a_wrong_order_and_a_stalled_family():
+    r = (2.0, 1.0, 0.5)
+    d2 = (3e-3 * 3.0, 3e-3 * 0.75)  # second order
+    assert "not the method's 4" in richardson(r, d2, 4.0).why
+    assert "not converging" in richardson(r, (1e-3, 0.9e-3), None).why
+    assert "fits no order" in richardson(r, (1e-3, 2e-3), 2.0).why  # diverging differences
+    assert richardson(r, (1e-13, 1e-13), 2.0).error < 1e-11  # rounding: no order needed
+
+
+# S0: (solver, grid, dt or None for 0.9 of the largest stable step, options)
+SETTINGS = [
+    ("fem", "3,3", 1e-4, {}), ("fem", "6,4", 5e-5, {}),
+    ("galerkin", "5", 5e-5, {"time_order": 4}), ("galerkin", "2", 2.5e-4, {}),
+    ("fdm-fixed", "24", None, {}), ("fdm-fixed", "48", None, {}),
+    ("fdm-variable", "8,8", None, {}), ("fdm-variable", "14,14", None, {}),
+]
+
+
+def test_the_estimate_is_within_a_factor_3_of_the_true_error(S0):
+    """Each setting's estimate against its error relative to fine fem (time_order=4), over
+    one revolution; the refinement runs cost a stated few times the run."""
+    T = S0.period
+    ref = get("fem")(time_order=4).solve(S0, "16,12", 5e-6, T, samples=4001)
+    factors = {}
+    for name, grid, dt, opts in SETTINGS:
+        s = get(name)(**opts)
+        g = s.parse_grid(grid)
+        dt = dt or 0.9 * largest_dt(s, S0, g)
+        sol = s.solve(S0, g, dt, T, samples=4001)
+        true = relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0]
+        est = estimate_error(s, S0, g, dt, sol)
+        assert est.status == "ok", (name, grid, est.why)
+        assert est.total == pytest.approx(est.temporal + est.spatial)
+        assert 1.0 < est.cost_ratio < 20.0, (name, grid, est.cost_ratio)
+        factors[name, grid] = est.total / true
+    print({k: f"{v:.2f}" for k, v in factors.items()})
+    assert all(1 / 3 < f < 3 for f in factors.values()), factors
+
+
+def test_a_run_outside_its_asymptotic_range_is_unreliable(S0):
+    """galerkin 3 on S0: its spatial differences do not shrink like a power of the mode
+    count (observed order below 1): no number. A run that did not complete has none."""
+    res = api.run(S0, "galerkin", "3", 1e-4, revolutions=1.0, estimate_error=True)
+    est = res.error_estimate
+    assert est.status == "unreliable" and est.total is None
+    assert "spatial: observed order" in est.why and "not converging" in est.why
+    s = get("fdm-fixed")()
+    diverged = s.solve(S0, "36", 2.0 * largest_dt(s, S0, (36,)), S0.period)
+    assert estimate_error(s, S0, (36,), 1e-5, diverged).status == "unreliable"
+
+
+def test_a_wrong_declared_order_is_caught(S0, monkeypatch):
+    """fdm-variable claiming fourth order in space: the observed second order betrays it."""
+    s = get("fdm-variable")()
+    g = (8, 8)
+    dt = 0.9 * largest_dt(s, S0, g)
+    sol = s.solve(S0, g, dt, S0.period, samples=2001)
+    assert estimate_error(s, S0, g, dt, sol).status == "ok"
+    monkeypatch.setattr(type(s), "error_orders", lambda self: (2.0, 4.0))
+    est = estimate_error(s, S0, g, dt, sol)
+    assert est.status == "unreliable" and "not the method's 4" in est.why
+
+
+def test_a_plugin_gets_the_default_rule_or_says_it_has_none(S0, plugin_solver, monkeypatch):
+    cls = get(plugin_solver)
+    res = api.run(S0, plugin_solver, "4", 1e-4, revolutions=0.5, estimate_error=True)
+    assert res.error_estimate.status == "ok"  # grid x2 and dt / 2 by the default rule
+    monkeypatch.setattr(cls, "refined_grid", lambda self, grid, factor: None)
+    res = api.run(S0, plugin_solver, "4", 1e-4, revolutions=0.5, estimate_error=True)
+    assert res.error_estimate.status == "none" and "no estimate" in res.error_estimate.why
+
+
+def test_the_cli_prints_and_writes_the_estimate(capsys):
+    import json
+
+    assert main(["run", "--case", "S0", "--solver", "fem", "--grid", "6,4", "--dt", "5e-5",
+                 "--revolutions", "1", "--estimate-error", "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["estimate_status"] == "ok"
+    assert math.isclose(out["error_estimate"], out["error_temporal"] + out["error_spatial"])
+    assert out["order_temporal"] == pytest.approx(2.0, abs=0.5)
+    assert main(["run", "--case", "S0", "--solver", "galerkin", "--grid", "3", "--dt", "1e-4",
+                 "--revolutions", "1", "--estimate-error", "--json"]) == 0  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["error_estimate"] is None and out["estimate_status"] == "unreliable"
+    assert "NaN" not in json.dumps(out)
+    assert np.isfinite(out["estimate_cost_ratio"])
