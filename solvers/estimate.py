@@ -14,24 +14,36 @@ With the method's known order p (``Solver.error_orders``) the run is in its asym
 range when the observed order log2(d_c / d_f) lies within ORDER_SLACK of p; otherwise the
 estimate says "unreliable" rather than give a number. Without a known order the observed
 one is used, and must be at least MIN_ORDER. Where 2 h is no admissible level (below the
-smallest grid, or a step the scheme is not predicted stable at) the family is h, h / 2,
-h / 4 instead, with the same rule.
+smallest grid, or a step the scheme is not predicted stable at), or is itself outside the
+asymptotic range, the family h, h / 2, h / 4 is checked instead (at about four times the
+cost). Where both families show the same order (within ORDER_SLACK, at least MIN_ORDER)
+but not the method's, the error follows that power law at two resolutions (the fourth-order
+composition before it resolves every excited mode): the estimate uses it and says so. A
+run predicted unstable gets no estimate.
 
-The explicit grids bound dt by h (dt_max ~ h^2), so their spatial family refines along the
-diagonal: each grid at the same fraction of its own largest stable step. Its differences
-then hold both parts and give the total; the temporal part is the step family's, and the
-spatial the rest. The implicit methods' parts are independent and add.
+The explicit grids bound dt by h (dt_max ~ h^2, ~ h^4 with Kelvin-Voigt damping), so their
+spatial family refines along the diagonal: the coarser grid at 4 dt, the finer at dt / 4 or
+the next smaller power of 2 it admits. Its differences then hold both parts and give the
+total; the temporal part is the step family's, and the spatial the rest (where the step
+family fails its check, its bound, twice the run's difference, splits the total). Their
+finer family would cost 64 times the run, so it is not tried. The implicit methods' parts
+are independent and add, as signed histories, (v - v_f) / (1 - 2^-p) for each family: the
+estimate is the maximum of the sum, so that where the two parts cancel in the run's own
+error (the valleys the frontier search finds) they cancel in the estimate too.
 
 The refinement runs cost a known multiple of the run's (``ErrorEstimate.cost_ratio``):
 about 2.5 for the step family (2 dt and dt / 2), plus the grid family's (a grid twice as
-fine costs about twice as much per step, eight times on the explicit grids' diagonal).
+fine costs about twice as much per step, eight times on the explicit grids' diagonal). No
+level may take more than MAX_WORK times the run's steps x unknowns (a damped explicit
+grid's finer level at dt / 16 takes 32): beyond, the estimate says why it has no number.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+import numpy as np
 from scipy.optimize import brentq
 
 from .results import SolverError
@@ -40,6 +52,7 @@ ORDER_SLACK = 1.0  # observed order within p -+ this: in the asymptotic range
 MIN_ORDER = 1.0  # an unknown order must be observed at least this large
 AT_ROUNDING = 1e-11  # differences below this (relative) are rounding: the error is below it
 NEGLIGIBLE = 0.05  # a part whose differences are below this of the other part's error
+MAX_WORK = 40.0  # no refinement run of more than this many times the run's steps x unknowns
 
 
 @dataclass(frozen=True)
@@ -80,6 +93,9 @@ class Family:
     order: float
     why: str
     bound: float = math.inf  # the run's difference to its next finer level
+    factor: float = math.nan  # error / bound: 1 / (1 - r^p) for the run's next finer level
+    history: np.ndarray | None = None  # the signed error history, factor (v - v_next) / peak
+    note: str = ""  # how a number was obtained, where not the plain rule
 
 
 def richardson(r, d, known: float | None) -> Family:
@@ -89,7 +105,7 @@ def richardson(r, d, known: float | None) -> Family:
     d0 / d1 = (r0^p - r1^p) / (r1^p - r2^p); ``known`` is the method's order, or None."""
     top = max(d)
     if top < AT_ROUNDING:
-        return Family(top, math.nan, "", top)
+        return Family(top, math.nan, "", top, 1.0)
     if min(d) <= 0.0:
         return Family(math.nan, math.nan, "two levels agree exactly: no order to check")
 
@@ -110,16 +126,23 @@ def richardson(r, d, known: float | None) -> Family:
         return Family(math.nan, observed, f"observed order {observed:.2f} < {MIN_ORDER:g}: "
                       "not converging at this resolution", d[i])  # fmt: skip
     p = known if known is not None else observed
-    return Family(d[i] / (1.0 - r[i + 1] ** p), observed, "", d[i])
+    factor = 1.0 / (1.0 - r[i + 1] ** p)
+    return Family(d[i] * factor, observed, "", d[i], factor)
 
 
 def negligible(part: Family, other: Family) -> Family:
     """``part`` where its order check failed but its levels differ by under NEGLIGIBLE of
-    the other part's error: its order does not matter then, and twice its run's difference
-    (the order-1 bound of E) stands for its error."""
+    the other part's error: its order does not matter then (``bounded``)."""
     if not part.why or other.why or not part.bound < NEGLIGIBLE * other.error:
         return part
-    return Family(2.0 * part.bound, part.order, "", part.bound)
+    return bounded(part)
+
+
+def bounded(part: Family) -> Family:
+    """A family whose order is not trusted: twice its run's difference (the order-1 bound
+    of E) stands for its error."""
+    history = None if part.history is None else 2.0 * part.history / part.factor
+    return Family(2.0 * part.bound, part.order, "", part.bound, 2.0, history)
 
 
 def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
@@ -127,25 +150,35 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
     docstring); every refinement run samples the run's own times that all levels step on."""
     if not run.completed:
         return ErrorEstimate("unreliable", f"the run is {run.status}: nothing to refine")
+    verdict = solver.stability(mech, grid, dt)
+    if not verdict.stable:
+        return ErrorEstimate("unreliable", "the run is predicted unstable ("
+                             f"{'; '.join(verdict.violated)}): no refinement of it is")  # fmt: skip
     p_time, p_space = solver.error_orders()
     coarse, fine, finer = (solver.refined_grid(grid, f) for f in (0.5, 2.0, 4.0))
     if fine is None:
         why = f"{solver.name} gives no grid finer than {solver.grid_str(grid)}: no estimate"
         return ErrorEstimate("none", why)
 
-    def admissible(g, k) -> bool:
-        return g is not None and solver.stability(mech, g, k).stable
+    work = solver.size(grid) / dt  # unknowns x steps, per unit of time
 
-    explicit = math.isfinite(solver.stability(mech, grid, dt).dt_max)
+    def admissible(g, k) -> bool:  # a level the scheme runs, at a bounded multiple of the cost
+        return (g is not None and solver.size(g) / k <= MAX_WORK * work
+                and solver.stability(mech, g, k).stable)  # fmt: skip
+
+    explicit = math.isfinite(verdict.dt_max)
     time_up = admissible(grid, 2.0 * dt)
-    steps = [(grid, 2.0 * dt), (grid, dt), (grid, dt / 2)] if time_up else \
-        [(grid, dt), (grid, dt / 2), (grid, dt / 4)]  # fmt: skip
-    if explicit:  # each grid at the run's fraction of its largest step (dt_max ~ h^2)
-        space = [(coarse, 4.0 * dt), (grid, dt), (fine, dt / 4)]
+    finer_steps = [(grid, dt), (grid, dt / 2), (grid, dt / 4)]
+    steps = [[(grid, 2.0 * dt), (grid, dt), (grid, dt / 2)], finer_steps] if time_up else \
+        [finer_steps]  # fmt: skip
+    finer_grids = [(grid, dt), (fine, dt), (finer, dt)]
+    if explicit:  # the finer grid at a step it admits: dt / 4 (dt_max ~ h^2), less if damped
+        shrink = next((2.0**m for m in range(2, 9) if admissible(fine, dt / 2.0**m)), 4.0)
+        space = [[(coarse, 4.0 * dt), (grid, dt), (fine, dt / shrink)]]
     elif admissible(coarse, dt):
-        space = [(coarse, dt), (grid, dt), (fine, dt)]
+        space = [[(coarse, dt), (grid, dt), (fine, dt)], finer_grids]
     else:
-        space = [(grid, dt), (fine, dt), (finer, dt)]
+        space = [finer_grids]
     every = (2 if time_up else 1) * (4 if explicit else 1)  # the coarsest step, in steps of dt
     n = [round(t / dt) for t in run.t]
     keep = [i for i, s in enumerate(n) if s % every == 0]
@@ -173,29 +206,64 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
             bad = next(f"{solver.grid_str(g) if g else '-'} at dt = {k:.4g} s"
                        for (g, k), v in zip(levels, vs, strict=True) if v is None)  # fmt: skip
             return Family(math.nan, math.nan, f"the refinement run {bad} is not admissible "
-                          "or did not complete")  # fmt: skip
+                          f"(predicted unstable, or over {MAX_WORK:g} times the run's work) or "
+                          "did not complete")  # fmt: skip
         d = tuple(float(abs(vs[i] - vs[i + 1]).max()) / scale for i in (0, 1))
-        return richardson(tuple(spacing(g, k) for g, k in levels), d, known)
+        found = richardson(tuple(spacing(g, k) for g, k in levels), d, known)
+        i = levels.index((grid, dt))
+        # the failed check's order-1 factor, kept for ``negligible``
+        factor = found.factor if math.isfinite(found.factor) else 1.0
+        return replace(found, factor=factor, history=factor * (vs[i] - vs[i + 1]) / scale)
 
     def spacing(g, k) -> float:  # h / h_run of a level: its step's, or its grid's
         if g == grid:
             return k / dt
         return math.prod(a / b for a, b in zip(grid, g, strict=True)) ** (1.0 / len(grid))
 
-    t_raw, s_raw = family(steps, p_time), family(space, p_space)
+    def checked(candidates, known) -> Family:
+        """The first family of levels in its asymptotic range: where the coarse level is
+        outside it, the run, its finer and its finest level may still be inside. Where
+        both show the same order, not the method's, the error follows that power law at
+        two resolutions: the estimate takes it, and says so."""
+        tried = []
+        for levels in candidates:
+            found = family(levels, known)
+            if not found.why:
+                return found
+            tried.append(found)
+        orders = [f.order for f in tried]
+        if (len(tried) == 2 and known is not None and min(orders) >= MIN_ORDER
+                and abs(orders[0] - orders[1]) <= ORDER_SLACK):  # fmt: skip
+            own = family(candidates[-1], None)
+            note = (f"observed order {own.order:.2f} at two resolutions, not the method's "
+                    f"{known:g}: estimated with it")  # fmt: skip
+            return replace(own, note=note)
+        return found
+
+    t_raw, s_raw = checked(steps, p_time), checked(space, p_space)
     t_fam, s_fam = negligible(t_raw, s_raw), negligible(s_raw, t_raw)
+    if explicit and t_fam.why and not s_fam.why and t_fam.history is not None:
+        # the diagonal holds both parts: the total stands, the step family only splits it
+        t_fam = replace(bounded(t_fam), note=f"temporal part bounded ({t_fam.why})")
     orders = {"temporal": t_fam.order, "spatial": s_fam.order}
     ratio = cost[0] / run.cpu_s if run.cpu_s > 0 else math.inf
     why = "; ".join(f"{part}: {f.why}" for part, f in (("temporal", t_fam), ("spatial", s_fam))
                     if f.why)  # fmt: skip
     if why:
         return ErrorEstimate("unreliable", why, orders=orders, cost_s=cost[0], cost_ratio=ratio)
+    # signed histories, so that parts of opposite sign cancel as in the run's own error
     if explicit:  # the diagonal holds both parts
-        total = max(s_fam.error, t_fam.error)
-        spatial = total - t_fam.error
+        total_h, spatial_h = s_fam.history, s_fam.history - t_fam.history
     else:
-        total, spatial = t_fam.error + s_fam.error, s_fam.error
+        total_h, spatial_h = t_fam.history + s_fam.history, s_fam.history
+    total, spatial = float(abs(total_h).max()), float(abs(spatial_h).max())
+    temporal = float(abs(t_fam.history).max())
     how = ("Richardson on dt and on the grid along the stable diagonal" if explicit else
            "Richardson on dt and on the grid")  # fmt: skip
-    return ErrorEstimate("ok", f"{how}: extra runs x{ratio:.1f} the run's CPU time", total,
-                         t_fam.error, spatial, orders, cost[0], ratio)  # fmt: skip
+    notes = [f"{part}: {f.note}" for part, f in (("temporal", t_fam), ("spatial", s_fam))
+             if f.note]  # fmt: skip
+    if total < 0.5 * max(temporal, spatial):
+        notes.append(f"the parts ({temporal:.2g}, {spatial:.2g}) cancel: the error may be "
+                     "smaller still")  # fmt: skip
+    why = "; ".join([f"{how}: extra runs x{ratio:.1f} the run's CPU time", *notes])
+    return ErrorEstimate("ok", why, total, temporal, spatial, orders, cost[0], ratio)

@@ -38,43 +38,65 @@ def test_richardson_refuses_a_wrong_order_and_a_stalled_family():
     assert richardson(r, (1e-13, 1e-13), 2.0).error < 1e-11  # rounding: no order needed
 
 
-# S0: (solver, grid, dt or None for 0.9 of the largest stable step, options)
-SETTINGS = [
-    ("fem", "3,3", 1e-4, {}), ("fem", "6,4", 5e-5, {}),
-    ("galerkin", "5", 5e-5, {"time_order": 4}), ("galerkin", "2", 2.5e-4, {}),
-    ("fdm-fixed", "24", None, {}), ("fdm-fixed", "48", None, {}),
-    ("fdm-variable", "8,8", None, {}), ("fdm-variable", "14,14", None, {}),
-]
+# per case: its fine fem reference (grid, dt at time_order=4) and the settings (solver,
+# grid, dt or None for 0.9 of the largest stable step, options), two per built-in solver
+REFERENCES = {"S0": ("16,12", 5e-6), "S1": ("16,12", 5e-6), "L0": ("24,24", 2.5e-6)}
+SETTINGS = {
+    "S0": [("fem", "3,3", 1e-4, {}), ("fem", "6,4", 5e-5, {}),
+           ("galerkin", "5", 5e-5, {"time_order": 4}), ("galerkin", "2", 2.5e-4, {}),
+           ("galerkin", "4", 5e-5, {"time_order": 4}),
+           ("fdm-fixed", "24", None, {}), ("fdm-fixed", "48", None, {}),
+           ("fdm-variable", "8,8", None, {}), ("fdm-variable", "14,14", None, {}),
+           ("fdm-variable-4", "12,12", None, {}), ("fdm-variable-4", "16,16", None, {}),
+           ("fdm-variable-4", "14,14", None, {})],
+    "S1": [("fem", "3,3", 1e-4, {}), ("fem", "6,4", 1e-4, {"time_order": 4}),
+           ("galerkin", "4", 1e-4, {}), ("galerkin", "6", 1e-4, {"time_order": 4}),
+           ("galerkin", "3", 5e-5, {}),
+           ("fdm-fixed", "36", None, {}), ("fdm-fixed", "24", None, {}),
+           ("fdm-variable", "10,10", None, {}), ("fdm-variable", "6,6", None, {}),
+           ("fdm-variable-4", "12,12", None, {}), ("fdm-variable-4", "16,16", None, {}),
+           ("fdm-variable-4", "14,14", None, {})],
+    "L0": [("fem", "8,6", 5e-5, {"time_order": 4}), ("fem", "6,4", 5e-5, {"time_order": 4}),
+           ("fdm-fixed", "36", None, {}), ("fdm-fixed", "60", None, {}),
+           ("fdm-variable", "8,12", None, {}), ("fdm-variable", "12,19", None, {})],
+}
 
 
-def test_the_estimate_is_within_a_factor_3_of_the_true_error(S0):
+@pytest.mark.parametrize("case", sorted(SETTINGS))
+def test_the_estimate_is_within_a_factor_3_of_the_true_error(request, case):
     """Each setting's estimate against its error relative to fine fem (time_order=4), over
-    one revolution; the refinement runs cost a stated few times the run."""
-    T = S0.period
-    ref = get("fem")(time_order=4).solve(S0, "16,12", 5e-6, T, samples=4001)
+    one revolution: six settings per built-in solver over the three cases (galerkin's and
+    the fourth-order grid's on S0 and S1: on L0 a refined table costs tens of seconds, and
+    the fourth-order grid's steps are a hundred times shorter). The cost of the refinement runs
+    is reported (a benchmark's business, not asserted here)."""
+    mech = request.getfixturevalue(case)
+    T = mech.period
+    ref = get("fem")(time_order=4).solve(mech, *REFERENCES[case], T, samples=4001)
     factors = {}
-    for name, grid, dt, opts in SETTINGS:
+    for name, grid, dt, opts in SETTINGS[case]:
         s = get(name)(**opts)
         g = s.parse_grid(grid)
-        dt = dt or 0.9 * largest_dt(s, S0, g)
-        sol = s.solve(S0, g, dt, T, samples=4001)
+        dt = dt or 0.9 * largest_dt(s, mech, g)
+        sol = s.solve(mech, g, dt, T, samples=4001)
         true = relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0]
-        est = estimate_error(s, S0, g, dt, sol)
+        est = estimate_error(s, mech, g, dt, sol)
         assert est.status == "ok", (name, grid, est.why)
-        assert est.total == pytest.approx(est.temporal + est.spatial)
-        assert 1.0 < est.cost_ratio < 20.0, (name, grid, est.cost_ratio)
+        assert est.total <= est.temporal + est.spatial * (1 + 1e-12)
+        assert est.cost_s > 0.0 and math.isfinite(est.cost_ratio)  # measured, not bounded
         factors[name, grid] = est.total / true
-    print({k: f"{v:.2f}" for k, v in factors.items()})
+    print(case, {k: f"{v:.2f}" for k, v in factors.items()})
     assert all(1 / 3 < f < 3 for f in factors.values()), factors
 
 
-def test_a_run_outside_its_asymptotic_range_is_unreliable(S0):
-    """galerkin 3 on S0: its spatial differences do not shrink like a power of the mode
-    count (observed order below 1): no number. A run that did not complete has none."""
-    res = api.run(S0, "galerkin", "3", 1e-4, revolutions=1.0, estimate_error=True)
+def test_a_run_outside_its_asymptotic_range_is_unreliable(S0, L0):
+    """fem 6,4 on L0 at 1e-4 s: the large crank excites modes this step does not resolve,
+    so its step differences shrink far slower than second order, at 2 dt, dt, dt / 2 and at
+    dt, dt / 2, dt / 4 alike (observed order about 0.3): no number. A run that did not
+    complete has none either."""
+    res = api.run(L0, "fem", "6,4", 1e-4, revolutions=1.0, estimate_error=True)
     est = res.error_estimate
     assert est.status == "unreliable" and est.total is None
-    assert "spatial: observed order" in est.why and "not converging" in est.why
+    assert "temporal: observed order" in est.why and "not the method's 2" in est.why
     s = get("fdm-fixed")()
     diverged = s.solve(S0, "36", 2.0 * largest_dt(s, S0, (36,)), S0.period)
     assert estimate_error(s, S0, (36,), 1e-5, diverged).status == "unreliable"
@@ -108,9 +130,9 @@ def test_the_cli_prints_and_writes_the_estimate(capsys):
                  "--revolutions", "1", "--estimate-error", "--json"]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     assert out["estimate_status"] == "ok"
-    assert math.isclose(out["error_estimate"], out["error_temporal"] + out["error_spatial"])
+    assert out["error_estimate"] <= out["error_temporal"] + out["error_spatial"]
     assert out["order_temporal"] == pytest.approx(2.0, abs=0.5)
-    assert main(["run", "--case", "S0", "--solver", "galerkin", "--grid", "3", "--dt", "1e-4",
+    assert main(["run", "--case", "L0", "--solver", "fem", "--grid", "6,4", "--dt", "1e-4",
                  "--revolutions", "1", "--estimate-error", "--json"]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     assert out["error_estimate"] is None and out["estimate_status"] == "unreliable"
