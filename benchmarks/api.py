@@ -170,3 +170,15 @@ def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | 
 
     return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
                      targets=targets, max_run_s=max_run_s)["frame"]  # fmt: skip
+
+
+def advise(case: str | Path, tol: float, out: str | Path = "reports/out",
+           solvers: list[str] | None = None, budget_s: float | None = None):  # fmt: skip
+    """``qrbench advise`` from Python: each solver's cheapest run within ``tol`` on the
+    case (a name or case file), found by the frontier search within ``budget_s`` CPU
+    seconds, rows in (and reused from) ``out``; returns ``qrbench.advice.Advice`` (its
+    ``table`` ranked cheapest first, ``advice`` one line)."""
+    from qrbench.advice import advise as _advise
+    from qrbench.runner import bench_folder
+
+    return _advise(str(case), tol, bench_folder(Path(out)), solvers, budget_s)

@@ -8,14 +8,23 @@ import sys
 
 from qrbench.cli_args import EXIT_BAD_INPUT, EXIT_INTERRUPTED, UsageError, build_parser
 from qrbench.cli_run import cmd_cases, cmd_plan, cmd_run, cmd_solvers
-from qrbench.cli_studies import cmd_bench, cmd_compare, cmd_floquet, cmd_report, cmd_scan, cmd_sweep
+from qrbench.cli_studies import (
+    cmd_advise,
+    cmd_bench,
+    cmd_compare,
+    cmd_floquet,
+    cmd_report,
+    cmd_scan,
+    cmd_sweep,
+)
 from qrbench.io import DamagedFile
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.mechanism import MechanismError
 
 COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
             "bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep,
-            "floquet": cmd_floquet, "scan": cmd_scan, "compare": cmd_compare}  # fmt: skip
+            "floquet": cmd_floquet, "scan": cmd_scan, "compare": cmd_compare,
+            "advise": cmd_advise}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -216,6 +216,21 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--no-wait", action="store_true",
                        help="refuse, instead of waiting, when another bench writes --out")
 
+    adv = sub.add_parser("advise", help="which solver and settings meet a tolerance on a "
+                         "case most cheaply: the frontier search, ranked")  # fmt: skip
+    adv.add_argument("--case", required=True, metavar="NAME|FILE.toml",
+                     help="a built-in case or a case file")
+    adv.add_argument("--tol", type=_positive_float, required=True,
+                     help="relative maximum error of v_tip to meet, e.g. 1e-3")
+    adv.add_argument("--solver", action="append", metavar="NAME",
+                     help="take part (repeatable; default: every built-in method, no peer)")
+    adv.add_argument("--budget-s", type=_positive_float, help="CPU seconds the searches may "
+                     "take in all (default: no bound; the reference and estimates are extra)")
+    adv.add_argument("--out", default=DEFAULT_OUT, help="output folder, its rows shared with "
+                     f"qrbench bench and reused; {WHERE}")  # fmt: skip
+    adv.add_argument("--json", action="store_true", help="print the ranked table as JSON")
+    adv.add_argument("--export", metavar="FILE", help="also write the command and what it "
+                     "printed as a Markdown code block into FILE (the README's example)")
     scan = sub.add_parser("scan", help="check the frontier search against a dense scan of "
                           "grid x dt")  # fmt: skip
     scan.add_argument("--case", action="append", required=True,

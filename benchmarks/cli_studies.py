@@ -52,6 +52,50 @@ def cmd_scan(args) -> int:
     return 0
 
 
+def cmd_advise(args) -> int:
+    import json
+
+    import pandas as pd
+
+    from qrbench.api import advise
+
+    adv = advise(args.case, args.tol, args.out, args.solver, args.budget_s)
+    table = adv.table
+    if args.json:
+        records = json.loads(table.to_json(orient="records")) if not table.empty else []
+        print(json.dumps({"case": args.case, "tol": args.tol, "budget_s": adv.budget_s,
+                          "spent_s": adv.spent_s, "ranked": records, "searched": adv.searched,
+                          "advice": adv.advice}))  # fmt: skip
+        return 0
+    budget = "no budget" if adv.budget_s is None else f"budget {adv.budget_s:g} s CPU"
+    lines = [f"{args.case} at {args.tol:g}: each method's cheapest run found by the frontier "
+             f"search ({budget}, {adv.spent_s:.1f} s spent)"]
+    if not table.empty:
+        shown = pd.DataFrame({
+            "solver": table["solver"], "options": table["options"], "grid": table["grid"],
+            "dt [s]": table["dt"].map(lambda v: f"{v:.3g}"),
+            "CPU [ms]": (table["cpu_s"] * 1e3).map(lambda v: f"{v:.3g}"),
+            "error": table["error"].map(lambda v: f"{v:.2g}"),
+            "estimate": [f"{e:.2g}" if s == "ok" else s
+                         for e, s in zip(table["estimate"], table["estimate_status"],
+                                         strict=True)],
+            "dearer": table["dearer"].map(lambda v: f"x{v:.1f}")})  # fmt: skip
+        shown.index = range(1, len(shown) + 1)
+        lines += shown.to_string().splitlines()
+    lines.append("searched (grid ladder x steps sample_dt / d, each searched option):")
+    lines += [f"  {line}" for line in adv.searched]
+    lines.append(f"advice: {adv.advice}")
+    print("\n".join(lines))
+    print(f"rows in {Path(args.out).resolve()}")
+    if args.export:
+        solvers = "".join(f" --solver {s}" for s in args.solver or [])
+        budget_arg = f" --budget-s {args.budget_s:g}" if args.budget_s is not None else ""
+        command = f"$ qrbench advise --case {args.case} --tol {args.tol:g}{solvers}{budget_arg}"
+        text = "```\n" + "\n".join([command, *lines]) + "\n```\n"
+        atomic_write(args.export, lambda tmp: tmp.write_text(text))
+    return 0
+
+
 def cmd_compare(args) -> int:
     from qrbench.compare import CompareError, main
 

@@ -19,7 +19,10 @@ from qrbench.solvers import base
 
 
 # ---- the search -------------------------------------------------------------------------
-def _first_index(solver: base.Solver, case: BenchCase):
+def first_index(solver: base.Solver, case: BenchCase):
+    """A function of a grid: the first ladder position (index into DIVISORS) whose step
+    the scheme admits on it (0 where the verdict fails: the run at the largest step records
+    why), None where no step does."""
     def first(grid) -> int | None:
         try:
             verdict = solver.stability(case.mech, grid, case.sample_dt)
@@ -34,8 +37,11 @@ def _first_index(solver: base.Solver, case: BenchCase):
 
 
 def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s: float,
-                fresh_after: float = 0.0, rows: list | None = None) -> FrontierSearch:  # fmt: skip
-    """A frontier search of real runs; each evaluated row is appended to ``rows``."""
+                fresh_after: float = 0.0, rows: list | None = None,
+                after_point=None) -> FrontierSearch:  # fmt: skip
+    """A frontier search of real runs; each evaluated row is appended to ``rows`` and
+    passed to ``after_point`` (which may lower the search's ``max_run_s``, or raise to end
+    it)."""
     solver = solver_for(solver_name, options)
     grids = solver.search_grids(case.mech)
 
@@ -45,13 +51,15 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
         row = evaluate(case, run, out, fresh_after)
         if rows is not None:
             rows.append(row)
+        if after_point is not None:
+            after_point(row)
         err = row["err_claim"] if row["status"] == "completed" else math.inf
         return Point(err=err, cost=row["cpu_s_min"], steps=int(row["steps"]))
 
     def steps(d: int) -> int:
         return max(1, round(case.t_end * d / case.sample_dt))
 
-    return FrontierSearch(grids, DIVISORS, _first_index(solver, case), evaluate_point, steps,
+    return FrontierSearch(grids, DIVISORS, first_index(solver, case), evaluate_point, steps,
                           max_run_s)  # fmt: skip
 
 

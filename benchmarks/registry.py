@@ -94,6 +94,12 @@ def builtin_names() -> list[str]:
     return ordered(names)
 
 
+def method_names() -> list[str]:
+    """The built-in solvers of ``qrbench.solvers`` (no peer), in ``ordered`` order."""
+    eps = available()
+    return [n for n in builtin_names() if _rank(n, eps)[0] == 0]
+
+
 def survey() -> dict[str, type[Solver] | SolverError]:
     """Every registered name -> its class, or the error that makes it unusable."""
     found: dict[str, type[Solver] | SolverError] = {}

@@ -12,6 +12,16 @@ from pathlib import Path
 MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3, 15, 0.5
 
 
+def protocol_cost(run_s: float) -> float:
+    """CPU time [s] ``timed_solves`` spends on a run of ``run_s`` s: the first solve and
+    the repeats it adds (at least MIN_REPEATS in all, more up to MIN_TOTAL_S, at most
+    MAX_REPEATS)."""
+    if run_s <= 0.0:
+        return 0.0
+    repeats = max(MIN_REPEATS, min(MAX_REPEATS, -int(-MIN_TOTAL_S // run_s)))
+    return repeats * run_s
+
+
 def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
     """The solution and the CPU times of repeated solves (the timing protocol)."""
     sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)

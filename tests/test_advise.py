@@ -1,0 +1,79 @@
+"""``qrbench advise``: the recommended run meets the tolerance when repeated with
+``qrbench run``, the budget bounds the searches' CPU time, and bad input is one line."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from qrbench import api
+from qrbench.advice import run_cap
+from qrbench.cli import main
+from qrbench.matrix import bench_case
+from qrbench.references import reference
+from qrbench.runner import bench_folder
+from qrbench.solvers.signal import relative_errors
+from qrbench.timing import MAX_REPEATS, protocol_cost
+
+
+def test_the_recommended_run_meets_the_tolerance_when_repeated(tmp_path, capsys):
+    """A case file of the test's own (S0 at 120 rad/s with a 2 kg slider): the advice's
+    run, repeated with ``qrbench run``, is within the tolerance of the case's reference."""
+    case = tmp_path / "mine.toml"
+    assert main(["cases", "--copy", "S0", str(case)]) == 0
+    text = case.read_text().replace("theta_dot = 100.0", "theta_dot = 120.0")
+    case.write_text(text.replace("m_BC = 0.0 ", "m_BC = 2.0 "))
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main(["advise", "--case", str(case), "--tol", "1e-3", "--solver", "fem",
+                 "--solver", "galerkin", "--budget-s", "60", "--out", str(out),
+                 "--json"]) == 0  # fmt: skip
+    adv = json.loads(capsys.readouterr().out)
+    best = adv["ranked"][0]
+    assert adv["advice"].startswith(f"use {best['solver']} {best['grid']}")
+    assert [r["cpu_s"] for r in adv["ranked"]] == sorted(r["cpu_s"] for r in adv["ranked"])
+    assert all(r["error"] <= 1e-3 for r in adv["ranked"])
+    assert adv["spent_s"] <= 1.2 * 60
+    sets = [x for o in best["options"].split(",") if o for x in ("--set", o)]
+    assert main(["run", "--case", str(case), "--solver", best["solver"], "--grid",
+                 best["grid"], "--dt", repr(best["dt"]), "--out", str(tmp_path / "best.csv"),
+                 *sets]) == 0  # fmt: skip
+    run = pd.read_csv(tmp_path / "best.csv")
+    ref = np.load(next((out / "cache").glob("reference_mine_*.npz")))
+    assert relative_errors(run["t"], run["v_tip"], ref["t"], ref["v"])[0] <= 1e-3
+
+
+@pytest.mark.parametrize("budget", [6.0, 15.0])
+def test_the_budget_bounds_the_searches(tmp_path, budget):
+    """At a tolerance no search reaches cheaply (1e-5 on S0, every built-in method), the
+    call's own CPU time, less the reference made before and the estimates after, stays
+    within 20 % of the budget (a few seconds: each chain's first run, unpredicted, may
+    cost up to about a second)."""
+    out = bench_folder(tmp_path / "out")
+    reference(bench_case("S0"), out)
+    start = time.process_time()
+    adv = api.advise("S0", 1e-5, out, budget_s=budget)
+    used = time.process_time() - start - adv.estimate_s
+    print(f"budget {budget} s: spent {adv.spent_s:.2f} s, call {used:.2f} s", adv.searched)
+    assert adv.spent_s <= 1.2 * budget
+    assert used <= 1.2 * budget
+    assert any("of its" in line for line in adv.searched)
+
+
+def test_a_run_is_capped_so_that_its_timing_fits_what_is_left():
+    for left in (0.01, 0.3, 1.0, 5.0):
+        cap = run_cap(left)
+        assert protocol_cost(cap) <= left < protocol_cost(cap * 1.01) or cap == 2.0
+    assert run_cap(0.0) == 0.0 and run_cap(1e9) == 2.0
+    assert protocol_cost(1e-3) == pytest.approx(MAX_REPEATS * 1e-3)  # short: 15 repeats
+
+
+def test_bad_input_is_one_line(capsys):
+    assert main(["advise", "--case", "S0", "--tol", "0"]) == 2
+    assert main(["advise", "--case", "S0", "--tol", "1e-3", "--solver", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("qrbench: ") for line in err)
