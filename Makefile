@@ -41,6 +41,8 @@ test: lint $(PEERS)
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
+	$(VENV)/bin/qrbench advise --case benchmarks/cases/study/loaded.toml --tol 1e-3 \
+		--budget-s 30 --out reports/out --export reports/figures/advise.md
 	$(PY) -m pytest -q -s benchmarks/suites -p no:cacheprovider --benchmark-only \
 		--benchmark-columns=min,median,max,rounds --benchmark-json=reports/out/speed.json
 

@@ -293,3 +293,12 @@ def floquet_study_key(mech: Mechanism, solver: str, grid: str, params: list[str]
     parameters, and the study code (``qrbench.floquet_studies`` and what it imports)."""
     return digest(case_digest(mech), code_digest(solver), grid, *params,
                   source_closure("qrbench.floquet_studies"))  # fmt: skip
+
+
+def estimate_key(case: BenchCase, run: Run) -> str:
+    """A row of the error-estimate study: the run's identity, the estimate's code, the
+    code that makes the row, and what the run's true error depends on (the reference and
+    the metric)."""
+    return digest(run_key(case, run), source_closure("qrbench.solvers.estimate"),
+                  definitions_digest("qrbench.estimates", ("estimate_row",)),
+                  error_key(case))  # fmt: skip

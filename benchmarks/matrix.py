@@ -171,12 +171,12 @@ class SearchSpec:
 
 
 @cache
-def _document() -> dict:
+def document() -> dict:
     return tomllib.loads((files("qrbench") / "matrix.toml").read_text())
 
 
 def search_spec(solver: str, quick: bool) -> SearchSpec:
-    doc = _document()["search"]
+    doc = document()["search"]
     own = doc.get("solver", {}).get(solver, {})
     prefix = "quick_" if quick else ""
     merged = {**{k: v for k, v in doc.items() if k != "solver"}, **own}
@@ -197,7 +197,7 @@ def fixed_runs(quick: bool = False) -> list[Run]:
     solvers' representative runs (in the quick matrix too: CI tracks them)."""
     out = [Run(r.case, r.solver, r.grid, r.dt, r.options, ("representative",))
            for r in representative().values()]
-    for entry in _document()["runs"]:
+    for entry in document()["runs"]:
         opts = normal_options(entry.get("options", {}))
         for case, grid, dt in itertools.product(entry["case"], entry["grid"], entry["dt"]):
             values = {"case": case, "grid": grid, "dt": dt}
@@ -208,16 +208,16 @@ def fixed_runs(quick: bool = False) -> list[Run]:
 
 
 def figures() -> dict[str, list[Run]]:
-    return {f["title"]: [parse_run(r) for r in f["runs"]] for f in _document()["figures"]}
+    return {f["title"]: [parse_run(r) for r in f["runs"]] for f in document()["figures"]}
 
 
 def spectra() -> dict[str, Run]:
-    return {title: parse_run(r) for title, r in _document()["spectra"].items()}
+    return {title: parse_run(r) for title, r in document()["spectra"].items()}
 
 
 def paper_cpu() -> dict[Run, float]:
-    return {parse_run(r): float(s) for r, s in _document()["paper_cpu"].items()}
+    return {parse_run(r): float(s) for r, s in document()["paper_cpu"].items()}
 
 
 def representative() -> dict[str, Run]:
-    return {name: parse_run(r) for name, r in _document()["representative"].items()}
+    return {name: parse_run(r) for name, r in document()["representative"].items()}

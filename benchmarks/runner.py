@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from qrbench import registry, store
+from qrbench.estimates import estimate_study
 from qrbench.floquet_studies import studies as floquet_studies
 from qrbench.frontier import not_searched, option_axes, search_task
 from qrbench.identity import commit, error_key, reference_path, run_key
@@ -189,6 +190,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
         atomic_write(out / "references.json", lambda tmp: tmp.write_text(text))
         if studies if studies is not None else (cases is None and solvers is None):
             floquet_studies(out, quick, fresh_after)
+            estimate_study(out, quick, fresh_after, workers, lock_fd)
     return {"frame": frame, "search": searched, "out": out, **counts}
 
 

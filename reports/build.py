@@ -41,7 +41,17 @@ from qrbench.reports.analysis import (
     stability,
     time_to_accuracy,
 )
+from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.markdown import export
+from qrbench.reports.texts import (
+    CRANK_SPEED,
+    ESTIMATES,
+    FINDINGS,
+    OVER_COMMITS,
+    PAPER_CPU,
+    SEARCH,
+    WORK_PRECISION,
+)
 
 
 def png(fig) -> str:
@@ -146,38 +156,6 @@ class Section:
     make: Callable[[Context], tuple[str, str]]
 
 
-FINDINGS = ("<p>Generated from the time-to-accuracy table below: per case and target error, "
-            "the cheapest run each method's search found, and how many times dearer the "
-            "others are.</p>")
-WORK_PRECISION = (
-    "<p>Dots: the search's points; crosses: the paper's settings; lines: each solver's Pareto "
-    "front. Hover a point for its run. Maximum error of v(L, t) over 5 revolutions against "
-    "the reference, relative to max |v_ref|, against the solve's CPU time (minimum of "
-    "repeats). Errors below the floor (a multiple of the reference's estimated error) are "
-    "drawn at the floor.</p>")
-SEARCH = (
-    "<p>The search (<code>benchmarks/search.py</code>): for each case, solver and target, "
-    "every grid of the solver's ladder (<code>Solver.search_grids</code>) in turn, steps dt = "
-    "sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the largest the scheme "
-    "admits, halved until the target is met, then bisected; a grid is left when the step "
-    "stops mattering, and the walk ends when a run would cost more than the best so far or "
-    "than the <em>budget per run</em>, the CPU seconds one searched run may take (runs past "
-    "it are not made). The table says how many runs each search evaluated, over which grids "
-    "and steps. <em>robust</em>: a smaller step on the same grid also meets the target (no: "
-    "the point sits in a valley where spatial and temporal errors cancel, a real result for "
-    "this case but not one to extrapolate).</p>")
-PAPER_CPU = (
-    "<p>Section 5.1 reports 41 s, 406 s and 569 s for these S0 runs; ours are the solve's CPU "
-    "time on this machine, and the last rows compare at equal measured error.</p>")
-CRANK_SPEED = (
-    "<p>Spectral radius of the one-period map of the Galerkin equations (above 1: parametric "
-    "resonance) and the amplitude of the periodic forced response found by shooting, against "
-    "the crank speed.</p>")
-OVER_COMMITS = (
-    "<p>Each solver's representative run in every bench recorded in "
-    "<code>history.parquet</code> (<code>qrbench compare OLD NEW</code> lists every run).</p>")
-
-
 def _findings(table: pd.DataFrame) -> str:
     """The conclusions as an HTML list (their Markdown bold as strong)."""
     if table.empty:
@@ -277,6 +255,14 @@ def _scaling(c: Context) -> tuple[str, str]:
     return "", png(figures.scaling_figure(points, fits)) + html_table(fits)
 
 
+def _estimates(c: Context) -> tuple[str, str]:
+    path = c.out / "estimates.csv"
+    if not path.exists():
+        return "", ""
+    study = store.read_table(path, dtype={"grid": str})
+    return ESTIMATES, png(estimate_figure(study)) + html_table(estimate_summary(study))
+
+
 def _over_commits(c: Context) -> tuple[str, str]:
     hist = store.read_results(c.out / "history.parquet")
     fig = figures.over_commits_figure(hist) if not hist.empty else None
@@ -300,6 +286,8 @@ SECTIONS = (
                                                          _peer_table(c.frame))),
     Section("crank-speed", "Crank-speed studies: Floquet stability and periodic response",
             lambda c: (CRANK_SPEED, crank_speed(c.out))),
+    Section("estimates", "Error estimates: a run's own refinement against the reference",
+            _estimates),
     Section("over-commits", "Timing over commits", _over_commits),
 )  # fmt: skip
 

@@ -23,6 +23,7 @@ from qrbench.reports.analysis import (
     paper_cpu,
     time_to_accuracy,
 )
+from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.figures import draw_chart, loss_figure, work_precision_figure
 
 
@@ -65,7 +66,7 @@ def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     """The README's blocks: S0's work-precision figure, the time-to-accuracy table, the
     generated conclusions, the fourth-order verdict, the paper's CPU claims, S0's Floquet
-    chart and the damped response, from the results in ``out``."""
+    chart, the damped response and the error-estimate study, from the results in ``out``."""
     folder.mkdir(parents=True, exist_ok=True)
     save_figure(work_precision_figure(completed(frame), "S0"), folder / "work_precision_S0.png",
                 dpi=90, tight=True)  # fmt: skip
@@ -81,6 +82,10 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     if by_case:
         save_figure(loss_figure(by_case), folder / "damped_response.png", dpi=90, tight=True)
         texts["damped_response"] = pipe_table(damped_frame(by_case))
+    if (out / "estimates.csv").exists():
+        study = store.read_table(out / "estimates.csv", dtype={"grid": str})
+        save_figure(estimate_figure(study), folder / "estimates.png", dpi=80, tight=True)
+        texts["estimates"] = pipe_table(estimate_summary(study))
     for name, text in texts.items():
         atomic_write(folder / f"{name}.md", lambda tmp, text=text: tmp.write_text(text))
 

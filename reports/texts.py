@@ -1,0 +1,40 @@
+"""The report's prose: each section's introduction, as HTML."""
+
+FINDINGS = ("<p>Generated from the time-to-accuracy table below: per case and target error, "
+            "the cheapest run each method's search found, and how many times dearer the "
+            "others are.</p>")
+WORK_PRECISION = (
+    "<p>Dots: the search's points; crosses: the paper's settings; lines: each solver's Pareto "
+    "front. Hover a point for its run. Maximum error of v(L, t) over 5 revolutions against "
+    "the reference, relative to max |v_ref|, against the solve's CPU time (minimum of "
+    "repeats). Errors below the floor (a multiple of the reference's estimated error) are "
+    "drawn at the floor.</p>")
+SEARCH = (
+    "<p>The search (<code>benchmarks/search.py</code>): for each case, solver and target, "
+    "every grid of the solver's ladder (<code>Solver.search_grids</code>) in turn, steps dt = "
+    "sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the largest the scheme "
+    "admits, halved until the target is met, then bisected; a grid is left when the step "
+    "stops mattering, and the walk ends when a run would cost more than the best so far or "
+    "than the <em>budget per run</em>, the CPU seconds one searched run may take (runs past "
+    "it are not made). The table says how many runs each search evaluated, over which grids "
+    "and steps. <em>robust</em>: a smaller step on the same grid also meets the target (no: "
+    "the point sits in a valley where spatial and temporal errors cancel, a real result for "
+    "this case but not one to extrapolate).</p>")
+PAPER_CPU = (
+    "<p>Section 5.1 reports 41 s, 406 s and 569 s for these S0 runs; ours are the solve's CPU "
+    "time on this machine, and the last rows compare at equal measured error.</p>")
+CRANK_SPEED = (
+    "<p>Spectral radius of the one-period map of the Galerkin equations (above 1: parametric "
+    "resonance) and the amplitude of the periodic forced response found by shooting, against "
+    "the crank speed.</p>")
+ESTIMATES = (
+    "<p>Each run of the study (<code>matrix.toml</code> [estimates]: the cases, including case "
+    "files with other speeds, a damped longer crank, a loaded slider and a crank near the first "
+    "resonance, and each method's settings) with its a-posteriori estimate "
+    "(<code>qrbench run --estimate-error</code>: Richardson on dt and on the grid) against its "
+    "error relative to the reference. Judged: runs with a true error from 1e-5 to 1e-2 that "
+    "the reference resolves; crosses on the bottom edge are runs the estimate calls "
+    "unreliable.</p>")
+OVER_COMMITS = (
+    "<p>Each solver's representative run in every bench recorded in "
+    "<code>history.parquet</code> (<code>qrbench compare OLD NEW</code> lists every run).</p>")
