@@ -141,7 +141,8 @@ def _estimate(case, row):
 
 
 def advice_line(table: pd.DataFrame, case: str, tol: float) -> str:
-    """One line: the cheapest run that meets ``tol`` and how much dearer the next is."""
+    """One line: the cheapest run that meets ``tol``, and how much dearer the next method
+    (another solver) and the same method's next option are."""
     if table.empty:
         return (f"no method met {tol:g} on {case} within the budget: give a larger "
                 "--budget-s or a looser --tol")  # fmt: skip
@@ -149,7 +150,12 @@ def advice_line(table: pd.DataFrame, case: str, tol: float) -> str:
     opts = f", {best['options']}" if best["options"] else ""
     line = (f"use {best['solver']} {best['grid']}{opts}, dt {best['dt']:.3g} s: "
             f"{best['cpu_s'] * 1e3:.3g} ms, error {best['error']:.2g}")  # fmt: skip
-    if len(table) > 1:
-        nxt = table.iloc[1]
-        line += f"; {nxt['solver']} is {nxt['dearer']:.1f}x dearer"
+    same = table[(table["solver"] == best["solver"]) & (table.index > 0)]
+    if len(same):
+        other = same.iloc[0]
+        line += (f"; {other['solver']} with {other['options'] or 'its default options'} is "
+                 f"{other['dearer']:.1f}x dearer")  # fmt: skip
+    others = table[table["solver"] != best["solver"]]
+    if len(others):
+        line += f"; {others.iloc[0]['solver']} is {others.iloc[0]['dearer']:.1f}x dearer"
     return line
