@@ -9,6 +9,8 @@ the benchmark.
     ax = res.plot()                                        # matplotlib Axes
     qrbench.plan("S0", "fem", grid="6,4")                  # verdict and a step for the grid
     qrbench.bench("out", cases=["S0"], solvers=["fem"])    # the search's rows, a DataFrame
+    qrbench.run(mech, "fem", "6,4", 5e-5, estimate_error=True).error_estimate.total
+    qrbench.advise("S0", 1e-3, budget_s=30).advice          # the cheapest run at 0.1 %
 
 Times are in s, deflections in the case's length unit (``Result.length_unit``).
 """
@@ -79,7 +81,8 @@ class Result:
                 "length_unit": self.length_unit, "status": self.status, "steps": self.steps,
                 "t_diverged": self.t_diverged, "max_abs_v_tip": self.max_abs_v_tip,
                 "beyond_model_range": self.beyond_model_range, "cpu_s": self.cpu_s,
-                "compile_s": self.compile_s, "snapshot_s": self.snapshot_s}  # fmt: skip
+                "compile_s": self.compile_s, "snapshot_s": self.snapshot_s,
+                **(self.error_estimate.as_dict() if self.error_estimate else {})}  # fmt: skip
 
     def to_pandas(self):
         """A DataFrame of t, v_tip, x1 with the metadata in ``.attrs``."""

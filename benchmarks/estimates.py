@@ -57,14 +57,13 @@ def study_runs(case: BenchCase, quick: bool) -> list[Run]:
             grid, *rest = text.split()
             options = normal_options(dict(p.split("=", 1) for p in rest if "=" in p))
             divisor = next((int(p) for p in rest if "=" not in p), None)
+            solver = solver_for(solver_name, options)
             if divisor is None:  # an explicit grid: its largest admitted step on the ladder
-                solver = solver_for(solver_name, options)
                 index = first_index(solver, case)(solver.parse_grid(grid))
                 if index is None or index >= DIVISORS.size:
                     continue
                 divisor = int(DIVISORS[index])
             dt = case.sample_dt / divisor
-            solver = solver_for(solver_name, options)
             if solver.size(solver.parse_grid(grid)) * case.t_end / dt > MAX_WORK:
                 continue  # a damped explicit grid's tiny step: minutes for one run
             runs.append(Run(case.label, solver_name, grid, dt, options, ("estimate",)))
