@@ -35,9 +35,12 @@ $(PEERS): $(STAMP)
 
 # pytest prints a dot per test and the share done at the end of each line; the slowest
 # ten tests are listed at the end. The test files run in parallel, one worker per core, a
-# file's tests together in one worker (their module fixtures built once)
+# file's tests together in one worker (their module fixtures built once); the timing
+# gate's test then runs alone, under the load it declares (two CPU-bound processes), not
+# beside whatever the other worker runs (there it once read an unchanged solver x1.51)
 test: lint $(PEERS)
-	$(PY) -m pytest -q -n auto --dist loadfile --durations=10
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=10 --ignore=tests/test_gate.py
+	$(PY) -m pytest -q tests/test_gate.py
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
