@@ -24,7 +24,7 @@ from pathlib import Path
 import pandas as pd
 
 from qrbench import registry, store
-from qrbench.frontier import make_search, option_axes
+from qrbench.frontier import make_search, option_axes, searched_space
 from qrbench.matrix import DIVISORS, bench_case, options_from_text
 from qrbench.references import reference
 from qrbench.registry import solver_for
@@ -100,11 +100,9 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
     best = fs.cheapest(tol)
     pick = None if best is None else (best.grid, best.index, best.point)
     used = time.process_time() - start
-    grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
-    divs = [int(DIVISORS[i]) for _, i in fs.memo]
-    space = (f"{len(fs.memo)} runs over grids {base.Solver.grid_str(grids[0])} .. "
-             f"{base.Solver.grid_str(grids[-1])} and dt {case.sample_dt / max(divs):.3g} .. "
-             f"{case.sample_dt / min(divs):.3g} s" if fs.memo else "no run")  # fmt: skip
+    s = searched_space(fs, case.sample_dt)
+    space = (f"{s['points']} runs over grids {s['grids_evaluated']} and dt {s['dt_range']} s"
+             if fs.memo else "no run")  # fmt: skip
     part = "" if math.isinf(share) else f" of its {share:.2f} s"
     searched.append(f"{label}: {space} in {used:.2f} s CPU{part}")
     if pick is None:

@@ -14,7 +14,6 @@ is run again, or resumed after an interrupt, measures only what changed; the tab
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from concurrent.futures import as_completed
@@ -27,7 +26,6 @@ import pandas as pd
 from qrbench import store
 from qrbench.frontier import first_index
 from qrbench.identity import estimate_key
-from qrbench.io import atomic_write
 from qrbench.matrix import DIVISORS, BenchCase, Run, bench_case, document
 from qrbench.references import reference
 from qrbench.registry import normal_options, solver_for
@@ -75,21 +73,12 @@ def study_cases(quick: bool) -> list[str]:
     return list(doc["quick_cases"] if quick else doc["cases"])
 
 
-def _row_path(out: Path, key: str) -> Path:
-    return out / "estimates" / f"{key}.json"
-
-
 def estimate_row(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> dict:
     """The run's row: stored when its identity matches, else made (and stored)."""
     key = estimate_key(case, run)
-    path = _row_path(out, key)
-    if path.exists():
-        try:
-            row = json.loads(path.read_text())
-            if row.get("made", 0.0) >= fresh_after:
-                return row
-        except (OSError, ValueError):
-            store.cache_miss(path)
+    row = store.load_row(out, key, "estimates")
+    if row is not None and row.get("made", 0.0) >= fresh_after:
+        return row
     ref = reference(case, out)
     solver = solver_for(run.solver, run.options)
     grid = solver.parse_grid(run.grid)
@@ -109,9 +98,7 @@ def estimate_row(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0)
         est = estimate_error(solver, case.mech, grid, run.dt, sol)
         row.update(est.as_dict())
         row["estimate_cost_s"] = est.cost_s
-    text = json.dumps({k: None if isinstance(v, float) and not math.isfinite(v) else v
-                       for k, v in row.items()}, sort_keys=True)  # fmt: skip
-    atomic_write(path, lambda tmp: tmp.write_text(text))
+    store.save_row(out, row, "estimates")
     return row
 
 

@@ -86,8 +86,6 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
         return rows, not_searched(case, solver_name, options, targets, failure_reason(exc))
     for target in targets:
         best = fs.cheapest(target)
-        grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
-        divs = [int(DIVISORS[i]) for _, i in fs.memo]
         found.append({
             "case": case.label, "solver": solver_name, "options": ",".join(
                 f"{k}={v}" for k, v in options), "target": target,
@@ -96,13 +94,21 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
             "dt": case.sample_dt / DIVISORS[best.index] if best else math.nan,
             "cpu_s_min": best.point.cost if best else math.nan,
             "err_claim": best.point.err if best else math.nan,
-            "points": len(fs.memo), "ladder": " ".join(base.Solver.grid_str(g) for g in fs.grids),
+            "ladder": " ".join(base.Solver.grid_str(g) for g in fs.grids),
+            **searched_space(fs, case.sample_dt), "sample_dt": case.sample_dt,
+            "max_run_s": max_run_s})  # fmt: skip
+    return rows, found
+
+
+def searched_space(fs: FrontierSearch, sample_dt: float) -> dict:
+    """What a search evaluated: its run count, the grids and the steps [s] it reached."""
+    grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
+    divs = [int(DIVISORS[i]) for _, i in fs.memo]
+    return {"points": len(fs.memo),
             "grids_evaluated": f"{base.Solver.grid_str(grids[0])} .. "
                                f"{base.Solver.grid_str(grids[-1])}" if grids else "",
-            "dt_range": f"{case.sample_dt / max(divs):.3g} .. {case.sample_dt / min(divs):.3g}"
-                        if divs else "",
-            "sample_dt": case.sample_dt, "max_run_s": max_run_s})  # fmt: skip
-    return rows, found
+            "dt_range": f"{sample_dt / max(divs):.3g} .. {sample_dt / min(divs):.3g}"
+                        if divs else ""}  # fmt: skip
 
 
 def not_searched(case: BenchCase, solver_name: str, options, targets,

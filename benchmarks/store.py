@@ -153,8 +153,10 @@ def inside(out: Path, name: str) -> Path | None:
     return path
 
 
-def row_path(out: Path, key: str) -> Path:
-    return out / "rows" / f"{key}.json"
+def row_path(out: Path, key: str, folder: str = "rows") -> Path:
+    """Where a row is stored: the bench's under ``rows/``, the estimate study's under
+    ``estimates/``."""
+    return out / folder / f"{key}.json"
 
 
 def history_path(out: Path, key: str) -> Path:
@@ -169,9 +171,9 @@ def _plain(value):
     return value
 
 
-def save_row(out: Path, row: dict) -> None:
+def save_row(out: Path, row: dict, folder: str = "rows") -> None:
     text = json.dumps({k: _plain(v) for k, v in row.items()}, indent=0, sort_keys=True)
-    atomic_write(row_path(out, row["key"]), lambda tmp: tmp.write_text(text))
+    atomic_write(row_path(out, row["key"], folder), lambda tmp: tmp.write_text(text))
 
 
 def cache_miss(path: Path) -> None:
@@ -179,9 +181,9 @@ def cache_miss(path: Path) -> None:
     sys.stderr.write(f"qrbench: {path}: damaged cache entry, computing it again\n")
 
 
-def load_row(out: Path, key: str) -> dict | None:
+def load_row(out: Path, key: str, folder: str = "rows") -> dict | None:
     """The stored row, or None when absent or damaged (then it is measured again)."""
-    path = row_path(out, key)
+    path = row_path(out, key, folder)
     if not path.exists():
         return None
     try:

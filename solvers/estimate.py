@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -162,6 +163,7 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
 
     work = solver.size(grid) / dt  # unknowns x steps, per unit of time
 
+    @cache  # asked of a level both where the families are chosen and where it is run
     def admissible(g, k) -> bool:  # a level the scheme runs, at a bounded multiple of the cost
         return (g is not None and solver.size(g) / k <= MAX_WORK * work
                 and solver.stability(mech, g, k).stable)  # fmt: skip
