@@ -80,6 +80,15 @@ def test_a_sweep_uses_the_case_file_as_it_was_when_it_started(tmp_path, monkeypa
 def killed_then_resumed(command: str, args: list[str], out: Path, read):
     """Run ``qrbench command``, SIGKILL it once 2 rows are in ``out``, run it again to the
     end: (the rows at the kill, the rows at the end), every point once, all completed."""
+    # the reader's first call imports its engine (pyarrow: about a second), long enough for
+    # every point to finish before the rows are first counted: made beforehand
+    warm = out.with_name("warm" + out.suffix)
+    frame = pd.DataFrame({"key": ["k"]})
+    if warm.suffix == ".parquet":
+        frame.to_parquet(warm)
+    else:
+        frame.to_csv(warm, index=False)
+    read(warm)
     proc = qrbench(command, *args, "--out", str(out))
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None:
