@@ -228,18 +228,31 @@ def commit() -> dict:
     return {"commit": head, "dirty": dirty, "label": label}
 
 
+def machine() -> str:
+    """What a row's time was measured on: the CPU model and core count (and an emulated
+    slowdown, QRBENCH_MACHINE_SLOWDOWN, which makes this another machine)."""
+    from qrbench.calibration import machine_slowdown
+
+    env, slow = environment(), machine_slowdown()
+    return f"{env['cpu']} x{env['cores']}" + (f" slowed x{slow}" if slow > 1 else "")
+
+
 def provenance() -> dict:
     """Columns every row carries about where and when it was measured."""
     env = environment()
     return {"commit": commit()["commit"], "dirty": commit()["dirty"],
-            "machine": f"{env['cpu']} x{env['cores']}", "python": env["python"],
+            "machine": machine(), "python": env["python"],
             "numpy": env["numpy"], "scipy": env["scipy"], "numba": env["numba"],
             "version": _dist_version("qrbench")}  # fmt: skip
 
 
 # ---- the keys -------------------------------------------------------------------------
 # what a row's measurement depends on besides the run: the timing and recording protocol
-PROTOCOL = digest(definitions_digest("qrbench.timing", ("timed_solves", "MIN_REPEATS")),
+PROTOCOL = digest(definitions_digest("qrbench.timing", ("timed_solves", "MIN_REPEATS", "BATCH_S",
+                                                        "batch_of", "Timing", "_slowdown",
+                                                        "NOMINAL_CAL_S")),
+                  definitions_digest("qrbench.calibration", ("_stencil_loop", "NODES", "STEPS",
+                                                             "calibration_s")),
                   definitions_digest("qrbench.runs", ("measure",)))  # fmt: skip
 # what a row's errors depend on besides the reference: the error metric and the judging
 METRIC = digest(definitions_digest("qrbench.solvers.signal", ("relative_errors",)),

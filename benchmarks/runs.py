@@ -22,6 +22,7 @@ from qrbench.references import judge, reference
 from qrbench.registry import solver_for
 from qrbench.solvers.base import SolverError
 from qrbench.timing import peak_rss_mb, reset_peak_rss, timed_solves, within_limit
+from qrbench.workers import worker_name
 
 
 def failure_reason(exc: Exception) -> str:
@@ -42,14 +43,14 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
            "divisor": round(case.sample_dt / run.dt), "sample_dt": case.sample_dt,
            "revolutions": REVOLUTIONS, "options": run.options_text, "units": mech.units,
            "length_unit": mech.length_unit, "measured_at": time.time(),
-           **provenance()}  # fmt: skip
+           "worker": worker_name(), **provenance()}  # fmt: skip
     reset_peak_rss()
     try:
         verdict = within_limit(solver.stability, mech, grid, run.dt)
         row.update({"predicted_stable": verdict.stable,
                     **{f"crit_{k}": v for k, v in verdict.criteria.items()},
                     **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
-        sol, cpu, compile_s = within_limit(timed_solves, solver, mech, grid, run.dt,
+        sol, timing = within_limit(timed_solves, solver, mech, grid, run.dt,
                                            case.t_end, case.sample_dt)  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - the solver cannot run this case: a result too
         row.update(status="failed", reason=failure_reason(exc), steps=0, cpu_s_min=math.nan,
@@ -67,8 +68,7 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
     row.update({
         "steps": sol.steps, "status": sol.status, "reason": "" if sol.completed else
         f"diverged at t = {sol.t_diverged:.6g} s", "t_diverged": sol.t_diverged,
-        "cpu_s_min": min(cpu), "cpu_s_median": float(np.median(cpu)), "cpu_s_max": max(cpu),
-        "repeats": len(cpu), "compile_s": compile_s, "setup_s": sol.setup_s,
+        **timing.columns(), "setup_s": sol.setup_s,
         "peak_rss_mb": peak_rss_mb(),
         "history": str(hist.relative_to(out)), "beyond_model_range": sol.beyond_model_range,
         **judge(sol.t, sol.v_tip, sol.completed, ref)})  # fmt: skip

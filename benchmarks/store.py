@@ -34,7 +34,7 @@ from qrbench.io import DamagedFile, atomic_write
 TEXT_COLUMNS = ("key", "run", "case", "case_digest", "case_source", "solver", "code_digest",
                 "grid", "options", "tags", "units", "length_unit", "status", "reason",
                 "history", "commit", "machine", "version", "bench_label",
-                "error_key")  # fmt: skip
+                "error_key", "worker", "cpu_samples", "cal_samples")  # fmt: skip
 
 
 def _damaged(path: Path, why: str) -> DamagedFile:

@@ -1,40 +1,127 @@
 """The timing protocol: a run's solve repeated after compilation and timed in process CPU
-time of the solve alone (at least MIN_REPEATS repeats, more while they add up to less than
-MIN_TOTAL_S, at most MAX_REPEATS; work-precision figures use the minimum), its peak
+time of the solve alone (at least MIN_REPEATS samples, more while they add up to less than
+MIN_TOTAL_S, at most MAX_REPEATS), each sample paired with a calibration loop timed just
+before it on the same worker (``calibration``); a run shorter than BATCH_S is solved in
+batches, a sample being a batch's mean, so the timer's resolution and the call's own
+overhead do not decide. A row records the samples' minimum (what work-precision figures
+use), median and quartiles, the calibration's minimum and the ratio of the two minimums
+(``cpu_ratio``: the run in calibration loops, comparable across machines). Also: its peak
 resident memory, and the wall-clock limit on any one run."""
 
 from __future__ import annotations
 
+import math
 import os
 import resource
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from qrbench import calibration
+
 MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3, 15, 0.5
+BATCH_S = 1e-3  # a sample is at least this long: shorter runs are solved in batches
 
 
 def protocol_cost(run_s: float) -> float:
-    """CPU time [s] ``timed_solves`` spends on a run of ``run_s`` s: the first solve and
-    the repeats it adds (at least MIN_REPEATS in all, more up to MIN_TOTAL_S, at most
-    MAX_REPEATS)."""
+    """CPU time [s] ``timed_solves`` spends on a run of ``run_s`` s: the solves of its
+    samples (at least MIN_REPEATS, more up to MIN_TOTAL_S, at most MAX_REPEATS; a sample of
+    a run shorter than BATCH_S is a batch of solves) and their calibrations."""
     if run_s <= 0.0:
         return 0.0
-    repeats = max(MIN_REPEATS, min(MAX_REPEATS, -int(-MIN_TOTAL_S // run_s)))
-    return repeats * run_s
+    sample = max(run_s, batch_of(run_s) * run_s)
+    repeats = max(MIN_REPEATS, min(MAX_REPEATS, -int(-MIN_TOTAL_S // sample)))
+    first = 2 * run_s if batch_of(run_s) > 1 else 0.0  # a batched run's two sizing solves
+    return repeats * sample + first + (repeats + 1) * CALIBRATION_S
+
+
+CALIBRATION_S = 1.1e-3  # about one calibration loop, for the cost prediction above
+
+# A run's cost as the bench compares it: its CPU time in calibration loops (the median of
+# the ratios of each sample to the calibration timed just before it) times NOMINAL_CAL_S,
+# i.e. CPU seconds on a machine whose loop takes that long (about this project's AMD EPYC).
+# On this 2-core VM raw CPU times of one run in two processes differ up to 1.7x, in two
+# modes that the calibration follows; the ratio cancels that and a slower machine alike.
+NOMINAL_CAL_S = 1.0e-3
+# Costs closer than this factor are not told apart: two quick benches of the same code
+# differed up to x1.44 in one run's calibrated cost (one process's memory layout, which the
+# calibration does not see). ``qrbench compare`` calls no smaller change significant, and
+# the time-to-accuracy table calls methods this close a tie.
+NOISE = 1.5
+
+
+def batch_of(run_s: float) -> int:
+    """Solves per sample for a run of ``run_s`` s: enough to last BATCH_S."""
+    return 1 if run_s >= BATCH_S else min(1000, math.ceil(BATCH_S / max(run_s, 1e-6)))
+
+
+@dataclass(frozen=True)
+class Timing:
+    """A run's timed samples [CPU s per solve] and the calibrations timed before each."""
+
+    samples: tuple[float, ...]
+    calibrations: tuple[float, ...]
+    batch: int
+    compile_s: float
+
+    def columns(self) -> dict:
+        """The row's timing columns: CPU seconds (minimum, quartiles, median, maximum, the
+        samples), the calibration's, the paired ratios' median and quartiles
+        (``cpu_ratio``), and ``cost_s``, the ratio in NOMINAL_CAL_S seconds."""
+        q1, med, q3 = np.percentile(self.samples, [25, 50, 75])
+        paired = np.asarray(self.samples) / np.asarray(self.calibrations)
+        r1, ratio, r3 = np.percentile(paired, [25, 50, 75])
+        return {"cpu_s_min": min(self.samples), "cpu_s_median": float(med),
+                "cpu_s_q1": float(q1), "cpu_s_q3": float(q3), "cpu_s_max": max(self.samples),
+                "repeats": len(self.samples), "batch": self.batch,
+                "cpu_samples": " ".join(f"{s:.6g}" for s in self.samples),
+                "cal_samples": " ".join(f"{s:.6g}" for s in self.calibrations),
+                "cal_s_min": min(self.calibrations),
+                "cal_s_median": float(np.median(self.calibrations)),
+                "cpu_ratio": float(ratio), "cpu_ratio_q1": float(r1),
+                "cpu_ratio_q3": float(r3), "cost_s": float(ratio) * NOMINAL_CAL_S,
+                "compile_s": self.compile_s}  # fmt: skip
+
+
+def _slowdown(solver_name: str) -> int:
+    """The injected slowdown of this solver's solves: QRBENCH_SLOWDOWN is a factor for
+    every solver ("3") or per solver ("fem=2,galerkin=3")."""
+    text = os.environ.get("QRBENCH_SLOWDOWN", "1").strip()
+    if "=" not in text:
+        return max(1, int(text))
+    factors = dict(part.split("=", 1) for part in text.split(",") if part.strip())
+    return max(1, int(factors.get(solver_name, "1")))
 
 
 def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
-    """The solution and the CPU times of repeated solves (the timing protocol)."""
-    sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
-    compile_s = sol.compile_s
-    cpu = [sol.cpu_s]
-    slow = int(os.environ.get("QRBENCH_SLOWDOWN", "1"))
-    while len(cpu) < MIN_REPEATS or (sum(cpu) < MIN_TOTAL_S and len(cpu) < MAX_REPEATS):
+    """The solution and its ``Timing`` (the timing protocol)."""
+    slow = _slowdown(solver.name) * calibration.machine_slowdown()
+
+    def solve_s():
         sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
         spent = sol.cpu_s
         for _ in range(slow - 1):  # an injected slowdown counts in the timing it slows
             spent += solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt).cpu_s
-        cpu.append(spent)
-    return sol, cpu, compile_s
+        return sol, spent
+
+    calibration.warm()
+    cal = calibration.calibration_s()
+    sol, first = solve_s()
+    compile_s = sol.compile_s
+    batch = batch_of(first / slow)
+    if batch > 1:  # the first solve of a short run is slow (cold caches): size on a warm one
+        batch = batch_of(min(first, solve_s()[1]) / slow)
+    samples, cals = ([first], [cal]) if batch == 1 else ([], [])  # a batch starts afresh
+    while len(samples) < MIN_REPEATS or (sum(samples) * batch < MIN_TOTAL_S
+                                         and len(samples) < MAX_REPEATS):  # fmt: skip
+        cals.append(calibration.calibration_s())
+        spent = 0.0
+        for _ in range(batch):
+            sol, s = solve_s()
+            spent += s
+        samples.append(spent / batch)
+    return sol, Timing(tuple(samples), tuple(cals), batch, compile_s)
 
 
 def reset_peak_rss() -> None:

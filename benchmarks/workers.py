@@ -73,6 +73,21 @@ def pin(cores, lock_fd, parent: int) -> None:
     threadpool_limits(1)
 
 
+def worker_name() -> str:
+    """Who times a run: the Dask worker's address, else host, process and core."""
+    import socket
+    import sys
+
+    dask = sys.modules.get("distributed")  # a Dask worker has it imported; nothing else needs it
+    if dask is not None:
+        try:
+            return dask.get_worker().address
+        except ValueError:  # not inside a worker's task
+            pass
+    cores = ",".join(map(str, usable_cores()))
+    return f"{socket.gethostname()} pid {os.getpid()} core {cores}"
+
+
 def usable_cores() -> list[int]:
     """The cores this process may run on."""
     return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]

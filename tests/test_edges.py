@@ -360,12 +360,41 @@ def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
     case = bench_case("S0")
     solver = registry.solver_for("galerkin", ())
     monkeypatch.setattr(timing, "MIN_TOTAL_S", 0.0)
-    _, plain, _ = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
-                                        case.sample_dt)  # fmt: skip
-    monkeypatch.setenv("QRBENCH_SLOWDOWN", "3")
-    _, slowed, _ = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end,
-                                         case.sample_dt)  # fmt: skip
-    assert min(slowed[1:]) > 2.0 * min(plain)
+    _, plain = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
+    monkeypatch.setenv("QRBENCH_SLOWDOWN", "fem=5,galerkin=3")
+    _, slowed = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
+    assert min(slowed.samples) > 2.0 * min(plain.samples)
+    assert 2.0 < slowed.columns()["cpu_ratio"] / plain.columns()["cpu_ratio"] < 4.5
+    monkeypatch.setenv("QRBENCH_SLOWDOWN", "fem=3")  # another solver's slowdown: none here
+    _, other = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
+    assert min(other.samples) < 2.0 * min(plain.samples)
+
+
+def test_an_emulated_slower_machine_slows_the_run_and_its_calibration_alike(monkeypatch):
+    from qrbench import timing
+    from qrbench.matrix import bench_case
+
+    case = bench_case("S0")
+    solver = registry.solver_for("fem", ())
+    monkeypatch.setattr(timing, "MIN_TOTAL_S", 0.0)
+    _, plain = timing.timed_solves(solver, case.mech, (3, 3), 1e-4, case.t_end, case.sample_dt)
+    monkeypatch.setenv("QRBENCH_MACHINE_SLOWDOWN", "2")
+    _, slowed = timing.timed_solves(solver, case.mech, (3, 3), 1e-4, case.t_end, case.sample_dt)
+    a, b = plain.columns(), slowed.columns()
+    assert 1.6 < b["cpu_s_min"] / a["cpu_s_min"] < 2.6
+    assert 1.6 < b["cal_s_min"] / a["cal_s_min"] < 2.6
+    assert 0.8 < b["cpu_ratio"] / a["cpu_ratio"] < 1.25
+
+
+def test_a_run_shorter_than_the_batch_is_timed_in_batches(monkeypatch):
+    from qrbench import timing
+    from qrbench.matrix import bench_case
+
+    case = bench_case("S0")
+    solver = registry.solver_for("galerkin", ())
+    _, t = timing.timed_solves(solver, case.mech, (1,), 5e-4, case.t_end / 5, case.sample_dt)
+    assert t.batch > 1 and t.batch * min(t.samples) >= 0.5 * timing.BATCH_S
+    assert len(t.calibrations) == len(t.samples) >= timing.MIN_REPEATS
 
 
 @pytest.mark.parametrize("args", [
