@@ -95,7 +95,8 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
         searched.append(f"{label}: not searched (the budget was spent)")
         return 0.0
     rows: list[dict] = []
-    fs = make_search(case, name, opts, out, first, rows=rows, after_point=after_point)
+    fs = make_search(case, name, opts, out, first, rows=rows, after_point=after_point,
+                     cost="cpu_s_min")  # the budget is this process's CPU time
     holder["fs"] = fs
     best = fs.cheapest(tol)
     pick = None if best is None else (best.grid, best.index, best.point)

@@ -38,10 +38,13 @@ def first_index(solver: base.Solver, case: BenchCase):
 
 def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s: float,
                 fresh_after: float = 0.0, rows: list | None = None,
-                after_point=None) -> FrontierSearch:  # fmt: skip
+                after_point=None, cost: str = "cost_s") -> FrontierSearch:  # fmt: skip
     """A frontier search of real runs; each evaluated row is appended to ``rows`` and
     passed to ``after_point`` (which may lower the search's ``max_run_s``, or raise to end
-    it)."""
+    it). ``cost`` is the row's column the search weighs and bounds by ``max_run_s``: the
+    calibrated cost (``timing.NOMINAL_CAL_S``), so that rows timed on a slow worker or
+    reused from another machine's bench are weighed like the rest, or the raw
+    ``cpu_s_min`` where a budget is this process's own CPU time (advise)."""
     solver = solver_for(solver_name, options)
     grids = solver.search_grids(case.mech)
 
@@ -54,7 +57,7 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
         if after_point is not None:
             after_point(row)
         err = row["err_claim"] if row["status"] == "completed" else math.inf
-        return Point(err=err, cost=row["cpu_s_min"], steps=int(row["steps"]))
+        return Point(err=err, cost=row.get(cost, math.nan), steps=int(row["steps"]))
 
     def steps(d: int) -> int:
         return max(1, round(case.t_end * d / case.sample_dt))
@@ -92,7 +95,7 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
             "found": best is not None,
             "grid": base.Solver.grid_str(best.grid) if best else "",
             "dt": case.sample_dt / DIVISORS[best.index] if best else math.nan,
-            "cpu_s_min": best.point.cost if best else math.nan,
+            "cost_s": best.point.cost if best else math.nan,
             "err_claim": best.point.err if best else math.nan,
             "ladder": " ".join(base.Solver.grid_str(g) for g in fs.grids),
             **searched_space(fs, case.sample_dt), "sample_dt": case.sample_dt,

@@ -16,6 +16,7 @@ from qrbench import matrix, registry, store
 from qrbench.floquet_studies import DESIGN
 from qrbench.references import FLOOR
 from qrbench.solvers.base import SolverError
+from qrbench.timing import NOISE
 
 
 def solvers_in(frame: pd.DataFrame) -> list[str]:
@@ -38,51 +39,67 @@ def completed(frame: pd.DataFrame) -> pd.DataFrame:
     return frame[frame["status"] == "completed"].copy()
 
 
+def cost(frame: pd.DataFrame) -> pd.Series:
+    """Each run's cost as the bench weighs it: the calibrated CPU time ``cost_s``
+    (``timing.NOMINAL_CAL_S``; a folder from before calibration: the raw minimum)."""
+    return frame["cost_s"] if "cost_s" in frame else frame["cpu_s_min"]
+
+
 def pareto(s: pd.DataFrame) -> pd.DataFrame:
     """The runs no cheaper run beats in error, cheapest first."""
-    s = s.sort_values("cpu_s_min")
+    s = s.assign(cost_s=cost(s)).sort_values("cost_s")
     return s[s["err_claim"] < s["err_claim"].cummin().shift(fill_value=np.inf)]
 
 
 def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
-    """Per case, target and solver: the cheapest search point within the target, its CPU
-    time and its ratio to the fastest solver, with what the search covered. ``robust`` is
-    False where a smaller step on the same grid misses the target: the point sits in a
-    valley where spatial and temporal errors cancel."""
-    ok = completed(frame)
-    ok = ok[tagged(ok, "search")]
+    """Per case, target and solver: the run that target's own search found cheapest (over
+    the solver's option combinations), its cost (``cost_s``, with the quartiles of its
+    samples) and its ratio to the fastest solver, with what the search covered. ``tie``:
+    within ``timing.NOISE`` of the fastest, a difference two benches of the same code can
+    show. ``robust`` is False where a smaller step on the same grid misses the target: the
+    point sits in a valley where spatial and temporal errors cancel."""
     ok_all = frame[tagged(frame, "search")].assign(
-        err_claim=lambda f: f["err_claim"].where(f["status"] == "completed", np.inf))
+        err_claim=lambda f: f["err_claim"].where(f["status"] == "completed", np.inf),
+        cost_s=cost(frame))
+    found_cost = "cost_s" if "cost_s" in searched else "cpu_s_min"
     rows = []
     for (case, target), group in searched.groupby(["case", "target"], sort=True):
         for solver in solvers_in(group):
             spaces = group[group["solver"] == solver]  # one search per option combination
             space = spaces.iloc[0]
-            s = ok[(ok["case"] == case) & (ok["solver"] == solver) & (ok["err_claim"] <= target)]
             row = {"case": case, "target": target, "solver": solver, "grid": "not reached",
-                   "dt": np.nan, "options": "", "err_claim": np.nan, "cpu_s_min": np.nan,
-                   "searched_runs": int(spaces["points"].sum()),
-                   "grids": " / ".join(dict.fromkeys(spaces["grids_evaluated"])),
-                   "dt_range": " / ".join(dict.fromkeys(spaces["dt_range"])),
-                   "max_run_s": space["max_run_s"],
+                   "dt": np.nan, "options": "", "err_claim": np.nan, "cost_s": np.nan,
+                   "cost_q1": np.nan, "cost_q3": np.nan, "cpu_s_min": np.nan,
+                   "searched_runs": int(spaces["points"].fillna(0).sum()),
+                   "grids": " / ".join(dict.fromkeys(spaces["grids_evaluated"].fillna(""))),
+                   "dt_range": " / ".join(dict.fromkeys(spaces["dt_range"].fillna(""))),
+                   "max_run_s": space.get("max_run_s", np.nan),
                    "robust": np.nan}  # fmt: skip
             mine = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)]
-            if s.empty and not mine.empty and (mine["status"] == "failed").all():
+            hits = spaces[spaces["found"].fillna(False).astype(bool)]
+            if hits.empty and not mine.empty and (mine["status"] == "failed").all():
                 row["grid"] = "cannot run this case"
-            if not s.empty:
-                best = s.sort_values("cpu_s_min").iloc[0]
-                same = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)
-                              & (ok_all["grid"] == best["grid"])
-                              & (ok_all["options"] == best["options"])
-                              & (ok_all["dt"] < best["dt"])]  # fmt: skip
+            if not hits.empty:
+                best = hits.sort_values(found_cost).iloc[0]
+                run = mine[(mine["grid"] == best["grid"]) & (mine["options"] == best["options"])
+                           & np.isclose(mine["dt"], best["dt"], rtol=1e-9, atol=0.0)]
+                same = mine[(mine["grid"] == best["grid"]) & (mine["options"] == best["options"])
+                            & (mine["dt"] < best["dt"])]  # fmt: skip
                 row.update(grid=best["grid"], dt=best["dt"], options=best["options"],
-                           err_claim=best["err_claim"], cpu_s_min=best["cpu_s_min"],
+                           err_claim=best["err_claim"], cost_s=best[found_cost],
                            robust=bool((same["err_claim"] <= target).all()))
+                if not run.empty:
+                    r = run.iloc[0]
+                    scale = r["cost_s"] / r["cpu_ratio"] if "cpu_ratio" in r else np.nan
+                    row.update(cpu_s_min=r["cpu_s_min"],
+                               cost_q1=r.get("cpu_ratio_q1", np.nan) * scale,
+                               cost_q3=r.get("cpu_ratio_q3", np.nan) * scale)
             rows.append(row)
     table = pd.DataFrame(rows)
     if not table.empty:
-        fastest = table.groupby(["case", "target"])["cpu_s_min"].transform("min")
-        table.insert(8, "x_fastest", table["cpu_s_min"] / fastest)
+        fastest = table.groupby(["case", "target"])["cost_s"].transform("min")
+        table.insert(8, "x_fastest", table["cost_s"] / fastest)
+        table.insert(9, "tie", table["x_fastest"] < NOISE)
     return table
 
 
@@ -161,7 +178,7 @@ def conclusions(table: pd.DataFrame, markdown: bool = True) -> str:
     list (the README, the report) or plain lines (the end of ``qrbench bench``)."""
     out = []
     for (case, target), g in table.groupby(["case", "target"], sort=True):
-        ok = g.dropna(subset=["cpu_s_min"]).sort_values("cpu_s_min")
+        ok = g.dropna(subset=["cost_s"]).sort_values("cost_s")
         left = [f"{what}: {', '.join(g[g['grid'] == flag]['solver'])}"
                 for what, flag in (("not reached", "not reached"),
                                    ("cannot run the case", "cannot run this case"))
@@ -170,12 +187,15 @@ def conclusions(table: pd.DataFrame, markdown: bool = True) -> str:
             out.append(f"* {case}, {target:.2%}: no solver reached it within the budget.")
             continue
         first = ok.iloc[0]
+        tied = [r.solver for r in ok.iloc[1:].itertuples() if r.tie]
         rest = "; ".join(f"{r.solver} x{r.x_fastest:.1f}" for r in ok.iloc[1:].itertuples())
         valley = "" if first.robust else ", in a valley where spatial and temporal errors cancel"
         options = f", {first.options}" if first.options else ""
-        out.append(f"* {case}, {target:.2%}: cheapest **{first.solver}** ({first.grid}{options} "
-                   f"at "
-                   f"dt = {first['dt']:.3g} s, {first.cpu_s_min * 1e3:.3g} ms{valley}); "
+        verdict = (f"{' and '.join([first.solver, *tied])} tie (within the x{NOISE:g} two "
+                   "benches of the same code differ by); " if tied else "")  # fmt: skip
+        out.append(f"* {case}, {target:.2%}: {verdict}cheapest **{first.solver}** "
+                   f"({first.grid}{options} at dt = {first['dt']:.3g} s, "
+                   f"{first.cost_s * 1e3:.3g} ms{valley}); "
                    f"{rest or 'no other solver reached it'}"
                    + "".join(f"; {x}" for x in left) + ".")
     text = "\n".join(out) + "\n"
@@ -192,7 +212,7 @@ def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
     for (case, target), g in table.groupby(["case", "target"], sort=True):
         if not any(math.isclose(target, t) for t in targets):
             continue
-        cpu = dict(zip(g["solver"], g["cpu_s_min"], strict=True))
+        cpu = dict(zip(g["solver"], g["cost_s"], strict=True))
         mine = cpu.get(solver, math.nan)
         if not math.isfinite(mine):
             lines.append(f"* {case}, {target:.2%}: {solver} did not reach it.")
@@ -298,7 +318,7 @@ def scaling(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     if ok.empty:
         return pd.DataFrame(), pd.DataFrame()
     ok["unknowns"] = [unknowns(s, g) for s, g in zip(ok["solver"], ok["grid"], strict=True)]
-    ok["cpu_per_step_us"] = ok["cpu_s_min"] / ok["steps"] * 1e6
+    ok["cpu_per_step_us"] = cost(ok) / ok["steps"] * 1e6
     for solver in solvers_in(ok):
         s = ok[ok["solver"] == solver].groupby("unknowns")["cpu_per_step_us"].min()
         if s.size < 2:

@@ -12,7 +12,7 @@ import pandas as pd
 
 from qrbench import matrix, store
 from qrbench.pictures import legend_off_data, pyplot, save_figure
-from qrbench.reports.analysis import floor, pareto, solvers_in, stored_history, tagged
+from qrbench.reports.analysis import cost, floor, pareto, solvers_in, stored_history, tagged
 from qrbench.solvers.mechanism import field_label
 from qrbench.solvers.signal import spectrum
 from qrbench.sweep import SWEEPABLE
@@ -118,23 +118,25 @@ def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = Non
             continue
         if not found.empty:
             front = pareto(found)
-            ax.loglog(front["cpu_s_min"], front["err_claim"], "-", color=color, label=solver)
+            ax.loglog(front["cost_s"], front["err_claim"], "-", color=color, label=solver)
+        found, paper = found.assign(cost_s=cost(found)), paper.assign(cost_s=cost(paper))
         for kind, rows, style in (("search", found, dict(marker="o", ms=3.5, alpha=0.55)),
                                   ("paper", paper, dict(marker="x", ms=7))):  # fmt: skip
             for r in rows.itertuples():
                 gid = f"pt-{case}-{len(titles or {})}"
-                ax.loglog([r.cpu_s_min], [r.err_claim], ls="none", color=color, gid=gid,
+                ax.loglog([r.cost_s], [r.err_claim], ls="none", color=color, gid=gid,
                           **style)  # fmt: skip
                 if titles is not None:
                     titles[gid] = (f"{r.run} ({kind}): error {r.err_claim:.3g}, "
-                                   f"{r.cpu_s_min * 1e3:.3g} ms")
+                                   f"{r.cost_s * 1e3:.3g} ms")
         if found.empty:
             ax.plot([], [], "x", color=color, label=f"{solver} (paper's settings)")
     if not sub.empty:
         ax.axhline(floor(sub).min(), color="grey", lw=0.8, ls=":",
                    label="reference error floor")  # fmt: skip
     ax.margins(0.06)
-    ax.set_xlabel("CPU time of the solve, minimum of repeats [s]")
+    ax.set_xlabel("CPU time of the solve, calibrated (median of ratios to the calibration "
+                  "loop x 1 ms) [s]")
     ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
     ax.set_title(f"{case}: work-precision over 5 revolutions")
     ax.grid(True, which="both", alpha=0.3)

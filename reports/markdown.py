@@ -47,8 +47,9 @@ def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
         else:
             cells.update({"grid": r.grid + ("" if r.robust else " (valley)"),
                           "options": r.options, "dt [s]": f"{r.dt:.3g}",
-                          "error": f"{r.err_claim:.2g}", "CPU [ms]": f"{r.cpu_s_min * 1e3:.3g}",
-                          "x fastest": f"{r.x_fastest:.2f}"})  # fmt: skip
+                          "error": f"{r.err_claim:.2g}", "CPU [ms]": f"{r.cost_s * 1e3:.3g}",
+                          "x fastest": f"{r.x_fastest:.2f}" + (" (tie)" if r.tie and
+                                                               r.x_fastest > 1.0 else "")})
         rows.append({**cells, "searched": space})
     return pd.DataFrame(rows)
 

@@ -78,10 +78,10 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     from qrbench.reports.analysis import time_to_accuracy
     from qrbench.store import load_search
 
-    table = time_to_accuracy(rows, load_search(out)).dropna(subset=["cpu_s_min"])
+    table = time_to_accuracy(rows, load_search(out)).dropna(subset=["cost_s"])
     summary = first.stdout.split("the cheapest run found for each case and target", 1)[1]
     for target, g in table.groupby("target"):
-        best = g.sort_values("cpu_s_min").iloc[0]["solver"]
+        best = g.sort_values("cost_s").iloc[0]["solver"]
         assert f"mine, {target:.2%}: cheapest {best} (" in summary, summary
     # the sections with rows, findings first; those without named, never shown empty
     for section in ("findings", "work-precision", "time-to-accuracy"):
@@ -173,7 +173,7 @@ def test_the_stored_rows_are_the_truth_not_an_edited_table(plugin_solver, user_c
     edited.loc[0, "err_max_rel"] = 1e-9
     edited.drop(index=1).to_csv(out / "results.csv", index=False)
     search = pd.read_csv(out / "search.csv")
-    search["cpu_s_min"] = 1e-9
+    search["cost_s"] = 1e-9
     search.to_csv(out / "search.csv", index=False)
     done = qrbench("bench", "--quick", "--solver", "quasi-static", "--out", str(out), "--case",
                    "S0")  # another pair: the first one's rows are carried  # fmt: skip
@@ -184,7 +184,7 @@ def test_the_stored_rows_are_the_truth_not_an_edited_table(plugin_solver, user_c
     assert (mine["err_max_rel"] == genuine.set_index("key")["err_max_rel"]).all()
     hist = pd.read_parquet(out / "history.parquet")
     assert not (hist["err_max_rel"] == 1e-9).any()
-    assert not (pd.read_csv(out / "search.csv")["cpu_s_min"] == 1e-9).any()
+    assert not (pd.read_csv(out / "search.csv")["cost_s"] == 1e-9).any()
     assert "1e-09" not in (out / "index.html").read_text()
 
 

@@ -24,7 +24,7 @@ def test_the_fourth_order_verdict_reads_the_cheapest_runs():
         ("S1", 1e-3, "fem", "not reached", nan, nan),
         ("S1", 1e-3, "galerkin", "1", 5e-4, 1e-3),
     ]
-    table = pd.DataFrame(rows, columns=["case", "target", "solver", "grid", "dt", "cpu_s_min"])
+    table = pd.DataFrame(rows, columns=["case", "target", "solver", "grid", "dt", "cost_s"])
     text = higher_order_verdict(table)
     assert "* S0, 0.10%: fdm-variable-4 8,8 at dt = 1e-05 s, 2 ms: x2.00 fem's 1 ms, x0.50 " \
            "galerkin's 4 ms." in text
@@ -123,3 +123,38 @@ def test_the_report_figures_keep_their_legends_off_the_data():
     ax = fig.axes[0]
     renderer = fig.canvas.get_renderer()
     assert not ax.get_window_extent(renderer).overlaps(ax.get_legend().get_window_extent(renderer))
+
+
+def test_each_time_to_accuracy_row_is_its_own_targets_search_and_close_costs_tie():
+    """A 1 % row once named galerkin grid 4, a run only the 0.1 % search had visited (its
+    own search stopped at grid 1): each row now is what that target's search found. Two
+    methods within timing.NOISE of each other are called a tie."""
+    from qrbench.reports.analysis import conclusions, time_to_accuracy
+
+    def row(solver, grid, dt, err, cost):
+        return {"case": "S0", "solver": solver, "grid": grid, "dt": dt, "options": "",
+                "tags": "search", "status": "completed", "err_claim": err, "cost_s": cost,
+                "cpu_s_min": cost, "cpu_ratio": cost / 1e-3, "cpu_ratio_q1": cost / 1e-3,
+                "cpu_ratio_q3": cost / 1e-3}  # fmt: skip
+
+    frame = pd.DataFrame([row("galerkin", "1", 5e-4, 8e-3, 3e-3),
+                          row("galerkin", "4", 5e-4, 5e-4, 2e-3),  # cheaper, from 0.1 %'s
+                          row("fem", "4,4", 5e-4, 6e-3, 2.5e-3)])  # fmt: skip
+
+    def found(solver, target, grid, dt, err, cost):
+        return {"case": "S0", "solver": solver, "options": "", "target": target,
+                "found": True, "grid": grid, "dt": dt, "cost_s": cost, "err_claim": err,
+                "points": 3, "grids_evaluated": grid, "dt_range": f"{dt:g} .. {dt:g}",
+                "max_run_s": 2.0}  # fmt: skip
+
+    searched = pd.DataFrame([found("galerkin", 1e-2, "1", 5e-4, 8e-3, 3e-3),
+                             found("galerkin", 1e-3, "4", 5e-4, 5e-4, 2e-3),
+                             found("fem", 1e-2, "4,4", 5e-4, 6e-3, 2.5e-3)])  # fmt: skip
+    table = time_to_accuracy(frame, searched).set_index(["target", "solver"])
+    assert table.loc[(1e-2, "galerkin"), "grid"] == "1"
+    assert table.loc[(1e-2, "galerkin"), "cost_s"] == 3e-3
+    assert table.loc[(1e-3, "galerkin"), "grid"] == "4"
+    assert bool(table.loc[(1e-2, "galerkin"), "tie"])  # x1.2 of fem's: within the noise
+    text = conclusions(table.reset_index())
+    assert "S0, 1.00%: fem and galerkin tie" in text, text
+    assert "S0, 0.10%: cheapest **galerkin**" in text, text
