@@ -1,6 +1,6 @@
 """``qrbench compare OLD NEW``: two sets of benchmark rows side by side, in the manner of
 ``asv compare``: per run the CPU-time ratio, the error change and any status change, and
-a summary line.
+a summary line that counts only significant changes (``compare``).
 
 OLD and NEW are each an output folder (its ``results.csv``), a results file (CSV or
 Parquet), or a commit (anything git resolves, such as ``HEAD~1``, or a label of the
@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from qrbench import store
+from qrbench.timing import NOISE
 
 
 class CompareError(ValueError):
@@ -81,19 +82,50 @@ def with_run_names(frame: pd.DataFrame) -> pd.DataFrame:
     return frame.assign(run=names)
 
 
-def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = 1.1) -> pd.DataFrame:
+def _unit(frame: pd.DataFrame) -> tuple[pd.Series, pd.Series, pd.Series]:
+    """A side's (value, lower, upper) per run: the calibrated ratio's median and quartiles
+    where the row has them, else the raw minimum (no spread)."""
+    if {"cpu_ratio", "cpu_ratio_q1", "cpu_ratio_q3"} <= set(frame):
+        return frame["cpu_ratio"], frame["cpu_ratio_q1"], frame["cpu_ratio_q3"]
+    nan = pd.Series(np.nan, index=frame.index)
+    return nan, nan, nan
+
+
+def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = NOISE) -> pd.DataFrame:
     """Runs present on both sides: CPU before and after, their ratio, errors and status,
-    and a mark: '+' slower than ``factor``, '-' faster, 'x' status changed."""
-    cols = ["run", "status", "cpu_s_min", "err_max_rel"]
-    a = old[cols].drop_duplicates("run").set_index("run")
-    b = new[cols].drop_duplicates("run").set_index("run")
-    both = a.merge(b, left_index=True, right_index=True, how="inner",
-                   suffixes=("_old", "_new"))  # fmt: skip
-    both["ratio"] = both["cpu_s_min_new"] / both["cpu_s_min_old"]
+    and a mark: '+' significantly slower, '-' significantly faster, 'x' status changed.
+    A change of a completed run is significant (asv's rule) when its ratio is beyond
+    ``factor`` and the two sides' spreads (the quartiles of their samples) do not overlap.
+    The ratio is of the calibrated times (``cpu_ratio``: each run in calibration loops
+    timed beside it) where both rows carry one, so a machine that is slower, or slower
+    today, changes nothing; of the raw minimums otherwise (``calibrated`` says which)."""
+    sides = []
+    for frame in (old, new):
+        f = frame.drop_duplicates("run").set_index("run")
+        value, lo, hi = _unit(f)
+        sides.append(pd.DataFrame({"status": f["status"], "cpu_s_min": f["cpu_s_min"],
+                                   "err_max_rel": f["err_max_rel"], "value": value,
+                                   "lo": lo, "hi": hi,
+                                   "machine": f.get("machine", pd.Series("", index=f.index))}))
+    both = sides[0].merge(sides[1], left_index=True, right_index=True, how="inner",
+                          suffixes=("_old", "_new"))  # fmt: skip
+    calibrated = both["value_old"].notna() & both["value_new"].notna()
+    raw = both["cpu_s_min_new"] / both["cpu_s_min_old"]
+    both["ratio"] = np.where(calibrated, both["value_new"] / both["value_old"], raw)
+    both["calibrated"] = calibrated
+    lo_old = both["lo_old"].where(calibrated, both["cpu_s_min_old"])
+    hi_old = both["hi_old"].where(calibrated, both["cpu_s_min_old"])
+    lo_new = both["lo_new"].where(calibrated, both["cpu_s_min_new"])
+    hi_new = both["hi_new"].where(calibrated, both["cpu_s_min_new"])
+    # a diverged run's time is how soon it blew up (a few steps, dominated by what the
+    # calibration does not see); its status is what a change alters
+    timed = (both["status_old"] == "completed") & (both["status_new"] == "completed")
+    slower = timed & (both["ratio"] > factor) & (lo_new > hi_old)
+    faster = timed & (both["ratio"] < 1.0 / factor) & (hi_new < lo_old)
     mark = np.where(both["status_old"] != both["status_new"], "x",
-                    np.where(both["ratio"] > factor, "+",
-                             np.where(both["ratio"] < 1.0 / factor, "-", " ")))  # fmt: skip
+                    np.where(slower, "+", np.where(faster, "-", " ")))  # fmt: skip
     both.insert(0, "mark", mark)
+    both = both.drop(columns=["value_old", "value_new", "lo_old", "lo_new", "hi_old", "hi_new"])
     return both.reset_index().sort_values(["mark", "ratio"], ascending=[False, False])
 
 
@@ -120,23 +152,33 @@ def render(table: pd.DataFrame, old_label: str, new_label: str, only_changed: bo
     ratios = table["ratio"][np.isfinite(table["ratio"])]
     gmean = float(np.exp(np.mean(np.log(ratios)))) if len(ratios) else math.nan
     counts = table["mark"].value_counts()
+    n_cal = int(table["calibrated"].sum())
+    unit = ("calibrated times (each run over the calibration loop timed beside it)"
+            if n_cal == len(table) else "raw CPU minimums" if n_cal == 0 else
+            f"calibrated times ({n_cal}) and raw CPU minimums ({len(table) - n_cal})")
+    machines = set(table["machine_old"]) | set(table["machine_new"])
     lines.append(
-        f"{len(table)} runs in both: {counts.get('+', 0)} slower and {counts.get('-', 0)} "
-        f"faster by more than x{factor:g}, {counts.get('x', 0)} changed status; geometric-mean "
-        f"CPU ratio {gmean:.3f}; {n_old - len(table)} only before, {n_new - len(table)} only "
+        f"{len(table)} runs in both, compared by {unit}"
+        + (f" timed on {len(machines)} machines" if len(machines) > 1 else "")
+        + f": {counts.get('+', 0) + counts.get('-', 0)} significant changes "
+        f"({counts.get('+', 0)} slower, {counts.get('-', 0)} faster: beyond x{factor:g} and "
+        f"outside both spreads), {counts.get('x', 0)} changed status; geometric-mean "
+        f"ratio {gmean:.3f}; {n_old - len(table)} only before, {n_new - len(table)} only "
         "after")  # fmt: skip
     return "\n".join(lines)
 
 
 def _what(spec: str, frame: pd.DataFrame) -> str:
     """What a side holds, to say why nothing matched."""
+    commits = sorted(set(frame["commit"].astype(str).str[:10])) if "commit" in frame else []
     return (f"{spec} holds cases {', '.join(sorted(set(frame['case'])))} and solvers "
-            f"{', '.join(sorted(set(frame['solver'])))} ({frame['run'].nunique()} runs); compare "
-            "benches of the same cases and solvers")  # fmt: skip
+            f"{', '.join(sorted(set(frame['solver'])))} ({frame['run'].nunique()} runs"
+            + (f", commit {', '.join(commits)}" if commits else "") + ")")
 
 
-def main(old_spec: str, new_spec: str, history: Path, factor: float = 1.1,
+def main(old_spec: str, new_spec: str, history: Path, factor: float | None = None,
          only_changed: bool = False) -> str:  # fmt: skip
+    factor = factor or NOISE
     old, old_label = load_side(old_spec, history)
     new, new_label = load_side(new_spec, history)
     old, new = with_run_names(old), with_run_names(new)
@@ -146,6 +188,8 @@ def main(old_spec: str, new_spec: str, history: Path, factor: float = 1.1,
         store.require_columns(frame, side)
     table = compare(old, new, factor)
     if table.empty:
-        return f"0 runs in both: {_what(old_spec, old)}; {_what(new_spec, new)}"
+        return (f"0 runs in both: {_what(old_spec, old)}; {_what(new_spec, new)}. Runs match "
+                "by case, solver, grid, step and options: bench the same cases and solvers "
+                "(--case, --solver) with the same matrix (--quick or not) on both sides")
     n_old, n_new = old["run"].nunique(), new["run"].nunique()
     return render(table, old_label, new_label, only_changed, n_old, n_new, factor)

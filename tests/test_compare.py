@@ -1,0 +1,100 @@
+"""``qrbench compare``'s significance: a change counts only beyond ``timing.NOISE`` and
+outside both sides' spreads, in calibrated times where both rows have them; two benches of
+the same code show none, and a 2x slowdown injected into one solver flags exactly its
+rows."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from qrbench.compare import compare
+from qrbench.timing import NOISE
+
+
+def side(ratios, spread=0.02, solver="fem", raw=None) -> pd.DataFrame:
+    n = len(ratios)
+    r, spread = np.asarray(ratios, float), np.asarray(spread, float)
+    return pd.DataFrame({"run": [f"S0 {solver} {i}" for i in range(n)], "status": "completed",
+                         "cpu_s_min": r * 1e-3 if raw is None else raw, "err_max_rel": 1e-3,
+                         "cpu_ratio": r, "cpu_ratio_q1": r * (1 - spread),
+                         "cpu_ratio_q3": r * (1 + spread), "machine": "m"})  # fmt: skip
+
+
+def test_only_a_change_beyond_the_noise_and_outside_both_spreads_is_significant():
+    old = side([1.0, 1.0, 1.0, 1.0])
+    new = side([1.4, 2.0, 2.0, 0.5], spread=[0.02, 0.02, 0.6, 0.02])
+    marks = compare(old, new).set_index("run")["mark"]
+    # x1.4 is within the noise; x2 with a spread reaching back to 0.8 is not told apart
+    assert marks.to_dict() == {"S0 fem 0": " ", "S0 fem 1": "+", "S0 fem 2": " ",
+                               "S0 fem 3": "-"}  # fmt: skip
+
+
+def test_calibrated_times_decide_where_both_sides_have_them():
+    # the machine ran twice as slow for the second bench: raw times double, ratios do not
+    old, new = side([1.0, 1.0]), side([1.05, 0.97], raw=np.array([2e-3, 2e-3]))
+    table = compare(old, new)
+    assert (table["mark"] == " ").all() and table["calibrated"].all()
+    bare = new.drop(columns=["cpu_ratio", "cpu_ratio_q1", "cpu_ratio_q3"])
+    assert (compare(old, bare)["mark"] == "+").all()  # raw minimums, no spread: x2
+
+
+def run_bench(out, env=None):
+    import os
+
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", "--quick", "--case",
+                           "S0", "--solver", "fem", "--solver", "fdm-variable", "--out",
+                           str(out)], capture_output=True, text=True,
+                          env={**os.environ, **(env or {})}, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+
+
+def qrbench_compare(a, b) -> tuple[pd.DataFrame, str]:
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "compare", str(a), str(b)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    old = pd.read_csv(a / "results.csv")
+    new = pd.read_csv(b / "results.csv")
+    return compare(old, new), done.stdout.splitlines()[-1]
+
+
+@pytest.fixture(scope="module")
+def benches(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("benches")
+    for name, env in (("a", None), ("b", None), ("slow", {"QRBENCH_SLOWDOWN": "fem=2"})):
+        run_bench(tmp / name, env)
+    return tmp
+
+
+def test_two_benches_of_the_same_code_show_no_significant_change(benches):
+    table, summary = qrbench_compare(benches / "a", benches / "b")
+    assert len(table) > 20 and table["calibrated"].all()
+    assert " 0 significant changes " in summary, summary
+    assert (table["mark"] == " ").all()
+
+
+def test_a_slowdown_of_one_solver_flags_exactly_its_rows(benches):
+    table, summary = qrbench_compare(benches / "a", benches / "slow")
+    table = table[(table["status_old"] == "completed") & (table["status_new"] == "completed")]
+    solver = table["run"].str.split().str[1]
+    assert (solver == "fem").sum() > 5 and (solver == "fdm-variable").sum() > 5
+    assert (table.loc[solver == "fem", "mark"] == "+").all(), table.to_string()
+    assert (table.loc[solver != "fem", "mark"] == " ").all(), table.to_string()
+    assert f" {(solver == 'fem').sum()} significant changes " in summary, summary
+    print(summary, f"(NOISE x{NOISE:g})")
+
+
+def test_nothing_in_common_says_why(benches, tmp_path):
+    from qrbench.compare import main
+
+    frame = pd.read_csv(benches / "a" / "results.csv")
+    frame["case"] = "L0"
+    frame["run"] = frame["run"].str.replace("S0 ", "L0 ", regex=False)
+    frame.to_csv(tmp_path / "other.csv", index=False)
+    text = main(str(benches / "a"), str(tmp_path / "other.csv"), tmp_path / "none.parquet")
+    assert text.startswith("0 runs in both:") and "cases S0" in text and "cases L0" in text
+    assert "bench the same cases and solvers" in text
