@@ -163,16 +163,19 @@ def plan(case: str | Path | Mechanism, solver: str | Solver, dt: float | None = 
 
 def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | None = None,
           quick: bool = False, targets: tuple[float, ...] | None = None,
-          max_run_s: float | None = None, workers: int | None = None):  # fmt: skip
+          max_run_s: float | None = None, workers: int | None = None,
+          scheduler: str | None = None):  # fmt: skip
     """``qrbench bench`` from Python: the search over each selected case (names or case
     files) and solver, into the folder ``out`` (rows already there with the same identity
-    are reused); returns the results table, one row per run (``cpu_s_min``, ``err_claim``,
-    ``status``, ...). ``targets`` (relative errors) and ``max_run_s`` override the search
-    settings of the matrix."""
+    are reused); returns the results table, one row per run (``cpu_s_min``, ``cost_s``,
+    ``cpu_ratio``, ``err_claim``, ``status``, ...). ``targets`` (relative errors) and
+    ``max_run_s`` override the search settings of the matrix; ``scheduler`` runs the
+    tasks on a Dask cluster."""
     from qrbench.runner import run_bench
 
     return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
-                     targets=targets, max_run_s=max_run_s)["frame"]  # fmt: skip
+                     targets=targets, max_run_s=max_run_s,
+                     scheduler=scheduler)["frame"]  # fmt: skip
 
 
 def advise(case: str | Path, tol: float, out: str | Path = "reports/out",

@@ -211,6 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="CPU budget of one searched run [s] (default 2; --quick 0.05)")
     bench.add_argument("--workers", type=_positive_int,
                        help="worker processes (default: one per core)")
+    bench.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the tasks on this Dask scheduler's workers (default: "
+                       "DASK_SCHEDULER_ADDRESS, else this machine's worker processes); the "
+                       "workers must see --out")  # fmt: skip
     bench.add_argument("--refresh", action="store_true",
                        help="measure everything again, references and studies included")
     bench.add_argument("--no-wait", action="store_true",
@@ -253,8 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
     comp.add_argument("--history", default=f"{DEFAULT_OUT}/history.parquet",
                       help="history table for commits (the bench's "
                       f"history.parquet; {WHERE})")  # fmt: skip
-    comp.add_argument("--factor", type=_positive_float, default=1.1,
-                      help="a ratio beyond this (or its inverse) is marked")
+    comp.add_argument("--factor", type=_positive_float, default=None,
+                      help="a change is significant beyond this ratio (or its inverse) and "
+                      "outside both spreads (default 1.5: two benches of the same code differ "
+                      "up to about that)")  # fmt: skip
     comp.add_argument("--only-changed", action="store_true", help="list marked runs only")
 
     def study(p):

@@ -22,7 +22,8 @@ def cmd_bench(args) -> int:
     try:
         done = run_bench(out, cases=args.case, solvers=args.solver, quick=args.quick,
                          workers=args.workers, refresh=args.refresh, wait=not args.no_wait,
-                         targets=args.targets, max_run_s=args.max_run_s)  # fmt: skip
+                         targets=args.targets, max_run_s=args.max_run_s,
+                         scheduler=args.scheduler)  # fmt: skip
     except BusyError as exc:
         raise UsageError(str(exc)) from None
     out = done["out"]  # the folder as resolved at the start
@@ -30,8 +31,8 @@ def cmd_bench(args) -> int:
           f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {build(out)}")
     table = time_to_accuracy(done["frame"], load_search(out))
     if not table.empty:
-        print(f"the cheapest run found for each case and target in {out} (CPU time, min of "
-              "repeats):")
+        print(f"the cheapest run found for each case and target in {out} (CPU time, "
+              "calibrated):")
         print(conclusions(table, markdown=False), end="")
     return 0
 

@@ -6,6 +6,7 @@ Floquet studies of a full bench. One bench writes a folder at a time (``store.ex
 from __future__ import annotations
 
 import json
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -131,9 +132,11 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
               quick: bool = False, workers: int | None = None, refresh: bool = False,
               wait: bool = True, studies: bool | None = None,
               targets: tuple[float, ...] | None = None,
-              max_run_s: float | None = None) -> dict:  # fmt: skip
+              max_run_s: float | None = None, scheduler: str | None = None) -> dict:  # fmt: skip
     """Run the selected matrix into ``out``; returns the results frame and counts.
-    ``targets`` and ``max_run_s`` override the search settings of ``matrix.toml``."""
+    ``targets`` and ``max_run_s`` override the search settings of ``matrix.toml``.
+    ``scheduler`` (or DASK_SCHEDULER_ADDRESS): the tasks run on that Dask cluster's
+    workers (``bench_cluster``) instead of this machine's worker processes."""
     chosen, names = select(cases, solvers)
     labels = {c.label: c for c in chosen}
     fresh_after = time.time() if refresh else 0.0
@@ -167,13 +170,17 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
             found.extend(f)
             progress.update(f"{_task_name(fn, args)} ({len(rows)} rows)")
 
-        with stopped_on_interrupt(pool_of(workers, lock_fd)) as pool:
-            for case in chosen:
-                reference(case, out, fresh_after, pool)
-            left = _in_pool(pool, tasks, done)
-        for task in left:  # a worker died and broke the pool: each of its tasks alone
-            with stopped_on_interrupt(pool_of(1, lock_fd)) as alone:
-                _in_pool(alone, [task], done, crashed=True)
+        scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+        if scheduler:
+            _on_cluster(scheduler, chosen, tasks, out, fresh_after, done)
+        else:
+            with stopped_on_interrupt(pool_of(workers, lock_fd)) as pool:
+                for case in chosen:
+                    reference(case, out, fresh_after, pool)
+                left = _in_pool(pool, tasks, done)
+            for task in left:  # a worker died and broke the pool: each of its tasks alone
+                with stopped_on_interrupt(pool_of(1, lock_fd)) as alone:
+                    _in_pool(alone, [task], done, crashed=True)
         progress.close()
         frame = _merge(rows)
         counts = {"measured": int(frame["measured"].sum()), "runs": len(frame)}
@@ -192,6 +199,23 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
             floquet_studies(out, quick, fresh_after)
             estimate_study(out, quick, fresh_after, workers, lock_fd)
     return {"frame": frame, "search": searched, "out": out, **counts}
+
+
+def _on_cluster(scheduler: str, chosen, tasks: list, out: Path, fresh_after: float,
+                done) -> None:  # fmt: skip
+    """The references and the tasks on a Dask cluster; a task the cluster lost (its
+    workers kept dying) is a search outcome saying so, like a crash in the local pool."""
+    from qrbench.bench_cluster import cluster_pool, in_cluster
+
+    def failed(fn, args, reason: str) -> None:
+        if fn is not search_task:
+            raise SolverError(f"{_task_name(fn, args)}: the cluster lost it ({reason})")
+        done(fn, args, [], not_searched(*args[:4], f"the cluster lost the task ({reason})"))
+
+    with cluster_pool(scheduler) as pool:
+        for case in chosen:
+            reference(case, out, fresh_after, pool)
+        in_cluster(pool, tasks, done, failed)
 
 
 def _ran(chosen, names) -> set[tuple[str, str]]:

@@ -1,0 +1,107 @@
+"""The bench's tasks on a Dask cluster (``qrbench bench --scheduler``): each worker pinned
+to a core of its own with one BLAS thread, as the local pool's workers are; tasks
+submitted whole and their outcomes handed back as they finish. Rows are written by the
+workers into the bench's folder through the same row store, identity and per-run locks as
+a local bench, so the workers must see that folder (the same machine, or a shared
+mount). Dask reruns the tasks of a worker that dies on another; rows it had finished are
+in the store and are reused, not measured again."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+from distributed.diagnostics.plugin import WorkerPlugin
+
+
+class PinnedWorker(WorkerPlugin):
+    """Pin the worker's process to a core no other qrbench worker of this machine holds
+    (a lock file per core, held for the process's life), with one BLAS thread."""
+
+    name = "qrbench-pinned"
+
+    def setup(self, worker) -> None:
+        import fcntl
+        import os
+        import tempfile
+        from pathlib import Path
+
+        from threadpoolctl import threadpool_limits
+
+        from qrbench.workers import usable_cores
+
+        cores = usable_cores()
+        folder = Path(tempfile.gettempdir()) / "qrbench-cores"
+        folder.mkdir(exist_ok=True)
+        for core in cores + [None]:
+            if core is None:  # more workers than cores: share, unpinned
+                break
+            fd = os.open(folder / f"core{core}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                continue
+            self._fd = fd  # held while the worker lives; the kernel frees it at its exit
+            if hasattr(os, "sched_setaffinity"):
+                os.sched_setaffinity(0, {core})
+            break
+        threadpool_limits(1)
+
+
+class ClusterPool:
+    """The local pool's two calls on a Dask client: ``map`` (a case's reference levels)
+    and ``submit``."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def map(self, fn, *iterables):
+        return self.client.gather(self.client.map(fn, *iterables, pure=False))
+
+
+def check_workers(client) -> None:
+    """Every worker runs one task at a time, or timings would be taken beside each other."""
+    from qrbench.cluster import SweepError
+
+    info = client.scheduler_info().get("workers", {})
+    many = [a for a, w in info.items() if w.get("nthreads", 1) != 1]
+    if many:
+        raise SweepError(f"--scheduler: worker {many[0]} runs {info[many[0]]['nthreads']} "
+                         "threads; a bench's workers run one timed task at a time (start "
+                         "them with dask worker --nthreads 1)")  # fmt: skip
+
+
+@contextmanager
+def cluster_pool(scheduler: str | None):
+    """A ``ClusterPool`` on the scheduler (or DASK_SCHEDULER_ADDRESS), its workers pinned;
+    closed on leaving."""
+    from qrbench.cluster import client_for, close_quietly
+
+    client = client_for(scheduler)
+    try:
+        check_workers(client)
+        client.register_plugin(PinnedWorker())
+        yield ClusterPool(client)
+    finally:
+        close_quietly(client)
+
+
+def in_cluster(pool: ClusterPool, tasks: list, done, failed) -> None:
+    """Run ``tasks`` (function, arguments) on the cluster, handing each outcome to ``done``
+    as it finishes and each task that raised (its worker died more often than Dask retries,
+    or a bug) to ``failed`` with the reason; on Ctrl-C the tasks left are cancelled."""
+    from distributed import as_completed
+
+    futures = {pool.client.submit(fn, *args, pure=False): (fn, args) for fn, args in tasks}
+    try:
+        for fut in as_completed(list(futures)):
+            fn, args = futures[fut]
+            try:
+                r, f = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a lost task is recorded, not fatal
+                failed(fn, args, f"{type(exc).__name__}: {str(exc)[:120]}")
+                continue
+            done(fn, args, r, f)
+    except KeyboardInterrupt:
+        pool.client.cancel(list(futures))
+        raise

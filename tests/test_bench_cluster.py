@@ -1,0 +1,182 @@
+"""``qrbench bench --scheduler``: the bench's tasks on a Dask scheduler and two workers
+started here on loopback write the rows a local bench writes, each with its calibration
+ratio and worker; a worker killed mid-bench loses and duplicates no row; with one worker
+emulating a machine twice as slow (QRBENCH_MACHINE_SLOWDOWN=2) the search chooses the
+same runs and ranks the methods alike, the same runs' calibrated times agreeing within 20 %
+while their raw CPU times differ about 2x."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from qrbench.matrix import Run, bench_case
+
+BIN = Path(sys.executable).parent
+# two methods whose searches on S0 are not close calls of cost: the same points every time
+BENCH = ["--quick", "--case", "S0", "--solver", "fdm-variable", "--solver", "fdm-variable-4"]
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def dask_cluster(tmp_path: Path, slowed: tuple[int, ...] = ()):
+    """A ``dask scheduler`` and two single-threaded ``dask worker`` processes on loopback
+    (those numbered in ``slowed`` emulating a machine twice as slow); yields the address
+    and the worker processes."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = tmp_path / f"scheduler-{port}.log"
+    procs = []
+    with open(log, "w") as sink:
+        procs.append(subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
+                                       "--port", str(port), "--no-dashboard"],
+                                      start_new_session=True, stdout=subprocess.DEVNULL,
+                                      stderr=sink))  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
+            assert procs[0].poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        workers = []
+        for i in range(2):
+            env = {**os.environ, "QRBENCH_MACHINE_SLOWDOWN": "2" if i in slowed else "1"}
+            workers.append(subprocess.Popen(
+                [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
+                 "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
+                start_new_session=True, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL, env=env))  # fmt: skip
+        procs += workers
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address, workers
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+                p.wait(timeout=30)
+
+
+def bench(out: Path, *extra: str, wait: bool = True):
+    run = subprocess.Popen([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
+                            str(out), *extra], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)  # fmt: skip
+    if not wait:
+        return run
+    _, err = run.communicate(timeout=600)
+    assert run.returncode == 0, err
+    return rows(out)
+
+
+def rows(out: Path) -> pd.DataFrame:
+    return pd.read_csv(out / "results.csv").set_index("key").sort_index()
+
+
+def chosen(out: Path) -> pd.DataFrame:
+    s = pd.read_csv(out / "search.csv")
+    return s.set_index(["case", "solver", "options", "target"]).sort_index()[["grid", "dt"]]
+
+
+@pytest.fixture(scope="module")
+def local(tmp_path_factory):
+    return bench(tmp_path_factory.mktemp("local") / "out")
+
+
+@pytest.fixture(scope="module")
+def on_cluster(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cluster")
+    with dask_cluster(tmp) as (address, _):
+        return tmp / "out", bench(tmp / "out", "--scheduler", address)
+
+
+def test_a_bench_on_a_cluster_writes_the_rows_a_local_bench_writes(local, on_cluster):
+    _, remote = on_cluster
+    assert list(remote.index) == list(local.index)
+    assert (remote["status"] == local["status"]).all()
+    pd.testing.assert_series_equal(remote["err_max_rel"], local["err_max_rel"], rtol=1e-12)
+    timed = remote[remote["status"] != "failed"]
+    assert timed["cpu_ratio"].map(math.isfinite).all() and (timed["cal_s_min"] > 0).all()
+    assert timed["worker"].str.startswith("tcp://127.0.0.1:").all()
+    assert timed["worker"].nunique() == 2  # both workers took tasks
+    assert local["worker"].str.contains(" pid ").all()
+
+
+def test_a_worker_killed_mid_bench_loses_and_duplicates_no_row(tmp_path, local):
+    out = tmp_path / "out"
+    with dask_cluster(tmp_path) as (address, workers):
+        run = bench(out, "--scheduler", address, wait=False)
+        deadline = time.monotonic() + 300
+        while len(list((out / "rows").glob("*.json"))) < 3:  # the bench's own progress
+            assert run.poll() is None and time.monotonic() < deadline, run.stderr.read()
+            time.sleep(0.05)
+        os.killpg(workers[0].pid, signal.SIGKILL)
+        _, err = run.communicate(timeout=600)
+        assert run.returncode == 0, err
+    got = rows(out)
+    assert got.index.is_unique and list(got.index) == list(local.index)
+    assert (got["status"] == local["status"]).all()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert not [s for s in manifest["search"] if "lost" in str(s.get("reason", ""))]
+    assert len(list((out / "rows").glob("*.json"))) == len(got)
+
+
+def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_cluster):
+    from distributed import Client
+
+    from qrbench.identity import run_key
+    from qrbench.references import reference
+    from qrbench.runs import measure
+
+    unslowed_out, unslowed = on_cluster
+    out = tmp_path / "out"
+    with dask_cluster(tmp_path, slowed=(1,)) as (address, _):
+        mixed = bench(out, "--scheduler", address)
+        # the same runs timed on each worker
+        case = bench_case("S0")
+        ref = reference(case, out)
+        runs = [Run("S0", "fem", "4,4", 1e-4), Run("S0", "galerkin", "4", 5e-5),
+                Run("S0", "fdm-variable", "8,6", 2e-5)]  # fmt: skip
+        with Client(address, timeout="30s") as client:
+            by_worker = {}
+            for addr, info in client.scheduler_info()["workers"].items():
+                futures = [client.submit(measure, case, r, run_key(case, r),
+                                         tmp_path / info["name"], ref, workers=[addr],
+                                         pure=False) for r in runs]  # fmt: skip
+                by_worker[info["name"]] = client.gather(futures)
+    assert mixed["machine"].nunique() == 2  # the slowed worker's rows say so
+    pd.testing.assert_frame_equal(chosen(out), chosen(unslowed_out))
+    for target, g in pd.read_csv(out / "search.csv").groupby("target"):
+        ranked = g.sort_values("cost_s")["solver"].tolist()
+        base = pd.read_csv(unslowed_out / "search.csv")
+        assert ranked == base[base["target"] == target].sort_values("cost_s")["solver"].tolist()
+    raw = [b["cpu_s_min"] / a["cpu_s_min"] for a, b in zip(by_worker["w0"], by_worker["w1"],
+                                                            strict=True)]  # fmt: skip
+    ratio = [b["cpu_ratio"] / a["cpu_ratio"] for a, b in zip(by_worker["w0"], by_worker["w1"],
+                                                              strict=True)]  # fmt: skip
+    lines = [f"{a['run']}: raw x{r:.2f}, calibrated x{q:.2f}"
+             for a, r, q in zip(by_worker["w0"], raw, ratio, strict=True)]  # fmt: skip
+    print("\n".join(lines))
+    # each worker process's memory layout moves one run's speed by up to about 1.3x (see
+    # timing.NOISE), which no calibration sees: over the runs the ratios agree within 20 %
+    gmean = math.exp(sum(math.log(q) for q in ratio) / len(ratio))
+    assert all(1.6 < r < 2.6 for r in raw) and all(1 / 1.35 < q < 1.35 for q in ratio), lines
+    assert 1 / 1.2 < gmean < 1.2, lines
