@@ -78,6 +78,8 @@ def svg(fig, titles: dict[str, str]) -> str:
 
 
 NAMES = {"cpu_s_min": "CPU [s] (min)", "cpu_s_median": "CPU [s] (median)",
+         "cost_s": "CPU [s] (calibrated)", "cost_q1": "calibrated, 1st quartile",
+         "cost_q3": "calibrated, 3rd quartile", "tie": "ties the fastest",
          "err_claim": "max error (rel.)", "err_max_rel": "max error (rel.)",
          "x_fastest": "x fastest", "searched_runs": "runs searched", "dt_range": "dt range [s]",
          "max_run_s": "budget per run [s]", "paper_cpu_s": "paper CPU [s]",

@@ -19,7 +19,10 @@ SEARCH = (
     "it are not made). The table says how many runs each search evaluated, over which grids "
     "and steps. <em>robust</em>: a smaller step on the same grid also meets the target (no: "
     "the point sits in a valley where spatial and temporal errors cancel, a real result for "
-    "this case but not one to extrapolate).</p>")
+    "this case but not one to extrapolate). Costs are calibrated CPU seconds: each run's "
+    "time over a calibration loop timed beside it, times 1 ms, so rows from a slower "
+    "machine or a slower moment weigh alike; <em>ties the fastest</em>: within x1.5 of the "
+    "cheapest, the most two benches of the same code differ by.</p>")
 PAPER_CPU = (
     "<p>Section 5.1 reports 41 s, 406 s and 569 s for these S0 runs; ours are the solve's CPU "
     "time on this machine, and the last rows compare at equal measured error.</p>")

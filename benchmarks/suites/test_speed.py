@@ -193,7 +193,7 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
         if rows.empty:
             lines.append(f"  {case} within {target:.2%}: no run found")
             continue
-        best = rows.sort_values("cpu_s_min").iloc[0]
+        best = rows.sort_values("cost_s").iloc[0]
         s = solver_for(best["solver"], options_from_text(best["options"]))
         mech = load_case(case)
         dt, sample_dt = float(best["dt"]), float(best["sample_dt"])
