@@ -17,7 +17,7 @@ from qrbench.matrix import bench_case
 from qrbench.references import reference
 from qrbench.runner import bench_folder
 from qrbench.solvers.signal import relative_errors
-from qrbench.timing import MAX_REPEATS, protocol_cost
+from qrbench.timing import CALIBRATION_S, MAX_REPEATS, protocol_cost
 
 
 def test_the_recommended_run_meets_the_tolerance_when_repeated(tmp_path, capsys):
@@ -67,9 +67,13 @@ def test_the_budget_bounds_the_searches(tmp_path, budget):
 def test_a_run_is_capped_so_that_its_timing_fits_what_is_left():
     for left in (0.01, 0.3, 1.0, 5.0):
         cap = run_cap(left)
-        assert protocol_cost(cap) <= left < protocol_cost(cap * 1.01) or cap == 2.0
+        fits = protocol_cost(cap) <= left < protocol_cost(cap * 1.01)
+        # below ~35 ms no run fits: even the shortest takes 15 batches of 1 ms, calibrated
+        assert fits or cap == 2.0 or (cap == 0.0 and protocol_cost(1e-6) > left), (left, cap)
     assert run_cap(0.0) == 0.0 and run_cap(1e9) == 2.0
-    assert protocol_cost(1e-3) == pytest.approx(MAX_REPEATS * 1e-3)  # short: 15 repeats
+    # short: 15 samples and the calibrations before them
+    assert protocol_cost(1e-3) == pytest.approx(MAX_REPEATS * 1e-3 + (MAX_REPEATS + 1) *
+                                                CALIBRATION_S)  # fmt: skip
 
 
 def test_bad_input_is_one_line(capsys):

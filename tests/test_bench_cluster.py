@@ -22,10 +22,11 @@ import pandas as pd
 import pytest
 
 from qrbench.matrix import Run, bench_case
+from qrbench.timing import NOISE
 
 BIN = Path(sys.executable).parent
-# two methods whose searches on S0 are not close calls of cost: the same points every time
-BENCH = ["--quick", "--case", "S0", "--solver", "fdm-variable", "--solver", "fdm-variable-4"]
+# the paper's two grids on S0: their fixed runs (Tables 1 and 2) and their searches
+BENCH = ["--quick", "--case", "S0", "--solver", "fdm-fixed", "--solver", "fdm-variable"]
 
 
 def free_port() -> int:
@@ -108,11 +109,23 @@ def on_cluster(tmp_path_factory):
         return tmp / "out", bench(tmp / "out", "--scheduler", address)
 
 
+def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
+    """The fixed runs' keys are the local bench's; a search's path depends on measured
+    costs, which differ between any two benches (local or not) in a close call, so of its
+    rows nine in ten at least are shared; every shared row has the same status and
+    errors."""
+    paper = local["tags"].str.contains("paper")
+    assert sorted(got.index[got["tags"].str.contains("paper")]) == sorted(local.index[paper])
+    shared = got.index.intersection(local.index)
+    assert len(shared) >= 0.9 * max(len(got), len(local)), (len(shared), len(got), len(local))
+    assert (got.loc[shared, "status"] == local.loc[shared, "status"]).all()
+    pd.testing.assert_series_equal(got.loc[shared, "err_max_rel"],
+                                   local.loc[shared, "err_max_rel"], rtol=1e-12)  # fmt: skip
+
+
 def test_a_bench_on_a_cluster_writes_the_rows_a_local_bench_writes(local, on_cluster):
     _, remote = on_cluster
-    assert list(remote.index) == list(local.index)
-    assert (remote["status"] == local["status"]).all()
-    pd.testing.assert_series_equal(remote["err_max_rel"], local["err_max_rel"], rtol=1e-12)
+    same_rows(remote, local)
     timed = remote[remote["status"] != "failed"]
     assert timed["cpu_ratio"].map(math.isfinite).all() and (timed["cal_s_min"] > 0).all()
     assert timed["worker"].str.startswith("tcp://127.0.0.1:").all()
@@ -132,11 +145,12 @@ def test_a_worker_killed_mid_bench_loses_and_duplicates_no_row(tmp_path, local):
         _, err = run.communicate(timeout=600)
         assert run.returncode == 0, err
     got = rows(out)
-    assert got.index.is_unique and list(got.index) == list(local.index)
-    assert (got["status"] == local["status"]).all()
+    assert got.index.is_unique
+    same_rows(got, local)
     manifest = json.loads((out / "manifest.json").read_text())
     assert not [s for s in manifest["search"] if "lost" in str(s.get("reason", ""))]
-    assert len(list((out / "rows").glob("*.json"))) == len(got)
+    stored = {p.stem for p in (out / "rows").glob("*.json")}
+    assert stored == set(got.index)  # the killed worker's finished rows are all there
 
 
 def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_cluster):
@@ -164,10 +178,16 @@ def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_clus
                 by_worker[info["name"]] = client.gather(futures)
     assert mixed["machine"].nunique() == 2  # the slowed worker's rows say so
     pd.testing.assert_frame_equal(chosen(out), chosen(unslowed_out))
-    for target, g in pd.read_csv(out / "search.csv").groupby("target"):
-        ranked = g.sort_values("cost_s")["solver"].tolist()
-        base = pd.read_csv(unslowed_out / "search.csv")
-        assert ranked == base[base["target"] == target].sort_values("cost_s")["solver"].tolist()
+    # the methods' ranking: every pair the unslowed bench tells apart (beyond timing.NOISE;
+    # closer ones are a tie, either order) in the same order
+    cost = {}
+    for name, where in (("mixed", out), ("unslowed", unslowed_out)):
+        s = pd.read_csv(where / "search.csv")
+        cost[name] = s.groupby(["target", "solver"])["cost_s"].min()
+    for (target, a), ca in cost["unslowed"].items():
+        for (t, b), cb in cost["unslowed"].items():
+            if t == target and ca * NOISE < cb:
+                assert cost["mixed"][(t, a)] < cost["mixed"][(t, b)], (target, a, b)
     raw = [b["cpu_s_min"] / a["cpu_s_min"] for a, b in zip(by_worker["w0"], by_worker["w1"],
                                                             strict=True)]  # fmt: skip
     ratio = [b["cpu_ratio"] / a["cpu_ratio"] for a, b in zip(by_worker["w0"], by_worker["w1"],
@@ -178,5 +198,8 @@ def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_clus
     # each worker process's memory layout moves one run's speed by up to about 1.3x (see
     # timing.NOISE), which no calibration sees: over the runs the ratios agree within 20 %
     gmean = math.exp(sum(math.log(q) for q in ratio) / len(ratio))
-    assert all(1.6 < r < 2.6 for r in raw) and all(1 / 1.35 < q < 1.35 for q in ratio), lines
-    assert 1 / 1.2 < gmean < 1.2, lines
+    # and the VM's cores flip between two speeds (about 1.7x apart) from one moment to the
+    # next, which raw times show and calibrated ones do not: raw about 2x over the runs
+    graw = math.exp(sum(math.log(r) for r in raw) / len(raw))
+    assert all(1 / 1.35 < q < 1.35 for q in ratio) and 1 / 1.2 < gmean < 1.2, lines
+    assert 1.4 < graw < 2.9, lines

@@ -152,7 +152,8 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     # the search's path depends on measured times, so two benches may evaluate different points
     both = len(set(final["run"]) & set(results(other)["run"]))
     assert both > 0
-    assert re.search(rf"{both} runs in both: \d+ slower and \d+ faster", cmp.stdout)
+    assert re.search(rf"{both} runs in both, compared by calibrated times .*: \d+ significant "
+                     r"changes \(\d+ slower, \d+ faster", cmp.stdout), cmp.stdout
     assert "mine quasi-static" in cmp.stdout
     label = hist["bench_label"].iloc[-1]
     by_commit = qrbench("compare", label, str(other), "--history", str(out / "history.parquet"))
