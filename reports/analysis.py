@@ -41,8 +41,9 @@ def completed(frame: pd.DataFrame) -> pd.DataFrame:
 
 def cost(frame: pd.DataFrame) -> pd.Series:
     """Each run's cost as the bench weighs it: the calibrated CPU time ``cost_s``
-    (``timing.NOMINAL_CAL_S``; a folder from before calibration: the raw minimum)."""
-    return frame["cost_s"] if "cost_s" in frame else frame["cpu_s_min"]
+    (``timing.NOMINAL_CAL_S``; a row from before calibration: its raw minimum)."""
+    return frame["cost_s"].fillna(frame["cpu_s_min"]) if "cost_s" in frame else \
+        frame["cpu_s_min"]
 
 
 def pareto(s: pd.DataFrame) -> pd.DataFrame:

@@ -240,14 +240,19 @@ def over_commits_figure(hist: pd.DataFrame):
         if s.empty:
             continue
         x = [order.index(b) for b in s["bench_label"]]
-        ax.plot(x, s["cpu_s_min"] * 1e3, "o-", label=f"{solver}: {run.setting}")
+        y = cost(s).to_numpy() * 1e3
+        # the quartiles of the calibrated samples (none on rows from before calibration)
+        scale = 1e3 * cost(s) / s["cpu_ratio"] if "cpu_ratio" in s else np.nan * y
+        lo = np.nan_to_num(y - s.get("cpu_ratio_q1", np.nan) * scale)
+        hi = np.nan_to_num(s.get("cpu_ratio_q3", np.nan) * scale - y)
+        ax.errorbar(x, y, yerr=[lo, hi], fmt="o-", capsize=3, label=f"{solver}: {run.setting}")
         drawn += 1
     if not drawn:
         pyplot().close(fig)
         return None
     ax.set_xticks(range(len(order)), [b[:10] + ("*" if "dirty" in b else "") for b in order],
                   rotation=30, fontsize=7)  # fmt: skip
-    ax.set_ylabel("CPU time [ms], minimum of repeats")
+    ax.set_ylabel("CPU time [ms], calibrated\n(bars: quartiles of the samples)")
     ax.set_xlabel("commit (* uncommitted changes)")
     ax.set_title("Representative runs over commits")
     ax.grid(alpha=0.3)
