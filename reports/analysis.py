@@ -208,7 +208,8 @@ def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
                          targets: tuple[float, ...] = (1e-3, 1e-4)) -> str:  # fmt: skip
     """Does ``solver`` (the fourth-order grid) beat each of ``rivals`` at ``targets`` on any
     case? One line per case and target from the time-to-accuracy table (each method's
-    cheapest run found by its own search), and the answer."""
+    cheapest run found by its own search), and the answer: beaten means cheaper by more
+    than ``timing.NOISE``; closer is a tie."""
     lines, beaten = [], {r: [] for r in rivals}
     for (case, target), g in table.groupby(["case", "target"], sort=True):
         if not any(math.isclose(target, t) for t in targets):
@@ -226,8 +227,9 @@ def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
                 parts.append(f"{rival} did not reach it")
                 beaten[rival].append(f"{case} {target:.2%}")
                 continue
-            parts.append(f"x{mine / theirs:.2f} {rival}'s {theirs * 1e3:.3g} ms")
-            if mine < theirs:
+            tie = " (a tie)" if theirs < mine * NOISE and mine < theirs * NOISE else ""
+            parts.append(f"x{mine / theirs:.2f} {rival}'s {theirs * 1e3:.3g} ms{tie}")
+            if mine * NOISE <= theirs:  # beaten beyond what two benches differ by
                 beaten[rival].append(f"{case} {target:.2%}")
         lines.append(f"* {case}, {target:.2%}: {solver} {row['grid']} at dt = {row['dt']:.3g} s, "
                      f"{mine * 1e3:.3g} ms: " + ", ".join(parts) + ".")

@@ -23,12 +23,16 @@ def test_the_fourth_order_verdict_reads_the_cheapest_runs():
         ("S1", 1e-3, "fdm-variable-4", "9,6", 3e-5, 5e-3),
         ("S1", 1e-3, "fem", "not reached", nan, nan),
         ("S1", 1e-3, "galerkin", "1", 5e-4, 1e-3),
+        ("L0", 1e-3, "fdm-variable-4", "9,6", 3e-5, 4e-3),  # cheaper, but within the noise
+        ("L0", 1e-3, "fem", "6,4", 1e-4, 5e-3),
+        ("L0", 1e-3, "galerkin", "2", 1e-4, 5e-3),
     ]
     table = pd.DataFrame(rows, columns=["case", "target", "solver", "grid", "dt", "cost_s"])
     text = higher_order_verdict(table)
     assert "* S0, 0.10%: fdm-variable-4 8,8 at dt = 1e-05 s, 2 ms: x2.00 fem's 1 ms, x0.50 " \
            "galerkin's 4 ms." in text
     assert "* S0, 0.01%: fdm-variable-4 did not reach it." in text
+    assert "x0.80 fem's 5 ms (a tie), x0.80 galerkin's 5 ms (a tie)." in text
     assert "1.00%" not in text
     assert text.rstrip().endswith("At 0.10% and 0.01%, fdm-variable-4 beats fem on S1 0.10%; "
                                   "beats galerkin on S0 0.10%.")  # fmt: skip
