@@ -12,6 +12,8 @@ from contextlib import contextmanager
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+_PINNED: int | None = None  # this worker process's core lock, once pinned
+
 
 class PinnedWorker(WorkerPlugin):
     """Pin the worker's process to a core no other qrbench worker of this machine holds
@@ -20,6 +22,9 @@ class PinnedWorker(WorkerPlugin):
     name = "qrbench-pinned"
 
     def setup(self, worker) -> None:
+        global _PINNED
+        if _PINNED is not None:  # registered again by a later bench: keep the core it has
+            return
         import fcntl
         import os
         import tempfile
@@ -32,16 +37,14 @@ class PinnedWorker(WorkerPlugin):
         cores = usable_cores()
         folder = Path(tempfile.gettempdir()) / "qrbench-cores"
         folder.mkdir(exist_ok=True)
-        for core in cores + [None]:
-            if core is None:  # more workers than cores: share, unpinned
-                break
+        for core in cores:  # none free (more workers than cores): left unpinned
             fd = os.open(folder / f"core{core}.lock", os.O_RDWR | os.O_CREAT, 0o666)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 os.close(fd)
                 continue
-            self._fd = fd  # held while the worker lives; the kernel frees it at its exit
+            _PINNED = fd  # held while the worker lives; the kernel frees it at its exit
             if hasattr(os, "sched_setaffinity"):
                 os.sched_setaffinity(0, {core})
             break

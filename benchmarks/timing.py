@@ -3,9 +3,10 @@ time of the solve alone (at least MIN_REPEATS samples, more while they add up to
 MIN_TOTAL_S, at most MAX_REPEATS), each sample paired with a calibration loop timed just
 before it on the same worker (``calibration``); a run shorter than BATCH_S is solved in
 batches, a sample being a batch's mean, so the timer's resolution and the call's own
-overhead do not decide. A row records the samples' minimum (what work-precision figures
-use), median and quartiles, the calibration's minimum and the ratio of the two minimums
-(``cpu_ratio``: the run in calibration loops, comparable across machines). Also: its peak
+overhead do not decide. A row records the samples' minimum, median and quartiles, the
+calibration's minimum, and the median and quartiles of the paired ratios sample /
+calibration (``cpu_ratio``: the run in calibration loops, comparable across machines and
+moments), from which ``cost_s``, what the search and the report weigh. Also: its peak
 resident memory, and the wall-clock limit on any one run."""
 
 from __future__ import annotations
@@ -41,13 +42,13 @@ CALIBRATION_S = 1.1e-3  # about one calibration loop, for the cost prediction ab
 # A run's cost as the bench compares it: its CPU time in calibration loops (the median of
 # the ratios of each sample to the calibration timed just before it) times NOMINAL_CAL_S,
 # i.e. CPU seconds on a machine whose loop takes that long (about this project's AMD EPYC).
-# On this 2-core VM raw CPU times of one run in two processes differ up to 1.7x, in two
-# modes that the calibration follows; the ratio cancels that and a slower machine alike.
+# Raw CPU times of one run on one machine swing between speeds that the calibration follows
+# (README, "Timings you can compare"); the ratio cancels them and a slower machine alike.
 NOMINAL_CAL_S = 1.0e-3
-# Costs closer than this factor are not told apart: two quick benches of the same code
-# differed up to x1.44 in one run's calibrated cost (one process's memory layout, which the
-# calibration does not see). ``qrbench compare`` calls no smaller change significant, and
-# the time-to-accuracy table calls methods this close a tie.
+# Costs closer than this factor are not told apart: one run's calibrated cost still moves
+# between two benches of the same code (one process's memory layout, which the calibration
+# does not see; measured in the README). ``qrbench compare`` calls no smaller change
+# significant, and the time-to-accuracy table calls methods this close a tie.
 NOISE = 1.5
 
 
