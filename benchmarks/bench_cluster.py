@@ -12,8 +12,6 @@ from contextlib import contextmanager
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-_PINNED: int | None = None  # this worker process's core lock, once pinned
-
 
 class PinnedWorker(WorkerPlugin):
     """Pin the worker's process to a core no other qrbench worker of this machine holds
@@ -22,9 +20,6 @@ class PinnedWorker(WorkerPlugin):
     name = "qrbench-pinned"
 
     def setup(self, worker) -> None:
-        global _PINNED
-        if _PINNED is not None:  # registered again by a later bench: keep the core it has
-            return
         import fcntl
         import os
         import tempfile
@@ -34,7 +29,7 @@ class PinnedWorker(WorkerPlugin):
 
         from qrbench.workers import usable_cores
 
-        cores = usable_cores()
+        cores = usable_cores()  # once pinned (a later bench registers again), its own core
         folder = Path(tempfile.gettempdir()) / "qrbench-cores"
         folder.mkdir(exist_ok=True)
         for core in cores:  # none free (more workers than cores): left unpinned
@@ -44,7 +39,7 @@ class PinnedWorker(WorkerPlugin):
             except BlockingIOError:
                 os.close(fd)
                 continue
-            _PINNED = fd  # held while the worker lives; the kernel frees it at its exit
+            self._fd = fd  # held while the worker lives; the kernel frees it at its exit
             if hasattr(os, "sched_setaffinity"):
                 os.sched_setaffinity(0, {core})
             break
