@@ -43,11 +43,12 @@ def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
         cells = {"case": r.case, "target": f"{r.target:.2%}", "solver": r.solver}
         if r.grid in ("not reached", "cannot run this case"):
             cells.update({"grid": r.grid, "options": "", "dt [s]": "", "error": "",
-                          "CPU [ms]": "", "x fastest": ""})  # fmt: skip
+                          "CPU [ms], calibrated": "", "x fastest": ""})  # fmt: skip
         else:
             cells.update({"grid": r.grid + ("" if r.robust else " (valley)"),
                           "options": r.options, "dt [s]": f"{r.dt:.3g}",
-                          "error": f"{r.err_claim:.2g}", "CPU [ms]": f"{r.cost_s * 1e3:.3g}",
+                          "error": f"{r.err_claim:.2g}",
+                          "CPU [ms], calibrated": f"{r.cost_s * 1e3:.3g}",
                           "x fastest": f"{r.x_fastest:.2f}" + (" (tie)" if r.tie and
                                                                r.x_fastest > 1.0 else "")})
         rows.append({**cells, "searched": space})
