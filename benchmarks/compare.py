@@ -91,21 +91,31 @@ def _unit(frame: pd.DataFrame) -> tuple[pd.Series, pd.Series, pd.Series]:
     return nan, nan, nan
 
 
+def _chain(frame: pd.DataFrame) -> pd.Series:
+    """Each run's chain: its case, solver and options."""
+    opts = frame.get("options", pd.Series("", index=frame.index)).fillna("").astype(str)
+    return frame["case"].astype(str) + " " + frame["solver"].astype(str) + " " + opts
+
+
 def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = NOISE) -> pd.DataFrame:
     """Runs present on both sides: CPU before and after, their ratio, errors and status,
     and a mark: '+' significantly slower, '-' significantly faster, 'x' status changed.
     A change of a completed run is significant (asv's rule) when its ratio is beyond
-    ``factor`` and the two sides' spreads (the quartiles of their samples) do not overlap.
-    The ratio is of the calibrated times (``cpu_ratio``: each run in calibration loops
-    timed beside it) where both rows carry one, so a machine that is slower, or slower
-    today, changes nothing; of the raw minimums otherwise (``calibrated`` says which)."""
+    ``factor`` and the two sides' spreads (the quartiles of their samples) do not overlap;
+    or, with spreads apart too, beyond sqrt(``factor``) when the median change of its
+    chain (the runs of one case, solver and options: one code path) is beyond ``factor``
+    the same way: a loaded machine scatters single runs of a slowed chain below the factor
+    while the chain as a whole moved. The ratio is of the calibrated times (``cpu_ratio``:
+    each run in calibration loops timed beside it) where both rows carry one, so a machine
+    that is slower, or slower today, changes nothing; of the raw minimums otherwise
+    (``calibrated`` says which)."""
     sides = []
     for frame in (old, new):
         f = frame.drop_duplicates("run").set_index("run")
         value, lo, hi = _unit(f)
         sides.append(pd.DataFrame({"status": f["status"], "cpu_s_min": f["cpu_s_min"],
                                    "err_max_rel": f["err_max_rel"], "value": value,
-                                   "lo": lo, "hi": hi,
+                                   "lo": lo, "hi": hi, "chain": _chain(f),
                                    "machine": f.get("machine", pd.Series("", index=f.index))}))
     both = sides[0].merge(sides[1], left_index=True, right_index=True, how="inner",
                           suffixes=("_old", "_new"))  # fmt: skip
@@ -120,12 +130,18 @@ def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = NOISE) -> pd.D
     # a diverged run's time is how soon it blew up (a few steps, dominated by what the
     # calibration does not see); its status is what a change alters
     timed = (both["status_old"] == "completed") & (both["status_new"] == "completed")
-    slower = timed & (both["ratio"] > factor) & (lo_new > hi_old)
-    faster = timed & (both["ratio"] < 1.0 / factor) & (hi_new < lo_old)
+    log_ratio = np.log(both["ratio"].where(timed))
+    chain = log_ratio.groupby(both["chain_new"]).transform("median")
+    beyond = math.log(factor)
+    up = (log_ratio > beyond) | ((chain > beyond) & (log_ratio > beyond / 2))
+    down = (log_ratio < -beyond) | ((chain < -beyond) & (log_ratio < -beyond / 2))
+    slower = timed & up & (lo_new > hi_old)
+    faster = timed & down & (hi_new < lo_old)
     mark = np.where(both["status_old"] != both["status_new"], "x",
                     np.where(slower, "+", np.where(faster, "-", " ")))  # fmt: skip
     both.insert(0, "mark", mark)
-    both = both.drop(columns=["value_old", "value_new", "lo_old", "lo_new", "hi_old", "hi_new"])
+    both = both.drop(columns=["value_old", "value_new", "lo_old", "lo_new", "hi_old", "hi_new",
+                              "chain_old"]).rename(columns={"chain_new": "chain"})
     return both.reset_index().sort_values(["mark", "ratio"], ascending=[False, False])
 
 

@@ -13,6 +13,16 @@ import pytest
 from qrbench.cases import load_case
 
 
+def seeded(out, source):
+    """A new bench folder ``out`` holding ``source``'s cached references (keyed by what
+    determines them, so they are reused, not trusted blindly): benches of one test that
+    need the same case compute its reference once. Returns ``out``."""
+    import shutil
+
+    shutil.copytree(source / "cache", out / "cache")
+    return out
+
+
 def as_at_a_terminal() -> None:
     """``preexec_fn`` of a child that is to get Ctrl-C: SIGINT back to its default, so its
     Python installs the KeyboardInterrupt handler even where the tests themselves run with

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import seeded
 
 from qrbench.matrix import Run, bench_case
 from qrbench.timing import NOISE
@@ -97,16 +98,20 @@ def chosen(out: Path) -> pd.DataFrame:
     return s.set_index(["case", "solver", "options", "target"]).sort_index()[["grid", "dt"]]
 
 
+LOCAL = {}  # the local bench's folder, whose reference the others reuse
+
+
 @pytest.fixture(scope="module")
 def local(tmp_path_factory):
-    return bench(tmp_path_factory.mktemp("local") / "out")
+    LOCAL["out"] = tmp_path_factory.mktemp("local") / "out"
+    return bench(LOCAL["out"])
 
 
 @pytest.fixture(scope="module")
-def on_cluster(tmp_path_factory):
+def on_cluster(tmp_path_factory, local):
     tmp = tmp_path_factory.mktemp("cluster")
     with dask_cluster(tmp) as (address, _):
-        return tmp / "out", bench(tmp / "out", "--scheduler", address)
+        return tmp / "out", bench(seeded(tmp / "out", LOCAL["out"]), "--scheduler", address)
 
 
 def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
@@ -134,7 +139,7 @@ def test_a_bench_on_a_cluster_writes_the_rows_a_local_bench_writes(local, on_clu
 
 
 def test_a_worker_killed_mid_bench_loses_and_duplicates_no_row(tmp_path, local):
-    out = tmp_path / "out"
+    out = seeded(tmp_path / "out", LOCAL["out"])
     with dask_cluster(tmp_path) as (address, workers):
         run = bench(out, "--scheduler", address, wait=False)
         deadline = time.monotonic() + 300
@@ -161,7 +166,7 @@ def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_clus
     from qrbench.runs import measure
 
     unslowed_out, unslowed = on_cluster
-    out = tmp_path / "out"
+    out = seeded(tmp_path / "out", unslowed_out)
     with dask_cluster(tmp_path, slowed=(1,)) as (address, _):
         mixed = bench(out, "--scheduler", address)
         # the same runs timed on each worker

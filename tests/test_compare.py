@@ -1,7 +1,7 @@
-"""``qrbench compare``'s significance: a change counts only beyond ``timing.NOISE`` and
-outside both sides' spreads, in calibrated times where both rows have them; two benches of
-the same code show none, and a 2x slowdown injected into one solver flags exactly its
-rows."""
+"""``qrbench compare``'s significance: a change counts only beyond ``timing.NOISE`` (or
+its square root, when the run's whole chain moved beyond it) and outside both sides'
+spreads, in calibrated times where both rows have them; two benches of the same code show
+none, and a 2x slowdown injected into one solver flags exactly its rows."""
 
 from __future__ import annotations
 
@@ -11,15 +11,19 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import seeded
 
 from qrbench.compare import compare
 from qrbench.timing import NOISE
 
 
-def side(ratios, spread=0.02, solver="fem", raw=None) -> pd.DataFrame:
-    n = len(ratios)
+def side(ratios, spread=0.02, chains=None, raw=None) -> pd.DataFrame:
+    """Rows of S0 runs with calibrated ratios ``ratios``, relative spread ``spread``, each
+    in its own chain (solver) unless ``chains`` names them."""
     r, spread = np.asarray(ratios, float), np.asarray(spread, float)
-    return pd.DataFrame({"run": [f"S0 {solver} {i}" for i in range(n)], "status": "completed",
+    solver = chains or [f"m{i}" for i in range(len(r))]
+    return pd.DataFrame({"run": [f"S0 {s} {i}" for i, s in enumerate(solver)], "case": "S0",
+                         "solver": solver, "options": "", "status": "completed",
                          "cpu_s_min": r * 1e-3 if raw is None else raw, "err_max_rel": 1e-3,
                          "cpu_ratio": r, "cpu_ratio_q1": r * (1 - spread),
                          "cpu_ratio_q3": r * (1 + spread), "machine": "m"})  # fmt: skip
@@ -28,10 +32,21 @@ def side(ratios, spread=0.02, solver="fem", raw=None) -> pd.DataFrame:
 def test_only_a_change_beyond_the_noise_and_outside_both_spreads_is_significant():
     old = side([1.0, 1.0, 1.0, 1.0])
     new = side([1.4, 2.0, 2.0, 0.5], spread=[0.02, 0.02, 0.6, 0.02])
-    marks = compare(old, new).set_index("run")["mark"]
+    marks = compare(old, new)["mark"].tolist()
     # x1.4 is within the noise; x2 with a spread reaching back to 0.8 is not told apart
-    assert marks.to_dict() == {"S0 fem 0": " ", "S0 fem 1": "+", "S0 fem 2": " ",
-                               "S0 fem 3": "-"}  # fmt: skip
+    assert dict(zip(compare(old, new)["run"], marks, strict=True)) == {
+        "S0 m0 0": " ", "S0 m1 1": "+", "S0 m2 2": " ", "S0 m3 3": "-"}
+
+
+def test_a_chain_that_moved_as_a_whole_counts_its_runs_from_the_square_root():
+    chains = ["fem"] * 5 + ["galerkin"] * 5
+    old = side([1.0] * 10, chains=chains)
+    new = side([1.4, 1.6, 2.0, 1.9, 1.15] + [1.4, 1.1, 1.0, 0.95, 1.05], chains=chains)
+    marks = compare(old, new).set_index("run")["mark"]
+    # fem's median is x1.6: its runs beyond x1.22 count; x1.15 does not
+    assert [marks[f"S0 fem {i}"] for i in range(5)] == ["+", "+", "+", "+", " "]
+    # galerkin's median is x1.05: its x1.4 is a single run's noise
+    assert (marks[[f"S0 galerkin {i}" for i in range(5, 10)]] == " ").all()
 
 
 def test_calibrated_times_decide_where_both_sides_have_them():
@@ -65,8 +80,9 @@ def qrbench_compare(a, b) -> tuple[pd.DataFrame, str]:
 @pytest.fixture(scope="module")
 def benches(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("benches")
-    for name, env in (("a", None), ("b", None), ("slow", {"QRBENCH_SLOWDOWN": "fem=2"})):
-        run_bench(tmp / name, env)
+    run_bench(tmp / "a")
+    for name, env in (("b", None), ("slow", {"QRBENCH_SLOWDOWN": "fem=2"})):
+        run_bench(seeded(tmp / name, tmp / "a"), env)
     return tmp
 
 
