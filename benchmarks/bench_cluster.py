@@ -47,8 +47,8 @@ class PinnedWorker(WorkerPlugin):
 
 
 class ClusterPool:
-    """The local pool's two calls on a Dask client: ``map`` (a case's reference levels)
-    and ``submit``."""
+    """What ``references.reference`` asks of the local pool, ``map`` (a case's two
+    reference levels), on a Dask client; ``in_cluster`` submits the tasks."""
 
     def __init__(self, client):
         self.client = client

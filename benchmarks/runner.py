@@ -56,12 +56,18 @@ def _in_pool(pool: ProcessPoolExecutor, tasks: list, done, crashed: bool = False
             if not crashed:
                 left.append((fn, args))
                 continue
-            if fn is not search_task:
-                raise SolverError(f"{_task_name(fn, args)}: its worker died ({exc})") from None
-            reason = f"its worker process died ({type(exc).__name__}: a crash, e.g. SIGSEGV)"
-            r, f = [], not_searched(*args[:4], reason)
+            r, f = _lost(fn, args, f"its worker process died ({type(exc).__name__}: a crash, "
+                                   "e.g. SIGSEGV)")  # fmt: skip
         done(fn, args, r, f)
     return left
+
+
+def _lost(fn, args, reason: str) -> tuple[list, list]:
+    """The outcome of a task its workers could not finish: a search chain's outcomes say
+    why; a fixed run's loss ends the bench in one line."""
+    if fn is not search_task:
+        raise SolverError(f"{_task_name(fn, args)}: {reason}")
+    return [], not_searched(*args[:4], reason)
 
 
 def _merge(rows: list[dict]) -> pd.DataFrame:
@@ -208,9 +214,7 @@ def _on_cluster(scheduler: str, chosen, tasks: list, out: Path, fresh_after: flo
     from qrbench.bench_cluster import cluster_pool, in_cluster
 
     def failed(fn, args, reason: str) -> None:
-        if fn is not search_task:
-            raise SolverError(f"{_task_name(fn, args)}: the cluster lost it ({reason})")
-        done(fn, args, [], not_searched(*args[:4], f"the cluster lost the task ({reason})"))
+        done(fn, args, *_lost(fn, args, f"the cluster lost the task ({reason})"))
 
     with cluster_pool(scheduler) as pool:
         for case in chosen:

@@ -16,7 +16,7 @@ from qrbench import matrix, registry, store
 from qrbench.floquet_studies import DESIGN
 from qrbench.references import FLOOR
 from qrbench.solvers.base import SolverError
-from qrbench.timing import NOISE
+from qrbench.timing import NOISE, NOMINAL_CAL_S
 
 
 def solvers_in(frame: pd.DataFrame) -> list[str]:
@@ -44,6 +44,14 @@ def cost(frame: pd.DataFrame) -> pd.Series:
     (``timing.NOMINAL_CAL_S``; a row from before calibration: its raw minimum)."""
     return frame["cost_s"].fillna(frame["cpu_s_min"]) if "cost_s" in frame else \
         frame["cpu_s_min"]
+
+
+def cost_quartiles(frame: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
+    """The quartiles of each run's calibrated samples, in ``cost_s``'s seconds (NaN for a
+    row from before calibration)."""
+    nan = pd.Series(np.nan, index=frame.index)
+    return (frame.get("cpu_ratio_q1", nan) * NOMINAL_CAL_S,
+            frame.get("cpu_ratio_q3", nan) * NOMINAL_CAL_S)
 
 
 def pareto(s: pd.DataFrame) -> pd.DataFrame:
@@ -90,11 +98,9 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
                            err_claim=best["err_claim"], cost_s=best[found_cost],
                            robust=bool((same["err_claim"] <= target).all()))
                 if not run.empty:
-                    r = run.iloc[0]
-                    scale = r["cost_s"] / r["cpu_ratio"] if "cpu_ratio" in r else np.nan
-                    row.update(cpu_s_min=r["cpu_s_min"],
-                               cost_q1=r.get("cpu_ratio_q1", np.nan) * scale,
-                               cost_q3=r.get("cpu_ratio_q3", np.nan) * scale)
+                    q1, q3 = cost_quartiles(run)
+                    row.update(cpu_s_min=run["cpu_s_min"].iat[0], cost_q1=q1.iat[0],
+                               cost_q3=q3.iat[0])
             rows.append(row)
     table = pd.DataFrame(rows)
     if not table.empty:

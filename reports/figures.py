@@ -12,7 +12,15 @@ import pandas as pd
 
 from qrbench import matrix, store
 from qrbench.pictures import legend_off_data, pyplot, save_figure
-from qrbench.reports.analysis import cost, floor, pareto, solvers_in, stored_history, tagged
+from qrbench.reports.analysis import (
+    cost,
+    cost_quartiles,
+    floor,
+    pareto,
+    solvers_in,
+    stored_history,
+    tagged,
+)
 from qrbench.solvers.mechanism import field_label
 from qrbench.solvers.signal import spectrum
 from qrbench.sweep import SWEEPABLE
@@ -241,10 +249,8 @@ def over_commits_figure(hist: pd.DataFrame):
             continue
         x = [order.index(b) for b in s["bench_label"]]
         y = cost(s).to_numpy() * 1e3
-        # the quartiles of the calibrated samples (none on rows from before calibration)
-        scale = 1e3 * cost(s) / s["cpu_ratio"] if "cpu_ratio" in s else np.nan * y
-        lo = np.nan_to_num(y - s.get("cpu_ratio_q1", np.nan) * scale)
-        hi = np.nan_to_num(s.get("cpu_ratio_q3", np.nan) * scale - y)
+        q1, q3 = cost_quartiles(s)  # none on rows from before calibration: no bar
+        lo, hi = np.nan_to_num(y - q1 * 1e3), np.nan_to_num(q3 * 1e3 - y)
         ax.errorbar(x, y, yerr=[lo, hi], fmt="o-", capsize=3, label=f"{solver}: {run.setting}")
         drawn += 1
     if not drawn:

@@ -7,10 +7,64 @@ import importlib
 import signal
 import sys
 import textwrap
+from contextlib import contextmanager
 
 import pytest
 
 from qrbench.cases import load_case
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def loopback_cluster(tmp_path, workers: int = 1, env=lambda i: {}):
+    """A ``dask scheduler`` and ``workers`` single-threaded ``dask worker`` processes on
+    loopback (worker i named w<i>, with ``env(i)`` added to its environment), each
+    started once the one before says it is up, however long that takes; yields the
+    address and the workers' processes, and stops them all on leaving."""
+    import os
+    import re
+    import subprocess
+    import time
+    from pathlib import Path
+
+    bin_dir = Path(sys.executable).parent
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = tmp_path / f"scheduler-{port}.log"
+    with open(log, "w") as sink:
+        procs = [subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1",
+                                   "--port", str(port), "--no-dashboard"],
+                                  start_new_session=True, stdout=subprocess.DEVNULL,
+                                  stderr=sink)]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
+            assert procs[0].poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.05)
+        started = [subprocess.Popen(
+            [str(bin_dir / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
+             "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
+            start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            env={**os.environ, **env(i)}) for i in range(workers)]  # fmt: skip
+        procs += started
+        if workers:
+            from distributed import Client
+
+            with Client(address, timeout="30s") as client:
+                client.wait_for_workers(workers, timeout=120)
+        yield address, started
+    finally:
+        for p in procs[::-1]:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+                p.wait(timeout=30)
 
 
 def seeded(out, source):

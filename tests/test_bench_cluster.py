@@ -10,17 +10,15 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import seeded
+from conftest import loopback_cluster, seeded
 
 from qrbench.matrix import Run, bench_case
 from qrbench.timing import NOISE
@@ -30,52 +28,11 @@ BIN = Path(sys.executable).parent
 BENCH = ["--quick", "--case", "S0", "--solver", "fdm-fixed", "--solver", "fdm-variable"]
 
 
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextmanager
 def dask_cluster(tmp_path: Path, slowed: tuple[int, ...] = ()):
-    """A ``dask scheduler`` and two single-threaded ``dask worker`` processes on loopback
-    (those numbered in ``slowed`` emulating a machine twice as slow); yields the address
-    and the worker processes."""
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    log = tmp_path / f"scheduler-{port}.log"
-    procs = []
-    with open(log, "w") as sink:
-        procs.append(subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                                       "--port", str(port), "--no-dashboard"],
-                                      start_new_session=True, stdout=subprocess.DEVNULL,
-                                      stderr=sink))  # fmt: skip
-    try:
-        deadline = time.monotonic() + 120
-        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
-            assert procs[0].poll() is None and time.monotonic() < deadline, log.read_text()
-            time.sleep(0.05)
-        workers = []
-        for i in range(2):
-            env = {**os.environ, "QRBENCH_MACHINE_SLOWDOWN": "2" if i in slowed else "1"}
-            workers.append(subprocess.Popen(
-                [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
-                 "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
-                start_new_session=True, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL, env=env))  # fmt: skip
-        procs += workers
-        from distributed import Client
-
-        with Client(address, timeout="30s") as client:
-            client.wait_for_workers(2, timeout=120)
-        yield address, workers
-    finally:
-        for p in procs[::-1]:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-                p.wait(timeout=30)
+    """Two workers on loopback, those numbered in ``slowed`` emulating a machine twice as
+    slow."""
+    return loopback_cluster(tmp_path, 2, lambda i: {"QRBENCH_MACHINE_SLOWDOWN":
+                                                    "2" if i in slowed else "1"})
 
 
 def bench(out: Path, *extra: str, wait: bool = True):
@@ -98,20 +55,18 @@ def chosen(out: Path) -> pd.DataFrame:
     return s.set_index(["case", "solver", "options", "target"]).sort_index()[["grid", "dt"]]
 
 
-LOCAL = {}  # the local bench's folder, whose reference the others reuse
-
-
 @pytest.fixture(scope="module")
 def local(tmp_path_factory):
-    LOCAL["out"] = tmp_path_factory.mktemp("local") / "out"
-    return bench(LOCAL["out"])
+    """The local bench: its folder (whose reference the others reuse) and rows."""
+    out = tmp_path_factory.mktemp("local") / "out"
+    return out, bench(out)
 
 
 @pytest.fixture(scope="module")
 def on_cluster(tmp_path_factory, local):
     tmp = tmp_path_factory.mktemp("cluster")
     with dask_cluster(tmp) as (address, _):
-        return tmp / "out", bench(seeded(tmp / "out", LOCAL["out"]), "--scheduler", address)
+        return tmp / "out", bench(seeded(tmp / "out", local[0]), "--scheduler", address)
 
 
 def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
@@ -130,6 +85,7 @@ def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
 
 def test_a_bench_on_a_cluster_writes_the_rows_a_local_bench_writes(local, on_cluster):
     _, remote = on_cluster
+    local = local[1]
     same_rows(remote, local)
     timed = remote[remote["status"] != "failed"]
     assert timed["cpu_ratio"].map(math.isfinite).all() and (timed["cal_s_min"] > 0).all()
@@ -139,7 +95,8 @@ def test_a_bench_on_a_cluster_writes_the_rows_a_local_bench_writes(local, on_clu
 
 
 def test_a_worker_killed_mid_bench_loses_and_duplicates_no_row(tmp_path, local):
-    out = seeded(tmp_path / "out", LOCAL["out"])
+    local_out, local = local
+    out = seeded(tmp_path / "out", local_out)
     with dask_cluster(tmp_path) as (address, workers):
         run = bench(out, "--scheduler", address, wait=False)
         deadline = time.monotonic() + 300

@@ -4,9 +4,7 @@ exactly once; the same sweep against a separately started scheduler and worker."
 from __future__ import annotations
 
 import os
-import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -14,7 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import as_at_a_terminal
+from conftest import as_at_a_terminal, loopback_cluster
 
 from qrbench import cluster, identity, sweep
 from qrbench.cases import case_path, load_case
@@ -117,31 +115,8 @@ def test_killed_sweep_resumes_without_recomputing(tmp_path):
         assert frame[col].notna().all(), col
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_sweep_on_a_separately_started_cluster(tmp_path):
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    log = tmp_path / "scheduler.log"
-    with open(log, "w") as sink:
-        procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                                   "--port", str(port), "--no-dashboard"],
-                                  start_new_session=True, stdout=subprocess.DEVNULL,
-                                  stderr=sink)]  # fmt: skip
-    try:
-        # the worker starts once the scheduler says it listens (however long that takes)
-        deadline = time.monotonic() + 120
-        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
-            assert procs[0].poll() is None and time.monotonic() < deadline, log.read_text()
-            time.sleep(0.05)
-        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "1",
-                                       "--nthreads", "1", "--no-dashboard"],
-                                      start_new_session=True, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))  # fmt: skip
+    with loopback_cluster(tmp_path, workers=1) as (address, _):
         out = tmp_path / "remote.parquet"
         args = ["--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
                 "--param", "theta_dot=80:120:10", "--revolutions", "2"]  # fmt: skip
@@ -150,28 +125,12 @@ def test_sweep_on_a_separately_started_cluster(tmp_path):
         assert run.returncode == 0, err
         frame = pd.read_parquet(out)
         assert len(frame) == 5 and set(frame["status"]) == {"completed"}
-    finally:
-        for p in procs[::-1]:
-            os.killpg(p.pid, signal.SIGTERM)
-            p.wait(timeout=30)
 
 
 def test_a_sweep_on_a_cluster_without_workers_ends_with_its_points_failed(tmp_path):
     """A cluster with no worker (all lost, or none started) fails the points left after
     QRBENCH_NO_WORKER_S seconds, each with the reason (it waited forever at 'workers: 0')."""
-    port = free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    log = tmp_path / "scheduler.log"
-    with open(log, "w") as sink:
-        scheduler = subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1",
-                                      "--port", str(port), "--no-dashboard"],
-                                     start_new_session=True, stdout=subprocess.DEVNULL,
-                                     stderr=sink)  # fmt: skip
-    try:
-        deadline = time.monotonic() + 120
-        while not re.search(rf"Scheduler at:\s+{re.escape(address)}\b", log.read_text()):
-            assert scheduler.poll() is None and time.monotonic() < deadline, log.read_text()
-            time.sleep(0.05)
+    with loopback_cluster(tmp_path, workers=0) as (address, _):
         out = tmp_path / "none.parquet"
         run = qrbench("sweep", *SMALL, "--out", str(out), "--scheduler", address,
                       env={**os.environ, "QRBENCH_NO_WORKER_S": "2"})  # fmt: skip
@@ -181,9 +140,6 @@ def test_a_sweep_on_a_cluster_without_workers_ends_with_its_points_failed(tmp_pa
         assert len(frame) == 3 and set(frame["status"]) == {"failed"}
         assert frame["reason"].str.contains("no Dask worker for 2 s").all()
         assert "3 of 3 points (3 failed or diverged)" in stdout
-    finally:
-        os.killpg(scheduler.pid, signal.SIGTERM)
-        scheduler.wait(timeout=30)
 
 
 SMALL = ["--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
