@@ -37,10 +37,13 @@ $(PEERS): $(STAMP)
 # ten tests are listed at the end. The test files run in parallel, one worker per core, a
 # file's tests together in one worker (their module fixtures built once); the timing
 # gate's test then runs alone, under the load it declares (two CPU-bound processes), not
-# beside whatever the other worker runs (there it once read an unchanged solver x1.51)
+# beside whatever the other worker runs (there it once read an unchanged solver x1.51), and
+# so does compare's, whose benches of the same code must agree as on a quiet machine (beside
+# another test's work, tiny runs of one bench read x0.53 of the other's)
 test: lint $(PEERS)
-	$(PY) -m pytest -q -n auto --dist loadfile --durations=10 --ignore=tests/test_gate.py
-	$(PY) -m pytest -q tests/test_gate.py
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=10 --ignore=tests/test_gate.py \
+		--ignore=tests/test_compare.py
+	$(PY) -m pytest -q tests/test_compare.py tests/test_gate.py
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out

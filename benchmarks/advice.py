@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from qrbench import registry, store
+from qrbench import calibration, registry, store
 from qrbench.frontier import make_search, option_axes, searched_space
 from qrbench.matrix import DIVISORS, bench_case, options_from_text
 from qrbench.references import reference
@@ -60,9 +60,12 @@ def advise(case_spec: str, tol: float, out: Path, solvers: list[str] | None = No
     for name in names:
         registry.get(name)
     chains = [(name, opts) for name in names for opts in option_axes(name)]
-    found, searched, spent = [], [], 0.0
+    found, searched = [], []
     with store.exclusive(out):
         reference(case, out)
+        start = time.process_time()
+        calibration.warm()  # its first compile in a fresh checkout: about a second, budgeted
+        spent = time.process_time() - start
         for i, (name, opts) in enumerate(chains):
             share = math.inf if budget_s is None else (budget_s - spent) / (len(chains) - i)
             used = _search_chain(case, name, opts, out, tol, share, found, searched)
