@@ -33,7 +33,7 @@ def protocol_cost(run_s: float) -> float:
         return 0.0
     sample = max(run_s, batch_of(run_s) * run_s)
     repeats = max(MIN_REPEATS, min(MAX_REPEATS, -int(-MIN_TOTAL_S // sample)))
-    first = 2 * run_s if batch_of(run_s) > 1 else 0.0  # a batched run's two sizing solves
+    first = run_s + 2 * BATCH_S if batch_of(run_s) > 1 else 0.0  # a batched run's sizing
     return repeats * sample + first + (repeats + 1) * CALIBRATION_S
 
 
@@ -111,8 +111,10 @@ def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
     sol, first = solve_s()
     compile_s = sol.compile_s
     batch = batch_of(first / slow)
-    if batch > 1:  # the first solve of a short run is slow (cold caches): size on a warm one
-        batch = batch_of(min(first, solve_s()[1]) / slow)
+    # a short run's first solves are slow (cold caches; sized on the second, batches lasted
+    # a third of BATCH_S): the batch is sized again on two trial batches
+    for _ in range(2 if batch > 1 else 0):
+        batch = batch_of(sum(solve_s()[1] for _ in range(batch)) / batch / slow)
     samples, cals = ([first], [cal]) if batch == 1 else ([], [])  # a batch starts afresh
     while len(samples) < MIN_REPEATS or (sum(samples) * batch < MIN_TOTAL_S
                                          and len(samples) < MAX_REPEATS):  # fmt: skip

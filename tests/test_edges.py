@@ -393,7 +393,9 @@ def test_a_run_shorter_than_the_batch_is_timed_in_batches(monkeypatch):
     case = bench_case("S0")
     solver = registry.solver_for("galerkin", ())
     _, t = timing.timed_solves(solver, case.mech, (1,), 5e-4, case.t_end / 5, case.sample_dt)
-    assert t.batch > 1 and t.batch * min(t.samples) >= 0.5 * timing.BATCH_S
+    # sized on a solve before the samples: this machine's speed may flip by about 1.7x
+    # between them (in CI a batch of 19 sized on 40 us then ran at 26 us a solve)
+    assert t.batch > 1 and t.batch * float(np.median(t.samples)) >= 0.5 * timing.BATCH_S
     assert len(t.calibrations) == len(t.samples) >= timing.MIN_REPEATS
 
 
