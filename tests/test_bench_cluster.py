@@ -3,7 +3,7 @@ started here on loopback write the rows a local bench writes, each with its cali
 ratio and worker; a worker killed mid-bench loses and duplicates no row; with one worker
 emulating a machine twice as slow (QRBENCH_MACHINE_SLOWDOWN=2) the search chooses the
 same runs and ranks the methods alike, the same runs' calibrated times agreeing within 20 %
-while their raw CPU times differ about 2x."""
+while the slowed worker's raw CPU for the same work is about twice the other's."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 from conftest import loopback_cluster, seeded
 
-from qrbench.matrix import Run, bench_case
+from qrbench.compare import compare
 from qrbench.timing import NOISE
 
 BIN = Path(sys.executable).parent
@@ -116,29 +116,12 @@ def test_a_worker_killed_mid_bench_loses_and_duplicates_no_row(tmp_path, local):
 
 
 def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_cluster):
-    from distributed import Client
-
-    from qrbench.identity import run_key
-    from qrbench.references import reference
-    from qrbench.runs import measure
-
     unslowed_out, unslowed = on_cluster
     out = seeded(tmp_path / "out", unslowed_out)
     with dask_cluster(tmp_path, slowed=(1,)) as (address, _):
         mixed = bench(out, "--scheduler", address)
-        # the same runs timed on each worker
-        case = bench_case("S0")
-        ref = reference(case, out)
-        runs = [Run("S0", "fem", "4,4", 1e-4), Run("S0", "galerkin", "4", 5e-5),
-                Run("S0", "fdm-variable", "8,6", 2e-5)]  # fmt: skip
-        with Client(address, timeout="30s") as client:
-            by_worker = {}
-            for addr, info in client.scheduler_info()["workers"].items():
-                futures = [client.submit(measure, case, r, run_key(case, r),
-                                         tmp_path / info["name"], ref, workers=[addr],
-                                         pure=False) for r in runs]  # fmt: skip
-                by_worker[info["name"]] = client.gather(futures)
-    assert mixed["machine"].nunique() == 2  # the slowed worker's rows say so
+    slow = mixed["machine"].str.endswith("slowed x2")  # the slowed worker's rows say so
+    assert slow.any() and not slow.all()
     pd.testing.assert_frame_equal(chosen(out), chosen(unslowed_out))
     # the methods' ranking: every pair the unslowed bench tells apart (beyond timing.NOISE;
     # closer ones are a tie, either order) in the same order
@@ -150,18 +133,34 @@ def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_clus
         for (t, b), cb in cost["unslowed"].items():
             if t == target and ca * NOISE < cb:
                 assert cost["mixed"][(t, a)] < cost["mixed"][(t, b)], (target, a, b)
-    raw = [b["cpu_s_min"] / a["cpu_s_min"] for a, b in zip(by_worker["w0"], by_worker["w1"],
-                                                            strict=True)]  # fmt: skip
-    ratio = [b["cpu_ratio"] / a["cpu_ratio"] for a, b in zip(by_worker["w0"], by_worker["w1"],
-                                                              strict=True)]  # fmt: skip
-    lines = [f"{a['run']}: raw x{r:.2f}, calibrated x{q:.2f}"
-             for a, r, q in zip(by_worker["w0"], raw, ratio, strict=True)]  # fmt: skip
-    print("\n".join(lines))
-    # each worker process's memory layout moves one run's speed by up to about 1.3x (see
-    # timing.NOISE), which no calibration sees: over the runs the ratios agree within 20 %
-    gmean = math.exp(sum(math.log(q) for q in ratio) / len(ratio))
-    # and the VM's cores flip between two speeds (about 1.7x apart) from one moment to the
-    # next, which raw times show and calibrated ones do not: raw about 2x over the runs
-    graw = math.exp(sum(math.log(r) for r in raw) / len(raw))
-    assert all(1 / 1.35 < q < 1.35 for q in ratio) and 1 / 1.2 < gmean < 1.2, lines
-    assert 1.4 < graw < 2.9, lines
+    # the same runs: each one the slowed worker timed, against the unslowed cluster's timing
+    # of it (two benches, so two moments of a machine whose speed flips by about 1.7x)
+    timed = mixed["cpu_ratio"].notna() & unslowed["cpu_ratio"].reindex(mixed.index).notna()
+    same = mixed.index[slow & timed]
+    raw = mixed.loc[same, "cpu_s_min"] / unslowed.loc[same, "cpu_s_min"]
+    calibrated = mixed.loc[same, "cpu_ratio"] / unslowed.loc[same, "cpu_ratio"]
+    # `qrbench compare` of the two benches, on calibrated times and on raw ones
+    marks = {}
+    for how, drop in (("calibrated", []), ("raw", ["cpu_ratio", "cpu_ratio_q1", "cpu_ratio_q3"])):
+        table = compare(unslowed.drop(columns=drop), mixed.drop(columns=drop))
+        marks[how] = table.set_index("run")["mark"].reindex(mixed.loc[same, "run"])
+    flagged = {how: int((m != " ").sum()) for how, m in marks.items()}
+    # the calibration loop, the same work timed on both workers through the same minutes
+    loop = mixed.loc[slow, "cal_s_median"].median() / mixed.loc[~slow, "cal_s_median"].median()
+    line = (f"{len(same)} runs: raw x{gmean(raw):.2f} ({raw.min():.2f} to {raw.max():.2f}), "
+            f"calibrated x{gmean(calibrated):.2f} ({calibrated.min():.2f} to "
+            f"{calibrated.max():.2f}); significant changes, calibrated {flagged['calibrated']}, "
+            f"raw {flagged['raw']}; the calibration loop x{loop:.2f}")  # fmt: skip
+    print(line)
+    assert len(same) >= 10, line
+    # the calibrated times agree within 20 % over the runs, and compare calls fewer than one
+    # in ten of them changed (its false-alarm rate between two benches of one machine),
+    # while on raw times it calls more than half of them slower: the slowed worker's raw
+    # CPU for the same work (its calibration loop) is about twice the other's
+    assert 1 / 1.2 < gmean(calibrated) < 1.2, line
+    assert flagged["calibrated"] < len(same) / 10 and flagged["raw"] > len(same) / 2, line
+    assert loop > 2 / NOISE, line
+
+
+def gmean(ratios: pd.Series) -> float:
+    return math.exp(ratios.map(math.log).mean())
