@@ -152,16 +152,26 @@ def _set(args, flag, value):
     return out
 
 
+@pytest.fixture(scope="module")
+def small_sweep(tmp_path_factory):
+    """A finished sweep of SMALL, which each study below tries to resume."""
+    from qrbench.cli import main
+
+    out = tmp_path_factory.mktemp("small") / "s.parquet"
+    assert main(["sweep", *SMALL, "--out", str(out)]) == 0
+    return out
+
+
 @pytest.mark.parametrize("flag, value, field", [
     ("--case", "S1", "case_digest"), ("--solver", "fem", "solver"), ("--grid", "3", "grid"),
     ("--dt", "1e-4", "dt"), ("--revolutions", "2", "revolutions"),
     ("--param", "r=0.005:0.006:0.001", "swept"),
 ])  # fmt: skip
-def test_resuming_another_study_is_refused(tmp_path, capsys, flag, value, field):
+def test_resuming_another_study_is_refused(small_sweep, tmp_path, capsys, flag, value, field):
     from qrbench.cli import main
 
     out = tmp_path / "s.parquet"
-    assert main(["sweep", *SMALL, "--out", str(out)]) == 0
+    out.write_bytes(small_sweep.read_bytes())
     before = out.read_bytes()
     capsys.readouterr()
     changed = _set(SMALL, flag, value)
