@@ -9,8 +9,10 @@ Region 1 is 0 <= x <= x1, region 2 is x1 <= x <= L with s = x - x1 and b = L - x
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
+from .jit import JIT
 from .mechanism import Mechanism
 
 
@@ -20,44 +22,77 @@ def _region1(beta, x, x1):
     return (np.exp(beta * (x - x1)) - np.exp(-beta * (x + x1))) / (1.0 + np.exp(-2.0 * beta * x1))
 
 
+@numba.njit(**JIT)
 def _region2(beta, s, b):
     """The basis of region 2 that vanishes at s = 0 and stays O(1) for any beta:
     sin(beta s), f2 = cos(beta s) - exp(-beta s), f3 = exp(-beta (b - s)) - exp(-beta (b + s)),
-    and their first three s-derivatives over beta^k, as an array (4, 3, ...) indexed
-    [derivative, function]. (sinh and cos - cosh span the same space, but both grow as
+    and their first three s-derivatives over beta^k, as an array (4, 3, s.size) indexed
+    [derivative, function, point]. (sinh and cos - cosh span the same space, but both grow as
     exp(beta s)/2: a determinant or null vector in them loses digits as exp(beta b).)"""
-    sn, cs = np.sin(beta * s), np.cos(beta * s)
-    e0, eb, es = np.exp(-beta * s), np.exp(-beta * (b - s)), np.exp(-beta * (b + s))
-    return np.array([
-        [sn, cs - e0, eb - es],
-        [cs, -sn + e0, eb + es],
-        [-sn, -cs - e0, eb - es],
-        [-cs, sn + e0, eb + es],
-    ])  # fmt: skip
+    out = np.empty((4, 3, s.size))
+    for k in range(s.size):
+        sn, cs = np.sin(beta * s[k]), np.cos(beta * s[k])
+        e0, eb, es = np.exp(-beta * s[k]), np.exp(-beta * (b - s[k])), np.exp(-beta * (b + s[k]))
+        out[0, 0, k], out[0, 1, k], out[0, 2, k] = sn, cs - e0, eb - es
+        out[1, 0, k], out[1, 1, k], out[1, 2, k] = cs, -sn + e0, eb + es
+        out[2, 0, k], out[2, 1, k], out[2, 2, k] = -sn, -cs - e0, eb - es
+        out[3, 0, k], out[3, 1, k], out[3, 2, k] = -cs, sn + e0, eb + es
+    return out
 
 
-def _frequency_matrix(beta, x1: float, b: float, mass_ratio) -> np.ndarray:
+@numba.njit(**JIT)
+def _frequency_matrix(beta, x1, b, mass_ratio):
     """Rows: v1(x1) = 0, slope and curvature continuity, v2''(b) = 0, and the tip shear
     EI v2'''(b) = -M omega^2 v2(b), each over its power of beta. Every entry is O(1) for any
     beta, so the determinant changes sign only at roots and the null vector keeps its
-    digits. ``beta`` may be an array: the result then stacks one 5 x 5 matrix per value.
+    digits.
 
     Unknowns (A, B, C, D, E): v1 = A sin(beta x) + B sinh(beta x)/cosh(beta x1), and
     v2 = C sin(beta s) + D f2(s) + E f3(s) of ``_region2``. ``mass_ratio`` is
     M beta / rhoA (dimensionless)."""
-    beta = np.asarray(beta, dtype=float)
     s1, c1, t1 = np.sin(beta * x1), np.cos(beta * x1), np.tanh(beta * x1)
-    at0, atb = _region2(beta, 0.0 * beta, b), _region2(beta, b + 0.0 * beta, b)
-    mu = mass_ratio * np.ones_like(beta)
-    zero, one = np.zeros_like(beta), np.ones_like(beta)
-    rows = [
-        [s1, t1, zero, zero, zero],
-        [c1, one, -at0[1, 0], -at0[1, 1], -at0[1, 2]],
-        [-s1, t1, -at0[2, 0], -at0[2, 1], -at0[2, 2]],
-        [zero, zero, atb[2, 0], atb[2, 1], atb[2, 2]],
-        [zero, zero, *(atb[3, k] + mu * atb[0, k] for k in range(3))],
-    ]
-    return np.moveaxis(np.array(rows), (0, 1), (-2, -1))
+    ends = _region2(beta, np.array([0.0, b]), b)
+    m = np.zeros((5, 5))
+    m[0, 0], m[0, 1] = s1, t1
+    m[1, 0], m[1, 1] = c1, 1.0
+    m[2, 0], m[2, 1] = -s1, t1
+    for k in range(3):
+        m[1, 2 + k] = -ends[1, k, 0]
+        m[2, 2 + k] = -ends[2, k, 0]
+        m[3, 2 + k] = ends[2, k, 1]
+        m[4, 2 + k] = ends[3, k, 1] + mass_ratio * ends[0, k, 1]
+    return m
+
+
+@numba.njit(**JIT)
+def _determinants(beta, x1, b, mass_per_rhoA):
+    """The frequency determinant at each of the values ``beta`` [1/length];
+    ``mass_per_rhoA`` is M / rhoA [length]. Gaussian elimination with partial pivoting,
+    as LAPACK's, in place: the root search takes thousands of 5 x 5 determinants per joint
+    position, for which a library call's overhead is most of the time."""
+    out = np.empty(beta.size)
+    for q in range(beta.size):
+        m = _frequency_matrix(beta[q], x1, b, mass_per_rhoA * beta[q])
+        d = 1.0
+        for k in range(5):
+            p = k
+            for i in range(k + 1, 5):
+                if abs(m[i, k]) > abs(m[p, k]):
+                    p = i
+            if m[p, k] == 0.0:
+                d = 0.0
+                break
+            if p != k:
+                for j in range(k, 5):
+                    m[k, j], m[p, j] = m[p, j], m[k, j]
+                d = -d
+            d *= m[k, k]
+            for i in range(k + 1, 5):
+                f = m[i, k] / m[k, k]
+                for j in range(k + 1, 5):
+                    m[i, j] -= f * m[k, j]
+        out[q] = d
+    return out
 
 
 def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float,
@@ -69,8 +104,7 @@ def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float,
     b = mech.L - x1
 
     def det(beta_L):
-        beta = np.asarray(beta_L) / mech.L
-        return np.linalg.det(_frequency_matrix(beta, x1, b, tip_mass * beta / mech.rhoA))
+        return _determinants(np.atleast_1d(beta_L) / mech.L, x1, b, tip_mass / mech.rhoA)
 
     lo = hi = None
     if near is not None:
@@ -129,7 +163,7 @@ def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.nda
         if curvature:
             Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * r1)
             Yxx[i, ~left] = bt**2 * (C * f[2, 0] + D * f[2, 1] + E * f[2, 2])
-        tip = _region2(bt, b, b)[0] @ np.array([C, D, E])
+        tip = _region2(bt, np.array([b]), b)[0, :, 0] @ np.array([C, D, E])
         norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * tip**2)
         scale = np.sign(A + B / np.cosh(bt * x1)) / norm
         Y[i] *= scale
