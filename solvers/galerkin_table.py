@@ -5,6 +5,8 @@ spline holds each to its tolerance, and the compiled interpolation the time loop
 
 from __future__ import annotations
 
+import functools
+
 import numba
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -37,10 +39,19 @@ TABLE_TOL = {"Omega2": 1e-5, "G": 1e-5, "a": 1e-5, "y": 1e-5, "H": 2e-4, "y1": 2
 ORTHO_TOL = 1e-8
 
 
+@functools.cache
+def _gauss_legendre(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [-1, 1], computed once: a table evaluates
+    thousands of joint positions."""
+    g, w = np.polynomial.legendre.leggauss(points)
+    g.flags.writeable = w.flags.writeable = False
+    return g, w
+
+
 def quadrature(mech: Mechanism, x1: float):
     """Points and weights over [0, L], Gauss-Legendre in each region, then the tip itself
     with weight 0 (so Y(L) comes out of the same evaluation)."""
-    g, w = np.polynomial.legendre.leggauss(QUAD)
+    g, w = _gauss_legendre(QUAD)
     x = np.r_[0.5 * x1 * (g + 1), x1 + 0.5 * (mech.L - x1) * (g + 1), mech.L]
     wt = np.r_[0.5 * x1 * w, 0.5 * (mech.L - x1) * w, 0.0]
     return x, wt
