@@ -219,6 +219,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="measure everything again, references and studies included")
     bench.add_argument("--no-wait", action="store_true",
                        help="refuse, instead of waiting, when another bench writes --out")
+    bench.add_argument("--no-report", action="store_true",
+                       help="write the rows and tables only: no index.html (an older one, "
+                       "which would not show these rows, is removed); `qrbench report` "
+                       "builds it later")  # fmt: skip
 
     adv = sub.add_parser("advise", help="which solver and settings meet a tolerance on a "
                          "case most cheaply: the frontier search, ranked")  # fmt: skip

@@ -27,8 +27,10 @@ def cmd_bench(args) -> int:
     except BusyError as exc:
         raise UsageError(str(exc)) from None
     out = done["out"]  # the folder as resolved at the start
+    report = (f"not built (`qrbench report --out {out}` builds it)" if args.no_report else
+              build(out))  # fmt: skip
     print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
-          f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {build(out)}")
+          f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {report}")
     table = time_to_accuracy(done["frame"], load_search(out))
     if not table.empty:
         print(f"the cheapest run found for each case and target in {out} (CPU time, "

@@ -201,6 +201,9 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
                           "file": reference_path(c, out).name} for c in chosen}
         text = json.dumps(meta, indent=1)
         atomic_write(out / "references.json", lambda tmp: tmp.write_text(text))
+        # a report from before shows the tables these replaced (``qrbench bench`` builds the
+        # new one unless told not to; ``qrbench report`` does on request)
+        (out / "index.html").unlink(missing_ok=True)
         if studies if studies is not None else (cases is None and solvers is None):
             floquet_studies(out, quick, fresh_after)
             estimate_study(out, quick, fresh_after, workers, lock_fd)

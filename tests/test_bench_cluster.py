@@ -37,7 +37,7 @@ def dask_cluster(tmp_path: Path, slowed: tuple[int, ...] = ()):
 
 def bench(out: Path, *extra: str, wait: bool = True):
     run = subprocess.Popen([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
-                            str(out), *extra], stdout=subprocess.PIPE,
+                            str(out), "--no-report", *extra], stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)  # fmt: skip
     if not wait:
         return run

@@ -63,7 +63,7 @@ def run_bench(out, env=None):
 
     done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", "--quick", "--case",
                            "S0", "--solver", "fem", "--solver", "fdm-variable", "--out",
-                           str(out)], capture_output=True, text=True,
+                           str(out), "--no-report"], capture_output=True, text=True,
                           env={**os.environ, **(env or {})}, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
 

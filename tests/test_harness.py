@@ -96,16 +96,20 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     assert peer in page
     assert not re.search(r'(src|href)\s*=\s*["\']?(https?:|//)', page)
 
-    # nothing changed: nothing measured, the same rows
-    again = bench(out, user_case)
+    # nothing changed: nothing measured, the same rows; --no-report removes the report,
+    # which shows the tables the bench replaced, and says how to build it
+    again = bench(out, user_case, "--no-report")
     assert counts(again.stdout) == (total, 0)
     assert results(out)["key"].tolist() == rows["key"].tolist()
+    assert "report not built (`qrbench report --out" in again.stdout, again.stdout
+    assert not (out / "index.html").exists()
 
     # the plug-in's code changes: its rows and only its rows are measured again
     module = Path(os.environ["PYTHONPATH"]) / "qr_plugin.py"
     module.write_text(module.read_text().replace("GAIN = 1.0", "GAIN = 1.01"))
     edited = bench(out, user_case)
     now = results(out)
+    assert "quasi-static" in (out / "index.html").read_text()  # built again
     new_plug = now[now["solver"] == "quasi-static"]
     # measured: the plug-in's rows, all of them new (which points its search visits may
     # differ with measured times); reused: every fem row
