@@ -42,8 +42,9 @@ $(PEERS): $(STAMP)
 # another test's work, tiny runs of one bench read x0.53 of the other's)
 test: lint $(PEERS)
 	$(PY) -m pytest -q -n auto --dist loadfile --durations=10 --ignore=tests/test_gate.py \
-		--ignore=tests/test_compare.py
-	$(PY) -m pytest -q tests/test_compare.py tests/test_gate.py
+		--ignore=tests/test_compare.py --ignore=tests/test_bench_cluster.py
+	$(PY) -m pytest -q --durations=5 tests/test_compare.py tests/test_gate.py \
+		tests/test_bench_cluster.py
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
