@@ -170,7 +170,8 @@ def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | 
     are reused); returns the results table, one row per run (``cpu_s_min``, ``cost_s``,
     ``cpu_ratio``, ``err_claim``, ``status``, ...). ``targets`` (relative errors) and
     ``max_run_s`` override the search settings of the matrix; ``scheduler`` runs the
-    tasks on a Dask cluster."""
+    tasks on a Dask cluster. It builds no report and removes an older ``index.html``
+    (``qrbench report --out`` builds one)."""
     from qrbench.runner import run_bench
 
     return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
