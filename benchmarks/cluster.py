@@ -105,16 +105,35 @@ def client_for(scheduler: str | None, workers: int | None = None):
     return client
 
 
-def close_quietly(client) -> None:
-    """Close the client and a cluster it started; a heartbeat or comm error while the
-    workers shut down is no result of the sweep and prints nothing."""
+QUIET_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+def _quiet_logs() -> list[int]:
+    """Log only CRITICAL records of dask's loggers from now on; returns their levels."""
     import logging
 
-    cluster = getattr(client, "cluster", None)
-    quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    quiet = [logging.getLogger(n) for n in QUIET_LOGGERS]
     levels = [q.level for q in quiet]
     for q in quiet:
         q.setLevel(logging.CRITICAL)
+    return levels
+
+
+def close_quietly(client) -> None:
+    """Close the client and a cluster it started; a heartbeat or comm error while the
+    workers shut down is no result of the sweep and prints nothing. The workers of a
+    cluster it started are quieted first: one serving a result to the client when Ctrl-C
+    closed it logged "failed during get data" with a traceback, above "qrbench:
+    interrupted" (a user's own cluster's logging is left alone)."""
+    import logging
+
+    cluster = getattr(client, "cluster", None)
+    if cluster is not None:
+        try:
+            client.run(_quiet_logs)
+        except Exception:  # noqa: BLE001, S110 - a worker that cannot be reached says nothing
+            pass
+    levels = _quiet_logs()
     try:
         client.close()
         if cluster is not None:
@@ -122,8 +141,8 @@ def close_quietly(client) -> None:
     except Exception:  # noqa: BLE001, S110 - every row is written before shutdown
         pass
     finally:
-        for q, level in zip(quiet, levels, strict=True):
-            q.setLevel(level)
+        for name, level in zip(QUIET_LOGGERS, levels, strict=True):
+            logging.getLogger(name).setLevel(level)
 
 
 def batches(points: list, workers: int) -> list[list]:
