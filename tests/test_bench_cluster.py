@@ -155,11 +155,13 @@ def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_clus
     assert len(same) >= 10, line
     # the calibrated times agree within 20 % over the runs, and compare calls fewer than one
     # in ten of them changed (its false-alarm rate between two benches of one machine),
-    # while on raw times it calls more than half of them slower: the slowed worker's raw
-    # CPU for the same work (its calibration loop) is about twice the other's
+    # while the slowed worker's raw CPU for the same work (its calibration loop) is about
+    # twice the other's: within timing.NOISE, as each worker is pinned to a core and the
+    # VM's cores differ in speed from one minute to the next. (The same runs' raw ratios
+    # are printed, not judged: their two benches ran in different minutes.)
     assert 1 / 1.2 < gmean(calibrated) < 1.2, line
-    assert flagged["calibrated"] < len(same) / 10 and flagged["raw"] > len(same) / 2, line
-    assert loop > 2 / NOISE, line
+    assert flagged["calibrated"] < len(same) / 10, line
+    assert 2 / NOISE < loop < 2 * NOISE, line
 
 
 def gmean(ratios: pd.Series) -> float:
