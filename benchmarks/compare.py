@@ -75,7 +75,7 @@ def with_run_names(frame: pd.DataFrame) -> pd.DataFrame:
     """Results written before runs had a ``run`` column get it from their settings."""
     if "run" in frame or frame.empty or not {"case", "solver", "grid", "dt"} <= set(frame):
         return frame
-    opts = frame.get("options", pd.Series("", index=frame.index)).fillna("").astype(str)
+    opts = _options(frame)
     names = [f"{c} {s} {g} {float(d):.6g}" + "".join(f" {o}" for o in op.split(",") if o)
              for c, s, g, d, op in zip(frame["case"], frame["solver"], frame["grid"],
                                        frame["dt"], opts, strict=True)]  # fmt: skip
@@ -91,10 +91,14 @@ def _unit(frame: pd.DataFrame) -> tuple[pd.Series, pd.Series, pd.Series]:
     return nan, nan, nan
 
 
+def _options(frame: pd.DataFrame) -> pd.Series:
+    """Each run's options as text ("" for none, or for results from before options)."""
+    return frame.get("options", pd.Series("", index=frame.index)).fillna("").astype(str)
+
+
 def _chain(frame: pd.DataFrame) -> pd.Series:
     """Each run's chain: its case, solver and options."""
-    opts = frame.get("options", pd.Series("", index=frame.index)).fillna("").astype(str)
-    return frame["case"].astype(str) + " " + frame["solver"].astype(str) + " " + opts
+    return frame["case"].astype(str) + " " + frame["solver"].astype(str) + " " + _options(frame)
 
 
 def compare(old: pd.DataFrame, new: pd.DataFrame, factor: float = NOISE) -> pd.DataFrame:

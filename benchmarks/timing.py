@@ -52,6 +52,12 @@ NOMINAL_CAL_S = 1.0e-3
 NOISE = 1.5
 
 
+def tied(a, b):
+    """Whether costs ``a`` and ``b`` (numbers or arrays) are closer than NOISE, either way
+    round: a tie, not a ranking."""
+    return np.maximum(a, b) < NOISE * np.minimum(a, b)
+
+
 def batch_of(run_s: float) -> int:
     """Solves per sample for a run of ``run_s`` s: enough to last BATCH_S."""
     return 1 if run_s >= BATCH_S else min(1000, math.ceil(BATCH_S / max(run_s, 1e-6)))

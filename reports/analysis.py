@@ -16,7 +16,7 @@ from qrbench import matrix, registry, store
 from qrbench.floquet_studies import DESIGN
 from qrbench.references import FLOOR
 from qrbench.solvers.base import SolverError
-from qrbench.timing import NOISE, NOMINAL_CAL_S
+from qrbench.timing import NOISE, NOMINAL_CAL_S, tied
 
 
 def solvers_in(frame: pd.DataFrame) -> list[str]:
@@ -106,7 +106,7 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
     if not table.empty:
         fastest = table.groupby(["case", "target"])["cost_s"].transform("min")
         table.insert(8, "x_fastest", table["cost_s"] / fastest)
-        table.insert(9, "tie", table["x_fastest"] < NOISE)
+        table.insert(9, "tie", tied(table["cost_s"], fastest))
     return table
 
 
@@ -233,9 +233,10 @@ def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
                 parts.append(f"{rival} did not reach it")
                 beaten[rival].append(f"{case} {target:.2%}")
                 continue
-            tie = " (a tie)" if theirs < mine * NOISE and mine < theirs * NOISE else ""
-            parts.append(f"x{mine / theirs:.2f} {rival}'s {theirs * 1e3:.3g} ms{tie}")
-            if mine * NOISE <= theirs:  # beaten beyond what two benches differ by
+            close = tied(mine, theirs)
+            parts.append(f"x{mine / theirs:.2f} {rival}'s {theirs * 1e3:.3g} ms"
+                         + (" (a tie)" if close else ""))
+            if mine < theirs and not close:  # beaten beyond what two benches differ by
                 beaten[rival].append(f"{case} {target:.2%}")
         lines.append(f"* {case}, {target:.2%}: {solver} {row['grid']} at dt = {row['dt']:.3g} s, "
                      f"{mine * 1e3:.3g} ms: " + ", ".join(parts) + ".")

@@ -19,11 +19,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from conftest import loopback_cluster, seeded
+from scipy.stats import gmean
 
 from qrbench.compare import compare
 from qrbench.timing import NOISE
 
-BIN = Path(sys.executable).parent
 # the paper's two grids on S0: their fixed runs (Tables 1 and 2) and their searches
 BENCH = ["--quick", "--case", "S0", "--solver", "fdm-fixed", "--solver", "fdm-variable"]
 
@@ -163,6 +163,3 @@ def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_clus
     assert flagged["calibrated"] < len(same) / 10, line
     assert 2 / NOISE < loop < 2 * NOISE, line
 
-
-def gmean(ratios: pd.Series) -> float:
-    return math.exp(ratios.map(math.log).mean())

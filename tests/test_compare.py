@@ -32,9 +32,9 @@ def side(ratios, spread=0.02, chains=None, raw=None) -> pd.DataFrame:
 def test_only_a_change_beyond_the_noise_and_outside_both_spreads_is_significant():
     old = side([1.0, 1.0, 1.0, 1.0])
     new = side([1.4, 2.0, 2.0, 0.5], spread=[0.02, 0.02, 0.6, 0.02])
-    marks = compare(old, new)["mark"].tolist()
+    table = compare(old, new)
     # x1.4 is within the noise; x2 with a spread reaching back to 0.8 is not told apart
-    assert dict(zip(compare(old, new)["run"], marks, strict=True)) == {
+    assert dict(zip(table["run"], table["mark"], strict=True)) == {
         "S0 m0 0": " ", "S0 m1 1": "+", "S0 m2 2": " ", "S0 m3 3": "-"}
 
 

@@ -17,7 +17,6 @@ from conftest import as_at_a_terminal, loopback_cluster
 from qrbench import cluster, identity, sweep
 from qrbench.cases import case_path, load_case
 
-BIN = Path(sys.executable).parent
 ARGS = ["--case", "S0", "--solver", "fem", "--grid", "8,6", "--dt", "2e-6",
         "--param", "theta_dot=60:170:10"]  # fmt: skip
 POINTS = 12
