@@ -371,18 +371,38 @@ def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
 
 
 def test_an_emulated_slower_machine_slows_the_run_and_its_calibration_alike(monkeypatch):
-    from qrbench import timing
+    from qrbench import calibration, timing
     from qrbench.matrix import bench_case
 
     case = bench_case("S0")
     solver = registry.solver_for("fem", ())
     monkeypatch.setattr(timing, "MIN_TOTAL_S", 0.0)
-    _, plain = timing.timed_solves(solver, case.mech, (3, 3), 1e-4, case.t_end, case.sample_dt)
-    monkeypatch.setenv("QRBENCH_MACHINE_SLOWDOWN", "2")
-    _, slowed = timing.timed_solves(solver, case.mech, (3, 3), 1e-4, case.t_end, case.sample_dt)
-    a, b = plain.columns(), slowed.columns()
-    assert 1.6 < b["cpu_s_min"] / a["cpu_s_min"] < 2.6
-    assert 1.6 < b["cal_s_min"] / a["cal_s_min"] < 2.6
+    # the work done, counted: raw CPU times of two measurements depend on the minute they
+    # ran in (this VM's speed flips by about 1.7x; in CI x3.06 for a 2x slowdown)
+    calls = {"solve": 0, "loop": 0}
+    solve, loop = solver.solve, calibration._stencil_loop
+
+    def counted(what, fn):
+        def call(*args, **kwargs):
+            calls[what] += 1
+            return fn(*args, **kwargs)
+        return call
+
+    monkeypatch.setattr(solver, "solve", counted("solve", solve))
+    monkeypatch.setattr(calibration, "_stencil_loop", counted("loop", loop))
+    timings, work = {}, {}
+    for slowdown in ("1", "2"):
+        monkeypatch.setenv("QRBENCH_MACHINE_SLOWDOWN", slowdown)
+        before = dict(calls)
+        _, t = timing.timed_solves(solver, case.mech, (3, 3), 1e-4, case.t_end, case.sample_dt)
+        timings[slowdown] = t.columns()
+        work[slowdown] = {k: calls[k] - before[k] for k in calls}
+    a, b = timings["1"], timings["2"]
+    # every solve and every timed calibration loop done twice (the loop's one untimed
+    # warm-up call aside), the samples as many
+    assert a["repeats"] == b["repeats"] and work["1"]["solve"] >= a["repeats"]
+    assert work["2"]["solve"] == 2 * work["1"]["solve"], work
+    assert work["2"]["loop"] - 1 == 2 * (work["1"]["loop"] - 1), work
     assert 0.8 < b["cpu_ratio"] / a["cpu_ratio"] < 1.25
 
 
