@@ -3,13 +3,23 @@
 Each grid supplies a compiled ``step`` (one explicit central-difference step, eq. 21a and
 its transformed or interpolated variants; for fdm-variable-4 one Runge-Kutta step) and a
 ``snapshot`` (its nodes in physical x);
-``march`` takes both as arguments, runs them from rest, samples the tip, and stops at the
-first divergence. Numba specializes ``march`` on the functions it is given, so the step is a
-direct call; its disk cache cannot key function-typed arguments, so ``march`` itself compiles
-once per process (about 1 s), while everything it calls loads from the cache.
+``march_of`` compiles the loop ``_march`` for one such pair: it runs them from rest, samples
+the tip, and stops at the first divergence. The pair is bound as the loop's globals, which
+numba takes for compile-time constants, so the step is a direct call and the whole loop
+loads from the disk cache. Passed as arguments instead, they would keep the loop out of the
+cache: numba lowers a function-typed argument as the address of a Python object, which is
+valid in one process only, and the loop would compile anew in each.
+
+A process that compiles a loop runs it calling the functions it compiled on the way; one
+that loads it calls the loop's own copies of them, which fast-math may round differently.
+The two agree to about 1e-11 of the tip history's amplitude (``tests/test_fd_march.py``),
+not bit for bit.
 """
 
 from __future__ import annotations
+
+import functools
+import types
 
 import numba
 import numpy as np
@@ -30,17 +40,15 @@ from .loop import (
 RESYNC = 256
 
 
-# not cached: numba's cache cannot key function-typed arguments across processes (its index
-# then holds entries whose dispatchers are gone, and saving the next one fails)
-@numba.njit(**{**JIT, "cache": False})
-def march(
-    step, snapshot, size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound,
-    out_tip, out_x, out_v, peak, stop, three_level,
+def _march(
+    size, tip, ipar, kin, k, n_steps, sample_steps, snap_steps, v_bound, out_tip, out_x, out_v,
+    peak, stop, three_level,
 ):  # fmt: skip
     """Run ``n_steps`` steps from rest at t = 0 to the contract of ``solvers.loop`` (the stop
     flag ``stop``, the divergence rule, samples and snapshots); returns (steps done,
     diverged), ``peak[0]`` raised to the largest |v(L)| of every step.
 
+    ``step`` and ``snapshot`` are the globals ``march_of`` binds:
     ``step(v, vp, vn, ipar, kin, k, frame_j, frame_j1)`` writes level j+1 into vn from
     levels j (v) and j-1 (vp) (a one-step scheme, ``three_level`` False, may use vp as its
     scratch); ``snapshot(v, x1, ipar, kin, x_row, v_row)`` writes the nodes' physical
@@ -62,9 +70,9 @@ def march(
             s_th, c_th = s_th * rot_c + c_th * rot_s, c_th * rot_c - s_th * rot_s
         f1 = frame_sc(s_th, c_th, kin)
         if snapshot_due(p_i, snap_steps, j):
-            snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
+            snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])  # noqa: F821 - bound
             p_i += 1
-        step(v, vp, vn, ipar, kin, k, f0, f1)
+        step(v, vp, vn, ipar, kin, k, f0, f1)  # noqa: F821 - bound by march_of
         if j == 0 and three_level:
             # from rest, v^1 = v^0 + k^2/2 v_tt(0): half the step taken with v^{-1} = v^0
             for q in range(size):
@@ -77,19 +85,32 @@ def march(
             return j + 1, True
         s_i = record(s_i, sample_steps, j + 1, v[tip], out_tip)
     if snapshot_due(p_i, snap_steps, n_steps):
-        snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])
+        snapshot(v, f0[X1], ipar, kin, out_x[p_i], out_v[p_i])  # noqa: F821 - bound
     return n_steps, False
+
+
+@functools.cache
+def march_of(step, snapshot):
+    """``_march`` compiled with ``step`` and ``snapshot`` (compiled functions) as its globals.
+    Each copy is named after its pair: numba files a function's cache under its name, and
+    the copies share their code, so one name would load one pair's machine code for all."""
+    name = "march__" + "__".join(f"{f.py_func.__module__.rpartition('.')[2]}_{f.__name__}"
+                                 for f in (step, snapshot))  # fmt: skip
+    loop = types.FunctionType(_march.__code__,
+                              {**_march.__globals__, "step": step, "snapshot": snapshot}, name)
+    loop.__qualname__ = name
+    return numba.njit(**JIT)(loop)
 
 
 def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sample_steps, snap_steps,
               v_bound, three_level=True) -> Raw:  # fmt: skip
-    """Allocate the outputs, run ``march`` and wrap the result for ``Solver.solve``."""
+    """Allocate the outputs, run the pair's loop and wrap the result for ``Solver.solve``."""
     out_tip = np.full(sample_steps.size, np.nan)
     out_x = np.full((snap_steps.size, n_nodes), np.nan)
     out_v = np.full((snap_steps.size, n_nodes), np.nan)
     peak = np.zeros(1)
-    done, diverged = march(
-        step, snapshot, size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps,
-        v_bound, out_tip, out_x, out_v, peak, STOP, three_level,
+    done, diverged = march_of(step, snapshot)(
+        size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps, v_bound,
+        out_tip, out_x, out_v, peak, STOP, three_level,
     )  # fmt: skip
     return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))

@@ -1,0 +1,63 @@
+"""The finite-difference grids' shared time loop (``solvers.fd_march``): each scheme's copy
+of the loop is filed in numba's disk cache under its own name, so a new process loads it
+instead of compiling it, and loads each scheme's own machine code."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from qrbench.cases import case_path
+
+# each (step, snapshot) pair a grid hands to the loop: the fixed and the variable grid,
+# undamped and damped, and the fourth-order variable grid
+RUNS = [("fdm-fixed", "S0", "36"), ("fdm-fixed", "study/crank_damped", "36"),
+        ("fdm-variable", "S0", "14,14"), ("fdm-variable", "study/crank_damped", "14,14"),
+        ("fdm-variable-4", "S0", "8,8")]  # fmt: skip
+
+# one revolution of each run at half its stable step; the loops it compiled or loaded, with
+# numba's count of loads from the disk cache and of compilations
+CHILD = """
+import json, sys
+from qrbench import load_case, registry
+from qrbench.solvers import fd_march
+loops, compile_loop = {}, fd_march.march_of
+def recorded(step, snapshot):
+    loop = compile_loop(step, snapshot)
+    loops[loop.py_func.__name__] = loop
+    return loop
+fd_march.march_of = recorded
+tips = []
+for name, case, grid in json.loads(sys.argv[1]):
+    mech, solver = load_case(case), registry.get(name)()
+    dt = 0.5 * solver.stability(mech, solver.parse_grid(grid), 1e-4).dt_max
+    sol = solver.solve(mech, grid, dt, mech.period)
+    tips.append(sol.v_tip.tolist() if sol.completed else None)
+print(json.dumps({"tips": tips, "loops": {n: [sum(f.stats.cache_hits.values()),
+                  sum(f.stats.cache_misses.values())] for n, f in loops.items()}}))
+"""
+
+
+def child() -> dict:
+    runs = [(name, str(case_path(case)), grid) for name, case, grid in RUNS]
+    done = subprocess.run([sys.executable, "-c", CHILD, json.dumps(runs)], capture_output=True,
+                          text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_each_scheme_loads_its_own_loop_from_the_cache_in_a_new_process():
+    first = child()  # compiles what the cache lacks
+    again = child()
+    assert len(again["loops"]) == len(RUNS), again["loops"]
+    assert all(hits >= 1 and misses == 0 for hits, misses in again["loops"].values()), again
+    for (name, case, _), a, b in zip(RUNS, first["tips"], again["tips"], strict=True):
+        assert a is not None and b is not None, (name, case)
+        a, b = np.array(a), np.array(b)
+        # a process that compiled the loop calls the functions it compiled on the way, one
+        # that loads it calls the loop's own copies, which fast-math may round apart
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * np.abs(a).max(),
+                                   err_msg=f"{name} on {case}")  # fmt: skip
