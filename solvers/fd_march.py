@@ -12,8 +12,8 @@ valid in one process only, and the loop would compile anew in each.
 
 A process that compiles a loop runs it calling the functions it compiled on the way; one
 that loads it calls the loop's own copies of them, which fast-math may round differently.
-The two agree to about 1e-11 of the tip history's amplitude (``tests/test_fd_march.py``),
-not bit for bit.
+The two tip histories agree far below any grid's own error, but not bit for bit (README,
+"Performance", measures it; ``tests/test_fd_march.py``).
 """
 
 from __future__ import annotations
@@ -93,13 +93,16 @@ def _march(
 def march_of(step, snapshot):
     """``_march`` compiled with ``step`` and ``snapshot`` (compiled functions) as its globals.
     Each copy is named after its pair: numba files a function's cache under its name, and
-    the copies share their code, so one name would load one pair's machine code for all."""
-    name = "march__" + "__".join(f"{f.py_func.__module__.rpartition('.')[2]}_{f.__name__}"
-                                 for f in (step, snapshot))  # fmt: skip
+    the copies share their code, so one name would load one pair's machine code for all.
+    Only pairs of this package are cached: the cache is dropped when this package's sources
+    change (``solvers.jit``), not when a plug-in's step does, which would then run stale."""
+    pair = [(f.py_func.__module__, f.__name__) for f in (step, snapshot)]
+    name = "march__" + "__".join(f"{m.replace('.', '_')}_{n}" for m, n in pair)
     loop = types.FunctionType(_march.__code__,
                               {**_march.__globals__, "step": step, "snapshot": snapshot}, name)
     loop.__qualname__ = name
-    return numba.njit(**JIT)(loop)
+    ours = all(m.startswith(f"{__package__}.") for m, _ in pair)
+    return numba.njit(**{**JIT, "cache": ours})(loop)
 
 
 def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sample_steps, snap_steps,

@@ -74,7 +74,7 @@ def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
     costs, which differ between any two benches (local or not) in a close call, so of its
     rows nine in ten at least are shared; every shared row has the same status and
     errors (to 1e-8: the first processes after an install compile the grids' time loop and
-    round apart from those that load it, by up to 5e-10 here, ``solvers.fd_march``)."""
+    round apart from those that load it, ``solvers.fd_march``)."""
     paper = local["tags"].str.contains("paper")
     assert sorted(got.index[got["tags"].str.contains("paper")]) == sorted(local.index[paper])
     shared = got.index.intersection(local.index)

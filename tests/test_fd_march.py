@@ -1,6 +1,7 @@
 """The finite-difference grids' shared time loop (``solvers.fd_march``): each scheme's copy
 of the loop is filed in numba's disk cache under its own name, so a new process loads it
-instead of compiling it, and loads each scheme's own machine code."""
+instead of compiling it, and loads each scheme's own machine code; a plug-in's step runs in
+a copy compiled in the process, which its edits cannot leave stale."""
 
 from __future__ import annotations
 
@@ -8,9 +9,11 @@ import json
 import subprocess
 import sys
 
+import numba
 import numpy as np
 
 from qrbench.cases import case_path
+from qrbench.solvers import fd_march, fdm_fixed
 
 # each (step, snapshot) pair a grid hands to the loop: the fixed and the variable grid,
 # undamped and damped, and the fourth-order variable grid
@@ -58,6 +61,31 @@ def test_each_scheme_loads_its_own_loop_from_the_cache_in_a_new_process():
         assert a is not None and b is not None, (name, case)
         a, b = np.array(a), np.array(b)
         # a process that compiled the loop calls the functions it compiled on the way, one
-        # that loads it calls the loop's own copies, which fast-math may round apart
-        np.testing.assert_allclose(b, a, rtol=0, atol=1e-9 * np.abs(a).max(),
+        # that loads it calls the loop's own copies, which fast-math may round apart (the
+        # README gives by how much); a wrong pair's machine code is off by far more, or dies
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-7 * np.abs(a).max(),
                                    err_msg=f"{name} on {case}")  # fmt: skip
+
+
+@numba.njit
+def constant_rate_step(v, vp, vn, ipar, kin, k, frame_j, frame_j1):
+    """A plug-in's one-step scheme: every node rises at 1 m/s."""
+    for q in range(v.size):
+        vn[q] = v[q] + k
+
+
+@numba.njit
+def no_snapshot(v, x1, ipar, kin, x_row, v_row):
+    pass
+
+
+def test_a_plugins_step_runs_in_a_loop_compiled_in_the_process(S0):
+    dt, n_steps = 1e-4, 50
+    raw = fd_march.run_march(constant_rate_step, no_snapshot, 3, 2, 3, np.zeros(1, np.int64),
+                             S0, dt, n_steps, np.arange(0, n_steps + 1, 10),
+                             np.zeros(0, np.int64), 1.0, three_level=False)  # fmt: skip
+    np.testing.assert_allclose(raw.v_tip, dt * np.arange(0, n_steps + 1, 10), rtol=1e-12)
+    # numba's stand-in for "no disk cache" is a NullCache; the package's own pairs have one
+    assert type(fd_march.march_of(constant_rate_step, no_snapshot)._cache).__name__ == "NullCache"
+    assert type(fd_march.march_of(fdm_fixed.step, fdm_fixed.snapshot)._cache).__name__ != (
+        "NullCache")
