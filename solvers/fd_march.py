@@ -12,8 +12,8 @@ valid in one process only, and the loop would compile anew in each.
 
 A process that compiles a loop runs it calling the functions it compiled on the way; one
 that loads it calls the loop's own copies of them, which fast-math may round differently.
-The two tip histories agree far below any grid's own error, but not bit for bit (README,
-"Performance", measures it; ``tests/test_fd_march.py``).
+The two tip histories agree far below any grid's own error, but not bit for bit: the
+README ("Performance") gives by how much, ``tests/test_fd_march.py`` bounds it.
 """
 
 from __future__ import annotations
