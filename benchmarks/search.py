@@ -1,32 +1,47 @@
 """The cost-frontier search: for one solver on one case, the cheapest run whose error meets a
 target, found by walking the solver's grid ladder and bisecting the step on each grid.
 
+Which runs it evaluates depends on their errors and step counts only, never on a measured
+time, so two searches of the same code on any machines evaluate the same runs and differ only
+in the times they measure (which decide the cheapest among them). Three rules leave a run
+out:
+
+* dominated: a run already evaluated that meets the target has a grid no finer and no more
+  steps, so this one costs more (a finer grid costs more per step);
+* temporal: at this step or a larger one, two neighbouring coarser grids had the same failing
+  error (within ``SAME``): the error there is the step's, which a finer grid does not lower;
+* over the budget: the run's predicted cost exceeds ``max_run_s``. With a ``cost_model`` (the
+  solver's nominal cost per step, ``Solver.step_cost``) the prediction is independent of
+  timing; without one it is the CPU time per step measured on the grid (before its first
+  run, that of the next coarser grid, a lower bound) times the step count, and runs near
+  the budget are then the only ones timing can add or leave out.
+
 Steps are ``sample_dt / d`` for d on ``DIVISORS`` (whole numbers about 2^(1/6) apart), so a
 run's samples fall on the case's sample interval. For each grid, coarsest first:
 
 1. the first candidate is the largest step the scheme admits (``first_index``: for an
-   explicit scheme the predicted stable step, for an implicit one the sample interval);
+   explicit scheme the predicted stable step, for an implicit one the sample interval), or
+   the temporal rule moves it to the first step not known to fail;
 2. the step is halved (d doubled) until the error meets the target, or stops falling
-   because the grid's spatial error dominates, or the next run is predicted to cost more
-   than the budget or than the best run found so far. A halving that gains less than 20 %
-   is read as the grid's spatial floor unless the scheme admits steps up to the sample
-   interval (an implicit one: steps that leave modes of the grid unresolved) and the next
-   finer grid at the same step has the same error (within 5 %): then the error is temporal
-   (a mode the step does not yet resolve, a plateau shared by every grid) and the halving
-   goes on, for at most ``PLATEAU`` halvings without gain. A scheme whose stable step is
-   shorter resolves every mode it carries at that step, so its stalls are spatial;
+   because the grid's spatial error dominates, or the next run is left out (above). A
+   halving that gains less than 20 % is read as the grid's spatial floor unless the scheme
+   admits steps up to the sample interval (an implicit one: steps that leave modes of the
+   grid unresolved) and the next finer grid at the same step has the same error (within
+   5 %): then the error is temporal (a mode the step does not yet resolve, a plateau shared
+   by every grid) and the halving goes on, for at most ``PLATEAU`` halvings without gain. A
+   scheme whose stable step is shorter resolves every mode it carries at that step, so its
+   stalls are spatial.
    When a halving makes the error grow after the one before made it fall, the spatial and
    temporal errors have opposite signs and cancel in between: the valley between those
    steps is searched for its lowest point (ternary search on the ladder), which counts if
    it meets the target;
 3. between the last failing and the first passing step, bisection finds the largest passing
-   step; its failing neighbour on the divisor ladder has then been evaluated too.
+   step; its failing neighbour on the divisor ladder has then been evaluated too (or is
+   known to fail by the temporal rule).
 
-The walk stops at the first grid whose cheapest admissible run is predicted to cost more
-than the best so far (finer grids cost more per step and need no larger step) or than the
-budget, and at a run that failed (the solver refused the case or grid). Predicted cost
-is the CPU time per step measured on the grid (before its first run, that of the next
-coarser grid, a lower bound) times the step count.
+The walk stops at the first grid whose first candidate is left out (a finer grid's comes no
+earlier and costs more), and at a run that failed (the solver refused the case or grid). Of
+the runs found, one per grid, the cheapest by measured cost is the answer.
 
 ``scan`` is the check of this search: every grid of the ladder and every candidate step
 predicted to cost less than a given bound, evaluated, and the cheapest that meets the
@@ -71,15 +86,26 @@ class FrontierSearch:
     def __init__(self, grids: Sequence[Hashable], divisors: np.ndarray,
                  first_index: Callable[[Hashable], int | None],
                  evaluate: Callable[[Hashable, int], Point], steps: Callable[[int], int],
-                 max_run_s: float):  # fmt: skip
+                 max_run_s: float,
+                 cost_model: Callable[[Hashable, int], float] | None = None):  # fmt: skip
         self.grids = list(grids)
+        self._pos = {g: k for k, g in enumerate(self.grids)}  # a grid's rung on the ladder
         self.divisors = divisors
-        self.first_index = first_index
+        self._first_index = first_index
+        self._firsts: dict[Hashable, int | None] = {}
         self._evaluate = evaluate
         self.steps = steps
         self.max_run_s = max_run_s
+        self.cost_model = cost_model  # (grid, divisor) -> predicted cost [s], or None
         self.memo: dict[tuple[Hashable, int], Point] = {}
         self._per_step: dict[Hashable, float] = {}
+
+    def first_index(self, grid) -> int | None:
+        """The grid's first admissible ladder position (memoised: a stability verdict may
+        build tables)."""
+        if grid not in self._firsts:
+            self._firsts[grid] = self._first_index(grid)
+        return self._firsts[grid]
 
     def point(self, grid, index: int) -> Point:
         key = (grid, index)
@@ -96,7 +122,10 @@ class FrontierSearch:
         return int(np.searchsorted(self.divisors, 2 * self.divisors[index], side="left"))
 
     def predicted(self, grid, index: int) -> float:
-        """Predicted cost [s] of the run (grid, index) from the per-step costs measured."""
+        """Predicted cost [s] of the run (grid, index): the cost model's, or from the per-step
+        costs measured."""
+        if self.cost_model is not None:
+            return self.cost_model(grid, int(self.divisors[index]))
         if grid in self._per_step:
             per = self._per_step[grid]
         else:  # a lower bound: the nearest coarser grid measured
@@ -105,11 +134,32 @@ class FrontierSearch:
                       default=0.0)  # fmt: skip
         return per * self.steps(int(self.divisors[index]))
 
-    def _too_dear(self, grid, index: int, best: Found | None) -> bool:
-        cost = self.predicted(grid, index)
-        return cost > self.max_run_s or (best is not None and cost >= best.point.cost)
+    def _left_out(self, grid, index: int, target: float) -> bool:
+        """Is the run (grid, index) dominated by one that meets the target, or over the
+        budget? (The temporal rule moves a grid's first candidate: ``_start``.)"""
+        pos = self._pos[grid]
+        for (g, i), p in self.memo.items():
+            if (p.err <= target and i <= index and self._pos[g] <= pos
+                    and (g, i) != (grid, index)):
+                return True
+        return self.predicted(grid, index) > self.max_run_s
 
-    def _spatial(self, grid, index: int, p: Point, best: Found | None) -> bool:
+    def _start(self, grid, first: int, target: float) -> int:
+        """The grid's first candidate: past every step at which two neighbouring coarser
+        grids failed with the same error (the step's own: no finer grid lowers it, nor at a
+        larger step, where it is larger)."""
+        pos = self._pos[grid]
+        start = first
+        for (g, i), p in self.memo.items():
+            k = self._pos[g]
+            if i < start or not 0 < k < pos or p.err <= target:
+                continue
+            coarser = self.memo.get((self.grids[k - 1], i))
+            if coarser is not None and abs(coarser.err - p.err) <= SAME * p.err:
+                start = i + 1
+        return start
+
+    def _spatial(self, grid, index: int, p: Point, target: float) -> bool:
         """Is p's error the grid's own? Yes unless the scheme's step is free and the next
         finer grid at the same step (when affordable) has the same error."""
         pos = self.grids.index(grid)
@@ -117,24 +167,42 @@ class FrontierSearch:
             return True
         finer = self.grids[pos + 1]
         first = self.first_index(finer)
-        if first is None or index < first or self._too_dear(finer, index, best):
+        if first is None or index < first or self._left_out(finer, index, target):
             return True
+        if index < self._start(finer, first, target):
+            return False  # two coarser grids already failed alike here: the step's error
         return not abs(self.point(finer, index).err - p.err) <= SAME * p.err
 
-    def _valley(self, grid, lo: int, hi: int, best: Found | None) -> int:
-        """The ladder position of the smallest error strictly between lo and hi (ternary
-        search: |error| falls, then rises), among the runs within the cost bounds."""
+    def _valley(self, grid, lo: int, hi: int, target: float) -> int:
+        """A ladder position strictly between lo and hi that meets the target, else the one
+        of smallest error (ternary search: |error| falls, then rises), among the runs not
+        left out; none is made past one that meets the target (it would dominate it)."""
         a, b = lo, hi
         while b - a > 2:
             m1, m2 = a + (b - a) // 3, b - (b - a) // 3
-            if self._too_dear(grid, m2, best) or (
-                self.point(grid, m1).err <= self.point(grid, m2).err
-            ):
+            if self._left_out(grid, m1, target):
+                b = m1  # so is every later run
+                continue
+            if self.point(grid, m1).err <= target:
+                return m1
+            if self._left_out(grid, m2, target):
+                b = m2
+                continue
+            if self.point(grid, m2).err <= target:
+                return m2
+            if self.memo[(grid, m1)].err <= self.memo[(grid, m2)].err:
                 b = m2
             else:
                 a = m1
-        inside = [k for k in range(a, b + 1) if lo < k < hi and not self._too_dear(grid, k, best)]
-        return min(inside or [lo + 1], key=lambda k: self.point(grid, k).err)
+        low = None
+        for k in range(max(a, lo + 1), min(b, hi - 1) + 1):
+            if self._left_out(grid, k, target):
+                break  # so is every later run
+            if low is None or self.point(grid, k).err < self.memo[(grid, low)].err:
+                low = k
+            if self.memo[(grid, k)].err <= target:
+                break
+        return lo + 1 if low is None else low
 
     def cheapest(self, target: float) -> Found | None:
         """The cheapest run found with error <= target, or None within the budget."""
@@ -142,18 +210,21 @@ class FrontierSearch:
         top = len(self.divisors) - 1
         for grid in self.grids:
             first = self.first_index(grid)
-            if first is None or first > top:
+            if first is None:
                 continue
-            if self._too_dear(grid, first, best):
-                break
-            i, p = first, self.point(grid, first)
+            start = self._start(grid, first, target)
+            if start > top or self._left_out(grid, start, target):
+                break  # so is every finer grid's start: no later start, no cheaper run
+            i, p = start, self.point(grid, start)
             if not math.isfinite(p.cost):
                 break  # the solver cannot run this: no finer grid will do better
-            failed = before = None
+            # the step before start is known to fail (temporal rule): bisection starts there
+            failed = start - 1 if start > first else None
+            before = None
             plateau = 0
             while not p.err <= target:
                 failed, j = i, self.halved(i)
-                if j > top or self._too_dear(grid, j, best):
+                if j > top or self._left_out(grid, j, target):
                     p = None
                     break
                 q = self.point(grid, j)
@@ -167,18 +238,18 @@ class FrontierSearch:
                     break
                 if not q.err <= target and stalled:
                     if before is not None and q.err > p.err < self.memo[(grid, before)].err:
-                        low = self._valley(grid, before, j, best)
+                        low = self._valley(grid, before, j, target)
                         if self.point(grid, low).err <= target:
                             failed, i, p = before, low, self.memo[(grid, low)]
                             break
-                    if self._spatial(grid, j, q, best):
+                    if self._spatial(grid, j, q, target):
                         p = None  # the step no longer matters: this grid cannot get there
                         break
                 before, i, p = i, j, q
             if p is None:
                 continue
             lo, hi = failed, i
-            if lo is not None and not self._too_dear(grid, lo + 1, best):
+            if lo is not None and not self._left_out(grid, lo + 1, target):
                 while hi - lo > 1:
                     mid = (lo + hi) // 2
                     if self.point(grid, mid).err <= target:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from qrbench.matrix import DIVISORS
-from qrbench.search import PLATEAU, FrontierSearch, Point
+from qrbench.search import PLATEAU, SAME, FrontierSearch, Point
 
 GRIDS = list(range(1, 25))
 SEARCH_GAP = 1.3  # the search's cost over brute force's, at most
@@ -26,6 +26,17 @@ def implicit(g, d):
 def explicit(g, d):
     """Error of the grid alone (the stable step resolves time), cost per step ~ g."""
     return 0.5 / g**2 * (1 + 1 / d), 1e-5 * g * d
+
+
+def cancel(g, d):
+    """Spatial and temporal errors of opposite signs, cancelling at d = 6.3 g."""
+    return abs(0.05 / g**2 - 2.0 / d**2) + 1e-5, 1e-4 * g * d
+
+
+def plateau(g, d):
+    """A temporal error that stalls on every grid until d reaches 40."""
+    temporal = 5e-4 if d < 40 else 5e-4 * (40 / d) ** 2
+    return 1e-3 / g**2 + temporal, 1e-4 * g * d
 
 
 def stable_first(g):  # explicit: d must exceed 0.5 g^2
@@ -109,10 +120,6 @@ def test_a_temporal_plateau_shared_by_every_grid_is_not_taken_for_a_spatial_floo
     """The large crank's case: until dt resolves the rod's first mode, the error stalls at
     the same level on every grid; only a finer step gets below it."""
 
-    def plateau(g, d):
-        temporal = 5e-4 if d < 40 else 5e-4 * (40 / d) ** 2
-        return 1e-3 / g**2 + temporal, 1e-4 * g * d
-
     fs, _ = make(plateau, lambda g: 0)
     found = fs.cheapest(1e-4)
     assert found is not None and found.point.err <= 1e-4
@@ -135,9 +142,6 @@ def test_a_valley_where_spatial_and_temporal_errors_cancel_is_found():
     is ten times more accurate than at the steps beside it): the dense scan finds that
     step, and so must the search."""
 
-    def cancel(g, d):
-        return abs(0.05 / g**2 - 2.0 / d**2) + 1e-5, 1e-4 * g * d
-
     fs, _ = make(cancel, lambda g: 0)
     found = fs.cheapest(1e-3)
     truth = brute(cancel, lambda g: 0, 1e-3)
@@ -150,3 +154,84 @@ def test_an_error_no_grid_or_step_moves_ends_the_walk_soon():
     fs, calls = make(lambda g, d: (0.3, 1e-6 * g * d), lambda g: 0)
     assert fs.cheapest(1e-2) is None
     assert len(calls) <= len(GRIDS) * (PLATEAU + 3)
+
+
+def evaluated(surface, first, seed, budget=math.inf, modelled=False):
+    """The runs a search for three targets in turn evaluates, each measured cost off the
+    surface's by a random factor of 0.5 to 2 (a loaded machine's), and what it found."""
+    rng = np.random.default_rng(seed)
+    calls = []
+
+    def evaluate(g, d):
+        calls.append((g, d))
+        err, cost = surface(g, d)
+        return Point(err, cost * 2.0 ** rng.uniform(-1, 1), d)
+
+    model = (lambda g, d: surface(g, d)[1]) if modelled else None
+    fs = FrontierSearch(GRIDS, DIVISORS, first, evaluate, steps=lambda d: d, max_run_s=budget,
+                        cost_model=model)  # fmt: skip
+    found = [fs.cheapest(t) for t in (1e-2, 3e-3, 1e-3)]
+    return calls, found
+
+
+@pytest.mark.parametrize("surface,first", [(implicit, lambda g: 0), (explicit, stable_first),
+                                           (cancel, lambda g: 0), (plateau, lambda g: 0)])
+@pytest.mark.parametrize("budget", [math.inf, 2e-2])
+def test_which_runs_are_evaluated_does_not_depend_on_measured_times(surface, first, budget):
+    """Two benches of the same code on a quiet and a loaded machine evaluate the same runs:
+    timing decides only which of them is cheapest. A finite budget is predicted by the
+    solver's cost model (here the surface's cost, with no noise)."""
+    runs, found = evaluated(surface, first, 0, budget, modelled=budget < math.inf)
+    assert any(f is not None for f in found)
+    for seed in range(1, 6):
+        again, found_again = evaluated(surface, first, seed, budget, modelled=budget < math.inf)
+        assert again == runs
+        # the answers differ only where the noise reorders runs that meet the target
+        for f, g in zip(found, found_again, strict=True):
+            assert (f is None) == (g is None)
+    if budget < math.inf:
+        assert all(surface(g, d)[1] <= budget for g, d in runs)
+
+
+@pytest.mark.parametrize("surface", [implicit, plateau])
+def test_no_finer_grid_runs_a_step_where_two_coarser_grids_failed_alike(surface):
+    """The temporal rule, replayed over the runs in the order made: once two neighbouring
+    grids failed at a step with the same error (within SAME), no finer grid is run at that
+    step or a larger one, and the search still finds the optimum within SEARCH_GAP."""
+    fs, calls = make(surface, lambda g: 0)
+    target = 1e-3 if surface is implicit else 1e-4
+    found = fs.cheapest(target)
+    assert found.point.cost <= SEARCH_GAP * brute(surface, lambda g: 0, target)
+    made: dict[tuple[int, int], float] = {}
+    barred = 0  # (grid, divisor) pairs whose error is the step's: (coarsest finer grid, d)
+    bars: list[tuple[int, int]] = []
+    for g, d in calls:
+        assert not any(g > g0 and d <= d0 for g0, d0 in bars), (g, d, bars)
+        err = surface(g, d)[0]
+        made[(g, d)] = err
+        coarser = made.get((g - 1, d))
+        if err > target and coarser is not None and abs(coarser - err) <= SAME * err:
+            bars.append((g, d))
+            barred += 1
+    assert barred > 0  # the rule had something to bar
+
+
+@pytest.mark.parametrize("surface,first", [(implicit, lambda g: 0), (explicit, stable_first),
+                                           (cancel, lambda g: 0), (plateau, lambda g: 0)])
+def test_no_run_is_made_that_a_run_already_made_dominates(surface, first):
+    """Replayed over the runs in the order made, per target in turn: no run on a grid no
+    coarser with no fewer steps than one already made that meets the target (it would cost
+    more, whatever a clock says)."""
+    fs, calls = make(surface, first)
+    dominated = 0
+    for target in (1e-2, 3e-3, 1e-3):
+        before = len(calls)
+        fs.cheapest(target)
+        passed = [(g, d) for g, d in calls[:before] if surface(g, d)[0] <= target]
+        for g, d in calls[before:]:
+            assert not any(g0 <= g and d0 <= d for g0, d0 in passed), (target, g, d)
+            if surface(g, d)[0] <= target:
+                passed.append((g, d))
+        dominated += sum(1 for g, i in itertools.product(GRIDS, range(len(DIVISORS)))
+                         if any(g0 <= g and d0 <= DIVISORS[i] for g0, d0 in passed))
+    assert dominated > 0
