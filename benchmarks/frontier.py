@@ -41,10 +41,11 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
                 after_point=None, cost: str = "cost_s") -> FrontierSearch:  # fmt: skip
     """A frontier search of real runs; each evaluated row is appended to ``rows`` and
     passed to ``after_point`` (which may lower the search's ``max_run_s``, or raise to end
-    it). ``cost`` is the row's column the search weighs and bounds by ``max_run_s``: the
-    calibrated cost (``timing.NOMINAL_CAL_S``), so that rows timed on a slow worker or
-    reused from another machine's bench are weighed like the rest, or the raw
-    ``cpu_s_min`` where a budget is this process's own CPU time (advise)."""
+    it). ``cost`` is the row's column the search weighs: the calibrated cost
+    (``timing.NOMINAL_CAL_S``), so that rows timed on a slow worker or reused from another
+    machine's bench are weighed like the rest, whose budget ``max_run_s`` the solver's cost
+    model predicts (``Solver.step_cost_s``) when it has one; or the raw ``cpu_s_min`` where
+    a budget is this process's own CPU time (advise), predicted from the times measured."""
     solver = solver_for(solver_name, options)
     grids = solver.search_grids(case.mech)
 
@@ -62,8 +63,13 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
     def steps(d: int) -> int:
         return max(1, round(case.t_end * d / case.sample_dt))
 
+    model = None  # the solver's cost model predicts calibrated cost, not this process's CPU
+    if cost == "cost_s" and solver.step_cost_s(solver.min_grid) is not None:
+        def model(grid, d: int) -> float:
+            return solver.step_cost_s(grid) * steps(d)
+
     return FrontierSearch(grids, DIVISORS, first_index(solver, case), evaluate_point, steps,
-                          max_run_s)  # fmt: skip
+                          max_run_s, model)  # fmt: skip
 
 
 def option_axes(solver_name: str) -> list[tuple[tuple[str, str], ...]]:

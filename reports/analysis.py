@@ -318,6 +318,36 @@ def stored_history(out: Path, frame: pd.DataFrame, run: matrix.Run):
     return (data, row.iloc[0]) if data is not None else (None, None)
 
 
+def cost_model(frame: pd.DataFrame) -> pd.DataFrame:
+    """The search's cost model (``Solver.step_cost``) against this folder's runs, per solver
+    and options: the declared overhead [us] and cost per unknown [ns] of a step, the two
+    fitted to the runs (least squares on the relative misfit), and the runs' measured over
+    predicted cost (5 %, 50 % and 95 % quantiles): how far off the search's budget is."""
+    out = []
+    for (name, options), runs in completed(frame).groupby(["solver", "options"], sort=False):
+        try:
+            solver = registry.solver_for(name, matrix.options_from_text(options))
+        except SolverError:  # no longer installed, or an option it no longer has
+            continue
+        model = solver.step_cost_model()
+        if model is None:
+            continue
+        sizes = np.array([unknowns(name, g) for g in runs["grid"]], float)
+        per_step = (cost(runs) / runs["steps"]).to_numpy()
+        predicted = model[0] + model[1] * sizes
+        basis = np.c_[np.ones_like(sizes), sizes] / per_step[:, None]
+        fitted = (np.linalg.lstsq(basis, np.ones_like(sizes), rcond=None)[0]
+                  if np.unique(sizes).size > 1 else (math.nan, math.nan))  # one size: no fit
+        q05, q50, q95 = np.quantile(per_step / predicted, [0.05, 0.5, 0.95])
+        out.append({"solver": name, "options": options, "runs": len(runs),
+                    "unknowns": f"{sizes.min():.0f}-{sizes.max():.0f}",
+                    "overhead_us": model[0] * 1e6, "per_unknown_ns": model[1] * 1e9,
+                    "fitted_overhead_us": fitted[0] * 1e6,
+                    "fitted_per_unknown_ns": fitted[1] * 1e9,
+                    "measured/model q05": q05, "median": q50, "q95": q95})  # fmt: skip
+    return pd.DataFrame(out)
+
+
 def scaling(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """CPU time per step against the number of unknowns on S0's ladders: the cheapest point
     of each solver at each size, and per solver with two sizes or more the exponent of a

@@ -32,6 +32,7 @@ from qrbench.reports import figures
 from qrbench.reports.analysis import (
     completed,
     conclusions,
+    cost_model,
     damped_frame,
     latest_studies,
     loss_studies,
@@ -44,6 +45,7 @@ from qrbench.reports.analysis import (
 from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.markdown import export
 from qrbench.reports.texts import (
+    COST_MODEL,
     CRANK_SPEED,
     ESTIMATES,
     FINDINGS,
@@ -252,9 +254,11 @@ def _stability(c: Context) -> tuple[str, str]:
 
 def _scaling(c: Context) -> tuple[str, str]:
     points, fits = scaling(c.frame)
-    if points.empty and fits.empty:
-        return "", ""
-    return "", png(figures.scaling_figure(points, fits)) + html_table(fits)
+    model = cost_model(c.frame)
+    parts = "" if model.empty else COST_MODEL + html_table(model)
+    if not (points.empty and fits.empty):
+        parts = png(figures.scaling_figure(points, fits)) + html_table(fits) + parts
+    return "", parts
 
 
 def _estimates(c: Context) -> tuple[str, str]:

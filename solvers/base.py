@@ -58,6 +58,10 @@ class Solver(ABC):
         search_bound: the largest grid integer the search's ladder reaches [plan_bound]
         depends_on: distributions whose version is part of the solver's identity [()]
         models_damping: the Mechanism damping fields (eta, c) the method models [()]
+        step_cost: the search's cost model, (overhead, per unknown): nominal CPU seconds of
+            one step, calibrated as a row's ``cost_s`` [None: the search predicts its budget
+            from the times it measures, so that runs near it depend on timing]
+        step_cost_options: (option, value) -> the step_cost of runs with that value [{}]
 
     Hooks: ``stability`` and ``integrate`` (required); ``setup``, ``profiles``,
     ``search_grids``, ``size`` and ``divergence_bound`` (defaults given). ``integrate``
@@ -81,6 +85,9 @@ class Solver(ABC):
     depends_on: ClassVar[tuple[str, ...]] = ()
     # the structural damping fields of Mechanism (eta, c) the method models
     models_damping: ClassVar[tuple[str, ...]] = ()
+    # the search's cost model [s per step]: (overhead, per unknown), or None (step_cost_s)
+    step_cost: ClassVar[tuple[float, float] | None] = None
+    step_cost_options: ClassVar[dict[tuple[str, object], tuple[float, float]]] = {}
 
     def __init_subclass__(cls, **kwargs):
         """Hold a concrete subclass to the contract where it is defined: a missing or
@@ -164,6 +171,25 @@ class Solver(ABC):
     def size(self, grid: Grid) -> int:
         """Unknowns of the grid, for cost estimates (default: the sum of its integers)."""
         return max(1, sum(grid))
+
+    def step_cost_model(self) -> tuple[float, float] | None:
+        """The cost model of this instance's options: (overhead, per unknown) [s per step],
+        or None."""
+        cost = self.step_cost
+        for (option, value), option_cost in self.step_cost_options.items():
+            if self.opts.get(option) == value:
+                cost = option_cost
+        return cost
+
+    def step_cost_s(self, grid: Grid) -> float | None:
+        """Nominal CPU time [s] of one step on the grid by the cost model (None without
+        one): a prediction that is the same on every machine, so that the benchmark's
+        search leaves out the same runs everywhere (``qrbench.search``)."""
+        cost = self.step_cost_model()
+        if cost is None:
+            return None
+        overhead, per_unknown = cost
+        return overhead + per_unknown * self.size(grid)
 
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         """Relative sizes of the grid integers along the search ladder (default: equal).
@@ -322,6 +348,11 @@ def _contract_problems(cls) -> list[str]:
         problems.append(f"plan_bound must be an integer >= 1, got {cls.plan_bound!r}")
     if cls.search_bound is not None and not isinstance(cls.search_bound, int):
         problems.append(f"search_bound must be an integer or None, got {cls.search_bound!r}")
+    for cost in (cls.step_cost, *cls.step_cost_options.values()):
+        if cost is not None and not (isinstance(cost, tuple) and len(cost) == 2 and all(
+                isinstance(c, int | float) and math.isfinite(c) and c >= 0 for c in cost)):
+            problems.append("step_cost must be None or (overhead, per unknown), two seconds "
+                            f">= 0, got {cost!r}")
     bad = sorted(set(cls.models_damping) - set(DAMPING))
     if bad:
         problems.append(f"models_damping names {bad[0]!r}, not one of {', '.join(DAMPING)}")

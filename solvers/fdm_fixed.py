@@ -265,6 +265,7 @@ class FixedGrid(Solver):
     search_bound = 300
     options = {"strict_geometry": False}
     models_damping = ("eta", "c")
+    step_cost = (9.4e-8, 1.0e-9)
 
     def size(self, grid) -> int:
         return grid[0] - 1  # interior nodes

@@ -281,6 +281,7 @@ class VariableGrid(Solver):
     plan_bound = 40
     search_bound = 200
     models_damping = ("eta", "c")
+    step_cost = (8.8e-8, 1.3e-9)
 
     def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
         return mech.mean_regions

@@ -321,6 +321,7 @@ class VariableGrid4(VariableGrid):
     plan_bound = 24
     search_bound = 120
     models_damping = ()
+    step_cost = (1.3e-6, 1.9e-8)
 
     def error_orders(self):
         """RK4 in time, seven-point differences in space."""

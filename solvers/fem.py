@@ -142,6 +142,8 @@ class MovingNodeFEM(Solver, PeriodicStepper):
     models_damping = ("eta", "c")
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}
+    step_cost = (3.3e-7, 2.8e-8)
+    step_cost_options = {("time_order", 4): (1.5e-6, 1.4e-7)}
 
     def __init__(self, **options):
         super().__init__(**options)

@@ -219,6 +219,8 @@ class ModalGalerkin(Solver, PeriodicStepper):
     options = {"time_order": 2}
     search_options = {"time_order": (2, 4)}
     models_damping = ("eta", "c")
+    step_cost = (4.5e-8, 5.5e-8)
+    step_cost_options = {("time_order", 4): (2.6e-7, 2.1e-7)}
 
     def __init__(self, **options):
         super().__init__(**options)
