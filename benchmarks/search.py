@@ -1,20 +1,23 @@
 """The cost-frontier search: for one solver on one case, the cheapest run whose error meets a
 target, found by walking the solver's grid ladder and bisecting the step on each grid.
 
-Which runs it evaluates depends on their errors and step counts only, never on a measured
-time, so two searches of the same code on any machines evaluate the same runs and differ only
-in the times they measure (which decide the cheapest among them). Three rules leave a run
-out:
+With a ``cost_model`` (the solver's nominal cost per step, ``Solver.step_cost``: a cost that
+grows with the grid and the step count), which runs it evaluates depends on their errors and
+step counts only, never on a measured time, so two searches of the same code on any machines
+evaluate the same runs and differ only in the times they measure (which decide the cheapest
+among them). Three rules leave a run out:
 
 * dominated: a run already evaluated that meets the target has a grid no finer and no more
-  steps, so this one costs more (a finer grid costs more per step);
+  steps, so this one costs more;
 * temporal: at this step or a larger one, two neighbouring coarser grids had the same failing
   error (within ``SAME``): the error there is the step's, which a finer grid does not lower;
-* over the budget: the run's predicted cost exceeds ``max_run_s``. With a ``cost_model`` (the
-  solver's nominal cost per step, ``Solver.step_cost``) the prediction is independent of
-  timing; without one it is the CPU time per step measured on the grid (before its first
-  run, that of the next coarser grid, a lower bound) times the step count, and runs near
-  the budget are then the only ones timing can add or leave out.
+* over the budget: the model predicts it to cost more than ``max_run_s``.
+
+Without a cost model (a peer's adaptive integrator may cost less on a finer grid), a run is
+left out when its predicted cost, the CPU time per step measured on the grid (before its
+first run, that of the next coarser grid, a lower bound) times the step count, exceeds the
+budget or is no less than the best run's found so far: close calls then go either way
+between two searches.
 
 Steps are ``sample_dt / d`` for d on ``DIVISORS`` (whole numbers about 2^(1/6) apart), so a
 run's samples fall on the case's sample interval. For each grid, coarsest first:
@@ -99,6 +102,7 @@ class FrontierSearch:
         self.cost_model = cost_model  # (grid, divisor) -> predicted cost [s], or None
         self.memo: dict[tuple[Hashable, int], Point] = {}
         self._per_step: dict[Hashable, float] = {}
+        self._best: Found | None = None  # the cheapest run found so far by ``cheapest``
 
     def first_index(self, grid) -> int | None:
         """The grid's first admissible ladder position (memoised: a stability verdict may
@@ -135,19 +139,27 @@ class FrontierSearch:
         return per * self.steps(int(self.divisors[index]))
 
     def _left_out(self, grid, index: int, target: float) -> bool:
-        """Is the run (grid, index) dominated by one that meets the target, or over the
-        budget? (The temporal rule moves a grid's first candidate: ``_start``.)"""
+        """Is the run (grid, index) predicted over the budget, or, with a cost model,
+        dominated by one made that meets the target (the temporal rule moves a grid's first
+        candidate: ``_start``)? Without a cost model nothing says a finer grid costs more
+        (an adaptive integrator's does not), so the run is left out when predicted to cost
+        no less than the best found so far: a comparison with measured costs."""
+        cost = self.predicted(grid, index)
+        if cost > self.max_run_s:
+            return True
+        if self.cost_model is None:
+            return self._best is not None and cost >= self._best.point.cost
         pos = self._pos[grid]
-        for (g, i), p in self.memo.items():
-            if (p.err <= target and i <= index and self._pos[g] <= pos
-                    and (g, i) != (grid, index)):
-                return True
-        return self.predicted(grid, index) > self.max_run_s
+        return any(p.err <= target and i <= index and self._pos[g] <= pos
+                   and (g, i) != (grid, index) for (g, i), p in self.memo.items())
 
     def _start(self, grid, first: int, target: float) -> int:
         """The grid's first candidate: past every step at which two neighbouring coarser
         grids failed with the same error (the step's own: no finer grid lowers it, nor at a
-        larger step, where it is larger)."""
+        larger step, where it is larger); with a cost model only, as a rule that leaves out
+        runs by their errors."""
+        if self.cost_model is None:
+            return first
         pos = self._pos[grid]
         start = first
         for (g, i), p in self.memo.items():
@@ -206,7 +218,7 @@ class FrontierSearch:
 
     def cheapest(self, target: float) -> Found | None:
         """The cheapest run found with error <= target, or None within the budget."""
-        best: Found | None = None
+        best = self._best = None
         top = len(self.divisors) - 1
         for grid in self.grids:
             first = self.first_index(grid)
@@ -258,7 +270,7 @@ class FrontierSearch:
                         lo = mid
             found = Found(grid, hi, self.memo[(grid, hi)])
             if best is None or found.point.cost < best.point.cost:
-                best = found
+                best = self._best = found
         return best
 
     def scan(self, target: float, bound: float) -> Found | None:

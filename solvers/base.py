@@ -59,8 +59,11 @@ class Solver(ABC):
         depends_on: distributions whose version is part of the solver's identity [()]
         models_damping: the Mechanism damping fields (eta, c) the method models [()]
         step_cost: the search's cost model, (overhead, per unknown): nominal CPU seconds of
-            one step, calibrated as a row's ``cost_s`` [None: the search predicts its budget
-            from the times it measures, so that runs near it depend on timing]
+            one step, calibrated as a row's ``cost_s`` (the built-in methods' are fitted to
+            quick benches; the report's Cost scaling section fits them to a folder's runs).
+            It declares that a run costs more on a finer grid or with more steps, so the
+            search chooses runs without timing them [None: the search compares the costs
+            it measures]
         step_cost_options: (option, value) -> the step_cost of runs with that value [{}]
 
     Hooks: ``stability`` and ``integrate`` (required); ``setup``, ``profiles``,

@@ -70,18 +70,14 @@ def on_cluster(tmp_path_factory, local):
 
 
 def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
-    """The fixed runs' keys are the local bench's; a search's path depends on measured
-    costs, which differ between any two benches (local or not) in a close call, so of its
-    rows nine in ten at least are shared; every shared row has the same status and
+    """The same row keys as the local bench's (the search evaluates runs by their errors and
+    step counts, never by measured times: ``qrbench.search``), with the same statuses and
     errors (to 1e-6: the first processes after a change of the package compile its loops
     and round apart from those that load them, README "Performance")."""
-    paper = local["tags"].str.contains("paper")
-    assert sorted(got.index[got["tags"].str.contains("paper")]) == sorted(local.index[paper])
-    shared = got.index.intersection(local.index)
-    assert len(shared) >= 0.9 * max(len(got), len(local)), (len(shared), len(got), len(local))
-    assert (got.loc[shared, "status"] == local.loc[shared, "status"]).all()
-    pd.testing.assert_series_equal(got.loc[shared, "err_max_rel"],
-                                   local.loc[shared, "err_max_rel"], rtol=1e-6)  # fmt: skip
+    assert sorted(got.index) == sorted(local.index)
+    assert (got["status"] == local.loc[got.index, "status"]).all()
+    pd.testing.assert_series_equal(got["err_max_rel"], local.loc[got.index, "err_max_rel"],
+                                   rtol=1e-6)  # fmt: skip
 
 
 def test_a_bench_on_a_cluster_writes_the_rows_a_local_bench_writes(local, on_cluster):

@@ -43,7 +43,8 @@ def stable_first(g):  # explicit: d must exceed 0.5 g^2
     return int(np.searchsorted(DIVISORS, 0.5 * g * g, side="right"))
 
 
-def make(surface, first, budget=math.inf):
+def make(surface, first, budget=math.inf, modelled=False):
+    """A search of the surface; ``modelled``: with its cost as the solver's cost model."""
     calls = []
 
     def evaluate(g, d):
@@ -51,7 +52,9 @@ def make(surface, first, budget=math.inf):
         err, cost = surface(g, d)
         return Point(err, cost, d)
 
-    fs = FrontierSearch(GRIDS, DIVISORS, first, evaluate, steps=lambda d: d, max_run_s=budget)
+    model = (lambda g, d: surface(g, d)[1]) if modelled else None
+    fs = FrontierSearch(GRIDS, DIVISORS, first, evaluate, steps=lambda d: d, max_run_s=budget,
+                        cost_model=model)  # fmt: skip
     return fs, calls
 
 
@@ -68,8 +71,9 @@ def brute(surface, first, target, budget=math.inf):
 
 @pytest.mark.parametrize("surface,first", [(implicit, lambda g: 0), (explicit, stable_first)])
 @pytest.mark.parametrize("target", [3e-2, 1e-2, 3e-3, 1.2e-3])
-def test_search_finds_the_brute_force_optimum(surface, first, target):
-    fs, calls = make(surface, first)
+@pytest.mark.parametrize("modelled", [False, True])
+def test_search_finds_the_brute_force_optimum(surface, first, target, modelled):
+    fs, calls = make(surface, first, modelled=modelled)
     found = fs.cheapest(target)
     truth = brute(surface, first, target)
     assert found is not None
@@ -156,9 +160,10 @@ def test_an_error_no_grid_or_step_moves_ends_the_walk_soon():
     assert len(calls) <= len(GRIDS) * (PLATEAU + 3)
 
 
-def evaluated(surface, first, seed, budget=math.inf, modelled=False):
-    """The runs a search for three targets in turn evaluates, each measured cost off the
-    surface's by a random factor of 0.5 to 2 (a loaded machine's), and what it found."""
+def evaluated(surface, first, seed, budget):
+    """The runs a search with the surface's cost as its cost model makes for three targets
+    in turn, each measured cost off the surface's by a random factor of 0.5 to 2 (a loaded
+    machine's), and what it found."""
     rng = np.random.default_rng(seed)
     calls = []
 
@@ -167,9 +172,8 @@ def evaluated(surface, first, seed, budget=math.inf, modelled=False):
         err, cost = surface(g, d)
         return Point(err, cost * 2.0 ** rng.uniform(-1, 1), d)
 
-    model = (lambda g, d: surface(g, d)[1]) if modelled else None
     fs = FrontierSearch(GRIDS, DIVISORS, first, evaluate, steps=lambda d: d, max_run_s=budget,
-                        cost_model=model)  # fmt: skip
+                        cost_model=lambda g, d: surface(g, d)[1])  # fmt: skip
     found = [fs.cheapest(t) for t in (1e-2, 3e-3, 1e-3)]
     return calls, found
 
@@ -178,13 +182,13 @@ def evaluated(surface, first, seed, budget=math.inf, modelled=False):
                                            (cancel, lambda g: 0), (plateau, lambda g: 0)])
 @pytest.mark.parametrize("budget", [math.inf, 2e-2])
 def test_which_runs_are_evaluated_does_not_depend_on_measured_times(surface, first, budget):
-    """Two benches of the same code on a quiet and a loaded machine evaluate the same runs:
-    timing decides only which of them is cheapest. A finite budget is predicted by the
-    solver's cost model (here the surface's cost, with no noise)."""
-    runs, found = evaluated(surface, first, 0, budget, modelled=budget < math.inf)
+    """With a cost model, two benches of the same code on a quiet and a loaded machine
+    evaluate the same runs: timing decides only which of them is cheapest (the budget is
+    the model's prediction)."""
+    runs, found = evaluated(surface, first, 0, budget)
     assert any(f is not None for f in found)
     for seed in range(1, 6):
-        again, found_again = evaluated(surface, first, seed, budget, modelled=budget < math.inf)
+        again, found_again = evaluated(surface, first, seed, budget)
         assert again == runs
         # the answers differ only where the noise reorders runs that meet the target
         for f, g in zip(found, found_again, strict=True):
@@ -198,7 +202,7 @@ def test_no_finer_grid_runs_a_step_where_two_coarser_grids_failed_alike(surface)
     """The temporal rule, replayed over the runs in the order made: once two neighbouring
     grids failed at a step with the same error (within SAME), no finer grid is run at that
     step or a larger one, and the search still finds the optimum within SEARCH_GAP."""
-    fs, calls = make(surface, lambda g: 0)
+    fs, calls = make(surface, lambda g: 0, modelled=True)
     target = 1e-3 if surface is implicit else 1e-4
     found = fs.cheapest(target)
     assert found.point.cost <= SEARCH_GAP * brute(surface, lambda g: 0, target)
@@ -222,7 +226,7 @@ def test_no_run_is_made_that_a_run_already_made_dominates(surface, first):
     """Replayed over the runs in the order made, per target in turn: no run on a grid no
     coarser with no fewer steps than one already made that meets the target (it would cost
     more, whatever a clock says)."""
-    fs, calls = make(surface, first)
+    fs, calls = make(surface, first, modelled=True)
     dominated = 0
     for target in (1e-2, 3e-3, 1e-3):
         before = len(calls)
