@@ -351,6 +351,9 @@ def _contract_problems(cls) -> list[str]:
         problems.append(f"plan_bound must be an integer >= 1, got {cls.plan_bound!r}")
     if cls.search_bound is not None and not isinstance(cls.search_bound, int):
         problems.append(f"search_bound must be an integer or None, got {cls.search_bound!r}")
+    unknown = sorted({option for option, _ in cls.step_cost_options} - set(cls.options))
+    if unknown:
+        problems.append(f"step_cost_options names {unknown[0]!r}, which is not an option")
     for cost in (cls.step_cost, *cls.step_cost_options.values()):
         if cost is not None and not (isinstance(cost, tuple) and len(cost) == 2 and all(
                 isinstance(c, int | float) and math.isfinite(c) and c >= 0 for c in cost)):

@@ -241,6 +241,12 @@ def test_the_solver_contract_is_checked_where_a_class_is_defined():
     with pytest.raises(base.ContractError, match="search_options names 'order'"):
         class Unknown(MovingNodeFEM):
             search_options = {"order": (2, 4)}
+    with pytest.raises(base.ContractError, match="step_cost must be None or"):
+        class Costless(MovingNodeFEM):
+            step_cost = (1e-6,)
+    with pytest.raises(base.ContractError, match="step_cost_options names 'order'"):
+        class OtherCost(MovingNodeFEM):
+            step_cost_options = {("order", 4): (1e-6, 1e-7)}
 
     class Partial(base.Solver):  # a hook left abstract: a base for others, not checked
         name = "partial"
