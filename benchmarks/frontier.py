@@ -64,7 +64,7 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
         return max(1, round(case.t_end * d / case.sample_dt))
 
     model = None  # the solver's cost model predicts calibrated cost, not this process's CPU
-    if cost == "cost_s" and solver.step_cost_s(solver.min_grid) is not None:
+    if cost == "cost_s" and solver.step_cost_model() is not None:
         def model(grid, d: int) -> float:
             return solver.step_cost_s(grid) * steps(d)
 

@@ -133,7 +133,7 @@ class FrontierSearch:
         if grid in self._per_step:
             per = self._per_step[grid]
         else:  # a lower bound: the nearest coarser grid measured
-            pos = self.grids.index(grid)
+            pos = self._pos[grid]
             per = max([self._per_step[g] for g in self.grids[:pos] if g in self._per_step],
                       default=0.0)  # fmt: skip
         return per * self.steps(int(self.divisors[index]))
@@ -174,7 +174,7 @@ class FrontierSearch:
     def _spatial(self, grid, index: int, p: Point, target: float) -> bool:
         """Is p's error the grid's own? Yes unless the scheme's step is free and the next
         finer grid at the same step (when affordable) has the same error."""
-        pos = self.grids.index(grid)
+        pos = self._pos[grid]
         if pos + 1 == len(self.grids) or self.first_index(grid) > 0:
             return True
         finer = self.grids[pos + 1]
@@ -218,7 +218,7 @@ class FrontierSearch:
 
     def cheapest(self, target: float) -> Found | None:
         """The cheapest run found with error <= target, or None within the budget."""
-        best = self._best = None
+        self._best = None
         top = len(self.divisors) - 1
         for grid in self.grids:
             first = self.first_index(grid)
@@ -269,9 +269,9 @@ class FrontierSearch:
                     else:
                         lo = mid
             found = Found(grid, hi, self.memo[(grid, hi)])
-            if best is None or found.point.cost < best.point.cost:
-                best = self._best = found
-        return best
+            if self._best is None or found.point.cost < self._best.point.cost:
+                self._best = found
+        return self._best
 
     def scan(self, target: float, bound: float) -> Found | None:
         """Every (grid, step) of the ladder predicted to cost less than ``bound`` [s],

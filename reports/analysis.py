@@ -334,7 +334,8 @@ def cost_model(frame: pd.DataFrame) -> pd.DataFrame:
             continue
         sizes = np.array([unknowns(name, g) for g in runs["grid"]], float)
         per_step = (cost(runs) / runs["steps"]).to_numpy()
-        predicted = model[0] + model[1] * sizes
+        predicted = np.array([solver.step_cost_s(solver.parse_grid(str(g)))
+                              for g in runs["grid"]])  # fmt: skip
         basis = np.c_[np.ones_like(sizes), sizes] / per_step[:, None]
         fitted = (np.linalg.lstsq(basis, np.ones_like(sizes), rcond=None)[0]
                   if np.unique(sizes).size > 1 else (math.nan, math.nan))  # one size: no fit
