@@ -251,13 +251,16 @@ def _run(args, report) -> int:
     estimate = estimate_error(solver, mech, grid, args.dt, sol) if args.estimate_error else None
     if estimate is not None:
         summary.update(estimate.as_dict())
+    # a diverged run's peak is the bound it passed (the value that passed it is no number)
+    at = ">=" if sol.status == "diverged" else "="
     if args.json:
         print(json.dumps(summary), file=report)
     else:
         tail = f" at t = {sol.t_diverged:.6g} s" if sol.t_diverged is not None else ""
+        peak = f"{at} {max_abs:.6g}"
         print(
             f"{summary['case']} {solver.name} grid {summary['grid']} dt {args.dt:g} s: "
-            f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| = {max_abs:.6g} "
+            f"{sol.status}{tail}, {sol.steps} steps, max |v_tip| {peak} "
             f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu", file=report
         )
         if estimate is not None:
@@ -269,9 +272,11 @@ def _run(args, report) -> int:
     if sol.beyond_model_range:
         why = ("the scheme is predicted stable, so the growth is the rod's own response (a "
                "resonance?), not the scheme's" if verdict.stable and sol.status == "diverged"
+               else "the run diverged" if sol.status == "diverged"
                else "the numbers are the linear model's, not the rod's")  # fmt: skip
-        print(f"qrbench: max |v_tip| = {max_abs / mech.L:.0%} of L, beyond the small-deflection "
-              f"model's range ({driver.SMALL_DEFLECTION:.0%} of L): {why}", file=sys.stderr)
+        print(f"qrbench: max |v_tip| {at} {max_abs / mech.L:.0%} of L, beyond the "
+              f"small-deflection model's range ({driver.SMALL_DEFLECTION:.0%} of L): {why}",
+              file=sys.stderr)  # fmt: skip
     if sol.status == "interrupted":
         return EXIT_INTERRUPTED
     return EXIT_DIVERGED if sol.status == "diverged" else 0

@@ -9,7 +9,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import resource
 import time
+from time import process_time as _process_time
 
 import numpy as np
 
@@ -23,6 +25,13 @@ MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves n
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
 MEMORY_FRACTION = 0.5  # of the machine's memory a run may plan to hold without --force
 
+
+def cpu_clock() -> float:
+    """CPU time [s] of this process and of its children that have ended: work a solve
+    hands to a child process counts in its time. The clock is bound at import, so a
+    plug-in that replaces ``time.process_time`` changes no timing."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return _process_time() + children.ru_utime + children.ru_stime
 
 
 def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: int,
@@ -69,9 +78,9 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
         sample_steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
     snap_steps = even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
     v_bound = solver.divergence_bound(mech)
-    s0 = time.process_time()
+    s0 = cpu_clock()
     solver.setup(mech, grid)
-    setup_s = time.process_time() - s0
+    setup_s = cpu_clock() - s0
     compile_s = 0.0
     if not solver._warm:
         # compile (or load from cache) outside the timed solve
@@ -80,33 +89,41 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
         compile_s = time.perf_counter() - w0
         solver._warm = True
     args = (mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
-    c0 = time.process_time()
+    c0 = cpu_clock()
     raw, interrupted = (interruptibly(solver.integrate, args, n_steps) if interruptible
                         else (solver.integrate(*args), False))  # fmt: skip
-    cpu_s = time.process_time() - c0
-    p0 = time.process_time()
+    cpu_s = cpu_clock() - c0
+    if not (math.isfinite(cpu_s) and cpu_s >= 0.0):
+        raise SolverError(f"{solver.name}: the solve's CPU time read {cpu_s!r} s (the process "
+                          "clock went back: something in the solve changed it); no time to "
+                          "record")  # fmt: skip
+    p0 = cpu_clock()
     if snap_steps.size:
         x_snap, v_snap = solver.profiles(mech, grid, dt, snap_steps, raw)
         raw = dataclasses.replace(raw, x_snap=x_snap, v_snap=v_snap)
-    snapshot_s = time.process_time() - p0
-    sol = solution(solver, mech, dt, sample_steps, snap_steps, raw, cpu_s, compile_s,
-                         v_bound)
+    snapshot_s = cpu_clock() - p0
+    sol = solution(solver, mech, dt, n_steps, sample_steps, snap_steps, raw, cpu_s, compile_s,
+                   v_bound, interrupted)  # fmt: skip
     sol.snapshot_s = snapshot_s
-    if interrupted and not raw.diverged and raw.steps_done < n_steps:
-        sol.status = "interrupted"
     sol.setup_s = setup_s
     return sol
 
 
-def checked(solver, raw: Raw, sample_steps: np.ndarray, v_bound: float) -> Raw:
+def checked(solver, raw: Raw, n_steps: int, sample_steps: np.ndarray, v_bound: float,
+            interrupted: bool = False) -> Raw:  # fmt: skip
     """``raw`` held to the contract of ``integrate`` whoever wrote it: one finite tip
-    value per requested step, and the divergence rule applied to the samples too (a
-    plug-in that returns NaN or a value past v_bound has diverged there, not completed)."""
+    value per requested step, the divergence rule applied to the samples too (a plug-in
+    that returns NaN or a value past v_bound has diverged there, not completed), and every
+    one of ``n_steps`` taken unless it diverged or was interrupted (a run that stopped
+    short is never "completed")."""
     v_tip = np.asarray(raw.v_tip, dtype=float)
     if v_tip.shape != sample_steps.shape:
         raise SolverError(f"{solver.name}: integrate returned tip samples of shape "
                           f"{v_tip.shape} for {sample_steps.size} requested steps")
-    steps, diverged = raw.steps_done, raw.diverged
+    steps, diverged = int(raw.steps_done), bool(raw.diverged)
+    if not 0 <= steps <= n_steps:
+        raise SolverError(f"{solver.name}: integrate says it took {steps} steps of "
+                          f"{n_steps}")  # fmt: skip
     bad = (sample_steps <= steps) & ~(np.abs(v_tip) <= v_bound)  # NaN fails the comparison
     if bad.any():
         first = int(np.argmax(bad))
@@ -114,11 +131,19 @@ def checked(solver, raw: Raw, sample_steps: np.ndarray, v_bound: float) -> Raw:
         v_tip[first:] = np.nan
         if not diverged or sample_steps[first] < steps:
             steps, diverged = int(sample_steps[first]), True
+    if steps < n_steps and not (diverged or interrupted):
+        raise SolverError(f"{solver.name}: integrate stopped after {steps} of {n_steps} steps "
+                          "without diverging or being interrupted")  # fmt: skip
     return dataclasses.replace(raw, v_tip=v_tip, steps_done=steps, diverged=diverged)
 
-def solution(solver, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s,
-              v_bound: float):
-    raw = checked(solver, raw, sample_steps, v_bound)
+
+def solution(solver, mech, dt, n_steps, sample_steps, snap_steps, raw: Raw, cpu_s, compile_s,
+             v_bound: float, interrupted: bool = False) -> Solution:  # fmt: skip
+    """The ``Solution`` of a checked ``raw``. Its peak is the largest of the solver's own
+    (over every step) and its samples', and for a diverged run at least ``v_bound``: the
+    value that stopped it lay beyond (a run that diverged at its first step once reported
+    a peak of 0)."""
+    raw = checked(solver, raw, n_steps, sample_steps, v_bound, interrupted)
     done = sample_steps <= raw.steps_done
     t = sample_steps[done] * dt
     v_tip = raw.v_tip[done]
@@ -134,13 +159,18 @@ def solution(solver, mech, dt, sample_steps, snap_steps, raw: Raw, cpu_s, compil
         ok = snap_steps <= raw.steps_done
         ok &= np.all(np.isfinite(raw.v_snap), axis=1)
         t_snap, x_snap, v_snap = snap_steps[ok] * dt, raw.x_snap[ok], raw.v_snap[ok]
-    peak = raw.peak if math.isfinite(raw.peak) else (
-        float(np.max(np.abs(v_tip))) if v_tip.size else 0.0)  # fmt: skip
+    peak = float(np.max(np.abs(v_tip))) if v_tip.size else 0.0
+    if math.isfinite(raw.peak):
+        peak = max(peak, abs(float(raw.peak)))
+    if raw.diverged:
+        peak = max(peak, v_bound)
+    status = ("diverged" if raw.diverged else
+              "interrupted" if raw.steps_done < n_steps else "completed")  # fmt: skip
     return Solution(
         t=t,
         v_tip=v_tip,
         x1=solver.x1_at(mech, t),
-        status="diverged" if raw.diverged else "completed",
+        status=status,
         t_diverged=raw.steps_done * dt if raw.diverged else None,
         steps=raw.steps_done,
         cpu_s=cpu_s,

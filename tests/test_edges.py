@@ -195,6 +195,21 @@ def test_a_response_beyond_the_small_deflection_range_is_flagged(capsys):
     assert json.loads(out)["beyond_model_range"] is False and "beyond" not in err
 
 
+@pytest.mark.parametrize("solver, grid", [("fem", "4,3"), ("galerkin", "4"),
+                                          ("fdm-variable", "4,3")])
+def test_a_divergence_at_the_first_step_reports_the_bound_it_passed(capsys, solver, grid):
+    """A load past the model diverges at the first step: the peak is at least the bound
+    it passed (L), beyond the model's range, never the 0 of a run that had no sample yet."""
+    args = ["run", "--case", "S0", "--solver", solver, "--grid", grid, "--dt", "1e-4",
+            "--revolutions", "1", "--set", "F=1e40"]  # fmt: skip
+    assert main([*args, "--json"]) == 3
+    report = json.loads(capsys.readouterr().out)
+    assert report["steps"] == 1 and report["max_abs_v_tip"] >= 1.0  # S0's L = 1 m
+    assert report["beyond_model_range"] is True
+    assert main(args) == 3
+    assert "diverged at t = 0.0001 s, 1 steps, max |v_tip| >= 1 m" in capsys.readouterr().out
+
+
 def test_sample_times_past_the_end_are_named_as_such(S0):
     """t_eval beyond t_end is refused as outside the run (it was called "not a whole number
     of steps")."""

@@ -229,8 +229,8 @@ def test_the_solve_time_leaves_out_making_the_snapshot_profiles(S0, monkeypatch)
     from qrbench.solvers import galerkin
 
     jump = [0.0]
-    clock = driver.time.process_time
-    monkeypatch.setattr(driver.time, "process_time", lambda: clock() + jump[0])
+    clock = driver._process_time
+    monkeypatch.setattr(driver, "_process_time", lambda: clock() + jump[0])
     modes = galerkin.modes
 
     def timed_modes(*args, **kw):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 import warnings
 
 import numpy as np
@@ -38,7 +39,10 @@ raise ImportError("qr_broken needs a library that is not installed")
 MISBEHAVING = '''
 import ctypes
 import faulthandler
+import subprocess
+import sys
 import threading
+import time
 
 import numpy as np
 from qrbench import Raw
@@ -71,6 +75,20 @@ class Misbehaving(ModalGalerkin):
             raw.v_tip = raw.v_tip[:-1]
         if mode == "print":
             print("hello from the plug-in")
+        if mode == "stopped":  # a solve that gave up half-way without saying why
+            raw.steps_done = n_steps // 2
+        if mode == "idle":  # no step taken at all, and zeros for an answer
+            raw = Raw(np.zeros(len(sample_steps)), None, None, 0, False)
+        if mode == "peak":  # half a rod's length at every sample, its own peak 0
+            raw.v_tip[:] = 0.5 * mech.L
+            raw.peak = 0.0
+        if mode == "clock":  # the process clock set back by the solve
+            clock = time.process_time
+            time.process_time = lambda: clock() - 1e6
+        if mode == "child":  # work handed to a child process
+            subprocess.run([sys.executable, "-c",
+                            "import time\\nt = time.process_time() + 0.3\\n"
+                            "while time.process_time() < t: pass"], check=True)
         return raw
 '''
 
@@ -151,6 +169,33 @@ def test_a_plugins_prints_leave_the_json_alone(misbehaving, capsys):
 def test_a_plugin_returning_too_few_samples_is_one_line(misbehaving, capsys):
     assert main(["run", "--solver", misbehaving, *RUN, "--set", "mode=short"]) == 2
     assert "integrate returned tip samples of shape" in one_line(capsys)
+
+
+@pytest.mark.parametrize("mode", ["stopped", "idle"])
+def test_a_plugin_that_took_fewer_steps_than_asked_never_completed(misbehaving, capsys, mode):
+    """A solve that stopped short without diverging or being interrupted broke the
+    contract: one line, exit 2 (a plug-in taking no step once stored error 0 and won)."""
+    assert main(["run", "--solver", misbehaving, *RUN, "--set", f"mode={mode}"]) == 2
+    assert "steps without diverging or being interrupted" in one_line(capsys)
+
+
+def test_a_plugins_own_peak_never_hides_its_samples(misbehaving, capsys):
+    assert main(["run", "--solver", misbehaving, *RUN, "--set", "mode=peak", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["max_abs_v_tip"] == pytest.approx(0.5 * qrbench.load_case("S0").L)
+    assert report["beyond_model_range"] is True
+
+
+def test_a_solve_that_sets_the_clock_back_records_a_true_time(misbehaving, monkeypatch,
+                                                              capsys):
+    monkeypatch.setattr(time, "process_time", time.process_time)  # undone after the test
+    assert main(["run", "--solver", misbehaving, *RUN, "--set", "mode=clock", "--json"]) == 0
+    assert 0.0 <= json.loads(capsys.readouterr().out)["cpu_s"] < 60.0
+
+
+def test_work_handed_to_a_child_process_counts_in_the_time(misbehaving, capsys):
+    assert main(["run", "--solver", misbehaving, *RUN, "--set", "mode=child", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["cpu_s"] >= 0.25  # the child's 0.3 s of CPU
 
 
 def test_a_sweep_point_whose_solve_never_returns_fails_and_the_sweep_ends(misbehaving,
