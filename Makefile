@@ -9,7 +9,8 @@ STAMP := $(VENV)/.installed
 EDITABLE := --config-settings editable_mode=strict
 PACKAGE_DIRS := solvers benchmarks benchmarks/peers benchmarks/cases reports reports/templates
 
-.PHONY: test bench bench-quick report readme scan bench-check bench-base lint install clean
+.PHONY: test bench bench-quick report readme scan bench-check timing-check bench-base lint \
+	install clean
 
 $(STAMP): pyproject.toml $(PACKAGE_DIRS)
 	@echo "make: installing the project and its test extras into $(VENV) (minutes the first time)"
@@ -35,16 +36,10 @@ $(PEERS): $(STAMP)
 
 # pytest prints a dot per test and the share done at the end of each line; the slowest
 # ten tests are listed at the end. The test files run in parallel, one worker per core, a
-# file's tests together in one worker (their module fixtures built once); the timing
-# gate's test then runs alone, under the load it declares (two CPU-bound processes), not
-# beside whatever the other worker runs (there it once read an unchanged solver x1.51), and
-# so does compare's, whose benches of the same code must agree as on a quiet machine (beside
-# another test's work, tiny runs of one bench read x0.53 of the other's)
+# file's tests together in one worker (their module fixtures built once). No test's verdict
+# depends on how fast or loaded the machine is: claims about timing are `make timing-check`'s
 test: lint $(PEERS)
-	$(PY) -m pytest -q -n auto --dist loadfile --durations=10 --ignore=tests/test_gate.py \
-		--ignore=tests/test_compare.py --ignore=tests/test_bench_cluster.py
-	$(PY) -m pytest -q --durations=5 tests/test_compare.py tests/test_gate.py \
-		tests/test_bench_cluster.py
+	$(PY) -m pytest -q -n auto --dist loadfile --durations=10
 
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
@@ -75,6 +70,12 @@ scan: $(STAMP)
 # the timing gate: this tree against the base commit in benchmarks/gate.toml, timed in turn
 bench-check: $(STAMP)
 	$(PY) -m qrbench.check
+
+# the claims about this machine's timing (the gate's detection of a 2x slowdown under load,
+# compare's silence between benches of the same code, the slowdowns' and the emulated
+# machine's ratios), measured and reported with their numbers; CI runs it on its own
+timing-check: $(STAMP)
+	$(PY) -m qrbench.timing_check
 
 # record HEAD (the last landed main, when work starts) as the gate's base
 bench-base: $(STAMP)

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from qrbench import api
-from qrbench.advice import run_cap
+from qrbench.advice import MAX_RUN_S, run_cap
 from qrbench.cli import main
 from qrbench.matrix import bench_case
 from qrbench.references import reference
@@ -65,12 +65,21 @@ def test_the_budget_bounds_the_searches(tmp_path, budget):
 
 
 def test_a_run_is_capped_so_that_its_timing_fits_what_is_left():
-    for left in (0.01, 0.3, 1.0, 5.0):
+    floor, full = protocol_cost(1e-6), protocol_cost(MAX_RUN_S)
+    # below the floor no run fits (even the shortest takes its batches and calibrations);
+    # from the full protocol of the dearest run allowed on, that run is the cap; between,
+    # the dearest run whose protocol fits
+    lefts = (floor / 2, floor * 1.5, 0.3, 1.0, 5.0, full, 1e9)
+    for left in lefts:
         cap = run_cap(left)
-        fits = protocol_cost(cap) <= left < protocol_cost(cap * 1.01)
-        # below ~35 ms no run fits: even the shortest takes 15 batches of 1 ms, calibrated
-        assert fits or cap == 2.0 or (cap == 0.0 and protocol_cost(1e-6) > left), (left, cap)
-    assert run_cap(0.0) == 0.0 and run_cap(1e9) == 2.0
+        if left < floor:
+            assert cap == 0.0, (left, cap)
+        elif left >= full:
+            assert cap == MAX_RUN_S, (left, cap)
+        else:
+            assert protocol_cost(cap) <= left < protocol_cost(cap * 1.01), (left, cap)
+    assert {left < floor for left in lefts} == {left >= full for left in lefts} == {True, False}
+    assert run_cap(0.0) == 0.0
     # short: 15 samples and the calibrations before them
     assert protocol_cost(1e-3) == pytest.approx(MAX_REPEATS * 1e-3 + (MAX_REPEATS + 1) *
                                                 CALIBRATION_S)  # fmt: skip

@@ -2,8 +2,7 @@
 started here on loopback write the rows a local bench writes, each with its calibration
 ratio and worker; a worker killed mid-bench loses and duplicates no row; with one worker
 emulating a machine twice as slow (QRBENCH_MACHINE_SLOWDOWN=2) the search chooses the
-same runs and ranks the methods alike, the same runs' calibrated times agreeing within 20 %
-while the slowed worker's raw CPU for the same work is about twice the other's."""
+same runs and writes the same rows."""
 
 from __future__ import annotations
 
@@ -19,10 +18,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from conftest import loopback_cluster, seeded
-from scipy.stats import gmean
-
-from qrbench.compare import compare
-from qrbench.timing import NOISE
 
 # the paper's two grids on S0: their fixed runs (Tables 1 and 2) and their searches
 BENCH = ["--quick", "--case", "S0", "--solver", "fdm-fixed", "--solver", "fdm-variable"]
@@ -112,51 +107,16 @@ def test_a_worker_killed_mid_bench_loses_and_duplicates_no_row(tmp_path, local):
     assert stored == set(got.index)  # the killed worker's finished rows are all there
 
 
-def test_a_worker_twice_as_slow_changes_no_choice_and_no_ratio(tmp_path, on_cluster):
+def test_a_worker_twice_as_slow_changes_no_choice(tmp_path, on_cluster):
+    """The search chooses its runs by errors and step counts, never by a worker's speed, so a
+    worker emulating a slower machine changes no choice; its rows say it was slowed. (How
+    its calibrated times compare is a timing claim: ``make timing-check``'s emulation.)"""
     unslowed_out, unslowed = on_cluster
     out = seeded(tmp_path / "out", unslowed_out)
     with dask_cluster(tmp_path, slowed=(1,)) as (address, _):
         mixed = bench(out, "--scheduler", address)
     slow = mixed["machine"].str.endswith("slowed x2")  # the slowed worker's rows say so
     assert slow.any() and not slow.all()
+    assert (mixed.loc[slow, "worker"] != mixed.loc[~slow, "worker"].iloc[0]).all()
     pd.testing.assert_frame_equal(chosen(out), chosen(unslowed_out))
-    # the methods' ranking: every pair the unslowed bench tells apart (beyond timing.NOISE;
-    # closer ones are a tie, either order) in the same order
-    cost = {}
-    for name, where in (("mixed", out), ("unslowed", unslowed_out)):
-        s = pd.read_csv(where / "search.csv")
-        cost[name] = s.groupby(["target", "solver"])["cost_s"].min()
-    for (target, a), ca in cost["unslowed"].items():
-        for (t, b), cb in cost["unslowed"].items():
-            if t == target and ca * NOISE < cb:
-                assert cost["mixed"][(t, a)] < cost["mixed"][(t, b)], (target, a, b)
-    # the same runs: each one the slowed worker timed, against the unslowed cluster's timing
-    # of it (two benches, so two moments of a machine whose speed flips by about 1.7x)
-    timed = mixed["cpu_ratio"].notna() & unslowed["cpu_ratio"].reindex(mixed.index).notna()
-    same = mixed.index[slow & timed]
-    raw = mixed.loc[same, "cpu_s_min"] / unslowed.loc[same, "cpu_s_min"]
-    calibrated = mixed.loc[same, "cpu_ratio"] / unslowed.loc[same, "cpu_ratio"]
-    # `qrbench compare` of the two benches, on calibrated times and on raw ones
-    marks = {}
-    for how, drop in (("calibrated", []), ("raw", ["cpu_ratio", "cpu_ratio_q1", "cpu_ratio_q3"])):
-        table = compare(unslowed.drop(columns=drop), mixed.drop(columns=drop))
-        marks[how] = table.set_index("run")["mark"].reindex(mixed.loc[same, "run"])
-    flagged = {how: int((m != " ").sum()) for how, m in marks.items()}
-    # the calibration loop, the same work timed on both workers through the same minutes
-    loop = mixed.loc[slow, "cal_s_median"].median() / mixed.loc[~slow, "cal_s_median"].median()
-    line = (f"{len(same)} runs: raw x{gmean(raw):.2f} ({raw.min():.2f} to {raw.max():.2f}), "
-            f"calibrated x{gmean(calibrated):.2f} ({calibrated.min():.2f} to "
-            f"{calibrated.max():.2f}); significant changes, calibrated {flagged['calibrated']}, "
-            f"raw {flagged['raw']}; the calibration loop x{loop:.2f}")  # fmt: skip
-    print(line)
-    assert len(same) >= 10, line
-    # the calibrated times agree within 20 % over the runs, and compare calls fewer than one
-    # in ten of them changed (its false-alarm rate between two benches of one machine),
-    # while the slowed worker's raw CPU for the same work (its calibration loop) is about
-    # twice the other's: within timing.NOISE, as each worker is pinned to a core and the
-    # VM's cores differ in speed from one minute to the next. (The same runs' raw ratios
-    # are printed, not judged: their two benches ran in different minutes.)
-    assert 1 / 1.2 < gmean(calibrated) < 1.2, line
-    assert flagged["calibrated"] < len(same) / 10, line
-    assert 2 / NOISE < loop < 2 * NOISE, line
-
+    same_rows(mixed, unslowed)

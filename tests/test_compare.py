@@ -1,7 +1,9 @@
 """``qrbench compare``'s significance: a change counts only beyond ``timing.NOISE`` (or
 its square root, when the run's whole chain moved beyond it) and outside both sides'
-spreads, in calibrated times where both rows have them; two benches of the same code show
-none, and a 2x slowdown injected into one solver flags exactly its rows."""
+spreads, in calibrated times where both rows have them. What two benches of one machine
+show (none between the same code, exactly the slowed solver's rows after a 2x slowdown) is
+a claim about that machine's timing, checked by ``make timing-check``
+(``qrbench.timing_check``), not here."""
 
 from __future__ import annotations
 
@@ -11,10 +13,8 @@ import sys
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import seeded
 
 from qrbench.compare import compare
-from qrbench.timing import NOISE
 
 
 def side(ratios, spread=0.02, chains=None, raw=None) -> pd.DataFrame:
@@ -58,50 +58,18 @@ def test_calibrated_times_decide_where_both_sides_have_them():
     assert (compare(old, bare)["mark"] == "+").all()  # raw minimums, no spread: x2
 
 
-def run_bench(out, env=None):
-    import os
-
+def run_bench(out):
     done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", "--quick", "--case",
-                           "S0", "--solver", "fem", "--solver", "fdm-variable", "--out",
-                           str(out), "--no-report"], capture_output=True, text=True,
-                          env={**os.environ, **(env or {})}, timeout=600)  # fmt: skip
+                           "S0", "--solver", "fem", "--out", str(out), "--no-report"],
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
-
-
-def qrbench_compare(a, b) -> tuple[pd.DataFrame, str]:
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "compare", str(a), str(b)],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    old = pd.read_csv(a / "results.csv")
-    new = pd.read_csv(b / "results.csv")
-    return compare(old, new), done.stdout.splitlines()[-1]
 
 
 @pytest.fixture(scope="module")
 def benches(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("benches")
     run_bench(tmp / "a")
-    for name, env in (("b", None), ("slow", {"QRBENCH_SLOWDOWN": "fem=2"})):
-        run_bench(seeded(tmp / name, tmp / "a"), env)
     return tmp
-
-
-def test_two_benches_of_the_same_code_show_no_significant_change(benches):
-    table, summary = qrbench_compare(benches / "a", benches / "b")
-    assert len(table) > 20 and table["calibrated"].all()
-    assert " 0 significant changes " in summary, summary
-    assert (table["mark"] == " ").all()
-
-
-def test_a_slowdown_of_one_solver_flags_exactly_its_rows(benches):
-    table, summary = qrbench_compare(benches / "a", benches / "slow")
-    table = table[(table["status_old"] == "completed") & (table["status_new"] == "completed")]
-    solver = table["run"].str.split().str[1]
-    assert (solver == "fem").sum() > 5 and (solver == "fdm-variable").sum() > 5
-    assert (table.loc[solver == "fem", "mark"] == "+").all(), table.to_string()
-    assert (table.loc[solver != "fem", "mark"] == " ").all(), table.to_string()
-    assert f" {(solver == 'fem').sum()} significant changes " in summary, summary
-    print(summary, f"(NOISE x{NOISE:g})")
 
 
 def test_nothing_in_common_says_why(benches, tmp_path):

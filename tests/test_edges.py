@@ -369,23 +369,37 @@ def test_plan_json_is_valid_json_with_null_for_no_step_limit(capsys):
 
 
 def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
+    """QRBENCH_SLOWDOWN=galerkin=3 does each of galerkin's timed solves three times and
+    records their CPU time as one sample; another solver's factor does nothing here. Work
+    is counted, not timed (what the slowdown reads in seconds is ``make timing-check``'s)."""
     from qrbench import timing
     from qrbench.matrix import bench_case
 
     case = bench_case("S0")
     solver = registry.solver_for("galerkin", ())
     monkeypatch.setattr(timing, "MIN_TOTAL_S", 0.0)
-    _, plain = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
-    monkeypatch.setenv("QRBENCH_SLOWDOWN", "fem=5,galerkin=3")
-    _, slowed = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
-    assert min(slowed.samples) > 2.0 * min(plain.samples)
-    assert 2.0 < slowed.columns()["cpu_ratio"] / plain.columns()["cpu_ratio"] < 4.5
-    monkeypatch.setenv("QRBENCH_SLOWDOWN", "fem=3")  # another solver's slowdown: none here
-    _, other = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
-    assert min(other.samples) < 2.0 * min(plain.samples)
+    solve, seen = solver.solve, []
+
+    def counted(*args, **kwargs):
+        sol = solve(*args, **kwargs)
+        sol.cpu_s = 1e-3  # each solve reads one millisecond
+        seen.append(1)
+        return sol
+
+    monkeypatch.setattr(solver, "solve", counted)
+    for factors, k in (("1", 1), ("fem=5,galerkin=3", 3), ("fem=3", 1)):
+        monkeypatch.setenv("QRBENCH_SLOWDOWN", factors)
+        seen.clear()
+        _, t = timing.timed_solves(solver, case.mech, (2,), 5e-5, case.t_end, case.sample_dt)
+        # every sample is a batch of k-fold solves, each of 1 ms
+        assert t.samples == pytest.approx([k * 1e-3] * len(t.samples)), factors
+        assert len(seen) % k == 0 and len(seen) >= k * t.batch * len(t.samples), factors
 
 
-def test_an_emulated_slower_machine_slows_the_run_and_its_calibration_alike(monkeypatch):
+def test_an_emulated_slower_machine_does_the_run_and_its_calibration_twice(monkeypatch):
+    """QRBENCH_MACHINE_SLOWDOWN=2 emulates a machine twice as slow by doing every timed solve
+    and every calibration loop twice: counted here; what that reads in calibrated seconds is
+    ``make timing-check``'s emulation claim."""
     from qrbench import calibration, timing
     from qrbench.matrix import bench_case
 
@@ -393,7 +407,7 @@ def test_an_emulated_slower_machine_slows_the_run_and_its_calibration_alike(monk
     solver = registry.solver_for("fem", ())
     monkeypatch.setattr(timing, "MIN_TOTAL_S", 0.0)
     # the work done, counted: raw CPU times of two measurements depend on the minute they
-    # ran in (this VM's speed flips by about 1.7x; in CI x3.06 for a 2x slowdown)
+    # ran in and on what else the machine runs
     calls = {"solve": 0, "loop": 0}
     solve, loop = solver.solve, calibration._stencil_loop
 
@@ -418,7 +432,6 @@ def test_an_emulated_slower_machine_slows_the_run_and_its_calibration_alike(monk
     assert a["repeats"] == b["repeats"] and work["1"]["solve"] >= a["repeats"]
     assert work["2"]["solve"] == 2 * work["1"]["solve"], work
     assert work["2"]["loop"] - 1 == 2 * (work["1"]["loop"] - 1), work
-    assert 0.8 < b["cpu_ratio"] / a["cpu_ratio"] < 1.25
 
 
 def test_a_run_shorter_than_the_batch_is_timed_in_batches(monkeypatch):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -85,7 +86,11 @@ def test_a_plugins_step_runs_in_a_loop_compiled_in_the_process(S0):
                              S0, dt, n_steps, np.arange(0, n_steps + 1, 10),
                              np.zeros(0, np.int64), 1.0, three_level=False)  # fmt: skip
     np.testing.assert_allclose(raw.v_tip, dt * np.arange(0, n_steps + 1, 10), rtol=1e-12)
-    # numba's stand-in for "no disk cache" is a NullCache; the package's own pairs have one
-    assert type(fd_march.march_of(constant_rate_step, no_snapshot)._cache).__name__ == "NullCache"
-    assert type(fd_march.march_of(fdm_fixed.step, fdm_fixed.snapshot)._cache).__name__ != (
-        "NullCache")
+    # a plug-in's loop is compiled in the process and filed nowhere (its step may change with
+    # no trace in this package's sources, and a filed loop would then run stale); the
+    # package's own pairs are filed in a cache folder, where nothing of the plug-in's lies
+    plugin = fd_march.march_of(constant_rate_step, no_snapshot)
+    ours = fd_march.march_of(fdm_fixed.step, fdm_fixed.snapshot)
+    assert plugin.stats.cache_path is None
+    folder = Path(ours.stats.cache_path)
+    assert folder.is_dir() and not list(folder.glob(f"*{plugin.py_func.__name__}*"))
