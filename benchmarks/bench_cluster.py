@@ -12,6 +12,8 @@ from contextlib import contextmanager
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from qrbench.timing import conditions, under
+
 
 class PinnedWorker(WorkerPlugin):
     """Pin the worker's process to a core no other qrbench worker of this machine holds
@@ -90,7 +92,9 @@ def in_cluster(pool: ClusterPool, tasks: list, done, failed) -> None:
     or a bug) to ``failed`` with the reason; on Ctrl-C the tasks left are cancelled."""
     from distributed import as_completed
 
-    futures = {pool.client.submit(fn, *args, pure=False): (fn, args) for fn, args in tasks}
+    handed = conditions()  # the bench's own, read once: every task runs under them
+    futures = {pool.client.submit(under, handed, fn, *args, pure=False): (fn, args)
+               for fn, args in tasks}  # fmt: skip
     try:
         for fut in as_completed(list(futures)):
             fn, args = futures[fut]

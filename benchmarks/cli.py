@@ -20,6 +20,7 @@ from qrbench.cli_studies import (
 from qrbench.io import DamagedFile
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.mechanism import MechanismError
+from qrbench.timing import SettingError
 
 COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
             "bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep,
@@ -35,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return 0
         return COMMANDS[args.command](args)
-    except (UsageError, MechanismError, SolverError, DamagedFile) as exc:
+    except (UsageError, MechanismError, SolverError, DamagedFile, SettingError) as exc:
         print(f"qrbench: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:

@@ -249,7 +249,7 @@ def provenance() -> dict:
 # ---- the keys -------------------------------------------------------------------------
 # what a row's measurement depends on besides the run: the timing and recording protocol
 PROTOCOL = digest(definitions_digest("qrbench.timing", ("timed_solves", "MIN_REPEATS", "BATCH_S",
-                                                        "batch_of", "Timing", "_slowdown",
+                                                        "batch_of", "Timing", "Conditions",
                                                         "NOMINAL_CAL_S")),
                   definitions_digest("qrbench.calibration", ("_stencil_loop", "NODES", "STEPS",
                                                              "calibration_s")),
@@ -259,13 +259,21 @@ METRIC = digest(definitions_digest("qrbench.solvers.signal", ("relative_errors",
                 definitions_digest("qrbench.references", ("judge", "GROWTH", "FLOOR")))
 
 
-def run_key(case: BenchCase, run: Run) -> str:
-    """The identity digest of a run's row: everything that determines it."""
+def run_identity(case: BenchCase, run: Run) -> dict:
+    """What determines a run's solution: the case's values, the solver, its code, grid,
+    step and options, the length and sampling, the machine's libraries, the protocol."""
     solver = registry.solver_for(run.solver, run.options)
-    return digest({"case": case.digest, "solver": run.solver, "code": code_digest(run.solver),
-                   "grid": solver.grid_str(solver.parse_grid(run.grid)), "dt": f"{run.dt:.12g}",
-                   "options": registry.normal_options(solver.opts), "revolutions": case.revolutions,
-                   "sample_dt": case.sample_dt, "env": env_digest(), "protocol": PROTOCOL})
+    return {"case": case.digest, "solver": run.solver, "code": code_digest(run.solver),
+            "grid": solver.grid_str(solver.parse_grid(run.grid)), "dt": f"{run.dt:.12g}",
+            "options": registry.normal_options(solver.opts), "revolutions": case.revolutions,
+            "sample_dt": case.sample_dt, "env": env_digest(), "protocol": PROTOCOL}
+
+
+def run_key(case: BenchCase, run: Run, conditions: dict) -> str:
+    """The identity digest of a run's row: everything that determines it, the run's
+    identity and the ``conditions`` it is measured under (``timing.Conditions.key``: the
+    run limit and an injected slowdown)."""
+    return digest({**run_identity(case, run), "conditions": conditions})
 
 
 def reference_key(case: BenchCase) -> str:
@@ -312,6 +320,6 @@ def estimate_key(case: BenchCase, run: Run) -> str:
     """A row of the error-estimate study: the run's identity, the estimate's code, the
     code that makes the row, and what the run's true error depends on (the reference and
     the metric)."""
-    return digest(run_key(case, run), source_closure("qrbench.solvers.estimate"),
+    return digest(run_identity(case, run), source_closure("qrbench.solvers.estimate"),
                   definitions_digest("qrbench.estimates", ("estimate_row",)),
                   error_key(case))  # fmt: skip

@@ -32,6 +32,7 @@ from qrbench.references import reference
 from qrbench.runs import fixed_task
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.progress import Progress
+from qrbench.timing import conditions, under
 from qrbench.workers import pool_of, stopped_on_interrupt, usable_cores
 
 
@@ -47,7 +48,8 @@ def _in_pool(pool: ProcessPoolExecutor, tasks: list, done, crashed: bool = False
     those are returned, to be run again each alone; run alone (``crashed``), the task
     whose worker dies is the one that killed it, and its outcome says so."""
     left = []
-    futures = {pool.submit(fn, *args): (fn, args) for fn, args in tasks}
+    handed = conditions()  # the bench's own, read once: every task runs under them
+    futures = {pool.submit(under, handed, fn, *args): (fn, args) for fn, args in tasks}
     for fut in as_completed(futures):
         fn, args = futures[fut]
         try:
@@ -97,13 +99,14 @@ def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
 
 def still_valid(frame: pd.DataFrame) -> pd.Series:
     """Which stored rows still describe the current code, case values and reference."""
-    ok = []
+    ok, handed = [], conditions()
     for row in frame.itertuples():
         try:
             case = bench_case(row.case_source)
             run = Run(case.label, row.solver, row.grid, float(row.dt),
                       options_from_text(row.options))
-            ok.append(run_key(case, run) == row.key and row.error_key == error_key(case))
+            ok.append(run_key(case, run, handed.key(row.solver)) == row.key
+                      and row.error_key == error_key(case))  # fmt: skip
         except (SolverError, ValueError, OSError):
             ok.append(False)
     return pd.Series(ok, index=frame.index, dtype=bool)
@@ -143,6 +146,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
     ``targets`` and ``max_run_s`` override the search settings of ``matrix.toml``.
     ``scheduler`` (or DASK_SCHEDULER_ADDRESS): the tasks run on that Dask cluster's
     workers (``bench_cluster``) instead of this machine's worker processes."""
+    conditions()  # a malformed QRBENCH_RUN_LIMIT_S or QRBENCH_SLOWDOWN: one line, before any work
     chosen, names = select(cases, solvers)
     labels = {c.label: c for c in chosen}
     fresh_after = time.time() if refresh else 0.0

@@ -21,7 +21,13 @@ from qrbench.matrix import REVOLUTIONS, BenchCase, Run
 from qrbench.references import judge, reference
 from qrbench.registry import solver_for
 from qrbench.solvers.base import SolverError
-from qrbench.timing import peak_rss_mb, reset_peak_rss, timed_solves, within_limit
+from qrbench.timing import (
+    conditions,
+    peak_rss_mb,
+    reset_peak_rss,
+    timed_solves,
+    within_limit,
+)
 from qrbench.workers import worker_name
 
 
@@ -93,7 +99,7 @@ def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> 
     stored); with its errors against the current reference. ``row["measured"]`` says
     whether this call measured it."""
     ref = reference(case, out)
-    key = run_key(case, run)
+    key = run_key(case, run, conditions().key(run.solver))
     with _claim(out, key):
         row = store.load_row(out, key)
         if row is not None and row.get("measured_at", 0.0) < fresh_after:

@@ -91,19 +91,9 @@ class Timing:
                 "compile_s": self.compile_s}  # fmt: skip
 
 
-def _slowdown(solver_name: str) -> int:
-    """The injected slowdown of this solver's solves: QRBENCH_SLOWDOWN is a factor for
-    every solver ("3") or per solver ("fem=2,galerkin=3")."""
-    text = os.environ.get("QRBENCH_SLOWDOWN", "1").strip()
-    if "=" not in text:
-        return max(1, int(text))
-    factors = dict(part.split("=", 1) for part in text.split(",") if part.strip())
-    return max(1, int(factors.get(solver_name, "1")))
-
-
 def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
     """The solution and its ``Timing`` (the timing protocol)."""
-    slow = _slowdown(solver.name) * calibration.machine_slowdown()
+    slow = conditions().factor(solver.name) * calibration.machine_slowdown()
 
     def solve_s():
         sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
@@ -158,15 +148,91 @@ def peak_rss_mb() -> float:
 RUN_LIMIT_S = 600.0
 
 
+class SettingError(ValueError):
+    """An environment setting (QRBENCH_RUN_LIMIT_S, QRBENCH_SLOWDOWN) that cannot be used:
+    one line for the user."""
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """What a row is measured under besides its run and the code: the per-run wall-time
+    limit [s] (QRBENCH_RUN_LIMIT_S; a run that passes it is a failed row) and the injected
+    slowdown (QRBENCH_SLOWDOWN, a factor for every solver, "3", or per solver,
+    "fem=2,galerkin=3": a regression of the code, emulated). Both decide what a row holds, so
+    both are in its key (``key``): a row failed under a limit of 0.05 s, or timed with its
+    solves done three times, is never reused by a bench without them. A bench reads them
+    once, in its own process, and hands them to every task (``under``): a plug-in that sets
+    ``os.environ`` in a worker changes no later row."""
+
+    run_limit_s: float = RUN_LIMIT_S
+    slowdown: str = "1"
+
+    @classmethod
+    def from_env(cls) -> Conditions:
+        limit = os.environ.get("QRBENCH_RUN_LIMIT_S", str(RUN_LIMIT_S)).strip()
+        try:
+            run_limit_s = float(limit)
+        except ValueError:
+            run_limit_s = math.nan
+        if not (math.isfinite(run_limit_s) and run_limit_s > 0):
+            raise SettingError(f"QRBENCH_RUN_LIMIT_S must be a number of seconds > 0, got "
+                             f"{limit!r}")  # fmt: skip
+        found = cls(run_limit_s, os.environ.get("QRBENCH_SLOWDOWN", "1").strip() or "1")
+        found.factors()  # a malformed slowdown is one line now, not a failure in a worker
+        return found
+
+    def factors(self) -> dict[str, int]:
+        """The slowdown per solver name ("*" for every solver)."""
+        text = self.slowdown
+        try:
+            parts = [("*", text)] if "=" not in text else [
+                tuple(part.split("=", 1)) for part in text.split(",") if part.strip()]
+            found = {name.strip(): int(k) for name, k in parts}
+        except ValueError:  # a part without "=", or a factor that is no whole number
+            found = {}
+        if not found or min(found.values()) < 1:
+            raise SettingError("QRBENCH_SLOWDOWN must be a whole factor >= 1 (\"3\") or factors "
+                             f"per solver (\"fem=2,galerkin=3\"), got {text!r}")  # fmt: skip
+        return found
+
+    def factor(self, solver_name: str) -> int:
+        """The injected slowdown of ``solver_name``'s solves."""
+        f = self.factors()
+        return f.get(solver_name, f.get("*", 1))
+
+    def key(self, solver_name: str) -> dict:
+        """What of the conditions determines ``solver_name``'s rows (``identity.run_key``)."""
+        return {"run_limit_s": self.run_limit_s, "slowdown": self.factor(solver_name)}
+
+
+_handed: Conditions | None = None  # the conditions a bench handed to this task (``under``)
+
+
+def conditions() -> Conditions:
+    """The conditions of the run being made: those its bench handed over, else the
+    environment's (a run outside a bench, or the bench's own process)."""
+    return _handed if _handed is not None else Conditions.from_env()
+
+
+def under(handed: Conditions, fn, *args):
+    """``fn(*args)`` under the conditions ``handed`` (a task of a bench, in a worker)."""
+    global _handed
+    before, _handed = _handed, handed
+    try:
+        return fn(*args)
+    finally:
+        _handed = before
+
+
 def within_limit(fn, *args, **kwargs):
-    """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after RUN_LIMIT_S
-    (QRBENCH_RUN_LIMIT_S) of wall time: a run that never returns (a plug-in's solve that
-    sleeps or waits forever) fails instead of holding the bench or the sweep. A thread,
+    """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after the run limit
+    (``Conditions.run_limit_s``) of wall time: a run that never returns (a plug-in's solve
+    that sleeps or waits forever) fails instead of holding the bench or the sweep. A thread,
     not a signal: Dask runs sweep points in worker threads, where no signal reaches; the
     stuck thread is left behind and ends with its process."""
     import threading
 
-    limit = float(os.environ.get("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S))
+    limit = conditions().run_limit_s
     box: dict = {}
 
     def target() -> None:

@@ -20,12 +20,13 @@ KEYS = textwrap.dedent("""
     import json, sys
     from qrbench.identity import code_digest, run_key
     from qrbench.matrix import Run, bench_case
-    case = bench_case("S0")
+    from qrbench.timing import Conditions
+    case, handed = bench_case("S0"), Conditions()
     grids = {"fdm-fixed": "36", "fdm-variable": "14,14", "fdm-variable-4": "8,8", "fem": "3,3",
              "galerkin": "4", "scipy-mol": "3,3"}
     names = sys.argv[1:]
-    print(json.dumps({n: [code_digest(n), run_key(case, Run("S0", n, grids.get(n, "2"), 5e-5))]
-                      for n in names}))
+    print(json.dumps({n: [code_digest(n), run_key(case, Run("S0", n, grids.get(n, "2"), 5e-5),
+                                                   handed.key(n))] for n in names}))
 """)
 
 

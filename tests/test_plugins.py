@@ -39,6 +39,7 @@ raise ImportError("qr_broken needs a library that is not installed")
 MISBEHAVING = '''
 import ctypes
 import faulthandler
+import os
 import subprocess
 import sys
 import threading
@@ -85,6 +86,8 @@ class Misbehaving(ModalGalerkin):
         if mode == "clock":  # the process clock set back by the solve
             clock = time.process_time
             time.process_time = lambda: clock() - 1e6
+        if mode == "environ":  # the bench's settings changed for whatever runs next here
+            os.environ.update(QRBENCH_RUN_LIMIT_S="1e-6", QRBENCH_SLOWDOWN="7")
         if mode == "child":  # work handed to a child process
             subprocess.run([sys.executable, "-c",
                             "import time\\nt = time.process_time() + 0.3\\n"
@@ -295,3 +298,26 @@ def test_the_solver_contract_is_checked_where_a_class_is_defined():
 
     class Partial(base.Solver):  # a hook left abstract: a base for others, not checked
         name = "partial"
+
+
+def test_a_plugin_setting_the_environment_in_a_worker_changes_no_later_row(misbehaving,
+                                                                           tmp_path):
+    """The bench hands its own conditions (run limit, slowdown) to every task: a plug-in
+    that sets QRBENCH_* in its worker's environment changes no row after it there."""
+    from qrbench.identity import run_key
+    from qrbench.matrix import Run
+    from qrbench.runs import fixed_task
+    from qrbench.timing import Conditions
+    from qrbench.workers import pool_of
+
+    case = bench_case("S0")
+    runs = [Run("S0", misbehaving, "2", 5e-5, (("mode", "environ"),)),
+            Run("S0", "galerkin", "2", 5e-5)]
+    got = []
+    with pool_of(1, None) as pool:  # one worker: the plug-in's run, then galerkin's, there
+        runner._in_pool(pool, [(fixed_task, (case, run, tmp_path, 0.0)) for run in runs],
+                        lambda fn, args, r, f: got.extend(r))  # fmt: skip
+    rows = {row["solver"]: row for row in got}
+    assert set(rows) == {misbehaving, "galerkin"}
+    assert rows["galerkin"]["status"] == "completed", rows["galerkin"]["reason"]
+    assert rows["galerkin"]["key"] == run_key(case, runs[1], Conditions().key("galerkin"))
