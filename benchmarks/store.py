@@ -171,18 +171,52 @@ def _plain(value):
     return value
 
 
+# the fields a stored row of each kind must hold for its readers (a value may be null, NaN),
+# and those a completed bench row must hold as numbers
+ROW_FIELDS = {"rows": ("key", "run", "case", "case_source", "solver", "grid", "dt", "options",
+                       "status", "reason", "err_max_rel", "err_claim", "cpu_s_min", "history"),
+              "estimates": ("key", "case", "solver", "grid", "dt", "options", "status")}
+COMPLETED_NUMBERS = ("err_max_rel", "err_claim", "cpu_s_min", "cost_s", "cpu_ratio")
+
+
+def _checksum(row: dict) -> str:
+    """The digest of a stored row's fields (all but its checksum), as written."""
+    import hashlib
+
+    body = {k: v for k, v in row.items() if k != "checksum"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
 def save_row(out: Path, row: dict, folder: str = "rows") -> None:
-    text = json.dumps({k: _plain(v) for k, v in row.items()}, indent=0, sort_keys=True)
+    """Store ``row`` under its key, with the checksum of its fields (``load_row``)."""
+    plain = {k: _plain(v) for k, v in row.items() if k != "checksum"}
+    plain["checksum"] = _checksum(plain)
+    text = json.dumps(plain, indent=0, sort_keys=True)
     atomic_write(row_path(out, row["key"], folder), lambda tmp: tmp.write_text(text))
 
 
-def cache_miss(path: Path) -> None:
-    """Say that a damaged cache entry is being made again."""
-    sys.stderr.write(f"qrbench: {path}: damaged cache entry, computing it again\n")
+def cache_miss(path: Path, why: str = "damaged cache entry") -> None:
+    """Say that a cache entry is being made again, and why."""
+    sys.stderr.write(f"qrbench: {path}: {why}, computing it again\n")
+
+
+def _unfit(row, key: str, folder: str) -> str | None:
+    """Why a stored row may not be used (None: it may)."""
+    if not isinstance(row, dict) or row.get("key") != key:
+        return "damaged cache entry"
+    if row.get("checksum") != _checksum(row):
+        return "its fields do not match its checksum (edited after it was measured)"
+    missing = [f for f in ROW_FIELDS.get(folder, ()) if f not in row]
+    if folder == "rows" and row.get("status") == "completed":
+        missing += [f for f in COMPLETED_NUMBERS if not isinstance(row.get(f), int | float)]
+    if missing:
+        return f"the stored row lacks {', '.join(missing)}"
+    return None
 
 
 def load_row(out: Path, key: str, folder: str = "rows") -> dict | None:
-    """The stored row, or None when absent or damaged (then it is measured again)."""
+    """The stored row, or None when absent, damaged, not matching its checksum or lacking a
+    field its readers need (then it is measured again, said on stderr)."""
     path = row_path(out, key, folder)
     if not path.exists():
         return None
@@ -190,10 +224,11 @@ def load_row(out: Path, key: str, folder: str = "rows") -> dict | None:
         row = json.loads(path.read_text())
     except (OSError, ValueError):
         row = None
-    if not isinstance(row, dict) or row.get("key") != key:
-        cache_miss(path)
+    why = _unfit(row, key, folder)
+    if why is not None:
+        cache_miss(path, why)
         return None
-    return {k: (np.nan if v is None else v) for k, v in row.items()}
+    return {k: (np.nan if v is None else v) for k, v in row.items() if k != "checksum"}
 
 
 def save_npz(path: Path, **arrays) -> None:

@@ -62,9 +62,9 @@ def test_a_case_label_is_escaped_and_no_stored_name_leads_outside_the_folder(
     secret = tmp_path / "secret.npz"
     np.savez(secret, t=np.zeros(3), v=np.ones(3))
     key = json.loads((out / "manifest.json").read_text())["rows"].popitem()[0]
-    row = json.loads((out / "rows" / f"{key}.json").read_text())
+    row = store.load_row(out, key)  # stored anew through the writer, with its checksum
     row["history"] = "../secret.npz"
-    (out / "rows" / f"{key}.json").write_text(json.dumps(row))
+    store.save_row(out, row)
     opened = []
     real = store.load_npz
     monkeypatch.setattr(store, "load_npz", lambda p: opened.append(p) or real(p))

@@ -70,3 +70,47 @@ def test_a_malformed_setting_is_one_line_before_any_work(tmp_path, name, value):
     assert done.stderr.count("\n") == 1 and name in done.stderr
     assert not (tmp_path / "b" / "rows").exists()
 
+
+def _edit(path, change) -> None:
+    import json
+
+    row = json.loads(path.read_text())
+    change(row)
+    path.write_text(json.dumps(row))
+
+
+def _resealed(change):
+    """An edit that also writes the checksum of the edited fields (a row as a writer that
+    forgot a field would store it)."""
+    from qrbench.store import _checksum
+
+    def edit(row):
+        change(row)
+        row["checksum"] = _checksum(row)
+
+    return edit
+
+
+@pytest.mark.parametrize(("change", "said"), [
+    (lambda r: r.update(cost_s=1e-6), "do not match its checksum"),
+    (lambda r: r.update(err_max_rel=1e-5), "do not match its checksum"),
+    (lambda r: r.pop("checksum"), "do not match its checksum"),
+    (_resealed(lambda r: r.pop("status")), "lacks status"),
+    (_resealed(lambda r: r.pop("err_claim")), "lacks err_claim"),
+    (_resealed(lambda r: r.pop("grid")), "lacks grid"),
+    (_resealed(lambda r: r.update(cost_s=None)), "lacks cost_s"),
+    (_resealed(lambda r: r.update(err_max_rel="0.1")), "lacks err_max_rel"),
+])  # fmt: skip
+def test_a_stored_row_that_is_not_as_measured_is_measured_again_and_said(case, tmp_path,
+                                                                         capsys, change, said):
+    from qrbench.store import row_path
+
+    first = evaluate(case, RUN, tmp_path)
+    _edit(row_path(tmp_path, first["key"]), change)
+    capsys.readouterr()
+    again = evaluate(case, RUN, tmp_path)
+    err = capsys.readouterr().err
+    assert again["measured"] and said in err and str(row_path(tmp_path, first["key"])) in err
+    assert again["cost_s"] > 1e-5 and again["err_max_rel"] == pytest.approx(
+        first["err_max_rel"], rel=1e-6)
+    assert not evaluate(case, RUN, tmp_path)["measured"]  # stored anew, whole: reused
