@@ -20,6 +20,11 @@ def case_path(name: str) -> Path:
     return Path(str(files("qrbench") / "cases" / f"{name}.toml"))
 
 
+def case_file(name_or_path: str) -> Path:
+    """The file a case is read from: a built-in's in the package, else the path given."""
+    return case_path(name_or_path) if name_or_path in BUILTIN else Path(name_or_path)
+
+
 def load_case(name_or_path: str) -> Mechanism:
     """A built-in case by name (S0, S1, L0) or a case file by path."""
     if name_or_path in BUILTIN:

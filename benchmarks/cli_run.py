@@ -11,8 +11,8 @@ from dataclasses import fields
 import numpy as np
 
 from qrbench import registry
-from qrbench.cases import BUILTIN, DESCRIPTIONS, case_path, load_case
-from qrbench.cli_args import EXIT_DIVERGED, EXIT_INTERRUPTED, UsageError, check_outputs
+from qrbench.cases import BUILTIN, DESCRIPTIONS, case_file, case_path, load_case
+from qrbench.cli_args import EXIT_DIVERGED, EXIT_INTERRUPTED, Output, UsageError, check_outputs
 from qrbench.io import atomic_write_table
 from qrbench.solvers import driver, planner
 from qrbench.solvers.base import SolverError
@@ -190,8 +190,13 @@ def cmd_run(args) -> int:
         return _run(args, report)
 
 
+TRACE_COLUMNS = ("t", "v_tip", "x1")  # run --out: the tip's history and the joint's place
+SPECTRUM_COLUMNS = ("f_hz", "amplitude")  # run --spectrum
+
+
 def _run(args, report) -> int:
-    check_outputs(args.out, args.spectrum, args.plot, args.animate)
+    check_outputs(Output(args.out, TRACE_COLUMNS), Output(args.spectrum, SPECTRUM_COLUMNS),
+                  Output(args.plot), Output(args.animate), inputs=(case_file(args.case),))
     if args.out or args.spectrum:
         import pandas  # noqa: F401 - loaded before the run, so a Ctrl-C'd run ends at once
     mech, solver = _setup(args)
@@ -222,10 +227,11 @@ def _run(args, report) -> int:
                 raise UsageError(f"--animate: {solver.name} returns no whole-rod snapshots")
             pictures.animate(mech, sol, args.animate, title, args.magnify)
     if args.out:
-        atomic_write_table(args.out, {"t": sol.t, "v_tip": sol.v_tip, "x1": sol.x1})
+        atomic_write_table(args.out, dict(zip(TRACE_COLUMNS, (sol.t, sol.v_tip, sol.x1),
+                                              strict=True)))  # fmt: skip
     if args.spectrum and sol.t.size >= 4:
         f_hz, amp = spectrum(sol.t, sol.v_tip)
-        atomic_write_table(args.spectrum, {"f_hz": f_hz, "amplitude": amp})
+        atomic_write_table(args.spectrum, dict(zip(SPECTRUM_COLUMNS, (f_hz, amp), strict=True)))
     elif args.spectrum:
         print(f"qrbench: {args.spectrum} not written: {sol.t.size} finite samples are too "
               "few for a spectrum", file=sys.stderr)  # fmt: skip

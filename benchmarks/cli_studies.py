@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from qrbench import registry
-from qrbench.cases import load_case
-from qrbench.cli_args import UsageError, check_outputs
-from qrbench.io import atomic_write
+from qrbench.cases import case_file, load_case
+from qrbench.cli_args import Output, UsageError, check_outputs
+from qrbench.io import MARKDOWN_MARK, atomic_write, check_replaceable
 from qrbench.solvers.base import PeriodicStepper
 
 
@@ -19,6 +19,8 @@ def cmd_bench(args) -> int:
     from qrbench.store import BusyError, load_search
 
     out = Path(args.out)
+    if not args.no_report:  # the report's page replaces only one qrbench wrote
+        check_replaceable(out / "index.html")
     try:
         done = run_bench(out, cases=args.case, solvers=args.solver, quick=args.quick,
                          workers=args.workers, refresh=args.refresh, wait=not args.no_wait,
@@ -42,6 +44,7 @@ def cmd_bench(args) -> int:
 def cmd_scan(args) -> int:
     from qrbench.scan import dense_scan
 
+    check_outputs(Output(args.export), inputs=tuple(case_file(c) for c in args.case))
     lines = []
     for case in args.case:
         for solver in args.solver:
@@ -50,7 +53,7 @@ def cmd_scan(args) -> int:
             lines += text.splitlines()
     print(f"rows in {Path(args.out).resolve()}")
     if args.export:
-        md = "".join(f"* {line}\n" for line in lines)
+        md = MARKDOWN_MARK + "\n" + "".join(f"* {line}\n" for line in lines)
         atomic_write(args.export, lambda tmp: tmp.write_text(md))
     return 0
 
@@ -62,6 +65,7 @@ def cmd_advise(args) -> int:
 
     from qrbench.api import advise
 
+    check_outputs(Output(args.export), inputs=(case_file(args.case),))
     adv = advise(args.case, args.tol, args.out, args.solver, args.budget_s)
     table = adv.table
     if args.json:
@@ -94,7 +98,7 @@ def cmd_advise(args) -> int:
         solvers = "".join(f" --solver {s}" for s in args.solver or [])
         budget_arg = f" --budget-s {args.budget_s:g}" if args.budget_s is not None else ""
         command = f"$ qrbench advise --case {args.case} --tol {args.tol:g}{solvers}{budget_arg}"
-        text = "```\n" + "\n".join([command, *lines]) + "\n```\n"
+        text = MARKDOWN_MARK + "\n```\n" + "\n".join([command, *lines]) + "\n```\n"
         atomic_write(args.export, lambda tmp: tmp.write_text(text))
     return 0
 
@@ -113,7 +117,7 @@ def cmd_sweep(args) -> int:
     from qrbench.sweep import run_sweep
 
     out = Path(args.out)
-    check_outputs(args.out)
+    check_outputs(Output(args.out, study=True), inputs=(case_file(args.case),))
     mech = load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
@@ -166,7 +170,8 @@ def cmd_floquet(args) -> int:
     from qrbench.reports.figures import draw_chart
     from qrbench.sweep import grid_points
 
-    check_outputs(args.out, args.chart)
+    check_outputs(Output(args.out, study=True), Output(args.chart),
+                  inputs=(case_file(args.case),))  # fmt: skip
     mech = load_case(args.case)
     solver = registry.get(args.solver)()
     solver.parse_grid(args.grid)

@@ -20,6 +20,42 @@ class DamagedFile(ValueError):
     """A results, history or study file that cannot be read whole; one line naming it."""
 
 
+# qrbench's mark near the start of every file it writes other than a table (Markdown and
+# HTML as a comment, PNG as its Software text chunk, GIF as its comment), so that an output
+# replaces only a file qrbench wrote (``written_by_qrbench``)
+MARK = "written by qrbench"
+MARKDOWN_MARK = f"<!-- {MARK} -->"
+IMAGE_METADATA = {"Software": MARK}
+HEAD_BYTES = 64 * 1024  # where the mark is looked for
+
+
+def table_columns(path: Path) -> list[str] | None:
+    """The header of a CSV or Parquet table (by suffix), or None when it is neither."""
+    try:
+        if path.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(path).names)
+        import csv
+
+        with open(path, newline="", encoding="utf-8") as f:
+            return next(csv.reader([f.readline()]), None)
+    except Exception:  # noqa: BLE001 - whatever a foreign file holds, it is no table of ours
+        return None
+
+
+def written_by_qrbench(path: Path, columns: tuple[str, ...] | None = None) -> bool:
+    """Whether the existing regular file ``path`` may be replaced by an output: it is empty
+    (nothing to lose), or, for a table output (``columns``), a table with exactly that
+    header, or, for any other output, a file carrying qrbench's ``MARK`` near its start."""
+    if path.stat().st_size == 0:
+        return True
+    if columns is not None:
+        return table_columns(path) == list(columns)
+    with open(path, "rb") as f:
+        return MARK.encode() in f.read(HEAD_BYTES)
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -53,6 +89,18 @@ def check_writable(path: str | Path) -> Path:
     if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
         raise PermissionError(errno.EACCES, f"cannot create files in {parent}", str(path))
     return real
+
+
+def check_replaceable(path: str | Path, columns: tuple[str, ...] | None = None) -> None:
+    """Refuse, as a FileExistsError naming ``path``, to replace an existing regular file
+    that qrbench did not write (``written_by_qrbench``): a user's own file of that name is
+    never clobbered."""
+    real = Path(os.path.realpath(path))
+    if real.is_file() and not is_special(real) and not written_by_qrbench(real, columns):
+        what = (f"not a table with the columns {', '.join(columns)}" if columns is not None
+                else f"no {MARK!r} mark")  # fmt: skip
+        raise FileExistsError(errno.EEXIST, f"exists and was not written by qrbench ({what}); "
+                              "give another path, or move it aside", str(path))  # fmt: skip
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:

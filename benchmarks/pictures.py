@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qrbench.io import atomic_write
+from qrbench.io import IMAGE_METADATA, MARK, atomic_write
 from qrbench.solvers.base import Solution
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.mechanism import Mechanism
@@ -70,7 +70,8 @@ def save_figure(fig, path: str | Path, dpi: int = 100, tight: bool = False) -> P
     """Write ``fig`` as PNG atomically (``tight``: cropped to its content) and close it."""
     plt = pyplot()
     out = atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi,
-                                                     bbox_inches="tight" if tight else None))
+                                                     bbox_inches="tight" if tight else None,
+                                                     metadata=IMAGE_METADATA))  # fmt: skip
     plt.close(fig)
     return out
 
@@ -128,7 +129,7 @@ def animate(mech: Mechanism, sol: Solution, path: str | Path, title: str,
 
     def write(tmp: Path) -> None:
         first.save(tmp, format="GIF", save_all=True, append_images=rest,
-                   duration=round(1000 / fps), loop=0)  # fmt: skip
+                   duration=round(1000 / fps), loop=0, comment=MARK.encode())  # fmt: skip
 
     out = atomic_write(path, write)
     plt.close(fig)

@@ -19,7 +19,7 @@ from qrbench.estimates import estimate_study
 from qrbench.floquet_studies import studies as floquet_studies
 from qrbench.frontier import not_searched, option_axes, search_task
 from qrbench.identity import commit, error_key, reference_path, run_key
-from qrbench.io import atomic_write
+from qrbench.io import atomic_write, written_by_qrbench
 from qrbench.matrix import (
     Run,
     SearchSpec,
@@ -207,7 +207,9 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
         atomic_write(out / "references.json", lambda tmp: tmp.write_text(text))
         # a report from before shows the tables these replaced (``qrbench bench`` builds the
         # new one unless told not to; ``qrbench report`` does on request)
-        (out / "index.html").unlink(missing_ok=True)
+        page = out / "index.html"
+        if page.is_file() and written_by_qrbench(page):  # a user's own page stays
+            page.unlink()
         if studies if studies is not None else (cases is None and solvers is None):
             floquet_studies(out, quick, fresh_after)
             estimate_study(out, quick, fresh_after, workers, lock_fd)

@@ -184,6 +184,12 @@ def run_sweep(out: Path, case: str, solver: str, grid: str, dt: float, revolutio
     return run_study(out, task, pts, study, scheduler, restart, workers)
 
 
+# the columns of every study file qrbench writes (a point's key and status, and those of the
+# study's identity, ``identity.study_identity``, that the study has): a file without them is
+# no study of qrbench's
+STUDY_COLUMNS = ("key", "status", "case_digest", "solver", "code_digest", "grid", "swept")
+
+
 def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str | None = None,
               restart: bool = False, workers: int | None = None) -> pd.DataFrame:  # fmt: skip
     """Every point not yet in ``out`` through ``task`` (points -> rows) on Dask; rows land
@@ -200,6 +206,12 @@ def run_study(out: Path, task, points: list[dict], study: dict, scheduler: str |
     def pending() -> tuple[list[dict], list[dict]]:
         """(rows kept, points to run), refusing a file of another study."""
         done = read_rows(out)
+        lacking = [c for c in STUDY_COLUMNS if c not in done.columns
+                   and (c in study or c in ("key", "status"))]  # fmt: skip
+        if out.exists() and out.stat().st_size and lacking:
+            raise SweepError(f"{out}: holds no study of qrbench (no column {lacking[0]!r}), "
+                             "so it is neither resumed nor replaced, --restart or not; give "
+                             "another --out")  # fmt: skip
         if not done.empty and not restart:
             why = _difference(done, study)
             if why is not None:

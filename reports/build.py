@@ -25,7 +25,7 @@ from jinja2 import Environment, PackageLoader
 
 from qrbench import store
 from qrbench.floquet_studies import DESIGN
-from qrbench.io import atomic_write
+from qrbench.io import atomic_write, check_replaceable
 from qrbench.pictures import pyplot
 from qrbench.references import GROWTH
 from qrbench.reports import figures
@@ -303,6 +303,7 @@ def build(out: Path, export_to: Path | None = None) -> Path:
     README's blocks to ``export_to``): the findings first, a table of contents, then each
     section that has something to show; the sections without rows in this folder are named
     at the end of the contents instead of shown empty."""
+    check_replaceable(out / "index.html")  # a user's own page of that name stays
     frame = store.require_columns(store.load_results(out), str(out / "results.csv"))
     searched = store.load_search(out)
     if export_to is not None:

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from qrbench import store
-from qrbench.io import atomic_write
+from qrbench.io import MARKDOWN_MARK, atomic_write, check_replaceable
 from qrbench.pictures import save_figure
 from qrbench.reports.analysis import (
     completed,
@@ -68,28 +68,39 @@ def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     """The README's blocks: S0's work-precision figure, the time-to-accuracy table, the
     generated conclusions, the fourth-order verdict, the paper's CPU claims, S0's Floquet
-    chart, the damped response and the error-estimate study, from the results in ``out``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    save_figure(work_precision_figure(completed(frame), "S0"), folder / "work_precision_S0.png",
-                dpi=90, tight=True)  # fmt: skip
+    chart, the damped response and the error-estimate study, from the results in ``out``.
+    Each is made only when every file it would replace in ``folder`` is one qrbench wrote
+    (``io.check_replaceable``), checked before any is written."""
     table = time_to_accuracy(frame, store.load_search(out))
     texts = {"time_to_accuracy": pipe_table(time_to_accuracy_cells(table)),
              "conclusions": conclusions(table), "fourth_order": higher_order_verdict(table),
              "paper_cpu": pipe_table(paper_cpu_cells(paper_cpu(frame)))}  # fmt: skip
+    # file name -> what writes it there; the figures drawn only once every name is checked
+    figures = {"work_precision_S0.png": lambda p: save_figure(
+        work_precision_figure(completed(frame), "S0"), p, dpi=90, tight=True)}  # fmt: skip
     study = latest_studies(out).get("S0")
     if study is not None:
         chart = store.read_table(study)
-        draw_chart(chart, folder / "floquet_S0.png", "S0 galerkin 4: Floquet stability", "m")
+        figures["floquet_S0.png"] = lambda p: draw_chart(
+            chart, p, "S0 galerkin 4: Floquet stability", "m")  # fmt: skip
     by_case = loss_studies(out)
     if by_case:
-        save_figure(loss_figure(by_case), folder / "damped_response.png", dpi=90, tight=True)
+        figures["damped_response.png"] = lambda p: save_figure(loss_figure(by_case), p, dpi=90,
+                                                               tight=True)  # fmt: skip
         texts["damped_response"] = pipe_table(damped_frame(by_case))
     if (out / "estimates.csv").exists():
-        study = store.read_table(out / "estimates.csv", dtype={"grid": str})
-        save_figure(estimate_figure(study), folder / "estimates.png", dpi=80, tight=True)
-        texts["estimates"] = pipe_table(estimate_summary(study))
+        estimates = store.read_table(out / "estimates.csv", dtype={"grid": str})
+        figures["estimates.png"] = lambda p: save_figure(estimate_figure(estimates), p, dpi=80,
+                                                         tight=True)  # fmt: skip
+        texts["estimates"] = pipe_table(estimate_summary(estimates))
+    for name in [*figures, *(f"{n}.md" for n in texts)]:
+        check_replaceable(folder / name)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, draw in figures.items():
+        draw(folder / name)
     for name, text in texts.items():
-        atomic_write(folder / f"{name}.md", lambda tmp, text=text: tmp.write_text(text))
+        marked = f"{MARKDOWN_MARK}\n{text}"
+        atomic_write(folder / f"{name}.md", lambda tmp, marked=marked: tmp.write_text(marked))
 
 
 def splice_readme(readme: Path, folder: Path) -> int:
@@ -105,7 +116,8 @@ def splice_readme(readme: Path, folder: Path) -> int:
         if not path.exists():
             return m.group(0)
         count += 1
-        return f"<!-- qrbench:{m.group(1)} -->\n{path.read_text()}<!-- /qrbench:{m.group(1)} -->"
+        text = path.read_text().removeprefix(f"{MARKDOWN_MARK}\n")  # the file's, not the block's
+        return f"<!-- qrbench:{m.group(1)} -->\n{text}<!-- /qrbench:{m.group(1)} -->"
 
     new = re.sub(r"<!-- qrbench:([\w-]+) -->\n.*?<!-- /qrbench:\1 -->", fill, text, flags=re.S)
     atomic_write(readme, lambda tmp: tmp.write_text(new))

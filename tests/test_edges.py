@@ -42,11 +42,11 @@ def test_a_read_only_file_is_refused_and_kept(tmp_path, capsys):
 
 def test_a_link_is_followed_and_stays_a_link(tmp_path, capsys):
     target = tmp_path / "target.csv"
-    target.write_text("old\n")
+    target.write_text("t,v_tip,x1\n0,0,0\n")  # a run's output from before
     link = tmp_path / "link.csv"
     link.symlink_to(target)
     assert main([*RUN, "--out", str(link)]) == 0
-    assert link.is_symlink() and target.read_text().startswith("t,v_tip,x1")
+    assert link.is_symlink() and len(target.read_text().splitlines()) > 2
 
 
 def test_a_device_is_written_in_place_not_replaced(tmp_path):
