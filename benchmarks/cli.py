@@ -20,6 +20,7 @@ from qrbench.cli_studies import (
 from qrbench.io import DamagedFile
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.mechanism import MechanismError
+from qrbench.solvers.terminal import Printable, printable
 from qrbench.timing import SettingError
 
 COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
@@ -29,6 +30,17 @@ COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run":
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command, its output through escaping streams (``solvers.terminal``): no control
+    character from an input reaches the terminal, and an error is one line."""
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = Printable(sys.stdout), Printable(sys.stderr)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = streams
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -37,17 +49,17 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         return COMMANDS[args.command](args)
     except (UsageError, MechanismError, SolverError, DamagedFile, SettingError) as exc:
-        print(f"qrbench: error: {exc}", file=sys.stderr)
+        print(f"qrbench: error: {printable(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:
-        sys.stderr.close()  # the reader went away (e.g. `| head`): nothing left to report
+        getattr(sys.stderr, "raw", sys.stderr).close()  # the reader went away (`| head`)
         return 0
     except KeyboardInterrupt:  # outside a run's loop, which keeps its output itself
         print("qrbench: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except OSError as exc:
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"qrbench: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"qrbench: error: {printable(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 

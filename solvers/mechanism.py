@@ -14,6 +14,8 @@ import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
+from qrbench.solvers.terminal import printable
+
 UNITS = ("SI", "in-lbf-s")
 DAMPING = ("eta", "c")  # the structural damping fields, none in the paper
 MAX_CASE_BYTES = 65536  # a case file is a few dozen lines
@@ -72,6 +74,10 @@ class Mechanism:
             if f.type == "str":
                 if not isinstance(value, str):
                     raise MechanismError(f"{f.name}: must be a string, got {value!r}")
+                if printable(value) != value:  # a name is shown: no input drives the terminal
+                    raise MechanismError(f"{f.name}: '{printable(value)}' holds a control "
+                                         "character; it is one line of plain text (a case "
+                                         "without a name takes its file's)")  # fmt: skip
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise MechanismError(f"{f.name}: must be a number, got {value!r}")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import sys
 import time
 
+from qrbench.solvers.terminal import printable
+
 
 class Progress:
     def __init__(self, total: int, what: str, unit: str = "run", every: float = 30.0,
@@ -21,10 +23,14 @@ class Progress:
         self.done, self.t0, self.last = 0, now if started is None else started, None
         self.shown = 0  # how many were done at the last line
         self.bar = None
+        self.what = printable(what)
         if self.stream.isatty():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, desc=what, unit=unit, file=self.stream, leave=True,
+            # the bar's own control sequences go to the terminal as meant, past an escaping
+            # stream (``terminal.Printable``); the text in it was escaped here
+            self.bar = tqdm(total=total, desc=self.what, unit=unit, leave=True,
+                            file=getattr(self.stream, "raw", self.stream),
                             dynamic_ncols=True)  # fmt: skip
 
     def update(self, label: str = "", done: int | None = None) -> None:
@@ -33,7 +39,7 @@ class Progress:
         self.done += step
         if self.bar is not None:
             if label:
-                self.bar.set_postfix_str(label[:50], refresh=False)
+                self.bar.set_postfix_str(printable(label)[:50], refresh=False)
             self.bar.update(step)
             return
         now = time.monotonic()
@@ -45,7 +51,7 @@ class Progress:
             # with nothing done yet (a solver that reports no steps) there is no rate
             eta = (f"about {elapsed / self.done * (self.total - self.done):.0f} s to go"
                    if self.done else "none done yet")  # fmt: skip
-            last = f"; last {label}" if label else ""
+            last = f"; last {printable(label)}" if label else ""
             self.stream.write(f"{self.what}: {self.done}/{self.total} {self.unit}s, "
                               f"{elapsed:.0f} s, {eta}{last}\n")
             self.stream.flush()
