@@ -3,6 +3,7 @@ and ``report``."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from qrbench import registry
@@ -125,7 +126,33 @@ def cmd_sweep(args) -> int:
     peak = _peak(frame, args.param, mech.length_unit)
     if peak:
         print(peak)
+    beyond = _beyond_range(frame, args.param)
+    if beyond:
+        print(beyond, file=sys.stderr)
     return 0
+
+
+def _beyond_range(frame, params: list[str]) -> str:
+    """A warning naming the study's points whose deflection passed the small-deflection
+    model's range (``beyond_model_range``), or "" when none did."""
+    from qrbench.identity import point_key
+    from qrbench.solvers.driver import SMALL_DEFLECTION
+    from qrbench.sweep import grid_points
+
+    if frame.empty or "beyond_model_range" not in frame:
+        return ""
+    asked = {point_key(p) for p in grid_points(params)}
+    mine = frame[frame["key"].isin(asked) & (frame["status"] != "failed")]
+    over = mine[mine["beyond_model_range"].astype(str).str.lower() == "true"]
+    if over.empty:
+        return ""
+    names = sorted(grid_points(params)[0])
+    where = ", ".join(" ".join(f"{n} = {r[n]:.6g}" for n in names)
+                      for r in over.head(3).to_dict("records"))  # fmt: skip
+    more = f" and {len(over) - 3} more" if len(over) > 3 else ""
+    return (f"qrbench: {len(over)} of {len(mine)} points passed {SMALL_DEFLECTION:.0%} of L, "
+            f"beyond the small-deflection model's range ({where}{more}): their numbers are "
+            "the linear model's, not the rod's (column beyond_model_range)")
 
 
 def _peak(frame, params: list[str], unit: str) -> str:

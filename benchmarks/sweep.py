@@ -137,7 +137,9 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
                            samples=int(SAMPLES_PER_REV * revolutions) + 1)  # fmt: skip
         row.update(status=sol.status, reason="" if sol.completed else
                    f"diverged at t = {sol.t_diverged:.6g} s", cpu_s=sol.cpu_s,
-                   setup_s=sol.setup_s, compile_s=sol.compile_s)  # fmt: skip
+                   setup_s=sol.setup_s, compile_s=sol.compile_s,
+                   max_abs_v_tip=sol.max_abs_v_tip,
+                   beyond_model_range=sol.beyond_model_range)  # fmt: skip
         last = sol.t >= sol.t[-1] - T
         v_last = sol.v_tip[last]
         row["max_abs_v_tip_last_rev"] = float(np.max(np.abs(v_last))) if v_last.size else np.nan

@@ -408,3 +408,21 @@ def test_distributeds_early_cancel_error_is_dropped_and_nothing_else():
     assert early_cancel(record(NameError("name 'other' is not defined")))
     assert early_cancel(record(RuntimeError("'future' went wrong")))
     assert early_cancel(logging.LogRecord("x", logging.ERROR, __file__, 1, "plain", None, None))
+
+
+def test_points_beyond_the_models_range_are_flagged_and_said(tmp_path):
+    """A slider load of 1e5 N deflects S0's rod by about 29 % of L, one of 1e3 N by 0.3 %:
+    the row says which passed the small-deflection range, and the sweep warns of them."""
+    out = tmp_path / "s.csv"
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "sweep", "--case", "S0",
+                           "--solver", "galerkin", "--grid", "2", "--dt", "5e-5", "--param",
+                           "F=1000:100000:99000", "--revolutions", "1", "--out", str(out),
+                           "--workers", "1"], capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    rows = pd.read_csv(out).set_index("F")
+    assert rows["beyond_model_range"].tolist() == [False, True]
+    assert rows.loc[1e5, "max_abs_v_tip"] > 0.1 * load_case("S0").L > rows.loc[1e3,
+                                                                                "max_abs_v_tip"]
+    said = [line for line in done.stderr.splitlines() if "beyond the small-deflection" in line]
+    assert len(said) == 1 and "1 of 2 points" in said[0] and "F = 100000" in said[0], said
