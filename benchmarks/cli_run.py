@@ -176,8 +176,10 @@ def _fewer_snapshots(sol, count: int):
 def _estimate_line(e) -> str:
     if e.status != "ok":
         return f"{e.status} ({e.why})"
-    return (f"{e.total:.2g} relative max error of v_tip (temporal {e.temporal:.2g}, spatial "
-            f"{e.spatial:.2g}; {e.why})")
+    # the method refined against itself: what its own equations leave out does not show
+    return (f"{e.total:.2g} relative max error of v_tip, of the discretisation only (the "
+            f"solver's own equations refined: an error in them does not show; temporal "
+            f"{e.temporal:.2g}, spatial {e.spatial:.2g}; {e.why})")
 
 
 def cmd_run(args) -> int:

@@ -176,6 +176,11 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
     finer_grids = [(grid, dt), (fine, dt), (finer, dt)]
     if explicit:  # the finer grid at a step it admits: dt / 4 (dt_max ~ h^2), less if damped
         shrink = next((2.0**m for m in range(2, 9) if admissible(fine, dt / 2.0**m)), 4.0)
+        # the coarser grid at 4 dt; where halving rounds a region's count up (19 / 2 to 10)
+        # its limit can fall just short of 4 dt, and the count rounded down is the level
+        # (``spacing`` takes its true ratio)
+        down = solver.refined_grid(grid, 0.5 - 1e-9)
+        coarse = next((g for g in (coarse, down) if admissible(g, 4.0 * dt)), coarse)
         space = [[(coarse, 4.0 * dt), (grid, dt), (fine, dt / shrink)]]
     elif admissible(coarse, dt):
         space = [[(coarse, dt), (grid, dt), (fine, dt)], finer_grids]
@@ -202,14 +207,22 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
                     histories[g, k] = sol.v_tip if sol.completed else None
         return histories[g, k]
 
+    def unusable(g, k) -> str:  # why a level gave no history: one reason, the first that holds
+        if g is None:
+            return "no such grid (below the smallest, or beyond the largest)"
+        if solver.size(g) / k > MAX_WORK * work:
+            return f"over {MAX_WORK:g} times the run's work"
+        if not solver.stability(mech, g, k).stable:
+            return "predicted unstable"
+        return "did not complete (it diverged, or the solver refused it)"
+
     def family(levels, known) -> Family:
         vs = [history(g, k) for g, k in levels]
         if any(v is None for v in vs):
-            bad = next(f"{solver.grid_str(g) if g else '-'} at dt = {k:.4g} s"
-                       for (g, k), v in zip(levels, vs, strict=True) if v is None)  # fmt: skip
-            return Family(math.nan, math.nan, f"the refinement run {bad} is not admissible "
-                          f"(predicted unstable, or over {MAX_WORK:g} times the run's work) or "
-                          "did not complete")  # fmt: skip
+            (g, k) = next(level for level, v in zip(levels, vs, strict=True) if v is None)
+            shown = solver.grid_str(g) if g else "-"
+            return Family(math.nan, math.nan, f"the refinement run {shown} at dt = {k:.4g} s: "
+                          f"{unusable(g, k)}")  # fmt: skip
         d = tuple(float(abs(vs[i] - vs[i + 1]).max()) / scale for i in (0, 1))
         found = richardson(tuple(spacing(g, k) for g, k in levels), d, known)
         i = levels.index((grid, dt))

@@ -136,5 +136,44 @@ def test_the_cli_prints_and_writes_the_estimate(capsys):
                  "--revolutions", "1", "--estimate-error", "--json"]) == 0  # fmt: skip
     out = json.loads(capsys.readouterr().out)
     assert out["error_estimate"] is None and out["estimate_status"] == "unreliable"
+    assert main(["run", "--case", "S0", "--solver", "fem", "--grid", "6,4", "--dt", "5e-5",
+                 "--revolutions", "1", "--estimate-error"]) == 0  # fmt: skip
+    said = [line for line in capsys.readouterr().out.splitlines() if "error estimate" in line]
+    assert len(said) == 1 and "of the discretisation only" in said[0]
     assert "NaN" not in json.dumps(out)
     assert np.isfinite(out["estimate_cost_ratio"])
+
+
+@pytest.mark.parametrize("grid", [(6, 9), (10, 13)])
+def test_a_coarse_grid_rounded_up_past_its_limit_is_taken_rounded_down(S0, grid):
+    """At 0.99 of its largest step, halving 9 nodes to 5 (13 to 7) gives a coarser grid whose
+    limit lies below 4 dt: the diagonal's coarse level is the count rounded down, and the
+    estimate has a number within a factor 3 of the true error (it once gave up: "not
+    admissible")."""
+    s = get("fdm-variable")()
+    dt = 0.99 * largest_dt(s, S0, grid)
+    assert not s.stability(S0, s.refined_grid(grid, 0.5), 4.0 * dt).stable  # the case in point
+    sol = s.solve(S0, grid, dt, S0.period, samples=2001)
+    est = estimate_error(s, S0, grid, dt, sol)
+    ref = get("fem")(time_order=4).solve(S0, *REFERENCES["S0"], S0.period, samples=2001)
+    true = relative_errors(sol.t, sol.v_tip, ref.t, ref.v_tip)[0]
+    assert est.status == "ok", est.why
+    assert 1 / 3 < est.total / true < 3, (est.total, true)
+
+
+def test_an_unusable_refinement_run_is_named_with_its_one_reason(S0, monkeypatch):
+    from qrbench.solvers import estimate
+
+    s = get("fdm-variable")()
+    dt = 0.9 * largest_dt(s, S0, (2, 2))
+    sol = s.solve(S0, (2, 2), dt, S0.period, samples=201)
+    why = estimate_error(s, S0, (2, 2), dt, sol).why  # no grid coarser than the smallest
+    assert "spatial: the refinement run - at dt" in why
+    assert why.endswith(": no such grid (below the smallest, or beyond the largest)")
+    monkeypatch.setattr(estimate, "MAX_WORK", 1.0)  # every finer level is over it
+    g = (8, 8)
+    dt = 0.9 * largest_dt(s, S0, g)
+    sol = s.solve(S0, g, dt, S0.period, samples=201)
+    why = estimate_error(s, S0, g, dt, sol).why
+    assert "over 1 times the run's work" in why
+    assert "predicted unstable" not in why and "did not complete" not in why
