@@ -206,6 +206,9 @@ class Conditions:
 
 
 _handed: Conditions | None = None  # the conditions a bench handed to this task (``under``)
+STOP_GRACE_S = 2.0  # how long a timed-out run is given to end once told to
+RUN_THREAD = "qrbench-run"  # the name of the thread a run under a limit runs in
+_stuck = False  # a timed-out run neither stopped nor demoted runs in this process
 
 
 def conditions() -> Conditions:
@@ -215,21 +218,53 @@ def conditions() -> Conditions:
 
 
 def under(handed: Conditions, fn, *args):
-    """``fn(*args)`` under the conditions ``handed`` (a task of a bench, in a worker)."""
+    """``fn(*args)`` under the conditions ``handed`` (a task of a bench, in a worker). A
+    worker in which a timed-out run could be neither stopped nor demoted (not Linux) ends
+    once its task is done (its rows are stored; the bench runs what it had left
+    elsewhere, reusing them): the stuck run would take CPU from every later run timed
+    there."""
     global _handed
     before, _handed = _handed, handed
     try:
         return fn(*args)
     finally:
         _handed = before
+        if _stuck:
+            os._exit(70)  # EX_SOFTWARE: the process cannot time runs any more
+
+
+def _stopped(thread) -> bool:
+    """Tell a timed-out run's ``thread`` to end (SystemExit raised in it at its next
+    bytecode: a Python loop that never returns stops there; one waiting in a C call, or
+    in compiled code without the GIL, does not) and whether it ended within
+    STOP_GRACE_S."""
+    import ctypes
+
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread.ident),
+                                               ctypes.py_object(SystemExit))  # fmt: skip
+    thread.join(STOP_GRACE_S)
+    return not thread.is_alive()
+
+
+def _demoted(thread) -> bool:
+    """Put a run that could not be stopped on Linux's SCHED_IDLE policy, and whether that
+    was done: it then runs only where its core would otherwise idle, taking next to no
+    CPU from the runs timed after it beside it."""
+    try:
+        os.sched_setscheduler(thread.native_id, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux, or the thread ended meanwhile
+        return not thread.is_alive()
+    return True
 
 
 def within_limit(fn, *args, **kwargs):
     """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after the run limit
     (``Conditions.run_limit_s``) of wall time: a run that never returns (a plug-in's solve
     that sleeps or waits forever) fails instead of holding the bench or the sweep. A thread,
-    not a signal: Dask runs sweep points in worker threads, where no signal reaches; the
-    stuck thread is left behind and ends with its process."""
+    not a signal: Dask runs sweep points in worker threads, where no signal reaches. A
+    run past the limit is told to stop (``_stopped``); one that cannot be is left behind
+    on the idle policy (``_demoted``), or, where there is none, a bench's worker holding
+    it ends after its task (``under``)."""
     import threading
 
     limit = conditions().run_limit_s
@@ -241,10 +276,13 @@ def within_limit(fn, *args, **kwargs):
         except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
             box["error"] = exc
 
-    thread = threading.Thread(target=target, daemon=True)
+    thread = threading.Thread(target=target, daemon=True, name=RUN_THREAD)
     thread.start()
     thread.join(limit)
     if thread.is_alive():
+        if not (_stopped(thread) or _demoted(thread)):
+            global _stuck
+            _stuck = True
         raise TimeoutError(f"the run took more than {limit:g} s of wall time (the per-run "
                            "limit, QRBENCH_RUN_LIMIT_S)")  # fmt: skip
     if "error" in box:

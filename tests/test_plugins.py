@@ -66,6 +66,9 @@ class Misbehaving(ModalGalerkin):
             raise RuntimeError("a bug in the plug-in")
         if mode == "sleep":
             threading.Event().wait()  # the plug-in's hang: waits for an event never set
+        if mode == "busy":
+            while True:  # the plug-in's other hang: a loop that never ends, busy
+                pass
         if mode == "crash":
             faulthandler.disable()  # the crash is the test's, no report of it
             ctypes.string_at(0)  # SIGSEGV
@@ -321,3 +324,26 @@ def test_a_plugin_setting_the_environment_in_a_worker_changes_no_later_row(misbe
     assert set(rows) == {misbehaving, "galerkin"}
     assert rows["galerkin"]["status"] == "completed", rows["galerkin"]["reason"]
     assert rows["galerkin"]["key"] == run_key(case, runs[1], Conditions().key("galerkin"))
+
+
+@pytest.mark.parametrize(("mode", "idle"), [("busy", False), ("sleep", True)])
+def test_a_run_past_its_limit_is_stopped_or_left_on_the_idle_policy(misbehaving, mode, idle):
+    """A solve that never returns, past the run limit: a Python loop is stopped; one waiting
+    in a C call cannot be, and is left on SCHED_IDLE, so it takes no CPU from the runs timed
+    after it in that worker (a busy one left running cost 8 of 52 later rows x2.4-4.4)."""
+    import os
+    import threading
+
+    from qrbench import timing
+    from qrbench.timing import RUN_THREAD, Conditions, under, within_limit
+
+    solver = registry.solver_for(misbehaving, (("mode", mode),))
+    case = bench_case("S0")
+    before = set(threading.enumerate())
+    with pytest.raises(TimeoutError, match="more than 0.5 s of wall time"):
+        under(Conditions(run_limit_s=0.5), within_limit, solver.solve, case.mech, (2,), 5e-5,
+              case.t_end)  # fmt: skip
+    left = [t for t in set(threading.enumerate()) - before if t.name == RUN_THREAD]
+    assert len(left) == idle
+    assert all(os.sched_getscheduler(t.native_id) == os.SCHED_IDLE for t in left)
+    assert not timing._stuck  # so the worker goes on timing runs
