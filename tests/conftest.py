@@ -39,8 +39,9 @@ def loopback_cluster(tmp_path, workers: int = 1, env=lambda i: {}):
     address = f"tcp://127.0.0.1:{port}"
     log = tmp_path / f"scheduler-{port}.log"
     with open(log, "w") as sink:
+        # every port on loopback, the HTTP servers' too (README, "On a Dask cluster")
         procs = [subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1",
-                                   "--port", str(port), "--no-dashboard"],
+                                   "--port", str(port), "--dashboard-address", "127.0.0.1:0"],
                                   start_new_session=True, stdout=subprocess.DEVNULL,
                                   stderr=sink)]  # fmt: skip
     try:
@@ -50,7 +51,7 @@ def loopback_cluster(tmp_path, workers: int = 1, env=lambda i: {}):
             time.sleep(0.05)
         started = [subprocess.Popen(
             [str(bin_dir / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
-             "--no-dashboard", "--host", "127.0.0.1", "--name", f"w{i}"],
+             "--dashboard-address", "127.0.0.1:0", "--host", "127.0.0.1", "--name", f"w{i}"],
             start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             env={**os.environ, **env(i)}) for i in range(workers)]  # fmt: skip
         procs += started
