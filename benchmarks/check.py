@@ -75,13 +75,31 @@ class Timings:
 
 
 def recorded_base(path: Path = GATE) -> str:
-    return tomllib.loads(path.read_text())["base"]
+    """The base commit ``path`` records; GateError, one line, for a file that cannot say."""
+    try:
+        doc = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise GateError(f"bench-check: {path}: cannot read ({exc.strerror})") from None
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise GateError(f"bench-check: {path}: not a TOML file ({exc})") from None
+    base = doc.get("base")
+    if not isinstance(base, str) or not base.strip():
+        raise GateError(f"bench-check: {path}: needs base = \"<commit>\" (got {base!r}; "
+                        "`make bench-base` writes HEAD there)")  # fmt: skip
+    return base
 
 
 def record_base(rev: str, path: Path = GATE) -> str:
+    """Write ``rev``'s commit into ``path`` as ``base`` (its other lines, the comments, kept;
+    the line added where there was none)."""
     sha = _commit(rev)
-    text = "\n".join(line if not line.startswith("base = ") else f'base = "{sha}"'
-                     for line in path.read_text().splitlines()) + "\n"  # fmt: skip
+    try:
+        lines = path.read_text().splitlines() if path.exists() else []
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GateError(f"bench-check: {path}: cannot read ({exc})") from None
+    line = f'base = "{sha}"'
+    kept = [line if old.startswith("base = ") else old for old in lines]
+    text = "\n".join(kept if line in kept else [*kept, line]) + "\n"
     atomic_write(path, lambda tmp: tmp.write_text(text))
     return sha
 
@@ -236,18 +254,32 @@ def verdicts(found: dict[str, Timings], threshold: float = THRESHOLD) -> tuple[l
     return lines, failed
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--base", help="a commit, or a source tree (default: gate.toml's)")
     parser.add_argument("--head", help="a source tree (default: this environment's qrbench)")
     parser.add_argument("--solver", action="append", help="check only these (repeatable)")
-    parser.add_argument("--pairs", type=int, default=PAIRS, help="fresh process pairs")
+    parser.add_argument("--pairs", type=_positive_int, default=PAIRS,
+                        help="fresh process pairs")
+    parser.add_argument("--gate", type=Path, default=GATE,
+                        help="the file recording the base commit (default: benchmarks/gate.toml)")
     parser.add_argument("--record-base", metavar="REV",
                         help="write REV's commit into gate.toml as the base, and stop")
     args = parser.parse_args(argv)
     try:
         if args.record_base:
-            print(f"bench-check: base {record_base(args.record_base)} written to {GATE}")
+            print(f"bench-check: base {record_base(args.record_base, args.gate)} written to "
+                  f"{args.gate}")
             return 0
         runs = {n: r for n, r in representative().items()
                 if args.solver is None or n in args.solver}  # fmt: skip
@@ -256,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
                             f"{', '.join(sorted(set(args.solver) - set(runs)))}")  # fmt: skip
         with tempfile.TemporaryDirectory() as scratch:
             cache = ROOT / "reports" / "out" / "gate"
-            base = resolve_side(args.base or recorded_base(), cache, Path(scratch))
+            base = resolve_side(args.base or recorded_base(args.gate), cache, Path(scratch))
             head = tree_side(Path(args.head), Path(scratch)) if args.head else Side(
                 f"{ROOT} as installed")
             print(f"bench-check: head {head.label}, base {base.label}; {args.pairs} fresh "

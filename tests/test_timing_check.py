@@ -76,3 +76,33 @@ def test_the_copy_it_gates_solves_twice(tmp_path):
 def test_bad_trials_is_one_line(capsys):
     assert timing_check.main(["--trials", "0"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+@pytest.mark.parametrize(("args", "gate", "said"), [
+    (["--pairs", "0"], None, "--pairs: must be a whole number >= 1"),
+    (["--pairs", "-1"], None, "--pairs: must be a whole number >= 1"),
+    ([], b"base = \x00\xff garbage", "not a TOML file"),
+    ([], b"\x89PNG\r\n\x1a\n\x00\x00", "not a TOML file"),
+    ([], "missing", "cannot read"),
+    ([], b"base = 123\n", "needs base = \"<commit>\" (got 123"),
+    ([], b"# no base here\n", "needs base = \"<commit>\" (got None"),
+])  # fmt: skip
+def test_the_gate_refuses_what_it_cannot_run_in_one_line(tmp_path, capsys, args, gate, said):
+    path = tmp_path / "gate.toml"
+    if isinstance(gate, bytes):
+        path.write_bytes(gate)
+    with pytest.raises(SystemExit) if args else contextlib.nullcontext():
+        code = check.main([*args, "--gate", str(path)])
+        assert code == 2
+    err = capsys.readouterr().err
+    assert said in err and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].count(said) == 1
+
+
+def test_recording_a_base_keeps_the_comments_and_adds_a_missing_line(tmp_path):
+    path = tmp_path / "gate.toml"
+    path.write_text("# the base\n")
+    sha = check.record_base("HEAD", path)
+    assert path.read_text() == f'# the base\nbase = "{sha}"\n' and check.recorded_base(path) == sha
+    check.record_base("HEAD", path)
+    assert path.read_text().count("base = ") == 1
