@@ -227,7 +227,10 @@ def _run(args, report) -> int:
         if args.animate:
             if sol.t_snap is None or not sol.t_snap.size:
                 raise UsageError(f"--animate: {solver.name} returns no whole-rod snapshots")
-            pictures.animate(mech, sol, args.animate, title, args.magnify)
+            try:
+                pictures.animate(mech, sol, args.animate, title, args.magnify)
+            except ValueError as exc:  # a magnification past what can be drawn
+                raise UsageError(f"--animate: {exc}") from None
     if args.out:
         atomic_write_table(args.out, dict(zip(TRACE_COLUMNS, (sol.t, sol.v_tip, sol.x1),
                                               strict=True)))  # fmt: skip

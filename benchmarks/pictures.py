@@ -76,6 +76,9 @@ def save_figure(fig, path: str | Path, dpi: int = 100, tight: bool = False) -> P
     return out
 
 
+MAX_DRAWN = 10.0  # the largest deflection an animation draws, in rod lengths L
+
+
 def mechanism_frames(mech: Mechanism, sol: Solution, magnify: float | None = None):
     """Per snapshot: the points of the crank, the deflected rod, link and slider in the
     fixed frame, with the magnification used (default: the largest deflection drawn at
@@ -84,6 +87,10 @@ def mechanism_frames(mech: Mechanism, sol: Solution, magnify: float | None = Non
         raise ValueError("animation: the run has no whole-rod snapshots")
     peak = float(np.max(np.abs(sol.v_snap))) or 1.0
     factor = magnify if magnify is not None else 0.05 * mech.L / peak
+    if factor * peak > MAX_DRAWN * mech.L:  # off any frame, and past what Agg can draw
+        raise ValueError(f"--magnify {factor:g} draws the largest deflection at "
+                         f"{factor * peak / mech.L:.3g} times L; at most {MAX_DRAWN:g} L is "
+                         f"drawn (--magnify <= {MAX_DRAWN * mech.L / peak:.3g} for this run)")
     kin = kinematics(mech, sol.t_snap)
     frames = []
     for k, t in enumerate(sol.t_snap):

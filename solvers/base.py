@@ -143,8 +143,8 @@ class Solver(ABC):
             if value < low:
                 raise SolverError(f"grid: {name} must be >= {low} for {cls.name}, got {value}")
             if value > MAX_GRID_INTEGER:
-                raise SolverError(f"grid: {name} must be <= {MAX_GRID_INTEGER:.0e} for any "
-                                  f"solver, got {value:.3g}")  # fmt: skip
+                raise SolverError(f"grid: {name} must be <= {MAX_GRID_INTEGER} for any "
+                                  f"solver, got {value}")  # fmt: skip
         for name, value, high in zip(cls.grid_fields, grid, cls.grid_limit or (), strict=False):
             if value > high:
                 raise SolverError(f"grid: {name} must be <= {high} for {cls.name}, got "

@@ -167,9 +167,12 @@ def test_a_case_file_that_is_no_file_or_too_big_is_one_line_at_once(tmp_path, ca
     (["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
       "theta_dot=100", "--steps", "2000000000", "--out", "{d}/f.csv"], "must be <= 1000000"),
     (["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "99999999999999999999", "--dt",
-      "1e-6"], "must be <= 1e+06 for any solver"),
+      "1e-6"], "must be <= 1000000 for any solver, got 99999999999999999999"),
     (["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "1000000000", "--dt", "1e-6",
-      "--force"], "must be <= 1e+06 for any solver"),
+      "--force"], "must be <= 1000000 for any solver, got 1000000000"),
+    # one past the limit reads as such (it once said "must be <= 1e+06, got 1e+06")
+    (["run", "--case", "S0", "--solver", "fdm-fixed", "--grid", "1000001", "--dt", "1e-6",
+      "--force"], "must be <= 1000000 for any solver, got 1000001"),
 ])  # fmt: skip
 def test_sizes_no_machine_holds_are_one_line(tmp_path, capsys, args, fragment):
     assert main([a.replace("{d}", str(tmp_path)) for a in args]) == 2
@@ -680,3 +683,16 @@ def test_plan_without_a_step_gives_the_largest_stable_one_and_what_a_step_resolv
     assert capsys.readouterr().out.splitlines()[2].split()[:2] == ["2000,2000", "yes"]
     assert main(["plan", "--case", "S0", "--solver", "fem"]) == 2
     assert "give --dt" in one_line(capsys)
+
+
+def test_a_magnification_past_what_can_be_drawn_is_one_line(tmp_path, capsys):
+    """--magnify 1e300 ended in Agg's OverflowError after the run; past MAX_DRAWN rod
+    lengths it is one line naming the largest magnification this run can draw, and no
+    animation is written."""
+    gif = tmp_path / "a.gif"
+    args = ["run", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
+            "--revolutions", "0.2", "--frames", "4", "--animate", str(gif)]  # fmt: skip
+    assert main([*args, "--magnify", "1e300"]) == 2
+    err = one_line(capsys)
+    assert "at most 10 L is drawn (--magnify <= " in err and not gif.exists()
+    assert main([*args, "--magnify", "100"]) == 0 and gif.exists()
