@@ -85,6 +85,13 @@ def _suffixed(suffix: str):
     return check
 
 
+def _path(text: str) -> str:
+    """A file or folder path, not empty (an empty --out once meant the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; give a file or folder name")
+    return text
+
+
 def _table_file(text: str) -> str:
     """An output table: FILE.csv or FILE.parquet, nothing else (a device or pipe such as
     /dev/stdout gets CSV)."""
@@ -198,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "longer than the work limit (steps x unknowns)")  # fmt: skip
     bench = sub.add_parser("bench", help="the benchmark matrix and frontier searches, then "
                            "the report")  # fmt: skip
-    bench.add_argument("--out", default=DEFAULT_OUT, help=f"output folder, {WHERE}")
+    bench.add_argument("--out", default=DEFAULT_OUT, type=_path, help=f"output folder, {WHERE}")
     bench.add_argument("--quick", action="store_true", help="the reduced matrix and search")
     bench.add_argument("--case", action="append", metavar="NAME|FILE.toml",
                        help="take part: a built-in case or a case file (repeatable; "
@@ -236,23 +243,24 @@ def build_parser() -> argparse.ArgumentParser:
                      help="take part (repeatable; default: every built-in method, no peer)")
     adv.add_argument("--budget-s", type=_positive_float, help="CPU seconds the searches may "
                      "take in all (default: no bound; the reference and estimates are extra)")
-    adv.add_argument("--out", default=DEFAULT_OUT, help="output folder, its rows shared with "
-                     f"qrbench bench and reused; {WHERE}")  # fmt: skip
+    adv.add_argument("--out", default=DEFAULT_OUT, type=_path,
+                     help=f"output folder, its rows shared with qrbench bench and reused; {WHERE}")
     adv.add_argument("--json", action="store_true", help="print the ranked table as JSON")
-    adv.add_argument("--export", metavar="FILE", help="also write the command and what it "
-                     "printed as a Markdown code block into FILE (the README's example)")
+    adv.add_argument("--export", metavar="FILE", type=_path,
+                     help="also write the command and what it printed as a Markdown code block "
+                          "into FILE (the README's example)")  # fmt: skip
     scan = sub.add_parser("scan", help="check the frontier search against a dense scan of "
                           "grid x dt")  # fmt: skip
     scan.add_argument("--case", action="append", required=True,
                       help="S0, S1, L0 or a case FILE.toml (repeatable)")
     scan.add_argument("--solver", action="append", required=True,
                       help="a registered solver name (repeatable: every case x solver)")
-    scan.add_argument("--export", metavar="FILE", help="also write the lines as a Markdown "
-                      "list into FILE")
+    scan.add_argument("--export", metavar="FILE", type=_path,
+                      help="also write the lines as a Markdown list into FILE")
     scan.add_argument("--target", type=_positive_float, default=1e-3,
                       help="relative maximum error to reach")
-    scan.add_argument("--out", default=DEFAULT_OUT, help="output folder, its rows shared with "
-                      f"qrbench bench; {WHERE}")  # fmt: skip
+    scan.add_argument("--out", default=DEFAULT_OUT, type=_path,
+                      help=f"output folder, its rows shared with qrbench bench; {WHERE}")
     scan.add_argument("--max-run-s", type=_positive_float, default=2.0,
                       help="CPU budget of one run [s]")
 
@@ -260,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "benches")  # fmt: skip
     comp.add_argument("old", help="output folder, results file, or commit in --history")
     comp.add_argument("new", help="output folder, results file, or commit in --history")
-    comp.add_argument("--history", default=f"{DEFAULT_OUT}/history.parquet",
+    comp.add_argument("--history", default=f"{DEFAULT_OUT}/history.parquet", type=_path,
                       help="history table for commits (the bench's "
                       f"history.parquet; {WHERE})")  # fmt: skip
     comp.add_argument("--factor", type=_positive_float, default=None,
@@ -297,15 +305,17 @@ def build_parser() -> argparse.ArgumentParser:
     flo.add_argument("--steps", type=_at_least(32, MAX_PERIOD_STEPS),
                      help="Newmark steps per crank period (default: enough to resolve the top "
                      f"retained mode, at least 200; at most {MAX_PERIOD_STEPS})")
-    flo.add_argument("--chart", help="stability chart FILE.png")
+    flo.add_argument("--chart", type=_suffixed(".png"), metavar="FILE.png",
+                     help="stability chart FILE.png")
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
-    report.add_argument("--out", default=DEFAULT_OUT,
+    report.add_argument("--out", default=DEFAULT_OUT, type=_path,
                         help=f"folder with results.csv; {WHERE}")
-    report.add_argument("--export", help="also write the README's figures, tables and "
+    report.add_argument("--export", type=_path, help="also write the README's figures, tables and "
                         "conclusions into this folder")  # fmt: skip
-    report.add_argument("--readme", help="with --export: replace the README's generated "
-                        "blocks (<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them")
+    report.add_argument("--readme", type=_path,
+                        help="with --export: replace the README's generated blocks "
+                             "(<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them")
     return parser
 
 

@@ -206,6 +206,11 @@ def main(old_spec: str, new_spec: str, history: Path, factor: float | None = Non
         if frame.empty or "run" not in frame:
             raise CompareError(f"{side}: no benchmark rows")
         store.require_columns(frame, side)
+        twice = frame["run"][frame["run"].duplicated()]
+        if len(twice):  # which of two rows of a run to compare is no choice to make silently
+            raise CompareError(f"{side}: {twice.nunique()} runs appear in more than one row "
+                               f"(first: {twice.iloc[0]!r}); a results table has one row per "
+                               "run")  # fmt: skip
     table = compare(old, new, factor)
     if table.empty:
         return (f"0 runs in both: {_what(old_spec, old)}; {_what(new_spec, new)}. Runs match "

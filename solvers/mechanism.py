@@ -187,7 +187,7 @@ class Mechanism:
                 data = os.read(fd, MAX_CASE_BYTES + 1)
             finally:
                 os.close(fd)
-            text = data.decode()
+            text = data.decode("utf-8-sig")  # a byte-order mark (some editors write one) read past
         except OSError as exc:
             raise MechanismError(f"{path}: cannot read ({exc.strerror})") from None
         except UnicodeDecodeError:

@@ -696,3 +696,41 @@ def test_a_magnification_past_what_can_be_drawn_is_one_line(tmp_path, capsys):
     err = one_line(capsys)
     assert "at most 10 L is drawn (--magnify <= " in err and not gif.exists()
     assert main([*args, "--magnify", "100"]) == 0 and gif.exists()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out", ""], "an empty path"),
+    (["report", "--out", " "], "an empty path"),
+    (["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+      "theta_dot=100", "--out", "{d}/f.csv", "--chart", "{d}/x.jpg"], "expected a .png file"),
+])  # fmt: skip
+def test_an_empty_path_or_a_chart_of_another_format_is_one_line(tmp_path, capsys, monkeypatch,
+                                                                args, fragment):
+    monkeypatch.chdir(tmp_path)  # an empty --out once meant the current folder
+    assert main([a.replace("{d}", str(tmp_path)) for a in args]) == 2
+    assert fragment in one_line(capsys)
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_case_file_with_a_byte_order_mark_is_read(tmp_path, capsys):
+    from qrbench.cases import case_path
+
+    case = tmp_path / "bom.toml"
+    case.write_bytes(b"\xef\xbb\xbf" + case_path("S0").read_bytes())
+    assert main(["run", "--case", str(case), "--solver", "galerkin", "--grid", "2", "--dt",
+                 "5e-5", "--revolutions", "0.1"]) == 0  # fmt: skip
+
+
+def test_a_compared_table_with_a_run_twice_is_one_line(tmp_path, capsys):
+    from qrbench.compare import CompareError
+    from qrbench.compare import main as compare_main
+
+    row = {"run": "S0 fem 3,2 1e-4", "case": "S0", "solver": "fem", "grid": "3,2", "dt": 1e-4,
+           "options": "", "status": "completed", "cpu_s_min": 1e-3, "err_max_rel": 1e-3}
+    one = tmp_path / "one.csv"
+    pd.DataFrame([row]).to_csv(one, index=False)
+    twice = tmp_path / "twice.csv"
+    pd.DataFrame([row, {**row, "cpu_s_min": 5e-3}]).to_csv(twice, index=False)
+    assert compare_main(str(one), str(one), tmp_path / "h.parquet").startswith("  ")
+    with pytest.raises(CompareError, match="1 runs appear in more than one row"):
+        compare_main(str(one), str(twice), tmp_path / "h.parquet")
