@@ -71,6 +71,28 @@ def check_workers(client) -> None:
                          "them with dask worker --nthreads 1)")  # fmt: skip
 
 
+def wait_for_a_worker(client) -> None:
+    """Return once the cluster has a worker; said on stderr while it has none, and one line
+    (SweepError) after NO_WORKER_S seconds (QRBENCH_NO_WORKER_S) without one: a bench sent
+    to a scheduler with no workers once waited silently for ever."""
+    import sys
+
+    from qrbench.cluster import SweepError, no_worker_s
+
+    if client.scheduler_info().get("workers"):
+        return
+    limit = no_worker_s()
+    address = client.scheduler.address
+    print(f"qrbench: {address} has no Dask worker yet; waiting up to {limit:g} s "
+          f"(start one with: dask worker {address} --nthreads 1)", file=sys.stderr,
+          flush=True)  # fmt: skip
+    try:
+        client.wait_for_workers(1, timeout=limit)
+    except TimeoutError:
+        raise SweepError(f"--scheduler: no Dask worker joined {address} within {limit:g} s "
+                         "(QRBENCH_NO_WORKER_S)") from None
+
+
 @contextmanager
 def cluster_pool(scheduler: str | None):
     """A ``ClusterPool`` on the scheduler (or DASK_SCHEDULER_ADDRESS), its workers pinned;
@@ -79,6 +101,7 @@ def cluster_pool(scheduler: str | None):
 
     client = client_for(scheduler)
     try:
+        wait_for_a_worker(client)
         check_workers(client)
         client.register_plugin(PinnedWorker())
         yield ClusterPool(client)
@@ -90,20 +113,17 @@ def in_cluster(pool: ClusterPool, tasks: list, done, failed) -> None:
     """Run ``tasks`` (function, arguments) on the cluster, handing each outcome to ``done``
     as it finishes and each task that raised (its worker died more often than Dask retries,
     or a bug) to ``failed`` with the reason; on Ctrl-C the tasks left are cancelled."""
-    from distributed import as_completed
+    from qrbench.cluster import outcomes
 
     handed = conditions()  # the bench's own, read once: every task runs under them
     futures = {pool.client.submit(under, handed, fn, *args, pure=False): (fn, args)
                for fn, args in tasks}  # fmt: skip
     try:
-        for fut in as_completed(list(futures)):
-            fn, args = futures[fut]
-            try:
-                r, f = fut.result()
-            except Exception as exc:  # noqa: BLE001 - a lost task is recorded, not fatal
-                failed(fn, args, f"{type(exc).__name__}: {str(exc)[:120]}")
+        for (fn, args), result, why in outcomes(pool.client, futures):
+            if why is not None:  # it raised, or the cluster had no worker for too long
+                failed(fn, args, why[:160])
                 continue
-            done(fn, args, r, f)
+            done(fn, args, *result)
     except KeyboardInterrupt:
         pool.client.cancel(list(futures))
         raise

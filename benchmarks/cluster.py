@@ -155,12 +155,24 @@ def batches(points: list, workers: int) -> list[list]:
 NO_WORKER_S = 60.0  # a cluster without a worker this long fails the points left
 
 
+def no_worker_s() -> float:
+    """How long a cluster may have no worker before what waits on it fails [s]."""
+    text = os.environ.get("QRBENCH_NO_WORKER_S", str(NO_WORKER_S))
+    try:
+        limit = float(text)
+    except ValueError:
+        limit = math.nan
+    if not (math.isfinite(limit) and limit > 0):
+        raise SweepError(f"QRBENCH_NO_WORKER_S must be a number of seconds > 0, got {text!r}")
+    return limit
+
+
 def outcomes(client, futures: dict):
     """(points, rows, None) for each task as it finishes, (points, None, reason) for one that
     raised or that waits on a cluster which has had no worker for NO_WORKER_S seconds
     (QRBENCH_NO_WORKER_S): a sweep that lost every worker once waited forever."""
 
-    limit = float(os.environ.get("QRBENCH_NO_WORKER_S", NO_WORKER_S))
+    limit = no_worker_s()
     pending = set(futures)
     alone_since = None
     while pending:

@@ -120,3 +120,18 @@ def test_a_worker_twice_as_slow_changes_no_choice(tmp_path, on_cluster):
     assert (mixed.loc[slow, "worker"] != mixed.loc[~slow, "worker"].iloc[0]).all()
     pd.testing.assert_frame_equal(chosen(out), chosen(unslowed_out))
     same_rows(mixed, unslowed)
+
+
+def test_a_scheduler_without_workers_is_said_and_then_one_line(tmp_path):
+    """A bench sent to a scheduler with no workers once waited silently for ever: it says it
+    waits, and after QRBENCH_NO_WORKER_S one line ends it, nothing measured."""
+    with loopback_cluster(tmp_path, 0) as (address, _):
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
+                               str(tmp_path / "out"), "--no-report", "--scheduler", address],
+                              capture_output=True, text=True, timeout=300,
+                              env={**os.environ, "QRBENCH_NO_WORKER_S": "3"})  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert "has no Dask worker yet; waiting up to 3 s" in lines[0], lines
+    assert lines[-1].startswith("qrbench: error: --scheduler: no Dask worker joined"), lines
+    assert len(lines) == 2 and not list((tmp_path / "out").glob("rows/*.json"))
