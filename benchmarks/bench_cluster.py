@@ -52,11 +52,18 @@ class ClusterPool:
     """What ``references.reference`` asks of the local pool, ``map`` (a case's two
     reference levels), on a Dask client; ``in_cluster`` submits the tasks."""
 
-    def __init__(self, client):
-        self.client = client
+    def __init__(self, client, solvers: tuple[str, ...] = (), code: dict | None = None):
+        self.client, self.solvers = client, solvers
+        self.code = code if code is not None else code_fingerprint(solvers)
+
+    def submit(self, fn, *args):
+        """``fn(*args)`` on a worker running the client's code (``on_the_same_code``)."""
+        return self.client.submit(on_the_same_code, self.code, self.solvers, fn, *args,
+                                  pure=False)  # fmt: skip
 
     def map(self, fn, *iterables):
-        return self.client.gather(self.client.map(fn, *iterables, pure=False))
+        return self.client.gather([self.submit(fn, *args) for args in zip(*iterables,
+                                                                          strict=True)])
 
 
 def check_workers(client) -> None:
@@ -93,18 +100,60 @@ def wait_for_a_worker(client) -> None:
                          "(QRBENCH_NO_WORKER_S)") from None
 
 
+def code_fingerprint(solvers: tuple[str, ...]) -> dict:
+    """What of a process's qrbench decides the rows a bench writes: the timing protocol,
+    the error metric, the reference's fem and each solver's code (``identity``), as that
+    process loaded them."""
+    from qrbench.identity import METRIC, PROTOCOL, code_digest
+
+    return {"protocol": PROTOCOL, "metric": METRIC, "reference fem": code_digest("fem", True),
+            **{f"solver {n}": code_digest(n) for n in solvers}}  # fmt: skip
+
+
+def _difference(mine: dict, theirs: dict) -> str:
+    return next(k for k in mine if mine[k] != theirs.get(k))
+
+
+def check_code(client, solvers: tuple[str, ...]) -> dict:
+    """This client's code fingerprint, after checking that every worker runs the same: a
+    long-lived cluster started from another checkout would write rows of other code under
+    keys of its own, and the client would take them for its code's."""
+    from qrbench.cluster import SweepError
+
+    mine = code_fingerprint(solvers)
+    for address, theirs in client.run(code_fingerprint, solvers).items():
+        if theirs != mine:
+            raise SweepError(f"--scheduler: worker {address} runs other qrbench code than this "
+                             f"client ({_difference(mine, theirs)} differs); start the workers "
+                             "from this checkout")  # fmt: skip
+    return mine
+
+
+def on_the_same_code(expected: dict, solvers: tuple[str, ...], fn, *args):
+    """``fn(*args)`` on a worker, once its code is the client's (a worker that joined after
+    ``check_code`` is checked here)."""
+    from qrbench.cluster import SweepError
+
+    mine = code_fingerprint(solvers)
+    if mine != expected:
+        raise SweepError(f"this worker runs other qrbench code than the client "
+                         f"({_difference(expected, mine)} differs)")  # fmt: skip
+    return fn(*args)
+
+
 @contextmanager
-def cluster_pool(scheduler: str | None):
-    """A ``ClusterPool`` on the scheduler (or DASK_SCHEDULER_ADDRESS), its workers pinned;
-    closed on leaving."""
+def cluster_pool(scheduler: str | None, solvers: tuple[str, ...] = ()):
+    """A ``ClusterPool`` on the scheduler (or DASK_SCHEDULER_ADDRESS), its workers pinned
+    and running this client's code for ``solvers``; closed on leaving."""
     from qrbench.cluster import client_for, close_quietly
 
     client = client_for(scheduler)
     try:
         wait_for_a_worker(client)
         check_workers(client)
+        pool_code = check_code(client, solvers)
         client.register_plugin(PinnedWorker())
-        yield ClusterPool(client)
+        yield ClusterPool(client, solvers, pool_code)
     finally:
         close_quietly(client)
 
@@ -116,8 +165,7 @@ def in_cluster(pool: ClusterPool, tasks: list, done, failed) -> None:
     from qrbench.cluster import outcomes
 
     handed = conditions()  # the bench's own, read once: every task runs under them
-    futures = {pool.client.submit(under, handed, fn, *args, pure=False): (fn, args)
-               for fn, args in tasks}  # fmt: skip
+    futures = {pool.submit(under, handed, fn, *args): (fn, args) for fn, args in tasks}
     try:
         for (fn, args), result, why in outcomes(pool.client, futures):
             if why is not None:  # it raised, or the cluster had no worker for too long

@@ -225,7 +225,9 @@ def _on_cluster(scheduler: str, chosen, tasks: list, out: Path, fresh_after: flo
     def failed(fn, args, reason: str) -> None:
         done(fn, args, *_lost(fn, args, f"the cluster lost the task ({reason})"))
 
-    with cluster_pool(scheduler) as pool:
+    solvers = tuple(sorted({args[1] if fn is search_task else args[1].solver
+                            for fn, args in tasks}))  # fmt: skip
+    with cluster_pool(scheduler, solvers) as pool:
         for case in chosen:
             reference(case, out, fresh_after, pool)
         in_cluster(pool, tasks, done, failed)

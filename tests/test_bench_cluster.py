@@ -135,3 +135,32 @@ def test_a_scheduler_without_workers_is_said_and_then_one_line(tmp_path):
     assert "has no Dask worker yet; waiting up to 3 s" in lines[0], lines
     assert lines[-1].startswith("qrbench: error: --scheduler: no Dask worker joined"), lines
     assert len(lines) == 2 and not list((tmp_path / "out").glob("rows/*.json"))
+
+
+def test_a_worker_running_other_code_is_refused_in_one_line(tmp_path):
+    """A long-lived worker started from another checkout (here: a copy whose timing protocol
+    takes four repeats, not three) would write rows of its code under keys of its own: the
+    bench refuses it before any work, naming the worker and what differs."""
+    import re
+    import shutil
+
+    root = Path(__file__).resolve().parent.parent
+    other = tmp_path / "other"
+    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
+    shutil.copytree(root / "benchmarks", other / "qrbench", ignore=skip)
+    shutil.copytree(root / "solvers", other / "qrbench" / "solvers", ignore=skip)
+    shutil.copytree(root / "reports", other / "qrbench" / "reports", ignore=skip)
+    timing = other / "qrbench" / "timing.py"
+    text, count = re.subn(r"^MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3,",
+                          "MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 4,", timing.read_text(),
+                          flags=re.M)  # fmt: skip
+    assert count == 1
+    timing.write_text(text)
+    with loopback_cluster(tmp_path, 1, lambda i: {"PYTHONPATH": str(other)}) as (address, _):
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
+                               str(tmp_path / "out"), "--no-report", "--scheduler", address],
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert "runs other qrbench code than this client (protocol differs)" in last, last
+    assert not list((tmp_path / "out").glob("rows/*.json"))
