@@ -17,7 +17,7 @@ from qrbench.io import atomic_write_table
 from qrbench.solvers import driver, planner
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.estimate import estimate_error
-from qrbench.solvers.mechanism import Mechanism
+from qrbench.solvers.mechanism import Mechanism, MechanismError
 from qrbench.solvers.signal import spectrum
 
 
@@ -189,7 +189,17 @@ def cmd_run(args) -> int:
 
     report = sys.stdout
     with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
-        return _run(args, report)
+        try:
+            return _run(args, report)
+        except (UsageError, SolverError, MechanismError, OSError, KeyboardInterrupt):
+            raise
+        except Exception as exc:
+            if args.solver in registry.builtin_names():
+                raise  # this project's own bug: its traceback is the report
+            # a plug-in's bug in a hook (stability, integrate, profiles): one line, as a
+            # bench makes it a failed row
+            raise SolverError(f"{args.solver}: the plug-in raised {type(exc).__name__}: "
+                              f"{exc}") from None  # fmt: skip
 
 
 TRACE_COLUMNS = ("t", "v_tip", "x1")  # run --out: the tip's history and the joint's place

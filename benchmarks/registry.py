@@ -61,6 +61,10 @@ def get(name: str, builtin: bool = False) -> type[Solver]:
                           f"{type(exc).__name__}: {exc}") from None  # fmt: skip
     if not (isinstance(cls, type) and issubclass(cls, Solver)):
         raise SolverError(f"solver: entry point {name!r} is not a Solver subclass")
+    if cls.name != name:  # every line and row says which solver it is by cls.name
+        raise SolverError(f"solver: {name!r} ({distribution(ep)}) registers a class that calls "
+                          f"itself {cls.name!r}; its name attribute must be the name it is "
+                          "registered under")  # fmt: skip
     return cls
 
 

@@ -347,3 +347,32 @@ def test_a_run_past_its_limit_is_stopped_or_left_on_the_idle_policy(misbehaving,
     assert len(left) == idle
     assert all(os.sched_getscheduler(t.native_id) == os.SCHED_IDLE for t in left)
     assert not timing._stuck  # so the worker goes on timing runs
+
+
+@pytest.mark.parametrize(("mode", "said"), [
+    ("raise", "misbehaving: the plug-in raised RuntimeError: a bug in the plug-in"),
+    ("stability", "misbehaving: the plug-in raised ZeroDivisionError: the plug-in's criterion"),
+])  # fmt: skip
+def test_run_says_in_one_line_that_a_plugin_raised(misbehaving, capsys, mode, said):
+    """A bench makes a plug-in's exception a failed row; `run` ended in its traceback."""
+    assert main(["run", "--solver", misbehaving, "--set", f"mode={mode}", *RUN]) == 2
+    assert said in one_line(capsys)
+
+
+SPOOF = """
+from qrbench.solvers.galerkin import ModalGalerkin
+
+class Spoof(ModalGalerkin):
+    pass  # its name attribute is galerkin's
+"""
+
+
+def test_a_class_calling_itself_by_another_name_is_refused(tmp_path, monkeypatch, capsys):
+    """Registered as ev-spoof, a subclass of galerkin printed "S0 galerkin ..." for
+    `run --solver ev-spoof`: what it calls itself must be what it is registered under."""
+    install_plugin(tmp_path, monkeypatch, "qr-spoof", "qr_spoof", SPOOF,
+                   "ev-spoof = qr_spoof:Spoof")
+    assert main(["run", "--solver", "ev-spoof", *RUN]) == 2
+    assert "'ev-spoof' (qr-spoof) registers a class that calls itself 'galerkin'" in one_line(
+        capsys)
+    assert main(["run", "--solver", "galerkin", *RUN]) == 0  # the real one untouched
