@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import sys
 from dataclasses import fields
 
@@ -182,13 +184,37 @@ def _estimate_line(e) -> str:
             f"{e.temporal:.2g}, spatial {e.spatial:.2g}; {e.why})")
 
 
-def cmd_run(args) -> int:
-    """``run``; with ``--json`` whatever the solver prints goes to stderr, so stdout holds
-    the JSON alone (a plug-in's prints once broke it)."""
-    import contextlib
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """For the block, whatever is written to stdout, by Python or to file descriptor 1
+    itself (a plug-in's C code, ``os.write(1, ...)``), goes to stderr; yields the stream
+    that still reaches the real stdout, for the JSON alone."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a file (a test's capture)
+        fd = None
+    if fd != 1:
+        report = sys.stdout
+        with contextlib.redirect_stdout(sys.stderr):
+            yield report
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        with os.fdopen(os.dup(saved), "w") as report, contextlib.redirect_stdout(sys.stderr):
+            yield report
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
-    report = sys.stdout
-    with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+
+def cmd_run(args) -> int:
+    """``run``; with ``--json`` whatever the solver writes to stdout goes to stderr, so
+    stdout holds the JSON alone (a plug-in's prints, and its writes to descriptor 1, once
+    broke it)."""
+    with _stdout_to_stderr() if args.json else contextlib.nullcontext(sys.stdout) as report:
         try:
             return _run(args, report)
         except (UsageError, SolverError, MechanismError, OSError, KeyboardInterrupt):

@@ -71,7 +71,10 @@ def get(name: str, builtin: bool = False) -> type[Solver]:
 def _rank(name: str, eps: dict[str, list]) -> tuple:
     """The paper's methods (``qrbench.solvers``) first, then the peers this project wraps
     (``qrbench.peers``), then plug-ins and names no longer installed, each by name."""
-    value = eps[name][0].value if name in eps else ""
+    # by this project's own entry point where a plug-in claims the name too (a namesake is
+    # refused by ``get``, not silently ranked among the plug-ins)
+    ours = [ep for ep in eps.get(name, []) if distribution(ep).lower() == BUILT_IN]
+    value = (ours or eps.get(name) or [None])[0].value if name in eps else ""
     group = 0 if value.startswith("qrbench.solvers.") else 1 if value.startswith("qrbench.") else 2
     return group, name
 

@@ -60,6 +60,9 @@ def pareto(s: pd.DataFrame) -> pd.DataFrame:
     return s[s["err_claim"] < s["err_claim"].cummin().shift(fill_value=np.inf)]
 
 
+NOT_SEARCHED = "not searched"  # a search chain that could not search (its worker died, say)
+
+
 def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
     """Per case, target and solver: the run that target's own search found cheapest (over
     the solver's option combinations), its cost (``cost_s``, with the quartiles of its
@@ -83,11 +86,15 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
                    "grids": " / ".join(dict.fromkeys(spaces["grids_evaluated"].fillna(""))),
                    "dt_range": " / ".join(dict.fromkeys(spaces["dt_range"].fillna(""))),
                    "max_run_s": space.get("max_run_s", np.nan),
-                   "robust": np.nan}  # fmt: skip
+                   "robust": np.nan, "reason": ""}  # fmt: skip
             mine = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)]
             hits = spaces[spaces["found"].fillna(False).astype(bool)]
             if hits.empty and not mine.empty and (mine["status"] == "failed").all():
                 row["grid"] = "cannot run this case"
+            why = spaces["reason"].dropna() if "reason" in spaces else pd.Series([], dtype=str)
+            why = why[why.astype(str).str.len() > 0]
+            if hits.empty and mine.empty and not why.empty:  # a chain that could not search
+                row.update(grid=NOT_SEARCHED, reason=str(why.iloc[0]))
             if not hits.empty:
                 best = hits.sort_values(found_cost).iloc[0]
                 run = mine[(mine["grid"] == best["grid"]) & (mine["options"] == best["options"])
@@ -190,6 +197,8 @@ def conclusions(table: pd.DataFrame, markdown: bool = True) -> str:
                 for what, flag in (("not reached", "not reached"),
                                    ("cannot run the case", "cannot run this case"))
                 if (g["grid"] == flag).any()]  # fmt: skip
+        left += [f"not searched: {r.solver} ({r.reason})"
+                 for r in g[g["grid"] == NOT_SEARCHED].itertuples()]  # fmt: skip
         if ok.empty:
             out.append(f"* {case}, {target:.2%}: no solver reached it within the budget.")
             continue

@@ -14,6 +14,7 @@ from qrbench import store
 from qrbench.io import MARKDOWN_MARK, atomic_write, check_replaceable
 from qrbench.pictures import save_figure
 from qrbench.reports.analysis import (
+    NOT_SEARCHED,
     completed,
     conclusions,
     damped_frame,
@@ -41,7 +42,7 @@ def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
     for r in table.itertuples():
         space = f"{r.searched_runs} runs, grids {r.grids}, dt {r.dt_range} s"
         cells = {"case": r.case, "target": f"{r.target:.2%}", "solver": r.solver}
-        if r.grid in ("not reached", "cannot run this case"):
+        if r.grid in ("not reached", "cannot run this case", NOT_SEARCHED):
             cells.update({"grid": r.grid, "options": "", "dt [s]": "", "error": "",
                           "CPU [ms], calibrated": "", "x fastest": ""})  # fmt: skip
         else:

@@ -79,6 +79,8 @@ class Misbehaving(ModalGalerkin):
             raw.v_tip = raw.v_tip[:-1]
         if mode == "print":
             print("hello from the plug-in")
+        if mode == "fd1":  # as C code would: past Python's sys.stdout
+            os.write(1, b"hello from the plug-in's C code\\n")
         if mode == "stopped":  # a solve that gave up half-way without saying why
             raw.steps_done = n_steps // 2
         if mode == "idle":  # no step taken at all, and zeros for an answer
@@ -131,6 +133,18 @@ def test_a_plugin_taking_a_builtin_name_is_refused_naming_both(fake_fem, capsys)
     listed = capsys.readouterr().out
     assert "fem            unusable: 'fem' is registered by both" in listed
     assert "galerkin       grid" in listed
+
+
+@pytest.mark.parametrize("last", [False, True])
+def test_advise_refuses_a_namesake_as_bench_does(tmp_path, monkeypatch, capsys, last):
+    """advise's default methods once left fem out silently when a plug-in claimed its name
+    and was found first (ranked among the plug-ins by the namesake's entry point): it is one
+    line, as in bench, whichever is found first."""
+    install_plugin(tmp_path, monkeypatch, "qrdup", "qrdup_m", FAKE_FEM, "fem = qrdup_m:FakeFem",
+                   last=last)  # fmt: skip
+    assert "fem" in registry.method_names()
+    assert main(["advise", "--case", "S0", "--tol", "1e-2", "--out", str(tmp_path)]) == 2
+    assert "'fem' is registered by both qrbench and qrdup" in one_line(capsys)
 
 
 def test_references_are_computed_by_the_builtin_whatever_claims_its_name(fake_fem, tmp_path):
@@ -376,3 +390,16 @@ def test_a_class_calling_itself_by_another_name_is_refused(tmp_path, monkeypatch
     assert "'ev-spoof' (qr-spoof) registers a class that calls itself 'galerkin'" in one_line(
         capsys)
     assert main(["run", "--solver", "galerkin", *RUN]) == 0  # the real one untouched
+
+
+def test_a_plugins_writes_to_descriptor_1_leave_the_json_whole(misbehaving):
+    import os
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "run", "--solver", misbehaving,
+                           "--set", "mode=fd1", *RUN, "--json"], capture_output=True,
+                          text=True, timeout=300, env=os.environ)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["status"] == "completed"
+    assert "hello from the plug-in's C code" in done.stderr

@@ -162,3 +162,25 @@ def test_each_time_to_accuracy_row_is_its_own_targets_search_and_close_costs_tie
     text = conclusions(table.reset_index())
     assert "S0, 1.00%: fem and galerkin tie" in text, text
     assert "S0, 0.10%: cheapest **galerkin**" in text, text
+
+
+def test_a_search_that_could_not_search_is_named_with_its_reason_not_as_unreached():
+    """A plug-in whose every search chain crashed showed as "not reached: ev-segv" while
+    search.csv had the reason: the conclusions say it was not searched, and why."""
+    from qrbench.reports.analysis import conclusions, time_to_accuracy
+
+    frame = pd.DataFrame([{"case": "S0", "solver": "galerkin", "grid": "3", "dt": 1e-4,
+                           "options": "", "status": "completed", "err_claim": 1e-4,
+                           "cost_s": 1e-3, "cpu_s_min": 1e-3, "tags": "search",
+                           "cpu_ratio": 1.0, "cpu_ratio_q1": 1.0, "cpu_ratio_q3": 1.0,
+                           "cal_s_median": 1e-3}])  # fmt: skip
+    searched = pd.DataFrame([
+        {"case": "S0", "solver": "galerkin", "target": 1e-3, "options": "", "found": True,
+         "grid": "3", "dt": 1e-4, "err_claim": 1e-4, "cost_s": 1e-3, "points": 4,
+         "grids_evaluated": "2-3", "dt_range": "1e-4", "reason": np.nan},
+        {"case": "S0", "solver": "ev-segv", "target": 1e-3, "options": "", "found": False,
+         "reason": "its worker process died (BrokenProcessPool: a crash, e.g. SIGSEGV)"},
+    ])  # fmt: skip
+    text = conclusions(time_to_accuracy(frame, searched))
+    assert "not searched: ev-segv (its worker process died" in text, text
+    assert "not reached" not in text, text
