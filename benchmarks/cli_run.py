@@ -116,6 +116,7 @@ def cmd_plan(args) -> int:
     from threadpoolctl import threadpool_limits
 
     mech, solver = _setup(args)
+    solver.check_model(mech)  # no verdict for damping the method does not model: run refuses
     if args.dt is None and not args.grid:
         raise UsageError("plan: give --dt to list the grids, or --grid for one grid's "
                          "largest stable step")  # fmt: skip

@@ -70,8 +70,21 @@ def accuracy_step(mech: Mechanism, count: int = 3) -> float:
 def default_step(solver: Solver, mech: Mechanism, grid: Grid) -> tuple[float, str]:
     """A step [s] for ``grid`` when none is given, and why: the one that follows the three
     lowest modes to about 2 % (``accuracy_step``), or just below the largest stable step
-    where that is smaller (dt_max bounds the stable steps from above, as mu < 0.5 does)."""
+    where that is smaller (dt_max bounds the stable steps from above, as mu < 0.5 does), or,
+    where the accurate step is unstable although below dt_max, the largest stable step
+    below it."""
     dt_max, dt = largest_dt(solver, mech, grid), accuracy_step(mech)
     if 0 < dt_max <= dt:
         return dt_max * (1 - 1e-9), "just below the largest stable step"
+    if not solver.stability(mech, grid, dt).stable:
+        # a stable set that is no single interval (the damped fourth-order composition's:
+        # small steps and large ones): the largest stable step below the accurate one
+        lo, hi = 0.0, dt
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if solver.stability(mech, grid, mid).stable else (lo, mid)
+        if lo > 0.0:
+            return lo * (1 - 1e-6), (f"the largest stable step below {dt:.4g} s, the step that "
+                                      "follows the three lowest modes to 2 %, which is not "
+                                      "stable")  # fmt: skip
     return dt, "the step that follows the three lowest modes to 2 %"

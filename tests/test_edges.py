@@ -734,3 +734,28 @@ def test_a_compared_table_with_a_run_twice_is_one_line(tmp_path, capsys):
     assert compare_main(str(one), str(one), tmp_path / "h.parquet").startswith("  ")
     with pytest.raises(CompareError, match="1 runs appear in more than one row"):
         compare_main(str(one), str(twice), tmp_path / "h.parquet")
+
+
+def test_plan_refuses_damping_the_solver_does_not_model_as_run_does(capsys):
+    args = ["--case", "S0", "--solver", "fdm-variable-4", "--grid", "8,8", "--set", "eta=2e-5"]
+    assert main(["plan", *args]) == 2
+    assert "does not model structural damping eta" in one_line(capsys)
+    assert main(["run", *args, "--dt", "1e-6"]) == 2
+    assert "does not model structural damping eta" in one_line(capsys)
+
+
+def test_plans_default_step_is_one_it_calls_stable(capsys):
+    """fem 4,3 at time_order=4 with eta = 1e-3: the damped composition is stable only below
+    about 5.3e-8 s or above 3e-3 s, and the step that follows the three lowest modes
+    (6.75e-5 s) lies between: the default step is the largest stable one below it."""
+    from qrbench import load_case, registry
+    from qrbench.solvers import planner
+
+    mech = load_case("S0").with_(eta=1e-3)
+    solver = registry.get("fem")(time_order=4)
+    dt, why = planner.default_step(solver, mech, (4, 3))
+    assert solver.stability(mech, (4, 3), dt).stable and "which is not stable" in why
+    assert not solver.stability(mech, (4, 3), 1.01 * dt).stable  # the largest, to 1 %
+    assert main(["plan", "--case", "S0", "--solver", "fem", "--grid", "4,3", "--set",
+                 "eta=1e-3", "--set", "time_order=4", "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out)[0]["stable"] is True
