@@ -5,14 +5,22 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # setuptools' strict editable install: a tree of links to the source files under build/,
 # which static tools can read (the default import hook they cannot follow); it is made
-# anew when a file is added to or removed from a package folder (the folders' times)
+# anew when a file is added to or removed from a package folder. FILES lists them, and is
+# rewritten only when the list changes: a folder's own time also changes when Python
+# writes its __pycache__ there, which made `make bench` install again after `make test`
 EDITABLE := --config-settings editable_mode=strict
 PACKAGE_DIRS := solvers benchmarks benchmarks/peers benchmarks/cases reports reports/templates
+FILES := $(VENV)/.package-files
 
 .PHONY: test bench bench-quick report readme scan bench-check timing-check bench-base lint \
-	install clean
+	install clean FORCE
 
-$(STAMP): pyproject.toml $(PACKAGE_DIRS)
+$(FILES): FORCE
+	@mkdir -p $(VENV)
+	@find $(PACKAGE_DIRS) -maxdepth 1 -type f ! -name '*.pyc' | LC_ALL=C sort > $@.new
+	@cmp -s $@.new $@ && rm $@.new || mv $@.new $@
+
+$(STAMP): pyproject.toml $(FILES)
 	@echo "make: installing the project and its test extras into $(VENV) (minutes the first time)"
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
@@ -44,7 +52,7 @@ test: lint $(PEERS)
 bench: $(PEERS)
 	$(VENV)/bin/qrbench bench --out reports/out
 	$(VENV)/bin/qrbench advise --case benchmarks/cases/study/loaded.toml --tol 1e-3 \
-		--budget-s 30 --out reports/out --export reports/figures/advise.md
+		--budget-s 30 --out reports/out --export reports/out/advise.md
 	$(PY) -m pytest -q -s benchmarks/suites -p no:cacheprovider --benchmark-only \
 		--benchmark-columns=min,median,max,rounds --benchmark-json=reports/out/speed.json
 
@@ -58,8 +66,10 @@ report: $(STAMP)
 	done; \
 	if [ $$found = 0 ]; then echo "make report: no results yet (make bench or make bench-quick)" >&2; exit 2; fi
 
-# the README's generated blocks (tables, conclusions, figures) from the rows in reports/out
+# the README's generated blocks (tables, conclusions, figures, make bench's advise example)
+# from reports/out: make bench itself writes only there, leaving the checkout clean
 readme: $(STAMP)
+	@if [ -f reports/out/advise.md ]; then cp reports/out/advise.md reports/figures/advise.md; fi
 	$(VENV)/bin/qrbench report --out reports/out --export reports/figures --readme README.md
 
 # the frontier search against a dense scan of grid x dt (README, "Is the search right?")

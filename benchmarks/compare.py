@@ -202,6 +202,8 @@ def main(old_spec: str, new_spec: str, history: Path, factor: float | None = Non
     old, old_label = load_side(old_spec, history)
     new, new_label = load_side(new_spec, history)
     old, new = with_run_names(old), with_run_names(new)
+    if old_label == new_label:  # two benches of one commit: the column heads say which side
+        old_label, new_label = old_spec, new_spec
     for side, frame in ((old_spec, old), (new_spec, new)):
         if frame.empty or "run" not in frame:
             raise CompareError(f"{side}: no benchmark rows")

@@ -759,3 +759,18 @@ def test_plans_default_step_is_one_it_calls_stable(capsys):
     assert main(["plan", "--case", "S0", "--solver", "fem", "--grid", "4,3", "--set",
                  "eta=1e-3", "--set", "time_order=4", "--json"]) == 0  # fmt: skip
     assert json.loads(capsys.readouterr().out)[0]["stable"] is True
+
+
+def test_compare_heads_two_benches_of_one_commit_by_their_folders(tmp_path):
+    from qrbench.compare import main as compare_main
+
+    row = {"run": "S0 fem 3,2 1e-4", "case": "S0", "solver": "fem", "grid": "3,2", "dt": 1e-4,
+           "options": "", "status": "completed", "cpu_s_min": 1e-3, "err_max_rel": 1e-3,
+           "commit": "71dd30fdd6aaaa", "dirty": True}
+    for name in ("mine", "mine2"):
+        (tmp_path / name).mkdir()
+        pd.DataFrame([row]).to_csv(tmp_path / name / "results.csv", index=False)
+    head = compare_main(str(tmp_path / "mine"), str(tmp_path / "mine2"),
+                        tmp_path / "h.parquet").splitlines()[1]
+    assert f"[{tmp_path / 'mine'}]" in head and f"[{tmp_path / 'mine2'}]" in head, head
+    assert "71dd30fdd6" not in head

@@ -96,6 +96,12 @@ COST_GRIDS = {"galerkin": (("2", "4", "6", "8", "12"), "4", 8.0),
               "fem": (("2,2", "3,3", "4,4", "8,8", "16,16", "32,32"), "3,3", 16.0)}
 
 
+def against(ratio: float, target: float) -> str:
+    """A measured ratio's verdict against its target, said in words: a benchmark reports,
+    it does not fail, so a missed target must read as missed."""
+    return f"target x{target:g}: {'met' if ratio <= target else 'MISSED'}"
+
+
 @pytest.mark.parametrize("name", list(COST_GRIDS))
 def test_cost_per_step_against_the_yardstick(benchmark, yardstick, name):
     """CPU seconds per step (minimum of 31 one-revolution runs of S0 at 2e-5 s) over the
@@ -125,8 +131,9 @@ def test_cost_per_step_against_the_yardstick(benchmark, yardstick, name):
                           for g, t, r in zip(grids, table[order], ratios[order], strict=True))
         print(f"  time_order {order}: {cells}")
     mine = ratios[2][grids.index(marked)]
-    print(f"  {name} {marked} at time_order 2: x{mine:.1f} the yardstick (target x{target:g}); "
-          f"exponent in the unknowns {exponent:.2f}")
+    benchmark.extra_info["target_met"] = mine <= target
+    print(f"  {name} {marked} at time_order 2: x{mine:.1f} the yardstick "
+          f"({against(mine, target)}); exponent in the unknowns {exponent:.2f}")
 
 
 # grids whose damped step is timed against their undamped one: the paper's and twice as fine
@@ -158,10 +165,11 @@ def test_damped_step_against_the_undamped_one(benchmark, yardstick, name):
             d = min(d, runs[0]().cpu_s / DAMPED_STEPS)
             u = min(u, runs[1]().cpu_s / DAMPED_STEPS)
         info[grid] = {"dt": dt, "damped_s_per_step": d, "undamped_s_per_step": u,
-                      "yardstick_s_per_step": y, "ratio": d / u}  # fmt: skip
+                      "yardstick_s_per_step": y, "ratio": d / u,
+                      "target_met": d / u <= DAMPED_TARGET}  # fmt: skip
         print(f"  {grid} at {dt:.3g} s: damped {d * 1e9:.0f} ns, undamped {u * 1e9:.0f} ns: "
-              f"x{d / u:.2f} (target x{DAMPED_TARGET:g}); x{d / y:.1f} and x{u / y:.1f} the "
-              f"yardstick's {y * 1e9:.1f} ns")  # fmt: skip
+              f"x{d / u:.2f} ({against(d / u, DAMPED_TARGET)}); x{d / y:.1f} and x{u / y:.1f} "
+              f"the yardstick's {y * 1e9:.1f} ns")  # fmt: skip
     grid = DAMPED_GRIDS[name][0]
     dt = info[grid]["dt"]
     benchmark.pedantic(s.solve, args=(damped, grid, dt, DAMPED_STEPS * dt), rounds=5,
@@ -206,11 +214,12 @@ def test_cheapest_runs_against_the_yardstick(benchmark, yardstick):
         whole = ys * YARDSTICK_STEPS
         info[f"{case} {target:g}"] = {"solver": best["solver"], "grid": best["grid"],
                                       "dt": best["dt"], "options": best["options"],
-                                      "cpu_s": cpu, "yardstick_s": whole}  # fmt: skip
+                                      "cpu_s": cpu, "yardstick_s": whole,
+                                      "target_met": cpu / whole <= goal}  # fmt: skip
         lines.append(f"  {case} within {target:.2%}: {best['solver']} {best['grid']} "
                      f"{best['options'] or 'defaults'} at {best['dt']:.3g} s, {cpu * 1e3:.2f} ms "
                      f"= x{cpu / whole:.2f} the yardstick's {whole * 1e3:.2f} ms "
-                     f"(target x{goal:g}; error {best['err_claim']:.2g})")  # fmt: skip
+                     f"({against(cpu / whole, goal)}; error {best['err_claim']:.2g})")  # fmt: skip
     benchmark.pedantic(yardstick, args=(1,), rounds=5)
     benchmark.extra_info.update(info)
     print("\ncheapest runs found by the search, timed beside the yardstick:\n" + "\n".join(lines))
