@@ -26,7 +26,7 @@ import pandas as pd
 from qrbench import calibration, registry, store
 from qrbench.frontier import make_search, option_axes, searched_space
 from qrbench.matrix import DIVISORS, bench_case, options_from_text
-from qrbench.references import reference
+from qrbench.references import FLOOR, reference
 from qrbench.registry import solver_for
 from qrbench.solvers import base
 from qrbench.solvers.estimate import estimate_error
@@ -47,6 +47,7 @@ class Advice:
     budget_s: float | None = None
     spent_s: float = 0.0
     estimate_s: float = 0.0  # the estimates' CPU time [s], after the searches
+    unreached: list[str] = field(default_factory=list)  # chains searched that met no run
 
 
 def advise(case_spec: str, tol: float, out: Path, solvers: list[str] | None = None,
@@ -62,14 +63,22 @@ def advise(case_spec: str, tol: float, out: Path, solvers: list[str] | None = No
     chains = [(name, opts) for name in names for opts in option_axes(name)]
     found, searched = [], []
     with store.exclusive(out):
-        reference(case, out)
+        least = FLOOR * reference(case, out)["err"]
+        if tol < least:  # no run can claim it: say so now, not after the budget is spent
+            raise base.SolverError(f"--tol {tol:g} is below what {case.label}'s reference can "
+                                   f"judge: no error under {FLOOR:g} times its own "
+                                   f"({least:.2g}) is claimed; give --tol >= {least:.2g}")
         start = time.process_time()
         calibration.warm()  # its first compile in a fresh checkout: about a second, budgeted
         spent = time.process_time() - start
+        unreached = []
         for i, (name, opts) in enumerate(chains):
             share = math.inf if budget_s is None else (budget_s - spent) / (len(chains) - i)
+            before = len(found)
             used = _search_chain(case, name, opts, out, tol, share, found, searched)
             spent += used
+            if len(found) == before:
+                unreached.append(name + "".join(f" {k}={v}" for k, v in opts))
     table = pd.DataFrame(found)
     start = time.process_time()
     if not table.empty:
@@ -79,7 +88,7 @@ def advise(case_spec: str, tol: float, out: Path, solvers: list[str] | None = No
         table["estimate"] = [e.total for e in estimates]
         table["estimate_status"] = [e.status for e in estimates]
     return Advice(table, searched, advice_line(table, case.label, tol), budget_s, spent,
-                  time.process_time() - start)  # fmt: skip
+                  time.process_time() - start, unreached)  # fmt: skip
 
 
 def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:

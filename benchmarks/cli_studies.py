@@ -73,6 +73,7 @@ def cmd_advise(args) -> int:
         records = json.loads(table.to_json(orient="records")) if not table.empty else []
         print(json.dumps({"case": args.case, "tol": args.tol, "budget_s": adv.budget_s,
                           "spent_s": adv.spent_s, "ranked": records, "searched": adv.searched,
+                          "unreached": adv.unreached,
                           "advice": adv.advice}))  # fmt: skip
         return 0
     budget = "no budget" if adv.budget_s is None else f"budget {adv.budget_s:g} s CPU"
@@ -90,6 +91,8 @@ def cmd_advise(args) -> int:
             "dearer": table["dearer"].map(lambda v: f"x{v:.1f}")})  # fmt: skip
         shown.index = range(1, len(shown) + 1)
         lines += shown.to_string().splitlines()
+    if adv.unreached:  # the ranking holds only what met it: the rest are named
+        lines.append(f"met no run at {args.tol:g}: {', '.join(adv.unreached)}")
     lines.append("searched (grid ladder x steps sample_dt / d, each searched option):")
     lines += [f"  {line}" for line in adv.searched]
     lines.append(f"advice: {adv.advice}")

@@ -74,6 +74,9 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
         err_claim=lambda f: f["err_claim"].where(f["status"] == "completed", np.inf),
         cost_s=cost(frame))
     found_cost = "cost_s" if "cost_s" in searched else "cpu_s_min"
+    # the smallest error a run of each case may claim: a target below it is met by none
+    floors = (floor(frame).groupby(frame["case"]).max().to_dict() if "ref_err" in frame
+              else {})  # fmt: skip
     rows = []
     for (case, target), group in searched.groupby(["case", "target"], sort=True):
         for solver in solvers_in(group):
@@ -86,7 +89,7 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
                    "grids": " / ".join(dict.fromkeys(spaces["grids_evaluated"].fillna(""))),
                    "dt_range": " / ".join(dict.fromkeys(spaces["dt_range"].fillna(""))),
                    "max_run_s": space.get("max_run_s", np.nan),
-                   "robust": np.nan, "reason": ""}  # fmt: skip
+                   "robust": np.nan, "reason": "", "floor": floors.get(case, np.nan)}  # fmt: skip
             mine = ok_all[(ok_all["case"] == case) & (ok_all["solver"] == solver)]
             hits = spaces[spaces["found"].fillna(False).astype(bool)]
             if hits.empty and not mine.empty and (mine["status"] == "failed").all():
@@ -200,7 +203,10 @@ def conclusions(table: pd.DataFrame, markdown: bool = True) -> str:
         left += [f"not searched: {r.solver} ({r.reason})"
                  for r in g[g["grid"] == NOT_SEARCHED].itertuples()]  # fmt: skip
         if ok.empty:
-            out.append(f"* {case}, {target:.2%}: no solver reached it within the budget.")
+            least = g["floor"].max() if "floor" in g else math.nan
+            why = (f"below what the reference can judge (no error under {least:.2g} is "
+                   "claimed)" if target < least else "no solver reached it within the budget")
+            out.append(f"* {case}, {target:.2%}: {why}.")
             continue
         first = ok.iloc[0]
         tied = [r.solver for r in ok.iloc[1:].itertuples() if r.tie]

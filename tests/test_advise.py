@@ -90,3 +90,37 @@ def test_bad_input_is_one_line(capsys):
     assert main(["advise", "--case", "S0", "--tol", "1e-3", "--solver", "nope"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("qrbench: ") for line in err)
+
+
+def test_a_tolerance_no_run_can_claim_is_refused_at_once(tmp_path, capsys):
+    """--tol 1e-9 ran on (and with a budget said "give a larger --budget-s") although no run
+    claims an error below ten times the reference's own: one line, before any search."""
+    start = time.process_time()
+    assert main(["advise", "--case", "S0", "--tol", "1e-9", "--solver", "galerkin", "--out",
+                 str(tmp_path)]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "below what S0's reference can judge" in err and err.count("\n") == 1, err
+    assert not list(tmp_path.glob("rows/*.json"))  # no search ran
+    assert time.process_time() - start < 120
+
+
+def test_the_methods_that_met_nothing_are_named(tmp_path, capsys, monkeypatch):
+    """The ranking holds the methods that met the tolerance; the others were left out
+    silently (fdm-fixed): they are named, in the text and in the JSON."""
+    from qrbench import advice
+
+    real = advice._search_chain
+
+    def none_for_fdm_fixed(case, name, opts, out, tol, share, found, searched):
+        if name == "fdm-fixed":
+            searched.append("fdm-fixed: 0 runs (stubbed)")
+            return 0.0
+        return real(case, name, opts, out, tol, share, found, searched)
+
+    monkeypatch.setattr(advice, "_search_chain", none_for_fdm_fixed)
+    args = ["advise", "--case", "S0", "--tol", "1e-2", "--solver", "galerkin", "--solver",
+            "fdm-fixed", "--out", str(tmp_path)]  # fmt: skip
+    assert main(args) == 0
+    assert "met no run at 0.01: fdm-fixed" in capsys.readouterr().out
+    assert main([*args, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["unreached"] == ["fdm-fixed"]

@@ -184,3 +184,19 @@ def test_a_search_that_could_not_search_is_named_with_its_reason_not_as_unreache
     text = conclusions(time_to_accuracy(frame, searched))
     assert "not searched: ev-segv (its worker process died" in text, text
     assert "not reached" not in text, text
+
+
+def test_a_target_below_what_the_reference_judges_is_said_so():
+    from qrbench.reports.analysis import conclusions, time_to_accuracy
+
+    frame = pd.DataFrame([{"case": "S0", "solver": "galerkin", "grid": "3", "dt": 1e-4,
+                           "options": "", "status": "completed", "err_claim": 8.3e-5,
+                           "ref_err": 8.3e-6, "cost_s": 1e-3, "cpu_s_min": 1e-3,
+                           "tags": "search", "cpu_ratio": 1.0, "cpu_ratio_q1": 1.0,
+                           "cpu_ratio_q3": 1.0, "cal_s_median": 1e-3}])  # fmt: skip
+    searched = pd.DataFrame([{"case": "S0", "solver": "galerkin", "target": 1e-5,
+                              "options": "", "found": False, "points": 9,
+                              "grids_evaluated": "2-9", "dt_range": "1e-4", "reason": np.nan}])
+    text = conclusions(time_to_accuracy(frame, searched))
+    assert "below what the reference can judge (no error under 8.3e-05 is claimed)" in text
+    assert "within the budget" not in text
