@@ -42,12 +42,13 @@ def floquet_point(case: str, mech: Mechanism, solver: str, grid: str, steps: int
     """Spectral radius and periodic-response amplitude of the case (values ``mech``, read
     once per study) at one parameter point; a failure is a row with its reason."""
     s = solver_for(solver, ())  # the worker's instance: tables and compilation once
-    mech = mech.with_(**point)
-    n = steps or default_steps(s, mech, grid)
     row = {"key": point_key(point), **point, "case": mech.name or case, "solver": solver,
-           "grid": grid, "dt": mech.period / n, "steps_per_period": n, "units": mech.units,
-           "length_unit": mech.length_unit, **study}  # fmt: skip
+           "grid": grid, "units": mech.units, "length_unit": mech.length_unit,
+           **study}  # fmt: skip
     try:
+        mech = mech.with_(**point)  # a swept value may make the mechanism invalid: a failed row
+        n = steps or default_steps(s, mech, grid)
+        row.update(dt=mech.period / n, steps_per_period=n)
         pm = within_limit(floquet.period_map, s, mech, grid, n)
         _, tip = floquet.periodic_tip(s, mech, grid, pm)
         amplitude = float(np.max(np.abs(tip)))

@@ -99,3 +99,24 @@ def test_the_chart_joins_points_in_swept_order_with_units_and_a_readable_radius(
         assert np.all(np.diff(ax.lines[0].get_xdata()) > 0)
     assert bottom.get_xlabel() == "theta_dot [rad/s]"
     assert top.get_ylim() == pytest.approx((0.99, 1.01))
+
+
+def test_a_swept_value_that_makes_the_mechanism_invalid_is_a_failed_row(tmp_path):
+    """r = 0.7 puts S0's crank pin past H: that point logged a worker's "Compute Failed"
+    traceback, and its batch's rows said only that the worker failed."""
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    out = tmp_path / "f.csv"
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "floquet", "--case", "S0",
+                           "--solver", "galerkin", "--grid", "2", "--param", "r=0.1:0.7:0.3",
+                           "--out", str(out), "--workers", "1"], capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr and "Compute Failed" not in done.stderr, done.stderr
+    rows = pd.read_csv(out).set_index("r")
+    assert rows.loc[0.7, "status"] == "failed"
+    assert rows.loc[0.7, "reason"].startswith("MechanismError: r: must be < H")
+    assert (rows.loc[[0.1, 0.4], "status"] == "completed").all()
