@@ -145,7 +145,7 @@ def on_the_same_code(expected: dict, solvers: tuple[str, ...], fn, *args):
 def cluster_pool(scheduler: str | None, solvers: tuple[str, ...] = ()):
     """A ``ClusterPool`` on the scheduler (or DASK_SCHEDULER_ADDRESS), its workers pinned
     and running this client's code for ``solvers``; closed on leaving."""
-    from qrbench.cluster import client_for, close_quietly
+    from qrbench.cluster import client_for, close_quietly, quiet_logs
 
     client = client_for(scheduler)
     try:
@@ -153,7 +153,10 @@ def cluster_pool(scheduler: str | None, solvers: tuple[str, ...] = ()):
         check_workers(client)
         pool_code = check_code(client, solvers)
         client.register_plugin(PinnedWorker())
-        yield ClusterPool(client, solvers, pool_code)
+        # what goes wrong on the cluster (a scheduler killed mid-bench) is said once, in the
+        # bench's own line; Dask's client logged it first as a 35-line traceback
+        with quiet_logs():
+            yield ClusterPool(client, solvers, pool_code)
     finally:
         close_quietly(client)
 

@@ -4,6 +4,7 @@ batches finish (a cluster left without workers fails the points left), and a qui
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -108,15 +109,31 @@ def client_for(scheduler: str | None, workers: int | None = None):
 QUIET_LOGGERS = ("distributed", "tornado", "asyncio")
 
 
-def _quiet_logs() -> list[int]:
-    """Log only CRITICAL records of dask's loggers from now on; returns their levels."""
+def _quiet_logs() -> dict[str, int]:
+    """Log only CRITICAL records of dask's loggers from now on, those under them with a level
+    of their own too (Dask's configuration gives distributed.client one); returns the levels
+    they had, by name."""
     import logging
 
-    quiet = [logging.getLogger(n) for n in QUIET_LOGGERS]
-    levels = [q.level for q in quiet]
-    for q in quiet:
-        q.setLevel(logging.CRITICAL)
+    names = [n for n in logging.root.manager.loggerDict
+             if any(n == q or n.startswith(q + ".") for q in QUIET_LOGGERS)]  # fmt: skip
+    levels = {n: logging.getLogger(n).level for n in {*QUIET_LOGGERS, *names}}
+    for name in levels:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     return levels
+
+
+@contextlib.contextmanager
+def quiet_logs():
+    """Only CRITICAL records of dask's loggers for the block, their levels restored after."""
+    import logging
+
+    levels = _quiet_logs()
+    try:
+        yield
+    finally:
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)
 
 
 def close_quietly(client) -> None:
@@ -125,24 +142,19 @@ def close_quietly(client) -> None:
     cluster it started are quieted first: one serving a result to the client when Ctrl-C
     closed it logged "failed during get data" with a traceback, above "qrbench:
     interrupted" (a user's own cluster's logging is left alone)."""
-    import logging
-
     cluster = getattr(client, "cluster", None)
     if cluster is not None:
         try:
             client.run(_quiet_logs)
         except Exception:  # noqa: BLE001, S110 - a worker that cannot be reached says nothing
             pass
-    levels = _quiet_logs()
-    try:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    except Exception:  # noqa: BLE001, S110 - every row is written before shutdown
-        pass
-    finally:
-        for name, level in zip(QUIET_LOGGERS, levels, strict=True):
-            logging.getLogger(name).setLevel(level)
+    with quiet_logs():
+        try:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        except Exception:  # noqa: BLE001, S110 - every row is written before shutdown
+            pass
 
 
 def batches(points: list, workers: int) -> list[list]:

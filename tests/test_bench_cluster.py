@@ -164,3 +164,27 @@ def test_a_worker_running_other_code_is_refused_in_one_line(tmp_path):
     last = done.stderr.strip().splitlines()[-1]
     assert "runs other qrbench code than this client (protocol differs)" in last, last
     assert not list((tmp_path / "out").glob("rows/*.json"))
+
+
+def test_a_scheduler_killed_mid_bench_ends_it_in_one_line(tmp_path):
+    """Dask's client logged a 35-line "distributed.client - ERROR" traceback before the
+    bench's own line when the scheduler died: only the bench's line remains, after its
+    progress."""
+    import psutil
+
+    with loopback_cluster(tmp_path, 1) as (address, _):
+        port = address.rsplit(":", 1)[1]
+        scheduler = next(p for p in psutil.process_iter(["cmdline"])
+                         if "scheduler" in (p.info["cmdline"] or []) and port in
+                         (p.info["cmdline"] or []))  # fmt: skip
+        out = tmp_path / "out"
+        run = bench(out, "--scheduler", address, wait=False)
+        while not list((out / "rows").glob("*.json")):  # the bench's own progress
+            assert run.poll() is None, run.communicate()[1]
+            time.sleep(0.05)
+        scheduler.kill()
+        _, err = run.communicate(timeout=300)
+    assert run.returncode != 0, err
+    assert "Traceback" not in err and "distributed.client - ERROR" not in err, err
+    lines = [line for line in err.strip().splitlines() if not line.startswith("bench ")]
+    assert len(lines) == 1 and lines[0].startswith("qrbench: "), err
