@@ -340,27 +340,71 @@ def test_a_plugin_setting_the_environment_in_a_worker_changes_no_later_row(misbe
     assert rows["galerkin"]["key"] == run_key(case, runs[1], Conditions().key("galerkin"))
 
 
-@pytest.mark.parametrize(("mode", "idle"), [("busy", False), ("sleep", True)])
-def test_a_run_past_its_limit_is_stopped_or_left_on_the_idle_policy(misbehaving, mode, idle):
-    """A solve that never returns, past the run limit: a Python loop is stopped; one waiting
-    in a C call cannot be, and is left on SCHED_IDLE, so it takes no CPU from the runs timed
-    after it in that worker (a busy one left running cost 8 of 52 later rows x2.4-4.4)."""
+def test_a_run_past_its_limit_leaves_nothing_running_at_normal_priority(misbehaving):
+    """A plug-in's solve that never returns, busy, past the run limit: TimeoutError, and no
+    thread of it left running beside later runs but on SCHED_IDLE (a busy one left running
+    cost 8 of 52 later rows x2.4-4.4). Whether it was stopped or demoted depends on where
+    the limit found it (in Python, or in a C call): ``_stopped`` and ``_demoted`` below."""
     import os
     import threading
 
     from qrbench import timing
     from qrbench.timing import RUN_THREAD, Conditions, under, within_limit
 
-    solver = registry.solver_for(misbehaving, (("mode", mode),))
+    solver = registry.solver_for(misbehaving, (("mode", "busy"),))
     case = bench_case("S0")
     before = set(threading.enumerate())
     with pytest.raises(TimeoutError, match="more than 0.5 s of wall time"):
         under(Conditions(run_limit_s=0.5), within_limit, solver.solve, case.mech, (2,), 5e-5,
               case.t_end)  # fmt: skip
     left = [t for t in set(threading.enumerate()) - before if t.name == RUN_THREAD]
-    assert len(left) == idle
-    assert all(os.sched_getscheduler(t.native_id) == os.SCHED_IDLE for t in left)
+    assert all(os.sched_getscheduler(t.native_id) == os.SCHED_IDLE for t in left
+               if t.is_alive())  # fmt: skip
     assert not timing._stuck  # so the worker goes on timing runs
+
+
+@pytest.mark.parametrize("where", ["python", "c"])
+def test_a_timed_out_thread_is_stopped_in_python_and_demoted_in_c(where):
+    """Told to stop, a thread in a Python loop ends; one waiting in a C call cannot, and is
+    put on SCHED_IDLE. Each thread says when it is there (its own progress, not a sleep)."""
+    import os
+    import threading
+
+    from qrbench import timing
+
+    entered, never, told = threading.Event(), threading.Event(), []
+
+    def python_loop():
+        entered.set()
+        try:
+            while True:
+                pass
+        except SystemExit:  # the stop, delivered at a bytecode of the loop
+            told.append("stopped")
+
+    def c_wait():
+        entered.set()
+        try:
+            never.wait()
+            while True:  # where a pending stop is delivered once the wait returns
+                pass
+        except SystemExit:
+            told.append("stopped after the wait")
+
+    thread = threading.Thread(target=python_loop if where == "python" else c_wait, daemon=True)
+    thread.start()
+    entered.wait()
+    if where == "python":
+        timing._stopped(thread)
+        thread.join(120)  # ended by the exception, however loaded the machine
+        assert not thread.is_alive() and told == ["stopped"]
+        return
+    assert not timing._stopped(thread) and thread.is_alive()
+    assert timing._demoted(thread)
+    assert os.sched_getscheduler(thread.native_id) == os.SCHED_IDLE
+    never.set()
+    thread.join(120)
+    assert told == ["stopped after the wait"]
 
 
 @pytest.mark.parametrize(("mode", "said"), [
