@@ -49,14 +49,16 @@ def test_the_recommended_run_meets_the_tolerance_when_repeated(tmp_path, capsys)
 
 @pytest.mark.parametrize("budget", [6.0, 15.0])
 def test_the_budget_bounds_the_searches(tmp_path, budget):
-    """At a tolerance no search reaches cheaply (1e-5 on S0, every built-in method), the
-    call's own CPU time, less the reference made before and the estimates after, stays
-    within 20 % of the budget (a few seconds: each chain's first run, unpredicted, may
-    cost up to about a second)."""
+    """At a tolerance no search reaches cheaply (just above the smallest error S0's
+    reference judges, every built-in method), the call's own CPU time, less the reference
+    made before and the estimates after, stays within 20 % of the budget (a few seconds:
+    each chain's first run, unpredicted, may cost up to about a second)."""
+    from qrbench.references import FLOOR
+
     out = bench_folder(tmp_path / "out")
-    reference(bench_case("S0"), out)
+    tol = 1.2 * FLOOR * reference(bench_case("S0"), out)["err"]
     start = time.process_time()
-    adv = api.advise("S0", 1e-5, out, budget_s=budget)
+    adv = api.advise("S0", tol, out, budget_s=budget)
     used = time.process_time() - start - adv.estimate_s
     print(f"budget {budget} s: spent {adv.spent_s:.2f} s, call {used:.2f} s", adv.searched)
     assert adv.spent_s <= 1.2 * budget
