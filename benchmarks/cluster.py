@@ -169,14 +169,9 @@ NO_WORKER_S = 60.0  # a cluster without a worker this long fails the points left
 
 def no_worker_s() -> float:
     """How long a cluster may have no worker before what waits on it fails [s]."""
-    text = os.environ.get("QRBENCH_NO_WORKER_S", str(NO_WORKER_S))
-    try:
-        limit = float(text)
-    except ValueError:
-        limit = math.nan
-    if not (math.isfinite(limit) and limit > 0):
-        raise SweepError(f"QRBENCH_NO_WORKER_S must be a number of seconds > 0, got {text!r}")
-    return limit
+    from qrbench.timing import seconds_from_env
+
+    return seconds_from_env("QRBENCH_NO_WORKER_S", NO_WORKER_S)
 
 
 def outcomes(client, futures: dict):

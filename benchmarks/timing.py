@@ -153,6 +153,19 @@ class SettingError(ValueError):
     one line for the user."""
 
 
+def seconds_from_env(name: str, default: float) -> float:
+    """A duration [s] set by the environment variable ``name`` (``default`` where unset);
+    SettingError, one line, for anything but a finite number > 0."""
+    text = os.environ.get(name, str(default)).strip()
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise SettingError(f"{name} must be a number of seconds > 0, got {text!r}")
+    return value
+
+
 @dataclass(frozen=True)
 class Conditions:
     """What a row is measured under besides its run and the code: the per-run wall-time
@@ -169,15 +182,8 @@ class Conditions:
 
     @classmethod
     def from_env(cls) -> Conditions:
-        limit = os.environ.get("QRBENCH_RUN_LIMIT_S", str(RUN_LIMIT_S)).strip()
-        try:
-            run_limit_s = float(limit)
-        except ValueError:
-            run_limit_s = math.nan
-        if not (math.isfinite(run_limit_s) and run_limit_s > 0):
-            raise SettingError(f"QRBENCH_RUN_LIMIT_S must be a number of seconds > 0, got "
-                             f"{limit!r}")  # fmt: skip
-        found = cls(run_limit_s, os.environ.get("QRBENCH_SLOWDOWN", "1").strip() or "1")
+        found = cls(seconds_from_env("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S),
+                    os.environ.get("QRBENCH_SLOWDOWN", "1").strip() or "1")
         found.factors()  # a malformed slowdown is one line now, not a failure in a worker
         return found
 

@@ -76,7 +76,7 @@ def test_a_users_file_is_refused_and_one_qrbench_wrote_replaced(tmp_path, flag):
 def test_an_export_over_a_bench_table_or_a_users_note_is_refused(tmp_path):
     table = tmp_path / "results.csv"
     table.write_text("key,run\nabc,S0 fem\n")
-    note = tmp_path / "notes.md"
+    note = tmp_path / "my_note.txt"
     note.write_text("# my notes\n")
     for target in (table, note):
         before = target.read_bytes()
