@@ -8,14 +8,17 @@ The budget bounds the CPU time [s] of the searches (their runs with the timing r
 and whatever else they do, measured as this process's CPU time; the case's reference and
 the estimates are not in it): the chains share it, each taking an even part of what is
 left, and a search starts no run whose timing is predicted to cost more than what its part
-has left (``run_cap``). A chain's first run is not predicted (its cost includes the
-solver's compilation or a modal table, about a second at most): with a budget of a few
-seconds that one run can overrun it. Rows are the bench's
+has left (``run_cap``). A run still going when its chain's part is spent (a chain's first
+run, whose cost is not predicted; a plug-in's run that never returns and spins) is
+stopped there (``timing.cpu_budget``) and stores no row; the chain's answer is then the
+cheapest of the runs it finished. A run that waits without using CPU is bounded by the
+per-run wall-time limit (``timing.within_limit``) alone. Rows are the bench's
 (``runs.evaluate``): an output folder of an earlier advise, bench or scan is reused.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -28,9 +31,10 @@ from qrbench.frontier import make_search, option_axes, searched_space
 from qrbench.matrix import DIVISORS, bench_case, options_from_text
 from qrbench.references import FLOOR, reference
 from qrbench.registry import solver_for
+from qrbench.search import Found
 from qrbench.solvers import base
 from qrbench.solvers.estimate import estimate_error
-from qrbench.timing import protocol_cost
+from qrbench.timing import OutOfBudget, cpu_budget, protocol_cost
 
 MAX_RUN_S = 2.0  # no single run dearer than this [CPU s], as in the bench's search
 
@@ -110,14 +114,20 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
     fs = make_search(case, name, opts, out, first, rows=rows, after_point=after_point,
                      cost="cpu_s_min")  # the budget is this process's CPU time
     holder["fs"] = fs
-    best = fs.cheapest(tol)
+    stopped = ""
+    try:
+        with cpu_budget(share) if math.isfinite(share) else contextlib.nullcontext():
+            best = fs.cheapest(tol)
+    except OutOfBudget:
+        best = _cheapest_finished(fs, tol)
+        stopped = "; a run still going when its part was spent was stopped"
     pick = None if best is None else (best.grid, best.index, best.point)
     used = time.process_time() - start
     s = searched_space(fs, case.sample_dt)
     space = (f"{s['points']} runs over grids {s['grids_evaluated']} and dt {s['dt_range']} s"
              if fs.memo else "no run")  # fmt: skip
     part = "" if math.isinf(share) else f" of its {share:.2f} s"
-    searched.append(f"{label}: {space} in {used:.2f} s CPU{part}")
+    searched.append(f"{label}: {space} in {used:.2f} s CPU{part}{stopped}")
     if pick is None:
         return used
     grid, index, point = pick
@@ -128,6 +138,15 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
                   "grid": base.Solver.grid_str(grid), "dt": dt, "cpu_s": point.cost,
                   "error": row["err_max_rel"]})  # fmt: skip
     return used
+
+
+def _cheapest_finished(fs, tol: float) -> Found | None:
+    """Of the runs a stopped search finished, the cheapest that met ``tol``."""
+    met = [(p.cost, key) for key, p in fs.memo.items() if p.err <= tol]
+    if not met:
+        return None
+    grid, index = min(met, key=lambda m: m[0])[1]
+    return Found(grid, index, fs.memo[(grid, index)])
 
 
 def run_cap(left: float) -> float:

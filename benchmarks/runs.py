@@ -22,6 +22,7 @@ from qrbench.references import judge, reference
 from qrbench.registry import solver_for
 from qrbench.solvers.base import SolverError
 from qrbench.timing import (
+    OutOfBudget,
     conditions,
     peak_rss_mb,
     reset_peak_rss,
@@ -58,6 +59,8 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
                     **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
         sol, timing = within_limit(timed_solves, solver, mech, grid, run.dt,
                                            case.t_end, case.sample_dt)  # fmt: skip
+    except OutOfBudget:
+        raise  # the budget's end, no result of the run's: nothing to store
     except Exception as exc:  # noqa: BLE001 - the solver cannot run this case: a result too
         row.update(status="failed", reason=failure_reason(exc), steps=0, cpu_s_min=math.nan,
                    observed_stable=False, err_max_rel=math.nan, err_claim=math.nan,

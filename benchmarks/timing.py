@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 import os
 import resource
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -215,6 +217,28 @@ _handed: Conditions | None = None  # the conditions a bench handed to this task 
 STOP_GRACE_S = 2.0  # how long a timed-out run is given to end once told to
 RUN_THREAD = "qrbench-run"  # the name of the thread a run under a limit runs in
 _stuck = False  # a timed-out run neither stopped nor demoted runs in this process
+_cpu_until = math.inf  # this process's CPU time [s] past which a run is stopped (``cpu_budget``)
+POLL_S = 0.05  # how often a run under a CPU budget has the process's CPU time looked at
+
+
+class OutOfBudget(Exception):
+    """A run stopped because the CPU budget it ran under (``cpu_budget``) was spent: the
+    run has no result, so no row is stored for it (a failed row would be reused by a
+    search with a larger budget)."""
+
+
+@contextmanager
+def cpu_budget(seconds: float):
+    """Within the block, a run still going once this process has used ``seconds`` more CPU
+    time [s] is stopped (``within_limit``) with OutOfBudget: a search's budget bounds even a
+    run that never returns and spins, not only the runs it chooses to start."""
+    global _cpu_until
+    before = _cpu_until
+    _cpu_until = min(before, time.process_time() + seconds)
+    try:
+        yield
+    finally:
+        _cpu_until = before
 
 
 def conditions() -> Conditions:
@@ -265,8 +289,9 @@ def _demoted(thread) -> bool:
 
 def within_limit(fn, *args, **kwargs):
     """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after the run limit
-    (``Conditions.run_limit_s``) of wall time: a run that never returns (a plug-in's solve
-    that sleeps or waits forever) fails instead of holding the bench or the sweep. A thread,
+    (``Conditions.run_limit_s``) of wall time, OutOfBudget once a CPU budget
+    (``cpu_budget``) is spent: a run that never returns (a plug-in's solve that sleeps,
+    waits or spins forever) fails instead of holding the bench or the sweep. A thread,
     not a signal: Dask runs sweep points in worker threads, where no signal reaches. A
     run past the limit is told to stop (``_stopped``); one that cannot be is left behind
     on the idle policy (``_demoted``), or, where there is none, a bench's worker holding
@@ -284,11 +309,20 @@ def within_limit(fn, *args, **kwargs):
 
     thread = threading.Thread(target=target, daemon=True, name=RUN_THREAD)
     thread.start()
-    thread.join(limit)
+    deadline = time.monotonic() + limit
+    spent = False
+    while thread.is_alive():
+        left = deadline - time.monotonic()
+        spent = time.process_time() >= _cpu_until
+        if left <= 0.0 or spent:
+            break
+        thread.join(left if math.isinf(_cpu_until) else min(left, POLL_S))
     if thread.is_alive():
         if not (_stopped(thread) or _demoted(thread)):
             global _stuck
             _stuck = True
+        if spent:
+            raise OutOfBudget("the run was still going when the CPU budget was spent")
         raise TimeoutError(f"the run took more than {limit:g} s of wall time (the per-run "
                            "limit, QRBENCH_RUN_LIMIT_S)")  # fmt: skip
     if "error" in box:

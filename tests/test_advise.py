@@ -126,3 +126,41 @@ def test_the_methods_that_met_nothing_are_named(tmp_path, capsys, monkeypatch):
     assert "met no run at 0.01: fdm-fixed" in capsys.readouterr().out
     assert main([*args, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["unreached"] == ["fdm-fixed"]
+
+
+SPINNING = '''
+from qrbench.solvers.galerkin import ModalGalerkin
+
+class Spinning(ModalGalerkin):
+    """galerkin whose solve never returns and keeps a core busy."""
+    name = "ev-spin"
+
+    def integrate(self, *args):
+        while True:
+            pass
+'''
+
+
+def test_a_run_that_never_returns_stops_at_its_chains_part(tmp_path, monkeypatch):
+    """A plug-in's solve that spins forever ran to the per-run limit and took the budget of
+    the methods after it ("galerkin: not searched"): it is stopped where its chain's part
+    of the budget is spent, stores no row, and galerkin still finds its run."""
+    from conftest import install_plugin
+
+    install_plugin(tmp_path, monkeypatch, "qr-spin", "qr_spin", SPINNING,
+                   "ev-spin = qr_spin:Spinning")
+    monkeypatch.setenv("QRBENCH_RUN_LIMIT_S", "60")  # the limit that held it, far past budget
+    out = bench_folder(tmp_path / "out")
+    reference(bench_case("S0"), out)
+    budget = 6.0
+    start = time.process_time()
+    adv = api.advise("S0", 1e-2, out, solvers=["ev-spin", "galerkin"], budget_s=budget)
+    used = time.process_time() - start - adv.estimate_s
+    print(adv.searched, f"call {used:.2f} s")
+    assert used <= 1.2 * budget
+    spun = [line for line in adv.searched if line.startswith("ev-spin")]
+    assert spun and all(line.endswith("was stopped") for line in spun), adv.searched
+    assert all(u.startswith("ev-spin") for u in adv.unreached)
+    assert set(adv.table["solver"]) == {"galerkin"}
+    rows = [json.loads(p.read_text()) for p in (out / "rows").glob("*.json")]
+    assert not [r for r in rows if r["solver"] == "ev-spin"]
