@@ -21,6 +21,7 @@ from qrbench.solvers.base import SolverError
 from qrbench.solvers.estimate import estimate_error
 from qrbench.solvers.mechanism import Mechanism, MechanismError
 from qrbench.solvers.signal import spectrum
+from qrbench.workers import Crashed, apart
 
 
 def _split_settings(pairs: list[str], solver_cls) -> tuple[dict, dict]:
@@ -251,9 +252,23 @@ def _run(args, report) -> int:
     if mech.theta_dot == 0.0:
         raise UsageError("--revolutions needs theta_dot > 0")
     snapshots = args.frames if args.animate else (8 if args.plot else 0)
-    sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
-                       snapshots=snapshots, max_work=None if args.force else driver.WORK_LIMIT,
-                       interruptible=True)  # fmt: skip
+
+    def compute():
+        sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
+                           snapshots=snapshots,
+                           max_work=None if args.force else driver.WORK_LIMIT,
+                           interruptible=True)  # fmt: skip
+        return sol, (estimate_error(solver, mech, grid, args.dt, sol)
+                     if args.estimate_error else None)  # fmt: skip
+
+    if args.solver in registry.builtin_names():
+        sol, estimate = compute()
+    else:  # a plug-in's crash in its compiled code ends a child process, not the command
+        try:
+            sol, estimate = apart(compute)
+        except Crashed as exc:
+            raise SolverError(f"{args.solver}: the plug-in's run ended its process ({exc}: "
+                              "a crash in its compiled code); no result") from None
     title = f"{mech.name or args.case} {solver.name} {solver.grid_str(grid)}, dt = {args.dt:g} s"
     if args.plot or args.animate:
         from qrbench import pictures
@@ -296,7 +311,6 @@ def _run(args, report) -> int:
         "predicted_stable": verdict.stable,
         "beyond_model_range": sol.beyond_model_range,
     }
-    estimate = estimate_error(solver, mech, grid, args.dt, sol) if args.estimate_error else None
     if estimate is not None:
         summary.update(estimate.as_dict())
     # a diverged run's peak is the bound it passed (the value that passed it is no number)

@@ -103,3 +103,76 @@ def pool_of(count: int, lock_fd: int | None) -> ProcessPoolExecutor:
         cores.put(available[i % len(available)])
     return ProcessPoolExecutor(count, mp_context=ctx, initializer=pin,
                                initargs=(cores, lock_fd, os.getpid()))  # fmt: skip
+
+
+# ---- one call apart ---------------------------------------------------------------------
+class Crashed(Exception):
+    """A call made apart (``apart``) ended its process without a result: killed by the
+    signal ``signal_name``, or exited with ``code``."""
+
+    def __init__(self, signal_name: str | None, code: int):
+        super().__init__(signal_name or f"exit code {code}")
+        self.signal_name, self.code = signal_name, code
+
+
+def apart(fn, *args):
+    """``fn(*args)`` in a forked child process, its value or the exception it raised sent
+    back pickled: a crash in compiled code (a plug-in's segfault, an abort) ends the
+    child, not this process, and is ``Crashed``. Ctrl-C reaches both; this process waits
+    for the child, which ends as ``fn`` ends on it. What the child writes to a Python
+    stream that is no file descriptor (a test's capture, a notebook's) reaches that stream
+    when the child ends; writes to a real stream go straight through."""
+    import io
+    import pickle
+    import signal
+    import sys
+    import threading
+
+    sys.stdout.flush()
+    sys.stderr.flush()
+    parent = os.getpid()
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns
+        os.close(read)
+        die_with_parent(parent)
+        held = []
+        for name in ("stdout", "stderr"):
+            stream = getattr(sys, name)
+            try:
+                stream.fileno()
+            except (AttributeError, OSError, ValueError):
+                setattr(sys, name, io.StringIO())
+                held.append(name)
+        try:
+            outcome = ("value", fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - raised again in the parent
+            outcome = ("raised", exc)
+        texts = {name: getattr(sys, name).getvalue() for name in held}
+        try:
+            data = pickle.dumps((outcome, texts))
+        except Exception as exc:  # noqa: BLE001 - a value or exception that cannot travel
+            data = pickle.dumps((("raised", RuntimeError(f"{type(exc).__name__}: {exc}")),
+                                 texts))  # fmt: skip
+        with os.fdopen(write, "wb") as f:
+            f.write(data)
+        os._exit(0)
+    os.close(write)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        with os.fdopen(read, "rb") as f:
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    if not data:
+        code = os.waitstatus_to_exitcode(status)
+        raise Crashed(signal.Signals(-code).name if code < 0 else None, code)
+    (kind, value), texts = pickle.loads(data)
+    for name, text in texts.items():
+        getattr(sys, name).write(text)
+    if kind == "raised":
+        raise value
+    return value

@@ -417,6 +417,14 @@ def test_run_says_in_one_line_that_a_plugin_raised(misbehaving, capsys, mode, sa
     assert said in one_line(capsys)
 
 
+def test_run_says_in_one_line_that_a_plugin_crashed(misbehaving, capsys):
+    """A plug-in's segfault in its solve ended `run` with exit 139 and no word: the solve
+    runs in a child process, and its crash is one line naming the signal, exit 2."""
+    assert main(["run", "--solver", misbehaving, "--set", "mode=crash", *RUN]) == 2
+    assert ("misbehaving: the plug-in's run ended its process (SIGSEGV: a crash in its "
+            "compiled code); no result") in one_line(capsys)  # fmt: skip
+
+
 SPOOF = """
 from qrbench.solvers.galerkin import ModalGalerkin
 
