@@ -153,11 +153,13 @@ class Context:
 @dataclass(frozen=True)
 class Section:
     """One section of the report: its anchor, its title and how its introduction and body
-    are made (an empty body leaves the section out)."""
+    are made (an empty body leaves the section out, named at the end of the contents with
+    what ``absent`` says of why, in plain text)."""
 
     key: str
     title: str
     make: Callable[[Context], tuple[str, str]]
+    absent: Callable[[Context], str] | None = None
 
 
 def _findings(table: pd.DataFrame) -> str:
@@ -185,25 +187,23 @@ def _stability_text(table: pd.DataFrame, flags: pd.Series) -> str:
             "(29) predicts; the default scheme survives node crossings.</p>")
 
 
-def _peer_text(frame: pd.DataFrame) -> str:
-    if (frame["solver"] == "exudyn").any():
-        return ("<p>Exudyn's ANCF cables with a sliding joint, by case, elements, step and "
-                "Newton tolerance (<code>newton_rtol</code>).</p>")
+def _peer(c: Context) -> tuple[str, str]:
+    rows = c.frame[c.frame["solver"] == "exudyn"]
+    if rows.empty:
+        return "", ""  # named among the sections not in this folder, with why (``_no_peer``)
+    return ("<p>Exudyn's ANCF cables with a sliding joint, by case, elements, step and "
+            "Newton tolerance (<code>newton_rtol</code>).</p>",
+            html_table(rows[["case", "grid", "dt", "options", "status", "cpu_s_min",
+                             "err_max_rel"]]))  # fmt: skip
+
+
+def _no_peer(c: Context) -> str:
+    """Why the peer took no part in this bench, in plain text."""
     try:
         installed = version("exudyn")
     except PackageNotFoundError:
-        return ("<p>Exudyn is not installed (<code>pip install .[peers]</code>), so the peer "
-                "was not run.</p>")
-    return (f"<p>Exudyn {html.escape(installed)} is installed but took no part in this bench "
-            "(<code>qrbench bench --solver exudyn ...</code> adds it).</p>")
-
-
-def _peer_table(frame: pd.DataFrame) -> str:
-    rows = frame[frame["solver"] == "exudyn"]
-    if rows.empty:
-        return " "  # the section still says whether the peer is installed
-    return html_table(rows[["case", "grid", "dt", "options", "status", "cpu_s_min",
-                            "err_max_rel"]])
+        return "Exudyn is not installed: pip install .[peers]"
+    return f"Exudyn {installed} is installed: qrbench bench --solver exudyn adds it"
 
 
 def crank_speed(out: Path) -> str:
@@ -288,8 +288,7 @@ SECTIONS = (
     Section("spectra", "Tip spectra, Figs. 10-11", lambda c: (
         "", "".join(png(f) for f in figures.spectrum_figures(c.out, c.frame, c.refs)))),
     Section("scaling", "Cost scaling", _scaling),
-    Section("peer", "The peer tool (Exudyn)", lambda c: (_peer_text(c.frame),
-                                                         _peer_table(c.frame))),
+    Section("peer", "The peer tool (Exudyn)", _peer, _no_peer),
     Section("crank-speed", "Crank-speed studies: Floquet stability and periodic response",
             lambda c: (CRANK_SPEED, crank_speed(c.out))),
     Section("estimates", "Error estimates: a run's own refinement against the reference",
@@ -318,7 +317,8 @@ def build(out: Path, export_to: Path | None = None) -> Path:
             shown.append({"key": section.key, "title": section.title, "intro": intro,
                           "body": body})  # fmt: skip
         elif section.key != "findings":
-            missing.append(section.title)
+            why = section.absent(context) if section.absent is not None else ""
+            missing.append(f"{section.title} ({why})" if why else section.title)
     first = frame.iloc[0] if not frame.empty else {}
     meta = {k: str(first.get(k, "?")) for k in ("version", "commit", "machine", "numpy",
                                                  "numba", "python")}  # fmt: skip

@@ -89,11 +89,12 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     assert page.index('id="findings"') < page.index('id="work-precision"')
     assert "<h1>qrbench: 2 methods on" in page and "(no rows)" not in page
     assert 'id="stability"' not in page and "Not in this folder" in page
-    import importlib.util  # the peer section says whether Exudyn is there, not a guess
+    import importlib.util  # the peer, not run, is named with whether Exudyn is there
 
-    peer = ("is installed but took no part" if importlib.util.find_spec("exudyn") else
-            "Exudyn is not installed")  # fmt: skip
-    assert peer in page
+    assert 'id="peer"' not in page  # no section of its own, empty (a plug-in bench kept one)
+    peer = ("is installed: qrbench bench --solver exudyn adds it" if
+            importlib.util.find_spec("exudyn") else "Exudyn is not installed")  # fmt: skip
+    assert "The peer tool (Exudyn) (Exudyn " in page and peer in page
     assert not re.search(r'(src|href)\s*=\s*["\']?(https?:|//)', page)
 
     # nothing changed: nothing measured, the same rows; --no-report removes the report,
