@@ -182,11 +182,12 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
 
         scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
         if scheduler:
-            _on_cluster(scheduler, chosen, tasks, out, fresh_after, done)
+            _on_cluster(scheduler, chosen, tasks, out, fresh_after, done, progress.restart)
         else:
             with stopped_on_interrupt(pool_of(workers, lock_fd)) as pool:
                 for case in chosen:
                     reference(case, out, fresh_after, pool)
+                progress.restart()  # the tasks' time to go, not the references'
                 left = _in_pool(pool, tasks, done)
             for task in left:  # a worker died and broke the pool: each of its tasks alone
                 with stopped_on_interrupt(pool_of(1, lock_fd)) as alone:
@@ -217,9 +218,10 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
 
 
 def _on_cluster(scheduler: str, chosen, tasks: list, out: Path, fresh_after: float,
-                done) -> None:  # fmt: skip
-    """The references and the tasks on a Dask cluster; a task the cluster lost (its
-    workers kept dying) is a search outcome saying so, like a crash in the local pool."""
+                done, begin) -> None:  # fmt: skip
+    """The references, then (``begin()`` called) the tasks on a Dask cluster; a task the
+    cluster lost (its workers kept dying) is a search outcome saying so, like a crash in
+    the local pool."""
     from qrbench.bench_cluster import cluster_pool, in_cluster
 
     def failed(fn, args, reason: str) -> None:
@@ -230,6 +232,7 @@ def _on_cluster(scheduler: str, chosen, tasks: list, out: Path, fresh_after: flo
     with cluster_pool(scheduler, solvers) as pool:
         for case in chosen:
             reference(case, out, fresh_after, pool)
+        begin()
         in_cluster(pool, tasks, done, failed)
 
 

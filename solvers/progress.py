@@ -33,6 +33,14 @@ class Progress:
                             file=getattr(self.stream, "raw", self.stream),
                             dynamic_ncols=True)  # fmt: skip
 
+    def restart(self) -> None:
+        """Count rate and time to go from now: the counted work starts only now (a bench's
+        tasks, after the references it made first: counted from the bench's start, its
+        first line once said "about 10079 s to go" for a bench that took 753 s)."""
+        self.t0 = time.monotonic()
+        if self.bar is not None:
+            self.bar.reset(total=self.total)
+
     def update(self, label: str = "", done: int | None = None) -> None:
         """One more finished (or ``done`` in all); ``label`` says which."""
         step = 1 if done is None else done - self.done

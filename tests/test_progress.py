@@ -46,3 +46,15 @@ def test_a_terminal_gets_a_bar_with_rate_and_eta():
     p.close()
     text = term.getvalue()
     assert "\r" in text and "4/4" in text and "point/s" in text and "<" in text
+
+
+def test_a_restart_counts_from_when_the_counted_work_began():
+    """A bench makes its references before its tasks: counted from the bench's start, the
+    first task's line said "about 10079 s to go" for a bench that took 753 s."""
+    import time
+
+    log = io.StringIO()
+    p = Progress(10, "bench out", unit="task", stream=log, started=time.monotonic() - 1000.0)
+    p.restart()
+    p.update("a task")
+    assert log.getvalue().startswith("bench out: 1/10 tasks, 0 s, about 0 s to go")
