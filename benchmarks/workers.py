@@ -115,6 +115,23 @@ class Crashed(Exception):
         self.signal_name, self.code = signal_name, code
 
 
+class _Kept:
+    """A child's stream that is no file descriptor: written as before (the child's copy of
+    it) and kept, for the parent's to be given when the child ends."""
+
+    def __init__(self, stream):
+        import io
+
+        self.stream, self.text = stream, io.StringIO()
+
+    def write(self, text: str) -> int:
+        self.text.write(text)
+        return self.stream.write(text)
+
+    def __getattr__(self, name):  # flush, isatty, encoding: the stream's
+        return getattr(self.stream, name)
+
+
 def apart(fn, *args):
     """``fn(*args)`` in a forked child process, its value or the exception it raised sent
     back pickled: a crash in compiled code (a plug-in's segfault, an abort) ends the
@@ -122,7 +139,6 @@ def apart(fn, *args):
     for the child, which ends as ``fn`` ends on it. What the child writes to a Python
     stream that is no file descriptor (a test's capture, a notebook's) reaches that stream
     when the child ends; writes to a real stream go straight through."""
-    import io
     import pickle
     import signal
     import sys
@@ -136,19 +152,19 @@ def apart(fn, *args):
     if pid == 0:  # the child: never returns
         os.close(read)
         die_with_parent(parent)
-        held = []
+        held = {}
         for name in ("stdout", "stderr"):
             stream = getattr(sys, name)
             try:
                 stream.fileno()
             except (AttributeError, OSError, ValueError):
-                setattr(sys, name, io.StringIO())
-                held.append(name)
+                held[name] = _Kept(stream)
+                setattr(sys, name, held[name])
         try:
             outcome = ("value", fn(*args))
         except BaseException as exc:  # noqa: BLE001 - raised again in the parent
             outcome = ("raised", exc)
-        texts = {name: getattr(sys, name).getvalue() for name in held}
+        texts = {name: kept.text.getvalue() for name, kept in held.items()}
         try:
             data = pickle.dumps((outcome, texts))
         except Exception as exc:  # noqa: BLE001 - a value or exception that cannot travel
