@@ -43,7 +43,11 @@ run's samples fall on the case's sample interval. For each grid, coarsest first:
    known to fail by the temporal rule).
 
 The walk stops at the first grid whose first candidate is left out (a finer grid's comes no
-earlier and costs more), and at a run that failed (the solver refused the case or grid). Of
+earlier and costs more), at a run that failed (the solver refused the case or grid), and
+where refinement stops changing the error: two neighbouring grids on each of which every
+run had one error (within ``SAME``), the same on both and failing the target (neither the
+step nor the grid moves it; a plug-in's error fixed by something else made 129 runs on
+37 grids). Of
 the runs found, one per grid, the cheapest by measured cost is the answer.
 
 ``scan`` is the check of this search: every grid of the ladder and every candidate step
@@ -216,11 +220,22 @@ class FrontierSearch:
                 break
         return lo + 1 if low is None else low
 
+    def _unmoved(self, coarse, fine, target: float) -> bool:
+        """Did every run on the grids ``coarse`` and ``fine`` have one error, failing the
+        target, within SAME of each other (neither the step nor the grid moved it)?"""
+        errs = [p.err for (g, _), p in self.memo.items() if g in (coarse, fine)]
+        ones = {g for (g, _) in self.memo if g in (coarse, fine)}
+        if len(ones) < 2 or not all(math.isfinite(e) and e > target for e in errs):
+            return False
+        return max(errs) - min(errs) <= SAME * min(errs)
+
     def cheapest(self, target: float) -> Found | None:
         """The cheapest run found with error <= target, or None within the budget."""
         self._best = None
         top = len(self.divisors) - 1
-        for grid in self.grids:
+        for pos, grid in enumerate(self.grids):
+            if pos >= 2 and self._unmoved(self.grids[pos - 2], self.grids[pos - 1], target):
+                break  # refinement stopped changing the error: no finer grid will
             first = self.first_index(grid)
             if first is None:
                 continue

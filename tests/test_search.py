@@ -153,11 +153,15 @@ def test_a_valley_where_spatial_and_temporal_errors_cancel_is_found():
     assert found.point.cost <= 1.5 * truth
 
 
-def test_an_error_no_grid_or_step_moves_ends_the_walk_soon():
-    """A model error (the quasi-static plug-in's): the same on every grid at every step."""
-    fs, calls = make(lambda g, d: (0.3, 1e-6 * g * d), lambda g: 0)
+@pytest.mark.parametrize("modelled", [False, True])
+def test_an_error_no_grid_or_step_moves_ends_the_walk_after_two_grids(modelled):
+    """A model error (the quasi-static plug-in's): the same on every grid at every step. The
+    walk ends once two grids had it at every step (a plug-in without a search bound once
+    made 129 runs on 37 grids with one error)."""
+    fs, calls = make(lambda g, d: (0.3, 1e-6 * g * d), lambda g: 0, modelled=modelled)
     assert fs.cheapest(1e-2) is None
-    assert len(calls) <= len(GRIDS) * (PLATEAU + 3)
+    assert {g for g, _ in calls} <= {1, 2, 3}  # 3: the finer grid of 2's temporal check
+    assert len(calls) <= 3 * (PLATEAU + 3)  # a walk on each, not one on every grid
 
 
 def evaluated(surface, first, seed, budget):
