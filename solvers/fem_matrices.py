@@ -137,7 +137,7 @@ def _region(cst, off, shared, nd, rho, EI, s, s_t, s_tt, g, g_t, a, b, a_t, b_t,
                 S[row, o] = value + S[row, o] if i < shared else value
                 r += dd * vpp[row + o] + kk_ * dpp[row + o]
         di = float(i % 2)
-        si = 1.0 + (s - 1.0) * di
+        si = s if i % 2 else 1.0  # not 1 + (s - 1) di: at s = 1e-13 that kept 3 digits of s
         F = a * cst[i, 0, 5] + b * cst[i, 0, 6]
         F_t = a_t * cst[i, 0, 5] + b_t * cst[i, 0, 6]
         E = a * cst[i, 0, 7] + b * cst[i, 0, 8]

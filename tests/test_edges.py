@@ -275,6 +275,24 @@ def test_the_same_problem_in_other_units_gives_the_same_answer(S1, solver, grid,
         assert np.max(np.abs(other - tips[0])) < 1e-9 * np.max(np.abs(tips[0]))
 
 
+@pytest.mark.parametrize("solver, grid, dt", [("fem", "2,2", 5e-5), ("galerkin", "2", 5e-5)])
+def test_the_same_problem_in_other_length_units_gives_the_same_answer(S1, solver, grid, dt):
+    """A length unit of u metres: lengths / u, EI / u^3, rhoA u, F / u (mass and time
+    kept), and the tip in u. fem's slope scaling was formed as 1 + (s - 1): at lengths of
+    1e-13 it kept three digits of s and the tip was off by 1e-6 of its peak."""
+    import qrbench
+
+    base = S1.with_(F=100.0)
+    tips = []
+    for u in (1.0, 1e13, 1e-13):
+        mech = base.with_(L=base.L / u, H=base.H / u, r=base.r / u, D=base.D / u,
+                          EI=base.EI / u**3, rhoA=base.rhoA * u, F=base.F / u)  # fmt: skip
+        tips.append(qrbench.run(mech, solver, grid, dt).v_tip * u)
+    assert np.max(np.abs(tips[0])) > 1e-3
+    for other in tips[1:]:
+        assert np.max(np.abs(other - tips[0])) < 1e-9 * np.max(np.abs(tips[0]))
+
+
 def test_plan_runs_its_eigensolves_on_one_blas_thread(monkeypatch, capsys):
     """plan's many small eigensolves run on one BLAS thread (a thread per core spun against
     the machine's other work: `plan --solver fdm-variable-4 --max-grid 40` took minutes)."""
