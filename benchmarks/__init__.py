@@ -9,20 +9,41 @@ harness, the CLI and the report sit on top (``qrbench.registry``, ``qrbench.runn
 equation the code implements are in docs/MODEL.md of the repository.
 """
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version
-
-# absolute imports: pytest imports this file as "benchmarks" when it collects the speed
-# suites in benchmarks/suites/, and these must resolve to the installed qrbench all the same
-from qrbench.api import Result, advise, bench, load_case, plan, run
-from qrbench.registry import available_solvers
-from qrbench.solvers.base import Raw, Solution, Solver, SolverError, Verdict
-from qrbench.solvers.mechanism import Mechanism, MechanismError
 
 try:
     __version__ = version("qrbench")
 except PackageNotFoundError:  # a source tree that is not installed
     __version__ = "unknown"
 
+# each name of the API and the module it comes from, loaded on first use: importing qrbench
+# (or qrbench.cli, for the command) loads no numpy, numba or scipy, so that a Ctrl-C while
+# they load meets the command's own handling, not a traceback. Absolute module names:
+# pytest imports this file as "benchmarks" when it collects the speed suites in
+# benchmarks/suites/, and these must resolve to the installed qrbench all the same.
+_FROM = {
+    "Result": "qrbench.api", "advise": "qrbench.api", "bench": "qrbench.api",
+    "load_case": "qrbench.api", "plan": "qrbench.api", "run": "qrbench.api",
+    "available_solvers": "qrbench.registry",
+    "Raw": "qrbench.solvers.base", "Solution": "qrbench.solvers.base",
+    "Solver": "qrbench.solvers.base", "SolverError": "qrbench.solvers.base",
+    "Verdict": "qrbench.solvers.base",
+    "Mechanism": "qrbench.solvers.mechanism", "MechanismError": "qrbench.solvers.mechanism",
+}  # fmt: skip
+
 __all__ = ["Mechanism", "MechanismError", "Raw", "Result", "Solution", "Solver", "SolverError",
            "Verdict", "__version__", "advise", "available_solvers", "bench", "load_case",
            "plan", "run"]  # fmt: skip
+
+
+def __getattr__(name: str):
+    if name not in _FROM:
+        raise AttributeError(f"module 'qrbench' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_FROM[name]), name)
+    globals()[name] = value  # once loaded, an ordinary attribute
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

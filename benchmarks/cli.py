@@ -1,32 +1,40 @@
 """The ``qrbench`` command: its grammar and exit codes are in ``cli_args``, the commands in
 ``cli_run`` (one mechanism, one run) and ``cli_studies`` (benches, scans, sweeps, reports);
-here bad input of any kind becomes one line and exit code 2, never a traceback."""
+here bad input of any kind becomes one line and exit code 2, never a traceback, and Ctrl-C
+one line and exit code 130, from the moment the command starts: the commands' modules
+(numpy, numba, scipy: seconds of loading) are loaded inside that handling (``_commands``)."""
 
 from __future__ import annotations
 
 import sys
 
-from qrbench.cli_args import EXIT_BAD_INPUT, EXIT_INTERRUPTED, UsageError, build_parser
-from qrbench.cli_run import cmd_cases, cmd_plan, cmd_run, cmd_solvers
-from qrbench.cli_studies import (
-    cmd_advise,
-    cmd_bench,
-    cmd_compare,
-    cmd_floquet,
-    cmd_report,
-    cmd_scan,
-    cmd_sweep,
-)
-from qrbench.io import DamagedFile
-from qrbench.solvers.base import SolverError
-from qrbench.solvers.mechanism import MechanismError
+from qrbench.cli_args import EXIT_BAD_INPUT, EXIT_INTERRUPTED, build_parser
 from qrbench.solvers.terminal import Printable, printable
-from qrbench.timing import SettingError
 
-COMMANDS = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
-            "bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep,
-            "floquet": cmd_floquet, "scan": cmd_scan, "compare": cmd_compare,
-            "advise": cmd_advise}  # fmt: skip
+
+def _commands() -> tuple[dict, tuple[type[Exception], ...]]:
+    """The commands by name, and the errors that are bad input."""
+    from qrbench.cli_args import UsageError
+    from qrbench.cli_run import cmd_cases, cmd_plan, cmd_run, cmd_solvers
+    from qrbench.cli_studies import (
+        cmd_advise,
+        cmd_bench,
+        cmd_compare,
+        cmd_floquet,
+        cmd_report,
+        cmd_scan,
+        cmd_sweep,
+    )
+    from qrbench.io import DamagedFile
+    from qrbench.solvers.base import SolverError
+    from qrbench.solvers.mechanism import MechanismError
+    from qrbench.timing import SettingError
+
+    commands = {"cases": cmd_cases, "solvers": cmd_solvers, "plan": cmd_plan, "run": cmd_run,
+                "bench": cmd_bench, "report": cmd_report, "sweep": cmd_sweep,
+                "floquet": cmd_floquet, "scan": cmd_scan, "compare": cmd_compare,
+                "advise": cmd_advise}  # fmt: skip
+    return commands, (UsageError, MechanismError, SolverError, DamagedFile, SettingError)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,15 +48,30 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout, sys.stderr = streams
 
 
+def _noting_ctrl_c():
+    """``workers.ctrl_c_noted`` where this is the main thread (a test or a program may call
+    ``main`` from another, where no signal handler can be set)."""
+    import contextlib
+    import threading
+
+    from qrbench.workers import ctrl_c_noted
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    return ctrl_c_noted() if main_thread else contextlib.nullcontext()
+
+
 def _main(argv: list[str] | None) -> int:
+    bad_input: tuple[type[Exception], ...] = ()
     try:
+        commands, bad_input = _commands()
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command is None:  # bare qrbench: what it can do
             parser.print_help()
             return 0
-        return COMMANDS[args.command](args)
-    except (UsageError, MechanismError, SolverError, DamagedFile, SettingError) as exc:
+        with _noting_ctrl_c():
+            return commands[args.command](args)
+    except bad_input as exc:
         print(f"qrbench: error: {printable(str(exc))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:

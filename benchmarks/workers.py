@@ -93,6 +93,73 @@ def usable_cores() -> list[int]:
     return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else [0]
 
 
+# ---- Ctrl-C across a fork ---------------------------------------------------------------
+_forking = False  # the main thread is between its fork's before and after hooks
+_deferred = False  # a Ctrl-C landed there, to be raised once the fork is done
+_hooked = False  # the fork hooks are registered (once per process)
+
+
+def _interrupt(signum, frame) -> None:
+    """SIGINT: KeyboardInterrupt, as Python's own handler, except inside a fork's hooks,
+    where Python prints the exception as "ignored" and drops it (logging's lock release:
+    a bench then ran on to its end); there it is only noted (``raise_deferred``)."""
+    global _deferred
+    if _forking:
+        _deferred = True
+        return
+    raise KeyboardInterrupt
+
+
+def _fork_hook(forking: bool, child: bool = False):
+    def hook() -> None:
+        import threading
+
+        global _forking, _deferred
+        if threading.current_thread() is threading.main_thread():
+            _forking = forking
+            if child:
+                _deferred = False  # the parent's to raise
+    return hook
+
+
+@contextmanager
+def ctrl_c_noted():
+    """Within the block, SIGINT is ``_interrupt``: registered last, the fork hooks that
+    mark a fork run first before it and last after it, around every other module's."""
+    import signal
+
+    global _hooked
+    if not _hooked:
+        os.register_at_fork(before=_fork_hook(True), after_in_parent=_fork_hook(False),
+                            after_in_child=_fork_hook(False, child=True))  # fmt: skip
+        _hooked = True
+    previous = signal.signal(signal.SIGINT, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def raise_deferred(child: int | None = None) -> None:
+    """After a fork: a Ctrl-C that landed in its hooks is raised now, as KeyboardInterrupt
+    here, or passed on to the ``child`` (a solve made apart ends interrupted)."""
+    global _deferred
+    if _deferred:
+        _deferred = False
+        if child is None:
+            raise KeyboardInterrupt
+        import signal
+
+        os.kill(child, signal.SIGINT)
+
+
+class _Pool(ProcessPoolExecutor):
+    def submit(self, fn, /, *args, **kwargs):
+        future = super().submit(fn, *args, **kwargs)  # where the pool forks its workers
+        raise_deferred()
+        return future
+
+
 def pool_of(count: int, lock_fd: int | None) -> ProcessPoolExecutor:
     """A pool of ``count`` forked workers, each pinned to its own core of ``usable_cores``
     (round robin), holding no copy of the folder lock's descriptor ``lock_fd``."""
@@ -101,8 +168,7 @@ def pool_of(count: int, lock_fd: int | None) -> ProcessPoolExecutor:
     available = usable_cores()
     for i in range(count):
         cores.put(available[i % len(available)])
-    return ProcessPoolExecutor(count, mp_context=ctx, initializer=pin,
-                               initargs=(cores, lock_fd, os.getpid()))  # fmt: skip
+    return _Pool(count, mp_context=ctx, initializer=pin, initargs=(cores, lock_fd, os.getpid()))
 
 
 # ---- one call apart ---------------------------------------------------------------------
@@ -174,6 +240,7 @@ def apart(fn, *args):
             f.write(data)
         os._exit(0)
     os.close(write)
+    raise_deferred(child=pid)
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:

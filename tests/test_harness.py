@@ -252,6 +252,44 @@ def test_ctrl_c_ends_a_bench_at_once_in_one_line_and_its_workers_with_it(plugin_
     assert _gone(kids)
 
 
+FORK_HOOK_CTRL_C = """
+import os, signal
+from qrbench.workers import ctrl_c_noted, pool_of
+
+# a Ctrl-C that lands in a fork's hook, as it did in logging's lock release
+os.register_at_fork(after_in_parent=lambda: signal.raise_signal(signal.SIGINT))
+with ctrl_c_noted():
+    pool = pool_of(1, None)
+    try:
+        pool.submit(abs, -1)
+        print("went on")
+    except KeyboardInterrupt:
+        print("interrupted")
+    pool.shutdown(cancel_futures=True)
+"""
+
+
+def test_a_ctrl_c_that_lands_while_a_pool_forks_is_not_lost():
+    """Once in a few Ctrl-Cs of a bench its KeyboardInterrupt was raised inside an at-fork
+    hook, where Python prints it as ignored and drops it: the bench ran on to its end. Now
+    it is noted there and raised after the submit that forked, with nothing printed."""
+    done = subprocess.run([sys.executable, "-c", FORK_HOOK_CTRL_C], capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.stdout.split() == ["interrupted"], done.stdout + done.stderr
+    assert "Exception ignored" not in done.stderr, done.stderr
+
+
+def test_the_command_loads_no_numerical_library_before_its_handling_starts():
+    """A Ctrl-C while numpy, numba or scipy loaded (about a second at each start) ended the
+    command in an import's traceback: importing qrbench.cli loads none of them, the
+    command loads them inside its own handling (one line, exit 130)."""
+    code = ("import sys, qrbench.cli; print(sorted(m for m in ('numpy', 'numba', 'scipy', "
+            "'pandas') if m in sys.modules))")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)  # fmt: skip
+    assert done.stdout.strip() == "[]"
+
+
 def test_a_link_to_the_folder_replaced_mid_bench_splits_nothing(plugin_solver, user_case,
                                                                 tmp_path):
     """The bench's folder is resolved once: repointing the link it was given, once its
