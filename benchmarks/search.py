@@ -44,10 +44,11 @@ run's samples fall on the case's sample interval. For each grid, coarsest first:
 
 The walk stops at the first grid whose first candidate is left out (a finer grid's comes no
 earlier and costs more), at a run that failed (the solver refused the case or grid), and
-where refinement stops changing the error: two neighbouring grids on each of which every
-run had one error (within ``SAME``), the same on both and failing the target (neither the
-step nor the grid moves it; a plug-in's error fixed by something else made 129 runs on
-37 grids). Of
+where refinement stops changing the error: UNMOVED_GRIDS neighbouring grids on which every
+run had one error (within ``UNMOVED``), failing the target (neither the step nor the grid
+moves it; a plug-in's error fixed by something else made 129 runs on 37 grids; the coarse
+grids of a real scheme stall within a few per cent, as fdm-variable's 4,3 and 5,3 on S0
+at 0.186 and 0.188, and a finer one gets below). Of
 the runs found, one per grid, the cheapest by measured cost is the answer.
 
 ``scan`` is the check of this search: every grid of the ladder and every candidate step
@@ -67,6 +68,8 @@ import numpy as np
 SATURATED = 0.8  # a halving that keeps more than this fraction of the error gains nothing
 SAME = 0.05  # errors of two grids this close (relative) are one temporal error
 PLATEAU = 8  # halvings a temporal plateau may last (the large crank's lasts about five)
+UNMOVED = 1e-3  # errors this close (relative) are one error that no refinement moved
+UNMOVED_GRIDS = 3  # neighbouring grids that must all have it to end the walk
 
 
 @dataclass(frozen=True)
@@ -220,21 +223,23 @@ class FrontierSearch:
                 break
         return lo + 1 if low is None else low
 
-    def _unmoved(self, coarse, fine, target: float) -> bool:
-        """Did every run on the grids ``coarse`` and ``fine`` have one error, failing the
-        target, within SAME of each other (neither the step nor the grid moved it)?"""
-        errs = [p.err for (g, _), p in self.memo.items() if g in (coarse, fine)]
-        ones = {g for (g, _) in self.memo if g in (coarse, fine)}
-        if len(ones) < 2 or not all(math.isfinite(e) and e > target for e in errs):
+    def _unmoved(self, grids, target: float) -> bool:
+        """Did every run on each of ``grids`` have one error, failing the target, within
+        UNMOVED of each other (neither the step nor the grid moved it)?"""
+        errs = [p.err for (g, _), p in self.memo.items() if g in grids]
+        if {g for (g, _) in self.memo if g in grids} != set(grids):
             return False
-        return max(errs) - min(errs) <= SAME * min(errs)
+        if not all(math.isfinite(e) and e > target for e in errs):
+            return False
+        return max(errs) - min(errs) <= UNMOVED * min(errs)
 
     def cheapest(self, target: float) -> Found | None:
         """The cheapest run found with error <= target, or None within the budget."""
         self._best = None
         top = len(self.divisors) - 1
         for pos, grid in enumerate(self.grids):
-            if pos >= 2 and self._unmoved(self.grids[pos - 2], self.grids[pos - 1], target):
+            if pos >= UNMOVED_GRIDS and self._unmoved(self.grids[pos - UNMOVED_GRIDS:pos],
+                                                      target):  # fmt: skip
                 break  # refinement stopped changing the error: no finer grid will
             first = self.first_index(grid)
             if first is None:

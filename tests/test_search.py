@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from qrbench.matrix import DIVISORS
-from qrbench.search import PLATEAU, SAME, FrontierSearch, Point
+from qrbench.search import PLATEAU, SAME, UNMOVED_GRIDS, FrontierSearch, Point
 
 GRIDS = list(range(1, 25))
 SEARCH_GAP = 1.3  # the search's cost over brute force's, at most
@@ -156,12 +156,26 @@ def test_a_valley_where_spatial_and_temporal_errors_cancel_is_found():
 @pytest.mark.parametrize("modelled", [False, True])
 def test_an_error_no_grid_or_step_moves_ends_the_walk_after_two_grids(modelled):
     """A model error (the quasi-static plug-in's): the same on every grid at every step. The
-    walk ends once two grids had it at every step (a plug-in without a search bound once
-    made 129 runs on 37 grids with one error)."""
+    walk ends once UNMOVED_GRIDS grids had it at every step (a plug-in without a search
+    bound once made 129 runs on 37 grids with one error)."""
     fs, calls = make(lambda g, d: (0.3, 1e-6 * g * d), lambda g: 0, modelled=modelled)
     assert fs.cheapest(1e-2) is None
-    assert {g for g, _ in calls} <= {1, 2, 3}  # 3: the finer grid of 2's temporal check
-    assert len(calls) <= 3 * (PLATEAU + 3)  # a walk on each, not one on every grid
+    walked = set(range(1, UNMOVED_GRIDS + 2))  # the last: the finer grid of a temporal check
+    assert {g for g, _ in calls} <= walked
+    assert len(calls) <= len(walked) * (PLATEAU + 3)  # a walk on each, not on every grid
+
+
+def test_coarse_grids_that_stall_a_few_per_cent_apart_do_not_end_the_walk():
+    """fdm-variable's coarse grids on S0 stall near 0.19 (3,2: 0.196, 4,3: 0.186, 5,3:
+    0.188) and a finer grid gets below 0.04: errors that close are not one error."""
+
+    def stalling(g, d):
+        floor = 0.19 * (1 + 0.01 * (g % 2)) if g <= 6 else 0.3 / g**2
+        return floor + 1e-6 / d, 1e-4 * g * d
+
+    fs, _ = make(stalling, lambda g: 0)
+    found = fs.cheapest(1e-2)
+    assert found is not None and found.grid > 6
 
 
 def evaluated(surface, first, seed, budget):
