@@ -9,7 +9,9 @@ docstring or comment fix re-measures nothing while a changed constant or stateme
 The solver's code identity is the digest of its module and every module it imports,
 transitively, that belongs to this project or to the solver's own top-level package (found
 by reading the imports, with no import side effects); for a plug-in also its distribution's
-name and version, and the versions of any distributions it lists in ``depends_on``.
+name and version, and the versions of any distributions it lists in ``depends_on``. The
+code that measures a row, judges its errors or makes a study row enters its key the same
+way (``PROTOCOL``, ``METRIC``, the study keys).
 """
 
 from __future__ import annotations
@@ -87,28 +89,6 @@ def syntax_digest(node: ast.AST) -> str:
     are not in a tree): what the code does, not how it is written down."""
     text = ast.dump(node)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def definitions_digest(module: str, names: tuple[str, ...]) -> str:
-    """The syntax digest of the top-level definitions ``names`` (functions, classes,
-    assignments) of ``module``, read from its file without importing it."""
-    path = _module_file(module)
-    if path is None:
-        raise ImportError(f"no source file for {module}")
-    found = {}
-    for node in _parsed(path).body:
-        if isinstance(node, ast.FunctionDef | ast.ClassDef):
-            defined = [node.name]
-        elif isinstance(node, ast.Assign):
-            defined = [n.id for t in node.targets for n in ast.walk(t) if isinstance(n, ast.Name)]
-        else:
-            continue
-        for name in set(defined) & set(names):
-            found[name] = syntax_digest(node)
-    missing = sorted(set(names) - set(found))
-    if missing:
-        raise ImportError(f"{module} defines no {missing[0]}")
-    return digest(sorted(found.items()))
 
 
 def _imports(name: str, tree: ast.Module, is_package: bool) -> set[str]:
@@ -247,16 +227,13 @@ def provenance() -> dict:
 
 
 # ---- the keys -------------------------------------------------------------------------
-# what a row's measurement depends on besides the run: the timing and recording protocol
-PROTOCOL = digest(definitions_digest("qrbench.timing", ("timed_solves", "MIN_REPEATS", "BATCH_S",
-                                                        "batch_of", "Timing", "Conditions",
-                                                        "NOMINAL_CAL_S")),
-                  definitions_digest("qrbench.calibration", ("_stencil_loop", "NODES", "STEPS",
-                                                             "calibration_s")),
-                  definitions_digest("qrbench.runs", ("measure",)))  # fmt: skip
-# what a row's errors depend on besides the reference: the error metric and the judging
-METRIC = digest(definitions_digest("qrbench.solvers.signal", ("relative_errors",)),
-                definitions_digest("qrbench.references", ("judge", "GROWTH", "FLOOR")))
+# what a row's measurement depends on besides the run: the code that measures and records it
+# (``runs`` and every module of this project it imports: the timing protocol, the
+# calibration, the per-run limit, the failure reasons, the store), by its syntax, as a
+# solver's code is (``source_closure``): no hand-kept list of what matters
+PROTOCOL = digest(source_closure("qrbench.runs"))
+# what a row's errors depend on besides the reference: the code that judges them
+METRIC = digest(source_closure("qrbench.references"))
 
 
 def run_identity(case: BenchCase, run: Run) -> dict:
@@ -317,9 +294,7 @@ def floquet_study_key(mech: Mechanism, solver: str, grid: str, params: list[str]
 
 
 def estimate_key(case: BenchCase, run: Run) -> str:
-    """A row of the error-estimate study: the run's identity, the estimate's code, the
-    code that makes the row, and what the run's true error depends on (the reference and
-    the metric)."""
-    return digest(run_identity(case, run), source_closure("qrbench.solvers.estimate"),
-                  definitions_digest("qrbench.estimates", ("estimate_row",)),
-                  error_key(case))  # fmt: skip
+    """A row of the error-estimate study: the run's identity, the code that makes the row
+    (``qrbench.estimates`` and what it imports, the estimate's own code among it), and what
+    the run's true error depends on (the reference and the metric)."""
+    return digest(run_identity(case, run), source_closure("qrbench.estimates"), error_key(case))

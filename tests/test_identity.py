@@ -113,3 +113,26 @@ def test_docstrings_change_no_key_and_a_constant_exactly_its_solvers_plugin_help
     changed = {n for n in names if after[n] != before[n]}
     assert changed == {"fdm-fixed", "crude"}, changed
     assert all(a != b for a, b in zip(after["fdm-fixed"], before["fdm-fixed"], strict=True))
+
+
+def test_the_measuring_code_is_in_every_key_by_its_syntax(tmp_path):
+    """The timing protocol's digest was a hand-kept list of names that missed
+    calibration.warm, runs.failure_reason and the per-run limit: edits there re-measured
+    nothing. It is the syntax of the measuring code and what it imports, as a solver's: a
+    docstring there changes no key, each of those edits changes every key."""
+    tree = _copy(tmp_path)
+    names = ("galerkin",)
+    before = _keys(tree, names)
+    pkg = tree / "qrbench"
+    _edit(pkg / "runs.py", "def failure_reason(exc: Exception) -> str:\n    \"\"\"",
+          "def failure_reason(exc: Exception) -> str:\n    \"\"\"Documented anew. ")
+    assert _keys(tree, names) == before
+    for module, old, new in [
+        ("calibration.py", "def warm() -> None:\n", "def warm() -> None:\n    pass\n"),
+        ("runs.py", 'f"{type(exc).__name__}: {exc}"', 'f"{type(exc).__name__} - {exc}"'),
+        ("timing.py", "POLL_S = 0.05", "POLL_S = 0.1"),  # within_limit's, the per-run limit
+    ]:
+        _edit(pkg / module, old, new)
+        after = _keys(tree, names)
+        assert all(after[n][1] != before[n][1] for n in names), module
+        before = after
