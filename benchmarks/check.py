@@ -7,7 +7,8 @@ the base (a commit, by default the last landed main that ``benchmarks/gate.toml`
 installed from git into ``reports/out/gate/<commit>``). The two are timed in turn, a few
 solves each, in order ABBA, in several fresh pairs of processes, each pair pinned to one
 core and the pairs taking the cores in turn; a solver whose minimum CPU
-time on the head is more than ``THRESHOLD`` times that on the base fails the gate.
+time on the head is more than ``timing.NOISE`` times that on the base fails the gate (the
+factor beyond which ``qrbench compare`` calls a change significant).
 
 Why not a stored baseline: a solver's time relative to any calibration loop is a property of
 the processor (cache sizes, vector units, branch behaviour differ per loop), so ratios
@@ -35,10 +36,10 @@ from pathlib import Path
 from qrbench.identity import ROOT, git
 from qrbench.io import atomic_write
 from qrbench.matrix import representative
+from qrbench.timing import NOISE
 
 GATE = Path(__file__).resolve().with_name("gate.toml")  # the checkout's file, not its link
 WORKER = Path(__file__).resolve().with_name("gate_worker.py")
-THRESHOLD = 1.5  # head / base minimum CPU time above which a solver fails
 PAIRS = 3  # fresh (head, base) process pairs
 ROUNDS = 8  # ABBA rounds per solver and pair
 CHUNK = 3  # solves timed per side and round
@@ -239,7 +240,7 @@ def time_sides(head: Side, base: Side, runs: dict, pairs: int = PAIRS, rounds: i
     return found
 
 
-def verdicts(found: dict[str, Timings], threshold: float = THRESHOLD) -> tuple[list[str], list]:
+def verdicts(found: dict[str, Timings], threshold: float = NOISE) -> tuple[list[str], list]:
     """The table's lines and the solvers that fail (head more than ``threshold`` times the
     base's minimum)."""
     lines, failed = [], []
@@ -299,10 +300,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print("\n".join(lines))
     if failed:
-        print(f"bench-check: {', '.join(failed)} more than {THRESHOLD}x slower than base "
+        print(f"bench-check: {', '.join(failed)} more than {NOISE:g}x slower than base "
               f"{base.label}", file=sys.stderr)  # fmt: skip
         return 1
-    print(f"bench-check: every solver within {THRESHOLD}x of base {base.label}")
+    print(f"bench-check: every solver within {NOISE:g}x of base {base.label}")
     return 0
 
 
