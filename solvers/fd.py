@@ -73,12 +73,6 @@ def tip_step(v_m2, v_m1, v_m, v_prev, x_tip, hp, k, rhoA, EI, fr, eta_k, c_v, ps
     return (k * k * rhs + mu * (2.0 * v_m - v_prev) + c * v_prev - damping) / (mu + c), psi
 
 
-@numba.njit(**JIT)
-def out_of_bounds(value, bound):
-    """True for NaN, infinity or |value| > bound."""
-    return not (abs(value) <= bound)
-
-
 def frozen_operator(
     step, size, unknowns, ipar, mech, x1, prepare=None, tip_mass=0.0
 ) -> np.ndarray:
