@@ -118,10 +118,15 @@ class Solver(ABC):
         if unknown:
             known = ", ".join(sorted(self.options)) or "none"
             raise SolverError(f"{unknown[0]}: not an option of {self.name} (options: {known})")
-        self.opts = dict(self.options)
+        self._opts = dict(self.options)
         for key, value in options.items():
-            self.opts[key] = _coerce_option(self.name, key, value, self.options[key])
-        self._warm = False
+            self._opts[key] = _coerce_option(self.name, key, value, self.options[key])
+
+    @property
+    def opts(self) -> dict:
+        """The options in force: the defaults (``options``) with those given replaced (a
+        plug-in whose ``__init__`` does not call this class's has the defaults)."""
+        return self.__dict__.setdefault("_opts", dict(self.options))
 
     # ---- grids -------------------------------------------------------------------------
     @classmethod

@@ -11,6 +11,7 @@ import math
 import os
 import resource
 import time
+import weakref
 from time import process_time as _process_time
 
 import numpy as np
@@ -24,6 +25,39 @@ PROGRESS_AFTER_S = 2.0  # a run still going after this long shows its progress o
 MIN_STEPS_PER_REV = 8  # a step longer than an eighth of a revolution resolves nothing
 WORK_LIMIT = 2e10  # steps x unknowns the CLI runs without --force (minutes of CPU)
 MEMORY_FRACTION = 0.5  # of the machine's memory a run may plan to hold without --force
+_WARM: weakref.WeakSet = weakref.WeakSet()  # the solvers whose first solve is done
+
+
+def _warm_up(solver, first) -> float:
+    """``first()``, a two-step solve that compiles the solver's loops (or loads them from
+    numba's cache) outside the timed solve, unless ``solver`` has solved before; its wall
+    time [s]. The driver's own state: nothing is set on the solver (a plug-in whose
+    ``__init__`` skips Solver's still solves)."""
+    try:
+        if solver in _WARM:
+            return 0.0
+    except TypeError:  # unhashable (an __eq__ without __hash__): warmed every time
+        pass
+    w0 = time.perf_counter()
+    first()
+    spent = time.perf_counter() - w0
+    try:
+        _WARM.add(solver)
+    except TypeError:
+        pass
+    return spent
+
+
+def _warmed(solver) -> bool:
+    """Whether ``solver`` has solved before (its loops compiled or loaded from numba's
+    cache), noting that it has now: the driver's own state, nothing set on the solver."""
+    try:
+        if solver in _WARM:
+            return True
+        _WARM.add(solver)
+    except TypeError:  # a class of __slots__ without __weakref__: warmed every time
+        pass
+    return False
 
 
 def cpu_clock() -> float:
@@ -81,13 +115,8 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
     s0 = cpu_clock()
     solver.setup(mech, grid)
     setup_s = cpu_clock() - s0
-    compile_s = 0.0
-    if not solver._warm:
-        # compile (or load from cache) outside the timed solve
-        w0 = time.perf_counter()
-        solver.integrate(mech, grid, dt, 2, even_steps(2, 2), np.zeros(0, np.int64), v_bound)
-        compile_s = time.perf_counter() - w0
-        solver._warm = True
+    compile_s = _warm_up(solver, lambda: solver.integrate(
+        mech, grid, dt, 2, even_steps(2, 2), np.zeros(0, np.int64), v_bound))
     args = (mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
     c0 = cpu_clock()
     raw, interrupted = (interruptibly(solver.integrate, args, n_steps) if interruptible

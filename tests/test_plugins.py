@@ -425,6 +425,43 @@ def test_run_says_in_one_line_that_a_plugin_crashed(misbehaving, capsys):
             "compiled code); no result") in one_line(capsys)  # fmt: skip
 
 
+NO_SUPER = """
+import math
+
+import numpy as np
+from qrbench import Raw, Solver, Verdict
+
+
+class NoSuper(Solver):
+    name = "ev-nosuper"
+    grid_fields = ("points",)
+    grid_help = "'points' (unused)"
+    min_grid = (1,)
+    options = {"gain": 0.0}
+
+    def __init__(self, **options):
+        self.gain = 1e-6  # its own state, and no call of Solver's __init__
+
+    def stability(self, mech, grid, dt):
+        return Verdict(stable=True, dt_max=math.inf)
+
+    def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
+        return Raw(self.gain * np.ones(sample_steps.size), None, None, n_steps, False)
+"""
+
+
+def test_a_plugin_whose_init_skips_solvers_still_solves(tmp_path, monkeypatch, capsys):
+    """The driver kept its warm-up state on the solver (``_warm``, set by Solver's
+    ``__init__``): a plug-in that skipped it failed with AttributeError. The driver keeps
+    that state itself, and such a solver has its options' defaults."""
+    install_plugin(tmp_path, monkeypatch, "qr-nosuper", "qr_nosuper", NO_SUPER,
+                   "ev-nosuper = qr_nosuper:NoSuper")
+    assert main(["run", "--solver", "ev-nosuper", *RUN, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["status"] == "completed" and report["max_abs_v_tip"] == 1e-6
+    assert registry.solver_for("ev-nosuper", ()).opts == {"gain": 0.0}
+
+
 SPOOF = """
 from qrbench.solvers.galerkin import ModalGalerkin
 
