@@ -60,6 +60,12 @@ def early_cancel(record) -> bool:
     return not (isinstance(exc, NameError) and "'future'" in str(exc))
 
 
+def scheduler_address(given: str | None) -> str | None:
+    """The Dask scheduler to use: ``given`` (``--scheduler``), else DASK_SCHEDULER_ADDRESS,
+    else None (this machine)."""
+    return given or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+
+
 def client_for(scheduler: str | None, workers: int | None = None):
     """A Dask client: the given scheduler, DASK_SCHEDULER_ADDRESS, or a LocalCluster of
     ``workers`` single-threaded worker processes (default: one per core) whose dashboard
@@ -73,7 +79,7 @@ def client_for(scheduler: str | None, workers: int | None = None):
     tornado_log = logging.getLogger("tornado.application")
     if early_cancel not in tornado_log.filters:
         tornado_log.addFilter(early_cancel)
-    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    address = scheduler_address(scheduler)
     if address:
         _check_scheduler(address)
         try:

@@ -6,7 +6,6 @@ Floquet studies of a full bench. One bench writes a folder at a time (``store.ex
 from __future__ import annotations
 
 import json
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -15,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from qrbench import registry, store
+from qrbench.cluster import scheduler_address
 from qrbench.estimates import estimate_study
 from qrbench.floquet_studies import studies as floquet_studies
 from qrbench.frontier import not_searched, option_axes, search_task
@@ -180,7 +180,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
             found.extend(f)
             progress.update(f"{_task_name(fn, args)} ({len(rows)} rows)")
 
-        scheduler = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+        scheduler = scheduler_address(scheduler)
         if scheduler:
             _on_cluster(scheduler, chosen, tasks, out, fresh_after, done, progress.restart)
         else:
