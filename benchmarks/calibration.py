@@ -44,8 +44,12 @@ def _stencil_loop(nodes: int, steps: int, k: float) -> float:
 
 
 def machine_slowdown() -> int:
-    """The emulated machine's slowness factor (QRBENCH_MACHINE_SLOWDOWN, default 1)."""
-    return max(1, int(os.environ.get("QRBENCH_MACHINE_SLOWDOWN", "1")))
+    """The emulated machine's slowness factor (QRBENCH_MACHINE_SLOWDOWN, default 1);
+    ValueError, one line, for anything but a whole number >= 1."""
+    text = os.environ.get("QRBENCH_MACHINE_SLOWDOWN", "1").strip() or "1"
+    if not (text.isdigit() and int(text) >= 1):
+        raise ValueError(f"QRBENCH_MACHINE_SLOWDOWN must be a whole factor >= 1, got {text!r}")
+    return int(text)
 
 
 def calibration_s() -> float:

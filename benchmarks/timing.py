@@ -187,6 +187,10 @@ class Conditions:
         found = cls(seconds_from_env("QRBENCH_RUN_LIMIT_S", RUN_LIMIT_S),
                     os.environ.get("QRBENCH_SLOWDOWN", "1").strip() or "1")
         found.factors()  # a malformed slowdown is one line now, not a failure in a worker
+        try:
+            calibration.machine_slowdown()  # likewise the emulated machine's
+        except ValueError as exc:
+            raise SettingError(str(exc)) from None
         return found
 
     def factors(self) -> dict[str, int]:

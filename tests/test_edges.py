@@ -792,3 +792,19 @@ def test_compare_heads_two_benches_of_one_commit_by_their_folders(tmp_path):
                         tmp_path / "h.parquet").splitlines()[1]
     assert f"[{tmp_path / 'mine'}]" in head and f"[{tmp_path / 'mine2'}]" in head, head
     assert "71dd30fdd6" not in head
+
+
+@pytest.mark.parametrize(("variable", "value"), [
+    ("QRBENCH_MACHINE_SLOWDOWN", "x"), ("QRBENCH_MACHINE_SLOWDOWN", "0"),
+    ("QRBENCH_SLOWDOWN", "fem=0"), ("QRBENCH_RUN_LIMIT_S", "-1"),
+])  # fmt: skip
+def test_a_malformed_setting_is_one_line_before_any_work(monkeypatch, tmp_path, capsys,
+                                                        variable, value):
+    """Each environment variable of README's table: one line and exit 2 before the bench
+    makes its folder (QRBENCH_MACHINE_SLOWDOWN=0 was read as 1, and "x" raised in every
+    worker)."""
+    monkeypatch.setenv(variable, value)
+    out = tmp_path / "out"
+    assert main(["bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out",
+                 str(out)]) == 2  # fmt: skip
+    assert variable in one_line(capsys) and not out.exists()
