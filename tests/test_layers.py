@@ -40,10 +40,28 @@ def test_the_library_imports_nothing_above_it(tmp_path, upward):
     done = _lint(tree)
     if upward is None:
         assert done.returncode == 0, done.stdout
-        assert "2 kept, 0 broken" in done.stdout
+        assert "3 kept, 0 broken" in done.stdout
     else:
         assert done.returncode == 1, done.stdout
         assert "qrbench.solvers is not allowed to import qrbench." in done.stdout
+
+
+@pytest.mark.parametrize(("module", "line", "broken"), [
+    ("registry.py", "from qrbench.peers import scipy_mol", "qrbench.registry"),
+    ("reports/texts.py", "from qrbench import check", "qrbench.reports.texts"),
+    ("sweep.py", "from qrbench import runs", "qrbench.sweep"),
+    ("solvers/fem.py", "from qrbench.solvers import galerkin", "qrbench.solvers.fem"),
+])  # fmt: skip
+def test_siblings_that_must_not_know_each_other_do_not(tmp_path, module, line, broken):
+    """Siblings of a layer are independent, and so are the method families: each of these
+    imports broke no contract while siblings were split by ':' (which lets them import
+    each other)."""
+    tree = _tree(tmp_path)
+    path = tree / "qrbench" / module
+    path.write_text(path.read_text() + f"\n{line}  # noqa\n")
+    done = _lint(tree)
+    assert done.returncode == 1, done.stdout
+    assert "BROKEN" in done.stdout and f"{broken} ->" in done.stdout, done.stdout
 
 
 def test_a_new_module_needs_a_layer(tmp_path):
