@@ -31,7 +31,6 @@ from qrbench.frontier import make_search, option_axes, searched_space
 from qrbench.matrix import DIVISORS, bench_case, options_from_text
 from qrbench.references import FLOOR, reference
 from qrbench.registry import solver_for
-from qrbench.search import Found
 from qrbench.solvers import base
 from qrbench.solvers.estimate import estimate_error
 from qrbench.timing import OutOfBudget, cpu_budget, protocol_cost
@@ -119,7 +118,7 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
         with cpu_budget(share) if math.isfinite(share) else contextlib.nullcontext():
             best = fs.cheapest(tol)
     except OutOfBudget:
-        best = _cheapest_finished(fs, tol)
+        best = fs.cheapest_made(tol)
         stopped = "; a run still going when its part was spent was stopped"
     pick = None if best is None else (best.grid, best.index, best.point)
     used = time.process_time() - start
@@ -138,15 +137,6 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
                   "grid": base.Solver.grid_str(grid), "dt": dt, "cpu_s": point.cost,
                   "error": row["err_max_rel"]})  # fmt: skip
     return used
-
-
-def _cheapest_finished(fs, tol: float) -> Found | None:
-    """Of the runs a stopped search finished, the cheapest that met ``tol``."""
-    met = [(p.cost, key) for key, p in fs.memo.items() if p.err <= tol]
-    if not met:
-        return None
-    grid, index = min(met, key=lambda m: m[0])[1]
-    return Found(grid, index, fs.memo[(grid, index)])
 
 
 def run_cap(left: float) -> float:

@@ -10,6 +10,7 @@ import sys
 
 from qrbench.cli_args import EXIT_BAD_INPUT, EXIT_INTERRUPTED, build_parser
 from qrbench.solvers.terminal import Printable, printable
+from qrbench.workers import ctrl_c_noted
 
 
 def _commands() -> tuple[dict, tuple[type[Exception], ...]]:
@@ -48,18 +49,6 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout, sys.stderr = streams
 
 
-def _noting_ctrl_c():
-    """``workers.ctrl_c_noted`` where this is the main thread (a test or a program may call
-    ``main`` from another, where no signal handler can be set)."""
-    import contextlib
-    import threading
-
-    from qrbench.workers import ctrl_c_noted
-
-    main_thread = threading.current_thread() is threading.main_thread()
-    return ctrl_c_noted() if main_thread else contextlib.nullcontext()
-
-
 def _main(argv: list[str] | None) -> int:
     bad_input: tuple[type[Exception], ...] = ()
     try:
@@ -69,7 +58,7 @@ def _main(argv: list[str] | None) -> int:
         if args.command is None:  # bare qrbench: what it can do
             parser.print_help()
             return 0
-        with _noting_ctrl_c():
+        with ctrl_c_noted():
             return commands[args.command](args)
     except bad_input as exc:
         print(f"qrbench: error: {printable(str(exc))}", file=sys.stderr)

@@ -293,6 +293,15 @@ class FrontierSearch:
                 self._best = found
         return self._best
 
+    def cheapest_made(self, target: float) -> Found | None:
+        """Of the runs evaluated so far, the cheapest with error <= target (the answer of a
+        search stopped part-way)."""
+        met = [(p.cost, key) for key, p in self.memo.items() if p.err <= target]
+        if not met:
+            return None
+        grid, index = min(met, key=lambda m: m[0])[1]
+        return Found(grid, index, self.memo[(grid, index)])
+
     def scan(self, target: float, bound: float) -> Found | None:
         """Every (grid, step) of the ladder predicted to cost less than ``bound`` [s],
         evaluated: the cheapest with error <= target (the dense check of ``cheapest``)."""

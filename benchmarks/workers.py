@@ -125,9 +125,15 @@ def _fork_hook(forking: bool, child: bool = False):
 @contextmanager
 def ctrl_c_noted():
     """Within the block, SIGINT is ``_interrupt``: registered last, the fork hooks that
-    mark a fork run first before it and last after it, around every other module's."""
+    mark a fork run first before it and last after it, around every other module's. Off
+    the main thread (a program calling the CLI's ``main`` from another), where no signal
+    handler can be set, nothing changes."""
     import signal
+    import threading
 
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     global _hooked
     if not _hooked:
         os.register_at_fork(before=_fork_hook(True), after_in_parent=_fork_hook(False),

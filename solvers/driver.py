@@ -48,18 +48,6 @@ def _warm_up(solver, first) -> float:
     return spent
 
 
-def _warmed(solver) -> bool:
-    """Whether ``solver`` has solved before (its loops compiled or loaded from numba's
-    cache), noting that it has now: the driver's own state, nothing set on the solver."""
-    try:
-        if solver in _WARM:
-            return True
-        _WARM.add(solver)
-    except TypeError:  # a class of __slots__ without __weakref__: warmed every time
-        pass
-    return False
-
-
 def cpu_clock() -> float:
     """CPU time [s] of this process and of its children that have ended: work a solve
     hands to a child process counts in its time. The clock is bound at import, so a
