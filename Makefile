@@ -9,7 +9,10 @@ STAMP := $(VENV)/.installed
 # rewritten only when the list changes: a folder's own time also changes when Python
 # writes its __pycache__ there, which made `make bench` install again after `make test`
 EDITABLE := --config-settings editable_mode=strict
-PACKAGE_DIRS := solvers benchmarks benchmarks/peers benchmarks/cases reports reports/templates
+PACKAGE_DIRS := solvers solvers/fd solvers/fem solvers/galerkin benchmarks benchmarks/cli \
+	benchmarks/harness benchmarks/records benchmarks/timing benchmarks/checks benchmarks/execution \
+	benchmarks/studies benchmarks/peers benchmarks/cases benchmarks/cases/study reports \
+	reports/templates
 FILES := $(VENV)/.package-files
 
 .PHONY: test bench bench-quick report readme scan bench-check timing-check bench-base lint \
@@ -77,19 +80,19 @@ scan: $(STAMP)
 	$(VENV)/bin/qrbench scan --case L0 --case S0 --solver galerkin --solver fem --target 1e-3 \
 		--out reports/out --export reports/figures/scan.md
 
-# the timing gate: this tree against the base commit in benchmarks/gate.toml, timed in turn
+# the timing gate: this tree against the base commit in benchmarks/checks/gate.toml, timed in turn
 bench-check: $(STAMP)
-	$(PY) -m qrbench.check
+	$(PY) -m qrbench.checks.gate
 
 # the claims about this machine's timing (the gate's detection of a 2x slowdown under load,
 # compare's silence between benches of the same code, the slowdowns' and the emulated
 # machine's ratios), measured and reported with their numbers; CI runs it on its own
 timing-check: $(STAMP)
-	$(PY) -m qrbench.timing_check
+	$(PY) -m qrbench.checks.claims
 
 # record HEAD (the last landed main, when work starts) as the gate's base
 bench-base: $(STAMP)
-	$(PY) -m qrbench.check --record-base HEAD
+	$(PY) -m qrbench.checks.gate --record-base HEAD
 
 clean:
 	rm -rf $(VENV) reports/out .pytest_cache .benchmarks

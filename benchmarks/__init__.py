@@ -4,8 +4,8 @@ The Python API (``qrbench.api``): ``load_case``, ``available_solvers``, ``plan``
 and its ``Result``, ``bench``, ``advise``;
 the solver interface for plug-ins: ``Solver``, ``Verdict``, ``Raw``; the model:
 ``Mechanism``. The library itself is ``qrbench.solvers`` (the folder solvers/); the registry, the
-harness, the CLI and the report sit on top (``qrbench.registry``, ``qrbench.runner``,
-``qrbench.cli``, ``qrbench.reports``). The model and every
+harness, the CLI and the report sit on top (``qrbench.registry``, ``qrbench.harness.runner``,
+``qrbench.cli.main``, ``qrbench.reports``). The model and every
 equation the code implements are in docs/MODEL.md of the repository.
 """
 
@@ -18,7 +18,7 @@ except PackageNotFoundError:  # a source tree that is not installed
     __version__ = "unknown"
 
 # each name of the API and the module it comes from, loaded on first use: importing qrbench
-# (or qrbench.cli, for the command) loads no numpy, numba or scipy, so that a Ctrl-C while
+# (or qrbench.cli.main, for the command) loads no numpy, numba or scipy, so that a Ctrl-C while
 # they load meets the command's own handling, not a traceback. Absolute module names:
 # pytest imports this file as "benchmarks" when it collects the speed suites in
 # benchmarks/suites/, and these must resolve to the installed qrbench all the same.

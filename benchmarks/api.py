@@ -161,6 +161,30 @@ def plan(case: str | Path | Mechanism, solver: str | Solver, dt: float | None = 
     return pd.DataFrame([{"dt": dt, **r} for r in rows])
 
 
+def full_bench(out: str | Path, cases: list[str] | None = None,
+               solvers: list[str] | None = None, quick: bool = False,
+               workers: int | None = None, refresh: bool = False, wait: bool = True,
+               targets: tuple[float, ...] | None = None, max_run_s: float | None = None,
+               scheduler: str | None = None, studies: bool | None = None) -> dict:  # fmt: skip
+    """A bench (``qrbench.harness.runner.run_bench``) and, for the whole built-in matrix
+    (or ``studies=True``), the studies its report shows: the Floquet charts and the check
+    of the error estimates, under the bench folder's lock. Returns the bench's results
+    (``frame``, ``search``, ``out``, ``runs``, ``measured``)."""
+    from qrbench.harness.runner import run_bench
+
+    def with_studies(plan, workers: int, lock_fd: int) -> None:
+        from qrbench.studies.estimates import estimate_study
+        from qrbench.studies.floquet import studies as floquet_studies
+
+        floquet_studies(plan.out, plan.quick, plan.fresh_after)
+        estimate_study(plan.out, plan.quick, plan.fresh_after, workers, lock_fd)
+
+    full = studies if studies is not None else (cases is None and solvers is None)
+    return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
+                     refresh=refresh, wait=wait, targets=targets, max_run_s=max_run_s,
+                     scheduler=scheduler, then=with_studies if full else None)  # fmt: skip
+
+
 def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | None = None,
           quick: bool = False, targets: tuple[float, ...] | None = None,
           max_run_s: float | None = None, workers: int | None = None,
@@ -172,20 +196,17 @@ def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | 
     ``max_run_s`` override the search settings of the matrix; ``scheduler`` runs the
     tasks on a Dask cluster. It builds no report and removes an older ``index.html``
     (``qrbench report --out`` builds one)."""
-    from qrbench.runner import run_bench
-
-    return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
-                     targets=targets, max_run_s=max_run_s,
-                     scheduler=scheduler)["frame"]  # fmt: skip
+    return full_bench(out, cases=cases, solvers=solvers, quick=quick, workers=workers,
+                      targets=targets, max_run_s=max_run_s, scheduler=scheduler)["frame"]
 
 
 def advise(case: str | Path, tol: float, out: str | Path = "reports/out",
            solvers: list[str] | None = None, budget_s: float | None = None):  # fmt: skip
     """``qrbench advise`` from Python: each solver's cheapest run within ``tol`` on the
     case (a name or case file), found by the frontier search within ``budget_s`` CPU
-    seconds, rows in (and reused from) ``out``; returns ``qrbench.advice.Advice`` (its
+    seconds, rows in (and reused from) ``out``; returns ``qrbench.harness.advice.Advice`` (its
     ``table`` ranked cheapest first, ``advice`` one line)."""
-    from qrbench.advice import advise as _advise
-    from qrbench.runner import bench_folder
+    from qrbench.harness.advice import advise as _advise
+    from qrbench.harness.runner import bench_folder
 
     return _advise(str(case), tol, bench_folder(Path(out)), solvers, budget_s)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qrbench.io import IMAGE_METADATA, MARK, atomic_write
+from qrbench.records.io import IMAGE_METADATA, MARK, atomic_write
 from qrbench.solvers.base import Solution
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.mechanism import Mechanism

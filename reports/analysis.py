@@ -12,11 +12,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from qrbench import matrix, registry, store
-from qrbench.floquet_studies import DESIGN
-from qrbench.references import FLOOR
+from qrbench import registry
+from qrbench.harness import matrix
+from qrbench.harness.references import FLOOR
+from qrbench.records import store
 from qrbench.solvers.base import SolverError
-from qrbench.timing import NOISE, NOMINAL_CAL_S, tied
+from qrbench.studies.floquet import DESIGN
+from qrbench.timing.protocol import NOISE, NOMINAL_CAL_S, tied
 
 
 def solvers_in(frame: pd.DataFrame) -> list[str]:
@@ -272,7 +274,7 @@ def latest_studies(out: Path) -> dict[str, Path]:
 
 
 def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
-    """The current designer studies (``floquet_studies.DESIGN``) of each case run at more than one
+    """The current designer studies (``studies.floquet.DESIGN``) of each case run at more than one
     loss factor, by case and loss factor."""
     found: dict[str, dict[float, pd.DataFrame]] = {}
     for name, path in latest_studies(out).items():

@@ -23,11 +23,10 @@ import numpy as np
 import pandas as pd
 from jinja2 import Environment, PackageLoader
 
-from qrbench import store
-from qrbench.floquet_studies import DESIGN
-from qrbench.io import atomic_write, check_replaceable
+from qrbench.harness.references import GROWTH
 from qrbench.pictures import pyplot
-from qrbench.references import GROWTH
+from qrbench.records import store
+from qrbench.records.io import atomic_write, check_replaceable
 from qrbench.reports import figures
 from qrbench.reports.analysis import (
     completed,
@@ -54,6 +53,7 @@ from qrbench.reports.texts import (
     SEARCH,
     WORK_PRECISION,
 )
+from qrbench.studies.floquet import DESIGN
 
 
 def png(fig) -> str:

@@ -1,4 +1,4 @@
-"""The error-estimate study's report (``qrbench.estimates``): which runs it judges, the
+"""The error-estimate study's report (``qrbench.studies.estimates``): which runs it judges, the
 factor distribution per method, and the figure of estimated against true error."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from qrbench.harness.references import FLOOR
 from qrbench.pictures import legend_off_data, pyplot
-from qrbench.references import FLOOR
 
 JUDGED = (1e-5, 1e-2)  # the issue's range of true errors
 WITHIN = 3.0  # an estimate within this factor of the true error counts as right

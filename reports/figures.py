@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from qrbench import matrix, store
+from qrbench.harness import matrix
 from qrbench.pictures import legend_off_data, pyplot, save_figure
+from qrbench.records import store
 from qrbench.reports.analysis import (
     cost,
     cost_quartiles,
@@ -23,7 +24,7 @@ from qrbench.reports.analysis import (
 )
 from qrbench.solvers.mechanism import field_label
 from qrbench.solvers.signal import spectrum
-from qrbench.sweep import SWEEPABLE
+from qrbench.studies.sweep import SWEEPABLE
 
 
 def swept_fields(frame: pd.DataFrame) -> list[str]:

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from qrbench import store
-from qrbench.io import MARKDOWN_MARK, atomic_write, check_replaceable
 from qrbench.pictures import save_figure
+from qrbench.records import store
+from qrbench.records.io import MARKDOWN_MARK, atomic_write, check_replaceable
 from qrbench.reports.analysis import (
     NOT_SEARCHED,
     completed,

@@ -10,7 +10,7 @@ WORK_PRECISION = (
     "repeats). Errors below the floor (a multiple of the reference's estimated error) are "
     "drawn at the floor.</p>")
 SEARCH = (
-    "<p>The search (<code>benchmarks/search.py</code>): for each case, solver and target, "
+    "<p>The search (<code>benchmarks/harness/search.py</code>): for each case, solver and target, "
     "every grid of the solver's ladder (<code>Solver.search_grids</code>) in turn, steps dt = "
     "sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the largest the scheme "
     "admits, halved until the target is met, then bisected; a grid is left when the step "

@@ -32,10 +32,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from . import driver
-from .kinematics import kinematics
-from .mechanism import DAMPING, Mechanism
-from .results import Raw, Solution, SolverError, Verdict
+from qrbench.solvers import driver
+from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.mechanism import DAMPING, Mechanism
+from qrbench.solvers.results import Raw, Solution, SolverError, Verdict
 
 Grid = tuple[int, ...]
 MAX_GRID_INTEGER = 10**6  # no grid integer larger than this (a million nodes per region)
@@ -192,7 +192,7 @@ class Solver(ABC):
     def step_cost_s(self, grid: Grid) -> float | None:
         """Nominal CPU time [s] of one step on the grid by the cost model (None without
         one): a prediction that is the same on every machine, so that the benchmark's
-        search leaves out the same runs everywhere (``qrbench.search``)."""
+        search leaves out the same runs everywhere (``qrbench.harness.search``)."""
         cost = self.step_cost_model()
         if cost is None:
             return None

@@ -16,8 +16,8 @@ from time import process_time as _process_time
 
 import numpy as np
 
-from .loop import STOP
-from .results import Raw, Solution, SolverError
+from qrbench.solvers.loop import STOP
+from qrbench.solvers.results import Raw, Solution, SolverError
 
 MAX_STEPS = 2e9  # no run takes more steps than this
 SMALL_DEFLECTION = 0.1  # of L: beyond it the model's linear beam theory does not hold
@@ -209,7 +209,7 @@ def interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     solver writes into STOP[1]; one that writes none still shows it is under way."""
     import threading
 
-    from .progress import Progress
+    from qrbench.solvers.progress import Progress
 
     box: dict = {}
     # an Event, not Thread.join: a join interrupted by Ctrl-C can leave the thread marked

@@ -47,7 +47,7 @@ from functools import cache
 import numpy as np
 from scipy.optimize import brentq
 
-from .results import SolverError
+from qrbench.solvers.results import SolverError
 
 ORDER_SLACK = 1.0  # observed order within p -+ this: in the asymptotic range
 MIN_ORDER = 1.0  # an unknown order must be observed at least this large

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import PeriodicStepper, Solver, SolverError
-from .mechanism import Mechanism
+from qrbench.solvers.base import PeriodicStepper, Solver, SolverError
+from qrbench.solvers.mechanism import Mechanism
 
 
 @dataclass

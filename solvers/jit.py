@@ -28,21 +28,22 @@ JIT = {
 
 def _guard_cache() -> None:
     here = Path(__file__).parent
+    sources = sorted(here.rglob("*.py"))
     digest = hashlib.sha256()
-    for source in sorted(here.glob("*.py")):
-        digest.update(source.name.encode())
+    for source in sources:
+        digest.update(source.relative_to(here).as_posix().encode())
         digest.update(source.read_bytes())
-    cache = here / "__pycache__"
-    stamp = cache / "numba-sources.sha256"
+    stamp = here / "__pycache__" / "numba-sources.sha256"
     try:
         if stamp.read_text() == digest.hexdigest():
             return
     except OSError:
         pass
     try:
-        cache.mkdir(exist_ok=True)
-        for stale in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
-            stale.unlink(missing_ok=True)
+        for cache in sorted({source.parent / "__pycache__" for source in sources}):
+            cache.mkdir(exist_ok=True)
+            for stale in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+                stale.unlink(missing_ok=True)
         stamp.write_text(digest.hexdigest())
     except OSError:
         pass  # a read-only install: numba then falls back to compiling in memory

@@ -14,9 +14,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .jit import JIT
-from .mechanism import Mechanism
-from .tip import tip_coefficients
+from qrbench.solvers.jit import JIT
+from qrbench.solvers.mechanism import Mechanism
+from qrbench.solvers.tip import tip_coefficients
 
 NAMES = ("theta", "x1", "x1_t", "x1_tt", "phi", "phi_t", "phi_tt", "beta", "beta_t", "beta_tt")
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .jit import JIT
+from qrbench.solvers.jit import JIT
 
 # the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
 # an interrupted run (Ctrl-C) stops within a moment and keeps what it computed; there they

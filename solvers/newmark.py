@@ -28,9 +28,9 @@ import math
 import numba
 import numpy as np
 
-from .jit import JIT
-from .mechanism import Mechanism
-from .results import SolverError, Verdict
+from qrbench.solvers.jit import JIT
+from qrbench.solvers.mechanism import Mechanism
+from qrbench.solvers.results import SolverError, Verdict
 
 SUZUKI = 1.0 / (4.0 - 4.0 ** (1.0 / 3.0))  # s of the composition; the middle 1 - 4 s < 0
 

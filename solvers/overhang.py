@@ -12,8 +12,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .jit import JIT
-from .mechanism import Mechanism
+from qrbench.solvers.jit import JIT
+from qrbench.solvers.mechanism import Mechanism
 
 
 def _region1(beta, x, x1):
@@ -221,6 +221,6 @@ def loss_factor_eta(mech: Mechanism, loss: float) -> float:
     """The Kelvin-Voigt retardation time eta [s] that gives the loss factor ``loss``
     (2 zeta) at the first mode of the rod with the joint at its mean position H and the tip's
     reference mass: eta = loss / omega_1 (docs/MODEL.md, section 3)."""
-    from .tip import reference_mass
+    from qrbench.solvers.tip import reference_mass
 
     return loss / frequencies(mech, mech.H, 1, tip_mass=reference_mass(mech))[0]

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Grid, Solver, SolverError
-from .mechanism import Mechanism
+from qrbench.solvers.base import Grid, Solver, SolverError
+from qrbench.solvers.mechanism import Mechanism
 
 
 def row(solver: Solver, mech: Mechanism, grid: Grid, dt: float) -> dict:
@@ -56,8 +56,8 @@ def lowest_modes(mech: Mechanism, count: int = 3) -> np.ndarray:
     """The rod's ``count`` lowest natural frequencies omega [rad/s] at its shortest overhang
     (the joint at x1 = H + r, theta = 0), where they are highest over the cycle, with the
     link and slider as a tip mass: the modes a step must follow to be accurate."""
-    from .overhang import frequencies
-    from .tip import reference_mass
+    from qrbench.solvers.overhang import frequencies
+    from qrbench.solvers.tip import reference_mass
 
     return frequencies(mech, mech.H + mech.r, count, tip_mass=reference_mass(mech))
 

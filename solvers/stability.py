@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from .mechanism import Mechanism
+from qrbench.solvers.mechanism import Mechanism
 
 MU_LIMIT = 0.5  # eqs. (28), (33), (34)
 RK4_REACH = 2.0 * math.sqrt(2.0)  # RK4's stability interval on the imaginary axis

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .jit import JIT
+from qrbench.solvers.jit import JIT
 
 
 @numba.njit(**JIT)
@@ -46,5 +46,5 @@ def tip_coefficients(m_BC, m_C, F, L, D, sp, cp, phi_t, phi_tt, beta, beta_t, be
 
 def reference_mass(mech) -> float:
     """M of (13h) with the rod at phi = 0, m_BC + m_C [mass]: the tip inertia the Galerkin
-    modes carry (``solvers.galerkin``)."""
+    modes carry (``solvers.galerkin.modal``)."""
     return mech.m_BC + mech.m_C

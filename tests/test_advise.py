@@ -11,13 +11,13 @@ import pandas as pd
 import pytest
 
 from qrbench import api
-from qrbench.advice import MAX_RUN_S, run_cap
-from qrbench.cli import main
-from qrbench.matrix import bench_case
-from qrbench.references import reference
-from qrbench.runner import bench_folder
+from qrbench.cli.main import main
+from qrbench.harness.advice import MAX_RUN_S, run_cap
+from qrbench.harness.matrix import bench_case
+from qrbench.harness.references import reference
+from qrbench.harness.runner import bench_folder
 from qrbench.solvers.signal import relative_errors
-from qrbench.timing import CALIBRATION_S, MAX_REPEATS, protocol_cost
+from qrbench.timing.protocol import CALIBRATION_S, MAX_REPEATS, protocol_cost
 
 
 def test_the_recommended_run_meets_the_tolerance_when_repeated(tmp_path, capsys):
@@ -53,7 +53,7 @@ def test_the_budget_bounds_the_searches(tmp_path, budget):
     reference judges, every built-in method), the call's own CPU time, less the reference
     made before and the estimates after, stays within 20 % of the budget (a few seconds:
     each chain's first run, unpredicted, may cost up to about a second)."""
-    from qrbench.references import FLOOR
+    from qrbench.harness.references import FLOOR
 
     out = bench_folder(tmp_path / "out")
     tol = 1.2 * FLOOR * reference(bench_case("S0"), out)["err"]
@@ -109,7 +109,7 @@ def test_a_tolerance_no_run_can_claim_is_refused_at_once(tmp_path, capsys):
 def test_the_methods_that_met_nothing_are_named(tmp_path, capsys, monkeypatch):
     """The ranking holds the methods that met the tolerance; the others were left out
     silently (fdm-fixed): they are named, in the text and in the JSON."""
-    from qrbench import advice
+    from qrbench.harness import advice
 
     real = advice._search_chain
 
@@ -129,7 +129,7 @@ def test_the_methods_that_met_nothing_are_named(tmp_path, capsys, monkeypatch):
 
 
 SPINNING = '''
-from qrbench.solvers.galerkin import ModalGalerkin
+from qrbench.solvers.galerkin.modal import ModalGalerkin
 
 class Spinning(ModalGalerkin):
     """galerkin whose solve never returns and keeps a core busy."""

@@ -31,7 +31,7 @@ def dask_cluster(tmp_path: Path, slowed: tuple[int, ...] = ()):
 
 
 def bench(out: Path, *extra: str, wait: bool = True):
-    run = subprocess.Popen([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
+    run = subprocess.Popen([sys.executable, "-m", "qrbench.cli.main", "bench", *BENCH, "--out",
                             str(out), "--no-report", *extra], stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)  # fmt: skip
     if not wait:
@@ -66,7 +66,7 @@ def on_cluster(tmp_path_factory, local):
 
 def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
     """The same row keys as the local bench's (the search evaluates runs by their errors and
-    step counts, never by measured times: ``qrbench.search``), with the same statuses and
+    step counts, never by measured times: ``qrbench.harness.search``), with the same statuses and
     errors (to 1e-6: the first processes after a change of the package compile its loops
     and round apart from those that load them, README "Performance")."""
     assert sorted(got.index) == sorted(local.index)
@@ -126,7 +126,7 @@ def test_a_scheduler_without_workers_is_said_and_then_one_line(tmp_path):
     """A bench sent to a scheduler with no workers once waited silently for ever: it says it
     waits, and after QRBENCH_NO_WORKER_S one line ends it, nothing measured."""
     with loopback_cluster(tmp_path, 0) as (address, _):
-        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "bench", *BENCH, "--out",
                                str(tmp_path / "out"), "--no-report", "--scheduler", address],
                               capture_output=True, text=True, timeout=300,
                               env={**os.environ, "QRBENCH_NO_WORKER_S": "3"})  # fmt: skip
@@ -150,14 +150,14 @@ def test_a_worker_running_other_code_is_refused_in_one_line(tmp_path):
     shutil.copytree(root / "benchmarks", other / "qrbench", ignore=skip)
     shutil.copytree(root / "solvers", other / "qrbench" / "solvers", ignore=skip)
     shutil.copytree(root / "reports", other / "qrbench" / "reports", ignore=skip)
-    timing = other / "qrbench" / "timing.py"
+    timing = other / "qrbench" / "timing" / "protocol.py"
     text, count = re.subn(r"^MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3,",
                           "MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 4,", timing.read_text(),
                           flags=re.M)  # fmt: skip
     assert count == 1
     timing.write_text(text)
     with loopback_cluster(tmp_path, 1, lambda i: {"PYTHONPATH": str(other)}) as (address, _):
-        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", *BENCH, "--out",
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "bench", *BENCH, "--out",
                                str(tmp_path / "out"), "--no-report", "--scheduler", address],
                               capture_output=True, text=True, timeout=300)  # fmt: skip
     assert done.returncode == 2, done.stderr

@@ -63,7 +63,8 @@ def test_the_loopback_recipe_listens_on_loopback_only(tmp_path):
         # the scheduler, its dashboard, and per worker its nanny, itself and its HTTP server
         assert len(ports) >= 2 + 3 * 2, ports
         assert {ip for ip, _ in ports} == {"127.0.0.1"}, ports
-        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", "--quick", "--case",
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "bench", "--quick",
+                               "--case",
                                "S0", "--solver", "galerkin", "--scheduler",
                                f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "b"),
                                "--no-report"], capture_output=True, text=True,

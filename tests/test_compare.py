@@ -3,7 +3,7 @@ its square root, when the run's whole chain moved beyond it) and outside both si
 spreads, in calibrated times where both rows have them. What two benches of one machine
 show (none between the same code, exactly the slowed solver's rows after a 2x slowdown) is
 a claim about that machine's timing, checked by ``make timing-check``
-(``qrbench.timing_check``), not here."""
+(``qrbench.checks.claims``), not here."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from qrbench.compare import compare
+from qrbench.checks.compare import compare
 
 
 def side(ratios, spread=0.02, chains=None, raw=None) -> pd.DataFrame:
@@ -59,7 +59,7 @@ def test_calibrated_times_decide_where_both_sides_have_them():
 
 
 def run_bench(out):
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", "--quick", "--case",
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "bench", "--quick", "--case",
                            "S0", "--solver", "fem", "--out", str(out), "--no-report"],
                           capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -73,7 +73,7 @@ def benches(tmp_path_factory):
 
 
 def test_nothing_in_common_says_why(benches, tmp_path):
-    from qrbench.compare import main
+    from qrbench.checks.compare import main
 
     frame = pd.read_csv(benches / "a" / "results.csv")
     frame["case"] = "L0"

@@ -14,12 +14,15 @@ import scipy.linalg as sl
 from orders import RunOrder
 from test_fdm import variable_operator
 
-from qrbench.cli import main
+from qrbench.cli.main import main
 from qrbench.registry import get
-from qrbench.solvers import fd, fem, fem_frozen, floquet, kinematics, overhang
-from qrbench.solvers import fdm_fixed as ff
-from qrbench.solvers import fdm_variable as fv
+from qrbench.solvers import floquet, kinematics, overhang
 from qrbench.solvers.base import SolverError
+from qrbench.solvers.fd import common as fd
+from qrbench.solvers.fd import fixed as ff
+from qrbench.solvers.fd import variable as fv
+from qrbench.solvers.fem import frozen as fem_frozen
+from qrbench.solvers.fem import moving_node as fem
 from qrbench.solvers.planner import largest_dt
 from qrbench.solvers.signal import relative_errors
 
@@ -248,7 +251,7 @@ def test_negative_damping_is_refused(S0):
 def test_the_curvature_rate_table_is_consistent(S0):
     """Gamma_ij = int EI Y_i'' dY_j''/dx1: since int EI Y_i'' Y_j'' = omega_i^2 delta_ij for
     every x1, Gamma + Gamma^T is diagonal, d(omega^2)/dx1; and int EI Y''^2 is omega^2."""
-    from qrbench.solvers import galerkin_table
+    from qrbench.solvers.galerkin import table as galerkin_table
 
     d = 1e-4 * S0.L
     q = galerkin_table.modal_quantities(S0, S0.H, 4)
@@ -274,7 +277,7 @@ def test_damping_bounds_the_resonance_and_closes_the_parametric_zone(S0):
     amplitude falls with the loss factor, and by far more than beside it (at 0.7 omega_1);
     the principal parametric zone near 2 omega_1 (spectral radius 1.026 undamped) closes at
     a loss factor of 2 %, while 0.5 % only narrows it."""
-    from qrbench.floquet_studies import floquet_point
+    from qrbench.studies.floquet import floquet_point
 
     omega_1 = overhang.frequencies(S0, S0.H, 1)[0]
     out = {}

@@ -20,7 +20,7 @@ from conftest import as_at_a_terminal
 
 from qrbench import registry
 from qrbench.cases import case_path, load_case
-from qrbench.cli import main
+from qrbench.cli.main import main
 
 RUN = ["run", "--case", "S0", "--solver", "fem", "--grid", "2,2", "--dt", "1e-4",
        "--revolutions", "1"]  # fmt: skip
@@ -51,7 +51,7 @@ def test_a_link_is_followed_and_stays_a_link(tmp_path, capsys):
 
 def test_a_device_is_written_in_place_not_replaced(tmp_path):
     was_link = os.path.islink("/dev/stdout")
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", *RUN, "--out", "/dev/stdout"],
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", *RUN, "--out", "/dev/stdout"],
                           capture_output=True, text=True, timeout=300)  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith("t,v_tip,x1") and "completed" in done.stdout
@@ -127,7 +127,7 @@ def test_a_bench_folder_is_resolved_once_and_must_be_a_folder(tmp_path, capsys):
     """The bench resolves its folder at the start (a link replaced mid-bench once split
     the rows between two folders); a file, or a folder holding a table that no bench
     wrote, is refused in one line."""
-    from qrbench.runner import bench_folder
+    from qrbench.harness.runner import bench_folder
 
     target = tmp_path / "a"
     target.mkdir()
@@ -347,7 +347,7 @@ def test_damaged_stored_files_are_named_and_never_half_read(tmp_path, capsys):
 
 
 def test_a_damaged_cache_entry_is_made_again_and_said(tmp_path, capsys):
-    from qrbench import store
+    from qrbench.records import store
 
     path = tmp_path / "cache" / "x.npz"
     store.save_npz(path, a=np.arange(3))
@@ -393,8 +393,8 @@ def test_an_injected_slowdown_counts_in_the_recorded_time(monkeypatch):
     """QRBENCH_SLOWDOWN=galerkin=3 does each of galerkin's timed solves three times and
     records their CPU time as one sample; another solver's factor does nothing here. Work
     is counted, not timed (what the slowdown reads in seconds is ``make timing-check``'s)."""
-    from qrbench import timing
-    from qrbench.matrix import bench_case
+    from qrbench.harness.matrix import bench_case
+    from qrbench.timing import protocol as timing
 
     case = bench_case("S0")
     solver = registry.solver_for("galerkin", ())
@@ -421,8 +421,9 @@ def test_an_emulated_slower_machine_does_the_run_and_its_calibration_twice(monke
     """QRBENCH_MACHINE_SLOWDOWN=2 emulates a machine twice as slow by doing every timed solve
     and every calibration loop twice: counted here; what that reads in calibrated seconds is
     ``make timing-check``'s emulation claim."""
-    from qrbench import calibration, timing
-    from qrbench.matrix import bench_case
+    from qrbench.harness.matrix import bench_case
+    from qrbench.timing import calibration
+    from qrbench.timing import protocol as timing
 
     case = bench_case("S0")
     solver = registry.solver_for("fem", ())
@@ -456,8 +457,8 @@ def test_an_emulated_slower_machine_does_the_run_and_its_calibration_twice(monke
 
 
 def test_a_run_shorter_than_the_batch_is_timed_in_batches(monkeypatch):
-    from qrbench import timing
-    from qrbench.matrix import bench_case
+    from qrbench.harness.matrix import bench_case
+    from qrbench.timing import protocol as timing
 
     case = bench_case("S0")
     solver = registry.solver_for("galerkin", ())
@@ -482,7 +483,7 @@ def test_ctrl_c_stops_a_long_run_within_two_seconds_with_its_output(tmp_path, ar
     import signal
 
     out = tmp_path / "part.csv"
-    cmd = [sys.executable, "-m", "qrbench.cli", "run", "--case", "S0", "--solver", *args,
+    cmd = [sys.executable, "-m", "qrbench.cli.main", "run", "--case", "S0", "--solver", *args,
            "--out", str(out)]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=as_at_a_terminal)  # fmt: skip
@@ -592,7 +593,8 @@ def test_galerkin_refuses_modes_its_tables_cannot_resolve(capsys, monkeypatch):
     refinement cannot resolve within its knot budget, and modes that are no longer
     orthonormal (here made so on purpose past the fifth), are refused in one line naming
     the measured cause."""
-    from qrbench.solvers import galerkin_table, overhang
+    from qrbench.solvers import overhang
+    from qrbench.solvers.galerkin import table as galerkin_table
 
     args = ["run", "--case", "S0", "--solver", "galerkin", "--grid", "8", "--dt", "5e-5"]
     monkeypatch.setattr(galerkin_table, "MAX_KNOTS", 90)  # one refinement (43 to 85 knots) allowed
@@ -657,7 +659,7 @@ def test_an_exudyn_run_shows_its_steps_and_stops_on_ctrl_c(tmp_path):
     import signal
 
     code = ("import sys; import qrbench.solvers.driver as d; d.PROGRESS_AFTER_S = 0.0; "
-            "from qrbench.cli import main; sys.exit(main(sys.argv[1:]))")  # fmt: skip
+            "from qrbench.cli.main import main; sys.exit(main(sys.argv[1:]))")  # fmt: skip
     run = subprocess.Popen(
         [sys.executable, "-c", code, "run", "--case", "L0", "--solver", "exudyn", "--grid",
          "16", "--dt", "2e-6", "--revolutions", "5", "--out", str(tmp_path / "x.csv"),
@@ -683,7 +685,7 @@ def test_plan_without_a_step_gives_the_largest_stable_one_and_what_a_step_resolv
     with each mode's omega dt; and a fem grid of 2000,2000 answers (it once took more than
     10 minutes). Without --grid, --dt is asked for in one line."""
     from qrbench.solvers import planner
-    from qrbench.solvers.fdm_fixed import FixedGrid
+    from qrbench.solvers.fd.fixed import FixedGrid
 
     S0 = load_case("S0")
     assert main(["plan", "--case", "S0", "--solver", "fdm-fixed", "--grid", "36"]) == 0
@@ -740,8 +742,8 @@ def test_a_case_file_with_a_byte_order_mark_is_read(tmp_path, capsys):
 
 
 def test_a_compared_table_with_a_run_twice_is_one_line(tmp_path, capsys):
-    from qrbench.compare import CompareError
-    from qrbench.compare import main as compare_main
+    from qrbench.checks.compare import CompareError
+    from qrbench.checks.compare import main as compare_main
 
     row = {"run": "S0 fem 3,2 1e-4", "case": "S0", "solver": "fem", "grid": "3,2", "dt": 1e-4,
            "options": "", "status": "completed", "cpu_s_min": 1e-3, "err_max_rel": 1e-3}
@@ -780,7 +782,7 @@ def test_plans_default_step_is_one_it_calls_stable(capsys):
 
 
 def test_compare_heads_two_benches_of_one_commit_by_their_folders(tmp_path):
-    from qrbench.compare import main as compare_main
+    from qrbench.checks.compare import main as compare_main
 
     row = {"run": "S0 fem 3,2 1e-4", "case": "S0", "solver": "fem", "grid": "3,2", "dt": 1e-4,
            "options": "", "status": "completed", "cpu_s_min": 1e-3, "err_max_rel": 1e-3,

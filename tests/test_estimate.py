@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from qrbench import api
-from qrbench.cli import main
+from qrbench.cli.main import main
 from qrbench.registry import get
 from qrbench.solvers.estimate import estimate_error, richardson
 from qrbench.solvers.planner import largest_dt

@@ -1,4 +1,4 @@
-"""The bench's error-estimate study (``qrbench.estimates``): rows keyed by what determines
+"""The bench's error-estimate study (``qrbench.studies.estimates``): rows keyed by what determines
 them and reused, the judged set and its summary, the figure."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from qrbench import estimates
-from qrbench.matrix import Run
+from qrbench.harness.matrix import Run
 from qrbench.reports.estimates import estimate_figure, estimate_summary, judged
+from qrbench.studies import estimates
 
 
 def test_a_row_is_made_once_and_a_changed_run_is_made_again(tmp_path, monkeypatch):

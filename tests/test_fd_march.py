@@ -1,4 +1,4 @@
-"""The finite-difference grids' shared time loop (``solvers.fd_march``): each scheme's copy
+"""The finite-difference grids' shared time loop (``solvers.fd.march``): each scheme's copy
 of the loop is filed in numba's disk cache under its own name, so a new process loads it
 instead of compiling it, and loads each scheme's own machine code; a plug-in's step runs in
 a copy compiled in the process, which its edits cannot leave stale."""
@@ -14,7 +14,8 @@ import numba
 import numpy as np
 
 from qrbench.cases import case_path
-from qrbench.solvers import fd_march, fdm_fixed
+from qrbench.solvers.fd import fixed as fdm_fixed
+from qrbench.solvers.fd import march as fd_march
 
 # each (step, snapshot) pair a grid hands to the loop: the fixed and the variable grid,
 # undamped and damped, and the fourth-order variable grid
@@ -27,7 +28,7 @@ RUNS = [("fdm-fixed", "S0", "36"), ("fdm-fixed", "study/crank_damped", "36"),
 CHILD = """
 import json, sys
 from qrbench import load_case, registry
-from qrbench.solvers import fd_march
+from qrbench.solvers.fd import march as fd_march
 loops, compile_loop = {}, fd_march.march_of
 def recorded(step, snapshot):
     loop = compile_loop(step, snapshot)

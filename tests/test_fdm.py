@@ -10,11 +10,12 @@ import pandas as pd
 import pytest
 from orders import FrozenJointOrder, observed_order
 
-from qrbench.cli import main
+from qrbench.cli.main import main
 from qrbench.registry import get
-from qrbench.solvers import fd, overhang
-from qrbench.solvers import fdm_fixed as ff
-from qrbench.solvers import fdm_variable as fv
+from qrbench.solvers import overhang
+from qrbench.solvers.fd import common as fd
+from qrbench.solvers.fd import fixed as ff
+from qrbench.solvers.fd import variable as fv
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.signal import relative_errors
 

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from orders import FrozenJointOrder, observed_order
 
-from qrbench.matrix import bench_case
+from qrbench.harness.matrix import bench_case
 from qrbench.registry import get
-from qrbench.solvers import fd, overhang
-from qrbench.solvers import fd4_stencils as stencils
-from qrbench.solvers import fdm_variable4 as f4
+from qrbench.solvers import overhang
+from qrbench.solvers.fd import common as fd
+from qrbench.solvers.fd import stencils4 as stencils
+from qrbench.solvers.fd import variable4 as f4
 from qrbench.solvers.kinematics import frame, frozen_frame, kin_params
 from qrbench.solvers.planner import plan
 
@@ -65,7 +66,7 @@ def test_a_grid_whose_joint_closure_grows_is_refused_and_diverges(S0, capsys):
     """n = 3, m = 10 on S0 (spacings H1/H2 = 5): the planner computes modes growing at
     80 % of rho (1.9e5 1/s) and admits no step; forced, the run diverges within 0.5 ms
     (seen: 0.24 ms, as e^(1.9e5 t) from rounding predicts)."""
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     solver = get("fdm-variable-4")()
     verdict = solver.stability(S0, (3, 10), 1e-7)

@@ -11,7 +11,10 @@ import scipy.linalg as sl
 from orders import FrozenJointOrder
 
 from qrbench.registry import get
-from qrbench.solvers import fem, fem_frozen, fem_matrices, overhang
+from qrbench.solvers import overhang
+from qrbench.solvers.fem import frozen as fem_frozen
+from qrbench.solvers.fem import matrices as fem_matrices
+from qrbench.solvers.fem import moving_node as fem
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.signal import relative_errors
 

@@ -110,7 +110,7 @@ def test_a_swept_value_that_makes_the_mechanism_invalid_is_a_failed_row(tmp_path
     import pandas as pd
 
     out = tmp_path / "f.csv"
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "floquet", "--case", "S0",
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "floquet", "--case", "S0",
                            "--solver", "galerkin", "--grid", "2", "--param", "r=0.1:0.7:0.3",
                            "--out", str(out), "--workers", "1"], capture_output=True,
                           text=True, timeout=300)  # fmt: skip

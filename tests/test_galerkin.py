@@ -12,7 +12,9 @@ import scipy.linalg as sl
 from orders import observed_order
 
 from qrbench.registry import get
-from qrbench.solvers import fem_frozen, galerkin_table, overhang
+from qrbench.solvers import overhang
+from qrbench.solvers.fem import frozen as fem_frozen
+from qrbench.solvers.galerkin import table as galerkin_table
 from qrbench.solvers.signal import relative_errors
 
 

@@ -19,14 +19,14 @@ import pandas as pd
 import pytest
 from conftest import as_at_a_terminal
 
-from qrbench import matrix
 from qrbench.cases import case_path
+from qrbench.harness import matrix
 
 CASE = case_path("S0").read_text().replace("theta_dot = 100.0", "theta_dot = 300.0")
 
 
 def qrbench(*args, wait=True, **kw):
-    cmd = [sys.executable, "-m", "qrbench.cli", *args]
+    cmd = [sys.executable, "-m", "qrbench.cli.main", *args]
     if not wait:
         return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True, preexec_fn=as_at_a_terminal,
@@ -75,8 +75,8 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     page = (out / "index.html").read_text()
     assert "quasi-static" in page and "mine" in page
     # the bench ends with what it found: per target, the cheapest solver of the table
+    from qrbench.records.store import load_search
     from qrbench.reports.analysis import time_to_accuracy
-    from qrbench.store import load_search
 
     table = time_to_accuracy(rows, load_search(out)).dropna(subset=["cost_s"])
     summary = first.stdout.split("the cheapest run found for each case and target", 1)[1]
@@ -254,7 +254,7 @@ def test_ctrl_c_ends_a_bench_at_once_in_one_line_and_its_workers_with_it(plugin_
 
 FORK_HOOK_CTRL_C = """
 import os, signal
-from qrbench.workers import ctrl_c_noted, pool_of
+from qrbench.execution.workers import ctrl_c_noted, pool_of
 
 # a Ctrl-C that lands in a fork's hook, as it did in logging's lock release
 os.register_at_fork(after_in_parent=lambda: signal.raise_signal(signal.SIGINT))
@@ -281,9 +281,9 @@ def test_a_ctrl_c_that_lands_while_a_pool_forks_is_not_lost():
 
 def test_the_command_loads_no_numerical_library_before_its_handling_starts():
     """A Ctrl-C while numpy, numba or scipy loaded (about a second at each start) ended the
-    command in an import's traceback: importing qrbench.cli loads none of them, the
+    command in an import's traceback: importing qrbench.cli.main loads none of them, the
     command loads them inside its own handling (one line, exit 130)."""
-    code = ("import sys, qrbench.cli; print(sorted(m for m in ('numpy', 'numba', 'scipy', "
+    code = ("import sys, qrbench.cli.main; print(sorted(m for m in ('numpy', 'numba', 'scipy', "
             "'pandas') if m in sys.modules))")  # fmt: skip
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120, check=True)  # fmt: skip
@@ -347,7 +347,7 @@ def test_concurrent_benches_lose_and_repeat_nothing_and_a_killed_one_leaves_no_l
 
 
 def test_no_wait_refuses_a_busy_folder_in_one_line(tmp_path):
-    from qrbench.store import BusyError, exclusive
+    from qrbench.records.store import BusyError, exclusive
 
     with exclusive(tmp_path):
         done = qrbench("bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out",
@@ -386,7 +386,7 @@ def test_bench_workers_run_one_blas_thread_on_their_core():
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    from qrbench import workers
+    from qrbench.execution import workers
 
     ctx = mp.get_context("fork")
     cores = ctx.Manager().Queue()

@@ -18,9 +18,9 @@ BUILTINS = ("fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "s
 # keys, nothing re-measured; one run per solver shows it for the keys themselves
 KEYS = textwrap.dedent("""
     import json, sys
-    from qrbench.identity import code_digest, run_key
-    from qrbench.matrix import Run, bench_case
-    from qrbench.timing import Conditions
+    from qrbench.records.identity import code_digest, run_key
+    from qrbench.harness.matrix import Run, bench_case
+    from qrbench.timing.protocol import Conditions
     case, handed = bench_case("S0"), Conditions()
     grids = {"fdm-fixed": "36", "fdm-variable": "14,14", "fdm-variable-4": "8,8", "fem": "3,3",
              "galerkin": "4", "scipy-mol": "3,3"}
@@ -100,7 +100,7 @@ def test_docstrings_change_no_key_and_a_constant_exactly_its_solvers_plugin_help
     pkg = _plugin(tree)
     names = (*BUILTINS, "crude")
     before = _keys(tree, names)
-    fixed = tree / "qrbench" / "solvers" / "fdm_fixed.py"
+    fixed = tree / "qrbench" / "solvers" / "fd" / "fixed.py"
     _edit(fixed, '"""', '"""A docstring fixed, and\n')  # the module's docstring
     _edit(fixed, "BAND = 0.025", "# a comment, and a blank line\n\nBAND = 0.025")
     _edit(tree / "qrbench" / "solvers" / "base.py", "    def solve(",
@@ -124,13 +124,14 @@ def test_the_measuring_code_is_in_every_key_by_its_syntax(tmp_path):
     names = ("galerkin",)
     before = _keys(tree, names)
     pkg = tree / "qrbench"
-    _edit(pkg / "runs.py", "def failure_reason(exc: Exception) -> str:\n    \"\"\"",
+    _edit(pkg / "harness" / "runs.py", "def failure_reason(exc: Exception) -> str:\n    \"\"\"",
           "def failure_reason(exc: Exception) -> str:\n    \"\"\"Documented anew. ")
     assert _keys(tree, names) == before
     for module, old, new in [
-        ("calibration.py", "def warm() -> None:\n", "def warm() -> None:\n    pass\n"),
-        ("runs.py", 'f"{type(exc).__name__}: {exc}"', 'f"{type(exc).__name__} - {exc}"'),
-        ("timing.py", "POLL_S = 0.05", "POLL_S = 0.1"),  # within_limit's, the per-run limit
+        ("timing/calibration.py", "def warm() -> None:\n", "def warm() -> None:\n    pass\n"),
+        ("harness/runs.py", 'f"{type(exc).__name__}: {exc}"',
+         'f"{type(exc).__name__} - {exc}"'),
+        ("timing/protocol.py", "POLL_S = 0.05", "POLL_S = 0.1"),  # the per-run limit
     ]:
         _edit(pkg / module, old, new)
         after = _keys(tree, names)

@@ -12,8 +12,8 @@ import pandas as pd
 import pytest
 
 from qrbench import registry
-from qrbench.cli import main
-from qrbench.io import atomic_write
+from qrbench.cli.main import main
+from qrbench.records.io import atomic_write
 from qrbench.solvers import base, driver
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.overhang import quasi_static
@@ -130,7 +130,7 @@ def test_atomic_write_leaves_nothing_when_interrupted(tmp_path):
 
 
 def test_console_script_cases_lists_units():
-    out = subprocess.run([sys.executable, "-m", "qrbench.cli", "cases"], check=True,
+    out = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "cases"], check=True,
                          capture_output=True, text=True).stdout  # fmt: skip
     assert "S0" in out and "L0" in out and "in-lbf-s" in out
 
@@ -226,7 +226,7 @@ def test_the_solve_time_leaves_out_making_the_snapshot_profiles(S0, monkeypatch)
     after the timed solve, their CPU time is ``snapshot_s``, not part of ``cpu_s`` (with
     --animate they once made a 3 ms solve read 1.7 s). A clock that jumps 1 s at each
     modal evaluation shows where they fall."""
-    from qrbench.solvers import galerkin
+    from qrbench.solvers.galerkin import modal as galerkin
 
     jump = [0.0]
     clock = driver._process_time
@@ -254,7 +254,7 @@ def test_the_python_api_gives_plan_snapshots_peak_and_a_readable_solver_help(S0)
 
     import qrbench
     from qrbench.solvers import planner
-    from qrbench.solvers.fdm_fixed import FixedGrid
+    from qrbench.solvers.fd.fixed import FixedGrid
 
     one = qrbench.plan("S0", "fdm-fixed", grid="36")
     assert one["stable"].tolist() == [True]

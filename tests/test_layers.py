@@ -31,7 +31,8 @@ def _lint(path: Path) -> subprocess.CompletedProcess:
                           cwd=path, env=env, capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("upward", [None, "import qrbench.timing", "from qrbench import registry"])
+@pytest.mark.parametrize("upward", [None, "import qrbench.timing.protocol",
+                                    "from qrbench import registry"])
 def test_the_library_imports_nothing_above_it(tmp_path, upward):
     tree = _tree(tmp_path)
     if upward:
@@ -40,7 +41,7 @@ def test_the_library_imports_nothing_above_it(tmp_path, upward):
     done = _lint(tree)
     if upward is None:
         assert done.returncode == 0, done.stdout
-        assert "3 kept, 0 broken" in done.stdout
+        assert "6 kept, 0 broken" in done.stdout
     else:
         assert done.returncode == 1, done.stdout
         assert "qrbench.solvers is not allowed to import qrbench." in done.stdout
@@ -48,14 +49,17 @@ def test_the_library_imports_nothing_above_it(tmp_path, upward):
 
 @pytest.mark.parametrize(("module", "line", "broken"), [
     ("registry.py", "from qrbench.peers import scipy_mol", "qrbench.registry"),
-    ("reports/texts.py", "from qrbench import check", "qrbench.reports.texts"),
-    ("sweep.py", "from qrbench import runs", "qrbench.sweep"),
-    ("solvers/fem.py", "from qrbench.solvers import galerkin", "qrbench.solvers.fem"),
+    ("reports/texts.py", "from qrbench.checks import gate", "qrbench.reports.texts"),
+    ("studies/sweep.py", "from qrbench.harness import runs", "qrbench.studies.sweep"),
+    ("harness/search.py", "from qrbench.timing import protocol", "qrbench.harness.search"),
+    ("solvers/fem/moving_node.py", "from qrbench.solvers.galerkin import modal",
+     "qrbench.solvers.fem.moving_node"),
+    ("solvers/fd/fixed.py", "from qrbench.solvers.fd import variable", "qrbench.solvers.fd.fixed"),
 ])  # fmt: skip
 def test_siblings_that_must_not_know_each_other_do_not(tmp_path, module, line, broken):
-    """Siblings of a layer are independent, and so are the method families: each of these
-    imports broke no contract while siblings were split by ':' (which lets them import
-    each other)."""
+    """Siblings of a layer are independent, and so are the method families and the two
+    finite-difference grids; the search and the studies are forbidden what they must not
+    know. The first three imports broke no contract while siblings were split by ':'."""
     tree = _tree(tmp_path)
     path = tree / "qrbench" / module
     path.write_text(path.read_text() + f"\n{line}  # noqa\n")
@@ -74,14 +78,14 @@ def test_a_new_module_needs_a_layer(tmp_path):
 def test_go_to_definition_reaches_the_working_tree():
     import jedi
 
-    code = ("from qrbench.solvers.fem import MovingNodeFEM\n"
+    code = ("from qrbench.solvers.fem.moving_node import MovingNodeFEM\n"
             "from qrbench.registry import solver_for\n"
             "MovingNodeFEM\nsolver_for\n")  # fmt: skip
     script = jedi.Script(code, path=ROOT / "tests" / "probe.py",
                          project=jedi.Project(ROOT))  # fmt: skip
     fem = script.goto(3, 0, follow_imports=True)
     assert [d.name for d in fem] == ["MovingNodeFEM"]
-    assert Path(fem[0].module_path).resolve() == ROOT / "solvers" / "fem.py"
+    assert Path(fem[0].module_path).resolve() == ROOT / "solvers" / "fem" / "moving_node.py"
     # a cross-folder import of benchmarks/ (the registry imports the library's base)
     reg = script.goto(4, 0, follow_imports=True)
     assert Path(reg[0].module_path).resolve() == ROOT / "benchmarks" / "registry.py"

@@ -9,7 +9,7 @@ import re
 import pytest
 
 from qrbench.cases import BUILTIN, load_case
-from qrbench.cli import main
+from qrbench.cli.main import main
 from qrbench.solvers.mechanism import Mechanism, MechanismError
 
 GOOD = {

@@ -13,14 +13,14 @@ import pytest
 from PIL import Image
 
 from qrbench.cases import case_path
-from qrbench.cli_run import SPECTRUM_COLUMNS, TRACE_COLUMNS
-from qrbench.io import MARK, written_by_qrbench
+from qrbench.cli.run import SPECTRUM_COLUMNS, TRACE_COLUMNS
+from qrbench.records.io import MARK, written_by_qrbench
 
 RUN = ["--grid", "2", "--solver", "galerkin", "--dt", "5e-5", "--revolutions", "1"]
 
 
 def qrbench(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "qrbench.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "qrbench.cli.main", *args], capture_output=True,
                           text=True, timeout=300, cwd=cwd)  # fmt: skip
 
 

@@ -42,9 +42,10 @@ def test_the_distribution_installs_only_the_qrbench_package(tmp_path):
     assert top == {"qrbench"}, top
     files = [line.split(",")[0] for line in record.read_text().splitlines()]
     assert not [f for f in files if Path(f).name.startswith("test_")], files
-    assert {"qrbench/solvers/fem.py", "qrbench/runner.py", "qrbench/reports/build.py",
-            "qrbench/reports/templates/report.html", "qrbench/cases/S0.toml",
-            "qrbench/matrix.toml"} <= set(files)  # fmt: skip
+    assert {"qrbench/solvers/fem/moving_node.py", "qrbench/harness/runner.py",
+            "qrbench/reports/build.py", "qrbench/reports/templates/report.html",
+            "qrbench/cases/S0.toml", "qrbench/harness/matrix.toml",
+            "qrbench/checks/gate.toml"} <= set(files)  # fmt: skip
     code = ("import importlib.util as u, qrbench; print(qrbench.__file__); "
             "print(qrbench.load_case('S0').L); "
             "print([u.find_spec(n) is None for n in ('solvers', 'benchmarks', 'reports')])")
@@ -106,7 +107,7 @@ def quick_start_commands() -> list[tuple[list[str], int]]:
 def test_the_readme_quick_start_runs_on_a_fresh_clone(tmp_path, monkeypatch, capsys):
     """Every command of the quick start but the bench (make bench's job) runs as written,
     in order, in an empty folder: the case file it uses is made by an earlier line."""
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     monkeypatch.chdir(tmp_path)
     commands = quick_start_commands()
@@ -133,7 +134,7 @@ def test_the_readme_plugin_is_complete_and_runs(tmp_path, monkeypatch, capsys):
 
     from conftest import install_plugin
 
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     section = "### Writing a plug-in"
     project = tomllib.loads(readme_block(section, "toml"))

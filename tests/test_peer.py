@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from qrbench.matrix import bench_case
+from qrbench.harness.matrix import bench_case
 from qrbench.peers.exudyn_ancf import ExudynANCF, axial_stiffness
 from qrbench.registry import get
 from qrbench.solvers.base import SolverError

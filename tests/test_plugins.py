@@ -16,14 +16,15 @@ import pytest
 from conftest import install_plugin
 
 import qrbench
-from qrbench import references, registry, runner
-from qrbench.cli import main
-from qrbench.matrix import bench_case
+from qrbench import registry
+from qrbench.cli.main import main
+from qrbench.harness import references, runner
+from qrbench.harness.matrix import bench_case
 from qrbench.solvers import base
-from qrbench.solvers.fem import MovingNodeFEM
+from qrbench.solvers.fem.moving_node import MovingNodeFEM
 
 FAKE_FEM = '''
-from qrbench.solvers.fem import MovingNodeFEM
+from qrbench.solvers.fem.moving_node import MovingNodeFEM
 
 class FakeFem(MovingNodeFEM):
     def integrate(self, *args):
@@ -47,7 +48,7 @@ import time
 
 import numpy as np
 from qrbench import Raw
-from qrbench.solvers.galerkin import ModalGalerkin
+from qrbench.solvers.galerkin.modal import ModalGalerkin
 
 class Misbehaving(ModalGalerkin):
     """galerkin, broken on purpose by its option ``mode``."""
@@ -230,7 +231,7 @@ def test_a_sweep_point_whose_solve_never_returns_fails_and_the_sweep_ends(misbeh
     module.write_text(module.read_text().replace('options = {"time_order": 2, "mode": "none"}',
                                                  'options = {"time_order": 2, "mode": "sleep"}'))
     out = tmp_path / "s.csv"
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "sweep", "--case", "S0",
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "sweep", "--case", "S0",
                            "--solver", misbehaving, "--grid", "2", "--dt", "5e-5", "--param",
                            "theta_dot=100:120:10", "--revolutions", "1", "--out", str(out),
                            "--workers", "1"], capture_output=True, text=True, timeout=300,
@@ -250,7 +251,7 @@ def test_a_bench_records_a_plugins_failures_as_rows_and_goes_on(misbehaving, tmp
     the runs complete."""
     monkeypatch.setenv("QRBENCH_RUN_LIMIT_S", "2")
     got = runner.run_bench(tmp_path, cases=["S0"], solvers=[misbehaving], quick=True,
-                            workers=1, studies=False)  # fmt: skip
+                            workers=1)  # fmt: skip
     rows = got["frame"]
     mode = rows["options"].str.extract(r"mode=(\w+)")[0]
     raised = rows[mode == "raise"]
@@ -321,11 +322,11 @@ def test_a_plugin_setting_the_environment_in_a_worker_changes_no_later_row(misbe
                                                                            tmp_path):
     """The bench hands its own conditions (run limit, slowdown) to every task: a plug-in
     that sets QRBENCH_* in its worker's environment changes no row after it there."""
-    from qrbench.identity import run_key
-    from qrbench.matrix import Run
-    from qrbench.runs import fixed_task
-    from qrbench.timing import Conditions
-    from qrbench.workers import pool_of
+    from qrbench.execution.workers import pool_of
+    from qrbench.harness.matrix import Run
+    from qrbench.harness.runs import fixed_task
+    from qrbench.records.identity import run_key
+    from qrbench.timing.protocol import Conditions
 
     case = bench_case("S0")
     runs = [Run("S0", misbehaving, "2", 5e-5, (("mode", "environ"),)),
@@ -348,8 +349,8 @@ def test_a_run_past_its_limit_leaves_nothing_running_at_normal_priority(misbehav
     import os
     import threading
 
-    from qrbench import timing
-    from qrbench.timing import RUN_THREAD, Conditions, under, within_limit
+    from qrbench.timing import protocol as timing
+    from qrbench.timing.protocol import RUN_THREAD, Conditions, under, within_limit
 
     solver = registry.solver_for(misbehaving, (("mode", "busy"),))
     case = bench_case("S0")
@@ -370,7 +371,7 @@ def test_a_timed_out_thread_is_stopped_in_python_and_demoted_in_c(where):
     import os
     import threading
 
-    from qrbench import timing
+    from qrbench.timing import protocol as timing
 
     entered, never, told = threading.Event(), threading.Event(), []
 
@@ -463,7 +464,7 @@ def test_a_plugin_whose_init_skips_solvers_still_solves(tmp_path, monkeypatch, c
 
 
 SPOOF = """
-from qrbench.solvers.galerkin import ModalGalerkin
+from qrbench.solvers.galerkin.modal import ModalGalerkin
 
 class Spoof(ModalGalerkin):
     pass  # its name attribute is galerkin's
@@ -486,7 +487,7 @@ def test_a_plugins_writes_to_descriptor_1_leave_the_json_whole(misbehaving):
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "run", "--solver", misbehaving,
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "run", "--solver", misbehaving,
                            "--set", "mode=fd1", *RUN, "--json"], capture_output=True,
                           text=True, timeout=300, env=os.environ)  # fmt: skip
     assert done.returncode == 0, done.stderr

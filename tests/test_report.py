@@ -45,9 +45,9 @@ def test_a_case_label_is_escaped_and_no_stored_name_leads_outside_the_folder(
     is not opened."""
     import json
 
-    from qrbench import store
     from qrbench.cases import case_path
-    from qrbench.cli import main
+    from qrbench.cli.main import main
+    from qrbench.records import store
     from qrbench.reports import analysis
 
     label = "<img src=x onerror=alert(1)>"
@@ -77,7 +77,7 @@ def test_a_case_label_is_escaped_and_no_stored_name_leads_outside_the_folder(
 
 
 def matrix_run(frame, key):
-    from qrbench.matrix import Run
+    from qrbench.harness.matrix import Run
 
     row = frame.set_index("key").loc[key]
     return Run(row["case"], row["solver"], row["grid"], float(row["dt"]))

@@ -9,10 +9,10 @@ import sys
 
 import pytest
 
-from qrbench import timing
-from qrbench.matrix import Run, bench_case
-from qrbench.runs import evaluate
-from qrbench.timing import Conditions, under
+from qrbench.harness.matrix import Run, bench_case
+from qrbench.harness.runs import evaluate
+from qrbench.timing import protocol as timing
+from qrbench.timing.protocol import Conditions, under
 
 RUN = Run("S0", "galerkin", "2", 5e-5)
 
@@ -62,7 +62,7 @@ def test_the_handed_conditions_decide_not_the_workers_environment(case, tmp_path
 def test_a_malformed_setting_is_one_line_before_any_work(tmp_path, name, value):
     import os
 
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "bench", "--quick", "--case",
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "bench", "--quick", "--case",
                            "S0", "--solver", "galerkin", "--out", str(tmp_path / "b")],
                           env={**os.environ, name: value}, capture_output=True, text=True,
                           timeout=120)  # fmt: skip
@@ -82,7 +82,7 @@ def _edit(path, change) -> None:
 def _resealed(change):
     """An edit that also writes the checksum of the edited fields (a row as a writer that
     forgot a field would store it)."""
-    from qrbench.store import _checksum
+    from qrbench.records.store import _checksum
 
     def edit(row):
         change(row)
@@ -103,7 +103,7 @@ def _resealed(change):
 ])  # fmt: skip
 def test_a_stored_row_that_is_not_as_measured_is_measured_again_and_said(case, tmp_path,
                                                                          capsys, change, said):
-    from qrbench.store import row_path
+    from qrbench.records.store import row_path
 
     first = evaluate(case, RUN, tmp_path)
     _edit(row_path(tmp_path, first["key"]), change)

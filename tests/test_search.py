@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from qrbench.matrix import DIVISORS
-from qrbench.search import PLATEAU, SAME, UNMOVED_GRIDS, FrontierSearch, Point
+from qrbench.harness.matrix import DIVISORS
+from qrbench.harness.search import PLATEAU, SAME, UNMOVED_GRIDS, FrontierSearch, Point
 
 GRIDS = list(range(1, 25))
 SEARCH_GAP = 1.3  # the search's cost over brute force's, at most

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from qrbench.cli import main
+from qrbench.cli.main import main
 from qrbench.registry import get
 from qrbench.solvers import stability
 from qrbench.solvers.planner import largest_dt, nearest_stable

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from qrbench.solvers.fdm_fixed import a1_weights, a2_weights, slave_ratios
+from qrbench.solvers.fd.fixed import a1_weights, a2_weights, slave_ratios
 
 
 def lagrange_weights(points, x, order):
@@ -98,7 +98,7 @@ def test_polynomials_are_reproduced(p):
 def test_variable_grid_joint_ghosts_continue_a_quartic(H1, H2):
     """With both regions sampling one quartic that vanishes at the joint, the ghosts from
     slope and curvature continuity are that quartic's values one spacing past the joint."""
-    from qrbench.solvers.fdm_variable import joint_ghosts
+    from qrbench.solvers.fd.variable import joint_ghosts
 
     rng = np.random.default_rng(3)
     q = np.polynomial.Polynomial(np.r_[0.0, rng.normal(size=4)])  # q(0) = 0

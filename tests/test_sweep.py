@@ -14,8 +14,10 @@ import pandas as pd
 import pytest
 from conftest import as_at_a_terminal, loopback_cluster
 
-from qrbench import cluster, identity, sweep
 from qrbench.cases import case_path, load_case
+from qrbench.execution import cluster
+from qrbench.records import identity
+from qrbench.studies import sweep
 
 ARGS = ["--case", "S0", "--solver", "fem", "--grid", "8,6", "--dt", "2e-6",
         "--param", "theta_dot=60:170:10"]  # fmt: skip
@@ -23,7 +25,7 @@ POINTS = 12
 
 
 def qrbench(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "qrbench.cli", *args],
+    return subprocess.Popen([sys.executable, "-m", "qrbench.cli.main", *args],
                             start_new_session=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, preexec_fn=as_at_a_terminal,
                             **kw)  # fmt: skip
@@ -154,7 +156,7 @@ def _set(args, flag, value):
 @pytest.fixture(scope="module")
 def small_sweep(tmp_path_factory):
     """A finished sweep of SMALL, which each study below tries to resume."""
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     out = tmp_path_factory.mktemp("small") / "s.parquet"
     assert main(["sweep", *SMALL, "--out", str(out)]) == 0
@@ -167,7 +169,7 @@ def small_sweep(tmp_path_factory):
     ("--param", "r=0.005:0.006:0.001", "swept"),
 ])  # fmt: skip
 def test_resuming_another_study_is_refused(small_sweep, tmp_path, capsys, flag, value, field):
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     out = tmp_path / "s.parquet"
     out.write_bytes(small_sweep.read_bytes())
@@ -202,8 +204,8 @@ def test_a_sweep_waits_for_a_bench_of_its_folder_and_keeps_off_its_tables(tmp_pa
     """A sweep into a folder a bench is writing waits for the bench (the folder's lock,
     shared among sweeps), and never takes the name of a bench table there (a sweep writing
     B/results.parquet during a bench of B once lost its rows to the bench)."""
-    from qrbench.cli import main
-    from qrbench.store import exclusive
+    from qrbench.cli.main import main
+    from qrbench.records.store import exclusive
 
     (tmp_path / "rows").mkdir()  # a bench folder
     assert main(["sweep", *SMALL, "--out", str(tmp_path / "results.parquet")]) == 2
@@ -290,7 +292,7 @@ def test_a_scheduler_address_that_is_no_dask_scheduler_is_one_line(tmp_path, kin
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         address = f"tcp://127.0.0.1:{server.server_address[1]}"
-        done = subprocess.run([sys.executable, "-m", "qrbench.cli", "sweep", *SMALL, "--out",
+        done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "sweep", *SMALL, "--out",
                                str(tmp_path / "s.parquet"), "--scheduler", address],
                               capture_output=True, text=True, timeout=120)  # fmt: skip
     finally:
@@ -306,7 +308,7 @@ def test_a_local_cluster_that_cannot_start_is_one_line(tmp_path, capsys, monkeyp
     ('RuntimeError: Nanny failed to start'); it is one line, nothing written."""
     import dask.distributed
 
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     def dies(*args, **kwargs):
         raise RuntimeError("Nanny failed to start.")
@@ -338,7 +340,7 @@ def test_ctrl_c_of_a_sweep_is_one_line_with_its_rows_kept(tmp_path):
 def test_a_worker_builds_its_tables_once(tmp_path):
     """One solver instance per worker: the galerkin tables (about 0.3 s) are built by the
     first point a worker runs, not by every point; setup and compile seconds are rows."""
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     out = tmp_path / "once.parquet"
     args = _set(_set(SMALL, "--param", "theta_dot=60:200:10"), "--revolutions", "0.5")
@@ -365,7 +367,7 @@ def test_the_same_study_resumes_from_either_table_and_names_its_peak(tmp_path, c
     """A rerun of the same sweep reuses its rows: a CSV gives back revolutions 2.0 as the
     integer 2, and the rerun was refused as another study. The summary names the peak and
     says when it lies at the edge of the swept range."""
-    from qrbench.cli import main
+    from qrbench.cli.main import main
 
     out = tmp_path / f"s{suffix}"
     args = [*_set(SMALL, "--revolutions", "2"), "--out", str(out)]
@@ -386,7 +388,7 @@ def test_distributeds_early_cancel_error_is_dropped_and_nothing_else():
     interrupted'); the client's filter drops exactly that record."""
     import logging
 
-    from qrbench.cluster import early_cancel
+    from qrbench.execution.cluster import early_cancel
 
     def sync():  # the shape of distributed.utils.sync: cancel before the future exists
         future: object
@@ -414,7 +416,7 @@ def test_points_beyond_the_models_range_are_flagged_and_said(tmp_path):
     """A slider load of 1e5 N deflects S0's rod by about 29 % of L, one of 1e3 N by 0.3 %:
     the row says which passed the small-deflection range, and the sweep warns of them."""
     out = tmp_path / "s.csv"
-    done = subprocess.run([sys.executable, "-m", "qrbench.cli", "sweep", "--case", "S0",
+    done = subprocess.run([sys.executable, "-m", "qrbench.cli.main", "sweep", "--case", "S0",
                            "--solver", "galerkin", "--grid", "2", "--dt", "5e-5", "--param",
                            "F=1000:100000:99000", "--revolutions", "1", "--out", str(out),
                            "--workers", "1"], capture_output=True, text=True,

@@ -19,7 +19,7 @@ FAKE = 'S0 fem grid 3,2 dt 5e-05 s: completed, 1 steps, max |v_tip| = 1e-09 m\\n
 
 
 def qrbench(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "qrbench.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "qrbench.cli.main", *args], capture_output=True,
                           text=True, timeout=300)  # fmt: skip
 
 

@@ -16,8 +16,10 @@ import scipy.linalg as sl
 from orders import observed_order
 
 from qrbench.registry import get
-from qrbench.solvers import fem, fem_frozen, floquet, newmark
+from qrbench.solvers import floquet, newmark
 from qrbench.solvers.base import SolverError
+from qrbench.solvers.fem import frozen as fem_frozen
+from qrbench.solvers.fem import moving_node as fem
 
 ORDERS = (2, 4)
 

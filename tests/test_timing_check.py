@@ -1,7 +1,7 @@
 """``make timing-check``'s verdicts from given numbers (the numbers themselves are the
 machine's, measured by the check in CI on its own): each claim holds exactly where its
 numbers say so, the exit code and the JSON follow, and a gate's table is read as
-``qrbench.check`` prints it."""
+``qrbench.checks.gate`` prints it."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ import subprocess
 
 import pytest
 
-from qrbench import check, timing_check
+from qrbench.checks import claims as timing_check
+from qrbench.checks import gate as check
 
 
 def fake_timed(raw_k: float, calibrated_k: float, injected_k: float):
@@ -69,7 +70,7 @@ def test_the_gate_claim_reads_the_gates_own_table(monkeypatch, tmp_path, head, f
 
 def test_the_copy_it_gates_solves_twice(tmp_path):
     tree = timing_check.slowed_tree(tmp_path, "galerkin")
-    text = (tree / "solvers" / "galerkin.py").read_text()
+    text = (tree / "solvers" / "galerkin" / "modal.py").read_text()
     assert text.rstrip().endswith(".solve = _solve_twice") and (tree / "pyproject.toml").is_file()
 
 

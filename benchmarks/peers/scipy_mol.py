@@ -1,11 +1,12 @@
 """scipy-mol: the method of lines a Python user writes first, on scipy's adaptive integrators.
 
-The semi-discretization is fem's (moving-node cubic Hermite elements, ``solvers.fem``): the
-state y = (z, z_t) over the free DOFs, and y' = (z_t, M^-1 (f - D z_t - K z)) from the same
-assembly and banded solve as fem's own time loop (``fem_matrices.derivative``). The integration is
-scipy's adaptive integrators, the classes ``scipy.integrate.solve_ivp`` runs, with the
+The semi-discretization is fem's (moving-node cubic Hermite elements,
+``solvers.fem.moving_node``): the state y = (z, z_t) over the free DOFs, and
+y' = (z_t, M^-1 (f - D z_t - K z)) from the same assembly and banded solve as fem's own time
+loop (``fem.matrices.derivative``). The integration is scipy's adaptive integrators, the
+classes ``scipy.integrate.solve_ivp`` runs, with the
 option ``method`` (Radau, BDF: implicit, with the Jacobian [[0, I], [-M^-1 K, -M^-1 D]]
-from ``fem_frozen.matrices``; DOP853: explicit) to the relative tolerance ``rtol`` (the absolute
+from ``fem.frozen.matrices``; DOP853: explicit) to the relative tolerance ``rtol`` (the absolute
 tolerance is rtol times the rod length L: a deflection's scale); the step never exceeds
 ``--dt`` (max_step). They are stepped as solve_ivp steps them, samples taken from each
 step's dense output as its ``t_eval`` does; stepping here rather than calling solve_ivp
@@ -21,8 +22,10 @@ import math
 
 import numpy as np
 
-from qrbench.solvers import fem, fem_frozen, fem_matrices
 from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
+from qrbench.solvers.fem import frozen as fem_frozen
+from qrbench.solvers.fem import matrices as fem_matrices
+from qrbench.solvers.fem import moving_node as fem
 from qrbench.solvers.kinematics import frame, kin_params
 from qrbench.solvers.loop import STOP
 from qrbench.solvers.mechanism import Mechanism

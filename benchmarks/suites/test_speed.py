@@ -18,7 +18,7 @@ import pytest
 
 from qrbench import registry
 from qrbench.cases import load_case
-from qrbench.matrix import options_from_text
+from qrbench.harness.matrix import options_from_text
 from qrbench.registry import solver_for
 
 YARDSTICK_STEPS = 62_832  # five revolutions of S0 at 5e-6 s
@@ -239,7 +239,7 @@ def test_readme_sweep_wall_time(benchmark, tmp_path):
     def run():
         out = tmp_path / f"sweep_{time.monotonic_ns()}.parquet"
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "qrbench.cli", *README_SWEEP, "--out", str(out)],
+        subprocess.run([sys.executable, "-m", "qrbench.cli.main", *README_SWEEP, "--out", str(out)],
                        check=True, capture_output=True)  # fmt: skip
         return time.perf_counter() - t0, pd.read_parquet(out)
 

@@ -1,0 +1,3 @@
+"""The command line, ``qrbench``: the parser and its one-line errors (``args``), the commands
+on one case (``run``: solvers, cases, plan, run) and the studies and benches (``studies``),
+dispatched by ``main``, which loads a command's modules only when it runs."""

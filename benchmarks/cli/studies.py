@@ -1,0 +1,235 @@
+"""The commands about many runs: ``bench``, ``scan``, ``compare``, ``sweep``, ``floquet``
+and ``report``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from qrbench import registry
+from qrbench.cases import case_file, load_case
+from qrbench.cli.args import Output, UsageError, check_outputs
+from qrbench.records.io import MARKDOWN_MARK, atomic_write, check_replaceable
+from qrbench.solvers.base import PeriodicStepper
+
+
+def cmd_bench(args) -> int:
+    from qrbench.api import full_bench
+    from qrbench.records.store import BusyError, load_search
+    from qrbench.reports.analysis import conclusions, time_to_accuracy
+    from qrbench.reports.build import build
+
+    out = Path(args.out)
+    if not args.no_report:  # the report's page replaces only one qrbench wrote
+        check_replaceable(out / "index.html")
+    try:
+        done = full_bench(out, cases=args.case, solvers=args.solver, quick=args.quick,
+                          workers=args.workers, refresh=args.refresh, wait=not args.no_wait,
+                          targets=args.targets, max_run_s=args.max_run_s,
+                          scheduler=args.scheduler)  # fmt: skip
+    except BusyError as exc:
+        raise UsageError(str(exc)) from None
+    out = done["out"]  # the folder as resolved at the start
+    report = (f"not built (`qrbench report --out {out}` builds it)" if args.no_report else
+              build(out))  # fmt: skip
+    print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
+          f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {report}")
+    table = time_to_accuracy(done["frame"], load_search(out))
+    if not table.empty:
+        print(f"the cheapest run found for each case and target in {out} (CPU time, "
+              "calibrated):")
+        print(conclusions(table, markdown=False), end="")
+    return 0
+
+
+def cmd_scan(args) -> int:
+    from qrbench.harness.scan import dense_scan
+
+    check_outputs(Output(args.export), inputs=tuple(case_file(c) for c in args.case))
+    lines = []
+    for case in args.case:
+        for solver in args.solver:
+            text = dense_scan(Path(args.out), case, solver, args.target, args.max_run_s)["text"]
+            print(text, flush=True)
+            lines += text.splitlines()
+    print(f"rows in {Path(args.out).resolve()}")
+    if args.export:
+        md = MARKDOWN_MARK + "\n" + "".join(f"* {line}\n" for line in lines)
+        atomic_write(args.export, lambda tmp: tmp.write_text(md))
+    return 0
+
+
+def cmd_advise(args) -> int:
+    import json
+
+    import pandas as pd
+
+    from qrbench.api import advise
+
+    check_outputs(Output(args.export), inputs=(case_file(args.case),))
+    adv = advise(args.case, args.tol, args.out, args.solver, args.budget_s)
+    table = adv.table
+    if args.json:
+        records = json.loads(table.to_json(orient="records")) if not table.empty else []
+        print(json.dumps({"case": args.case, "tol": args.tol, "budget_s": adv.budget_s,
+                          "spent_s": adv.spent_s, "ranked": records, "searched": adv.searched,
+                          "unreached": adv.unreached,
+                          "advice": adv.advice}))  # fmt: skip
+        return 0
+    budget = "no budget" if adv.budget_s is None else f"budget {adv.budget_s:g} s CPU"
+    lines = [f"{args.case} at {args.tol:g}: each method's cheapest run found by the frontier "
+             f"search ({budget}, {adv.spent_s:.1f} s spent)"]
+    if not table.empty:
+        shown = pd.DataFrame({
+            "solver": table["solver"], "options": table["options"], "grid": table["grid"],
+            "dt [s]": table["dt"].map(lambda v: f"{v:.3g}"),
+            "CPU [ms]": (table["cpu_s"] * 1e3).map(lambda v: f"{v:.3g}"),
+            "error": table["error"].map(lambda v: f"{v:.2g}"),
+            "estimate": [f"{e:.2g}" if s == "ok" else s
+                         for e, s in zip(table["estimate"], table["estimate_status"],
+                                         strict=True)],
+            "dearer": table["dearer"].map(lambda v: f"x{v:.1f}")})  # fmt: skip
+        shown.index = range(1, len(shown) + 1)
+        lines += shown.to_string().splitlines()
+    if adv.unreached:  # the ranking holds only what met it: the rest are named
+        lines.append(f"met no run at {args.tol:g}: {', '.join(adv.unreached)}")
+    lines.append("searched (grid ladder x steps sample_dt / d, each searched option):")
+    lines += [f"  {line}" for line in adv.searched]
+    lines.append(f"advice: {adv.advice}")
+    print("\n".join(lines))
+    print(f"rows in {Path(args.out).resolve()}")
+    if args.export:
+        solvers = "".join(f" --solver {s}" for s in args.solver or [])
+        budget_arg = f" --budget-s {args.budget_s:g}" if args.budget_s is not None else ""
+        command = f"$ qrbench advise --case {args.case} --tol {args.tol:g}{solvers}{budget_arg}"
+        text = MARKDOWN_MARK + "\n```\n" + "\n".join([command, *lines]) + "\n```\n"
+        atomic_write(args.export, lambda tmp: tmp.write_text(text))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from qrbench.checks.compare import CompareError, main
+
+    try:
+        print(main(args.old, args.new, Path(args.history), args.factor, args.only_changed))
+    except CompareError as exc:
+        raise UsageError(str(exc)) from None
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from qrbench.studies.sweep import run_sweep
+
+    out = Path(args.out)
+    check_outputs(Output(args.out, study=True), inputs=(case_file(args.case),))
+    mech = load_case(args.case)
+    frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
+                      args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
+    print(f"{_points_done(frame, args.param)} in {out}")
+    peak = _peak(frame, args.param, mech.length_unit)
+    if peak:
+        print(peak)
+    beyond = _beyond_range(frame, args.param)
+    if beyond:
+        print(beyond, file=sys.stderr)
+    return 0
+
+
+def _beyond_range(frame, params: list[str]) -> str:
+    """A warning naming the study's points whose deflection passed the small-deflection
+    model's range (``beyond_model_range``), or "" when none did."""
+    from qrbench.records.identity import point_key
+    from qrbench.solvers.driver import SMALL_DEFLECTION
+    from qrbench.studies.sweep import grid_points
+
+    if frame.empty or "beyond_model_range" not in frame:
+        return ""
+    asked = {point_key(p) for p in grid_points(params)}
+    mine = frame[frame["key"].isin(asked) & (frame["status"] != "failed")]
+    over = mine[mine["beyond_model_range"].astype(str).str.lower() == "true"]
+    if over.empty:
+        return ""
+    names = sorted(grid_points(params)[0])
+    where = ", ".join(" ".join(f"{n} = {r[n]:.6g}" for n in names)
+                      for r in over.head(3).to_dict("records"))  # fmt: skip
+    more = f" and {len(over) - 3} more" if len(over) > 3 else ""
+    return (f"qrbench: {len(over)} of {len(mine)} points passed {SMALL_DEFLECTION:.0%} of L, "
+            f"beyond the small-deflection model's range ({where}{more}): their numbers are "
+            "the linear model's, not the rod's (column beyond_model_range)")
+
+
+def _peak(frame, params: list[str], unit: str) -> str:
+    """The largest last-revolution tip amplitude among the study's completed points, and
+    where it is (what a sweep is run to find); at the edge of a swept range, it says the
+    peak may lie beyond."""
+    from qrbench.records.identity import point_key
+    from qrbench.studies.sweep import grid_points
+
+    points = grid_points(params)
+    asked = {point_key(p) for p in points}
+    if frame.empty:
+        return ""
+    done = frame[frame["key"].isin(asked) & (frame["status"] == "completed")]
+    if done.empty:
+        return ""
+    top = done.loc[done["max_abs_v_tip_last_rev"].idxmax()]
+    names = sorted(points[0])
+    at = ", ".join(f"{n} = {top[n]:.6g}" for n in names)
+    edges = [n for n in names if len({p[n] for p in points}) > 2
+             and top[n] in (min(p[n] for p in points), max(p[n] for p in points))]  # fmt: skip
+    beyond = (f"; at the edge of the swept {', '.join(edges)}: the peak may lie beyond"
+              if edges else "")  # fmt: skip
+    return (f"peak: max |v_tip| over the last revolution {top['max_abs_v_tip_last_rev']:.4g} "
+            f"{unit} at {at} (of {len(done)} completed points){beyond}")
+
+
+def _points_done(frame, params: list[str]) -> str:
+    """How many of the points the study asked for are in the file, and how many of those
+    failed or diverged (a file may also hold points of an earlier, wider range)."""
+    from qrbench.records.identity import point_key
+    from qrbench.studies.sweep import grid_points
+
+    asked = {point_key(p) for p in grid_points(params)}
+    mine = frame[frame["key"].isin(asked)] if not frame.empty else frame
+    failed = int((mine["status"] != "completed").sum()) if not mine.empty else 0
+    return f"{len(mine)} of {len(asked)} points ({failed} failed or diverged)"
+
+
+def cmd_floquet(args) -> int:
+    from qrbench.reports.figures import draw_chart
+    from qrbench.studies.floquet import run_floquet
+    from qrbench.studies.sweep import grid_points
+
+    check_outputs(Output(args.out, study=True), Output(args.chart),
+                  inputs=(case_file(args.case),))  # fmt: skip
+    mech = load_case(args.case)
+    solver = registry.get(args.solver)()
+    solver.parse_grid(args.grid)
+    if not isinstance(solver, PeriodicStepper):
+        raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
+    grid_points(args.param)  # bad values fail here, before any cluster starts
+    out = Path(args.out)
+    frame = run_floquet(out, args.case, args.solver, args.grid, args.param, args.steps,
+                        args.scheduler, args.restart, args.workers)  # fmt: skip
+    if args.chart:
+        title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
+        draw_chart(frame, Path(args.chart), title, mech.length_unit)
+    worst = frame["spectral_radius"].max()
+    print(f"{_points_done(frame, args.param)} in {out}; largest spectral radius {worst:.6g}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from qrbench.reports.build import build
+
+    if not (Path(args.out) / "results.csv").exists():
+        raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
+    if args.readme and not args.export:
+        raise UsageError("--readme: needs --export (the folder of the generated blocks)")
+    print(build(Path(args.out), Path(args.export) if args.export else None))
+    if args.readme:
+        from qrbench.reports.markdown import splice_readme
+
+        print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
+              f"{args.readme}")
+    return 0
