@@ -2,7 +2,8 @@
 
 The Python API (``qrbench.api``): ``load_case``, ``available_solvers``, ``plan``, ``run``
 and its ``Result``, ``bench``, ``advise``;
-the solver interface for plug-ins: ``Solver``, ``Verdict``, ``Raw``; the model:
+the solver interface for plug-ins: ``Solver``, ``Verdict``, ``Raw`` and the optional
+``Hints`` (its contract: ``qrbench.solvers.base``); the model:
 ``Mechanism``. The library itself is ``qrbench.solvers`` (the folder solvers/); the registry, the
 harness, the CLI and the report sit on top (``qrbench.registry``, ``qrbench.harness.runner``,
 ``qrbench.cli.main``, ``qrbench.reports``). The model and every
@@ -28,13 +29,13 @@ _FROM = {
     "available_solvers": "qrbench.registry",
     "Raw": "qrbench.solvers.base", "Solution": "qrbench.solvers.base",
     "Solver": "qrbench.solvers.base", "SolverError": "qrbench.solvers.base",
-    "Verdict": "qrbench.solvers.base",
+    "Verdict": "qrbench.solvers.base", "Hints": "qrbench.solvers.hints",
     "Mechanism": "qrbench.solvers.mechanism", "MechanismError": "qrbench.solvers.mechanism",
 }  # fmt: skip
 
-__all__ = ["Mechanism", "MechanismError", "Raw", "Result", "Solution", "Solver", "SolverError",
-           "Verdict", "__version__", "advise", "available_solvers", "bench", "load_case",
-           "plan", "run"]  # fmt: skip
+__all__ = ["Hints", "Mechanism", "MechanismError", "Raw", "Result", "Solution", "Solver",
+           "SolverError", "Verdict", "__version__", "advise", "available_solvers", "bench",
+           "load_case", "plan", "run"]  # fmt: skip
 
 
 def __getattr__(name: str):

@@ -86,14 +86,14 @@ def ordered(names) -> list[str]:
 
 
 def builtin_names() -> list[str]:
-    """The solvers this project ships whose ``depends_on`` distributions are installed (the
+    """The solvers this project ships whose ``hints.depends_on`` distributions are installed (the
     built-in matrix), in ``ordered`` order."""
     names = []
     for name, eps in available().items():
         if not any(distribution(ep).lower() == BUILT_IN for ep in eps):
             continue
         try:
-            for dist in get(name, builtin=True).depends_on:
+            for dist in get(name, builtin=True).hints.depends_on:
                 version(dist)
         except (SolverError, PackageNotFoundError):
             continue

@@ -17,6 +17,7 @@ from qrbench.harness import matrix
 from qrbench.harness.references import FLOOR
 from qrbench.records import store
 from qrbench.solvers.base import SolverError
+from qrbench.solvers.hints import step_cost_model, step_cost_s
 from qrbench.studies.floquet import DESIGN
 from qrbench.timing.protocol import NOISE, NOMINAL_CAL_S, tied
 
@@ -336,7 +337,7 @@ def stored_history(out: Path, frame: pd.DataFrame, run: matrix.Run):
 
 
 def cost_model(frame: pd.DataFrame) -> pd.DataFrame:
-    """The search's cost model (``Solver.step_cost``) against this folder's runs, per solver
+    """The search's cost model (``Hints.step_cost``) against this folder's runs, per solver
     and options: the declared overhead [us] and cost per unknown [ns] of a step, the two
     fitted to the runs (least squares on the relative misfit), and the runs' measured over
     predicted cost (5 %, 50 % and 95 % quantiles): how far off the search's budget is."""
@@ -346,12 +347,12 @@ def cost_model(frame: pd.DataFrame) -> pd.DataFrame:
             solver = registry.solver_for(name, matrix.options_from_text(options))
         except SolverError:  # no longer installed, or an option it no longer has
             continue
-        model = solver.step_cost_model()
+        model = step_cost_model(solver)
         if model is None:
             continue
         sizes = np.array([unknowns(name, g) for g in runs["grid"]], float)
         per_step = (cost(runs) / runs["steps"]).to_numpy()
-        predicted = np.array([solver.step_cost_s(solver.parse_grid(str(g)))
+        predicted = np.array([step_cost_s(solver, solver.parse_grid(str(g)))
                               for g in runs["grid"]])  # fmt: skip
         basis = np.c_[np.ones_like(sizes), sizes] / per_step[:, None]
         fitted = (np.linalg.lstsq(basis, np.ones_like(sizes), rcond=None)[0]

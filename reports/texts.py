@@ -11,21 +11,21 @@ WORK_PRECISION = (
     "drawn at the floor.</p>")
 SEARCH = (
     "<p>The search (<code>benchmarks/harness/search.py</code>): for each case, solver and target, "
-    "every grid of the solver's ladder (<code>Solver.search_grids</code>) in turn, steps dt = "
-    "sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the largest the scheme "
-    "admits, halved until the target is met, then bisected; a grid is left when the step "
-    "stops mattering. A run is not made when one already made meets the target on a grid no "
-    "finer with no more steps, when two coarser grids failed with the same error at its step "
-    "or a larger one (that error is the step's), or when the solver's cost model predicts it "
-    "to cost more than the <em>budget per run</em> (Cost scaling, below). None of these "
-    "depends on a measured time, so two benches of the same code make the same runs; times "
-    "decide which of them is cheapest. The table says how many runs each search evaluated, "
-    "over which grids and steps. <em>robust</em>: a smaller step on the same grid also "
-    "meets the target (no: the point sits in a valley where spatial and temporal errors "
-    "cancel, a real result for this case but not one to extrapolate). Costs are calibrated "
-    "CPU seconds: each run's time over a calibration loop timed beside it, times 1 ms, so "
-    "rows from a slower machine or a slower moment weigh alike; <em>ties the fastest</em>: "
-    "within x1.5 of the cheapest, the most two benches of the same code differ by.</p>")
+    "every grid of the solver's ladder (<code>qrbench.solvers.hints.search_grids</code>) in turn, "
+    "steps dt = sample_dt / d for whole d about 2<sup>1/6</sup> apart, from the largest the "
+    "scheme admits, halved until the target is met, then bisected; a grid is left when the step "
+    "stops mattering. A run is not made when one already made meets the target on a grid no finer "
+    "with no more steps, when two coarser grids failed with the same error at its step or a "
+    "larger one (that error is the step's), or when the solver's cost model predicts it to cost "
+    "more than the <em>budget per run</em> (Cost scaling, below). None of these depends on a "
+    "measured time, so two benches of the same code make the same runs; times decide which of "
+    "them is cheapest. The table says how many runs each search evaluated, over which grids and "
+    "steps. <em>robust</em>: a smaller step on the same grid also meets the target (no: the point "
+    "sits in a valley where spatial and temporal errors cancel, a real result for this case but "
+    "not one to extrapolate). Costs are calibrated CPU seconds: each run's time over a "
+    "calibration loop timed beside it, times 1 ms, so rows from a slower machine or a slower "
+    "moment weigh alike; <em>ties the fastest</em>: within x1.5 of the cheapest, the most two "
+    "benches of the same code differ by.</p>")
 PAPER_CPU = (
     "<p>Section 5.1 reports 41 s, 406 s and 569 s for these S0 runs; ours are the solve's CPU "
     "time on this machine, and the last rows compare at equal measured error.</p>")
@@ -42,7 +42,7 @@ ESTIMATES = (
     "the reference resolves; crosses on the bottom edge are runs the estimate calls "
     "unreliable.</p>")
 COST_MODEL = (
-    "<p>The search's cost model (<code>Solver.step_cost</code>): a step's nominal CPU time, "
+    "<p>The search's cost model (<code>Hints.step_cost</code>): a step's nominal CPU time, "
     "an overhead plus a cost per unknown, declared per solver and compared here with this "
     "folder's runs (their calibrated cost per step over the model's, and the two numbers "
     "fitted to them). It predicts the budget per run without timing anything, so the runs "

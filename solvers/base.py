@@ -1,27 +1,7 @@
-"""The one solver interface: the class data and hooks a method declares, and the discrete
-contract every method keeps.
-
-A method subclasses ``Solver``, declares its grid and options as class data (checked where
-the subclass is defined), and fills two hooks: ``stability`` (its own predicted stability)
-and ``integrate`` (the time loop). Two more have defaults built from the class data:
-``setup`` (one-off work before the timed loop) and ``search_grids`` (the ladder of grids
-the benchmark's cost-frontier search walks). ``solve`` runs every method through one driver
-(``solvers.driver``).
-
-The discrete contract of ``integrate`` (``solvers.loop`` holds the shared code of it):
-
-* it starts from rest (v = v_t = 0) at theta = 0, t = 0, and takes ``n_steps`` steps of dt;
-  step j advances the state from t = j dt to (j + 1) dt;
-* the samples are the tip deflections v(L, i dt) at the step indices i of ``sample_steps``
-  (i = 0 is the rest state), the snapshots the whole rod's at ``snap_steps``;
-* divergence: the run stops at the first step whose tip value is beyond ``v_bound`` (the
-  rod length, ``divergence_bound``) or not finite, or at a node check (every
-  ``loop.NODE_CHECK_EVERY`` steps and at the last) that finds any unknown so; it reports
-  the steps done and ``diverged``, and the driver applies the same rule to the samples it
-  returns, whoever wrote them;
-* the stop flag: a nonzero ``loop.STOP[0]``, looked at every ``loop.STOP_EVERY`` steps, ends
-  the run early with what it has (Ctrl-C); the loop writes its step into ``STOP[1]``.
-"""
+"""The one solver interface: ``Solver``, whose docstring is the solver contract (the class
+data a method declares, the hooks it fills and the discrete contract its time loop keeps),
+its check where a subclass is defined, and the periodic-stepper capability of Floquet
+studies."""
 
 from __future__ import annotations
 
@@ -33,6 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from qrbench.solvers import driver
+from qrbench.solvers.hints import Hints
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.mechanism import DAMPING, Mechanism
 from qrbench.solvers.results import Raw, Solution, SolverError, Verdict
@@ -42,55 +23,68 @@ MAX_GRID_INTEGER = 10**6  # no grid integer larger than this (a million nodes pe
 
 
 class Solver(ABC):
-    """Base of all methods. Subclasses set the class data and implement the hooks.
+    """The solver contract, stated here once: what a method declares, the hooks it fills and
+    the discrete contract its time loop keeps. What the benchmark harness may use beyond the
+    method is one optional object, ``hints`` (``solvers.hints.Hints``); the driver
+    (``solvers.driver``) owns the rest: the timing, the warm-up, and holding what
+    ``integrate`` returns to this contract whoever wrote it.
 
-    Required class data:
-        name: the registry name, e.g. "fem" (the entry point's name must match)
+    A method subclasses ``Solver``. Its class data, checked where the subclass is defined
+    (defaults in brackets):
+
+        name: the registry name, e.g. "fem" (an entry point's name must match)
         grid_fields: names of the grid-spec integers, e.g. ("N_1", "N_2")
-        grid_help: what a grid spec is, for messages, e.g. "'n1,n2' (elements per region)"
-        min_grid: the smallest grid, one integer per field
+        min_grid: the smallest grid, one integer per field [1 each]
+        grid_help: what a grid spec is, for messages [the fields' names]
+        grid_limit, grid_limit_reason: the largest grid resolved, and why [no limit]
+        plan_bound: the planner's bound per grid integer (``qrbench plan``) [40]
+        options: option name -> default; a value given is coerced to its type [{}]
+        models_damping: the Mechanism damping fields (eta, c) the method models; a case with
+            another is refused [()]
+        hints: search hints, cost model, error orders (``solvers.hints.Hints``) [Hints()]
 
-    Optional class data (defaults in brackets):
-        plan_bound: the planner's bound per grid integer [40]
-        grid_limit, grid_limit_reason: the largest grid resolved, and why [None: no limit]
-        options: option name -> default; a value's type is enforced [{}]
-        search_options: option name -> values the frontier search tries [{}]
-        search_bound: the largest grid integer the search's ladder reaches [plan_bound]
-        depends_on: distributions whose version is part of the solver's identity [()]
-        models_damping: the Mechanism damping fields (eta, c) the method models [()]
-        step_cost: the search's cost model, (overhead, per unknown): nominal CPU seconds of
-            one step, calibrated as a row's ``cost_s`` (the built-in methods' are fitted to
-            quick benches; the report's Cost scaling section fits them to a folder's runs).
-            It declares that a run costs more on a finer grid or with more steps, so the
-            search chooses runs without timing them [None: the search compares the costs
-            it measures]
-        step_cost_options: (option, value) -> the step_cost of runs with that value [{}]
+    Its hooks:
 
-    Hooks: ``stability`` and ``integrate`` (required); ``setup``, ``profiles``,
-    ``search_grids``, ``size`` and ``divergence_bound`` (defaults given). ``integrate``
-    returns a ``Raw``; ``solve`` is the shared driver every method runs through.
+        stability(mech, grid, dt) -> Verdict: the scheme's predicted stability (required)
+        integrate(mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw: the time
+            loop (required)
+        setup(mech, grid): one-off work before the timed loop, such as modal tables [nothing]
+        profiles(mech, grid, dt, snap_steps, raw) -> (x, v): the whole-rod profiles, made
+            after the timed loop from what ``integrate`` kept [those it returned]
+        size(grid): the unknowns of a grid, for cost models and the work guard [the sum of
+            its integers]
+        highest_frequency(mech, grid): the highest natural frequency [rad/s] the grid resolves
+            with the joint frozen at its mean position [None: not known]
+        divergence_bound(mech): |v| past which a run has diverged [the rod length L]
+
+    A method that also subclasses ``PeriodicStepper`` (``state_size``, ``advance``) can be
+    used by Floquet studies. The discrete contract of ``integrate`` (``solvers.loop`` holds
+    the shared code of it):
+
+    * it starts from rest (v = v_t = 0) at theta = 0, t = 0, and takes ``n_steps`` steps of
+      dt; step j advances the state from t = j dt to (j + 1) dt;
+    * the samples are the tip deflections v(L, i dt) at the step indices i of ``sample_steps``
+      (i = 0 is the rest state), the snapshots the whole rod's at ``snap_steps``;
+    * divergence: the run stops at the first step whose tip value is beyond ``v_bound`` (the
+      rod length, ``divergence_bound``) or not finite, or at a node check (every
+      ``loop.NODE_CHECK_EVERY`` steps and at the last) that finds any unknown so; it returns
+      ``Raw(v_tip, steps_done, diverged)``, and the driver applies the same rule to the
+      samples, whoever wrote them;
+    * the stop flag: a nonzero ``loop.STOP[0]``, looked at every ``loop.STOP_EVERY`` steps,
+      ends the run early with what it has (Ctrl-C); the loop writes its step into
+      ``STOP[1]``.
     """
 
     name: ClassVar[str]
-    grid_fields: ClassVar[tuple[str, ...]]  # names of the grid-spec integers, in order
-    grid_help: ClassVar[str]
-    min_grid: ClassVar[Grid]
-    plan_bound: ClassVar[int] = 40  # planner bound per grid integer
-    # the largest grid the method resolves (None: no limit), with the reason for refusing
+    grid_fields: ClassVar[tuple[str, ...]]
+    min_grid: ClassVar[Grid]  # [1 per field]
+    grid_help: ClassVar[str]  # [the fields' names]
     grid_limit: ClassVar[Grid | None] = None
     grid_limit_reason: ClassVar[str] = ""
-    options: ClassVar[dict[str, object]] = {}  # option name -> default (its type is enforced)
-    # the cost-frontier search: option values it tries as a further axis (name -> values),
-    # the largest grid integer its ladder reaches (default plan_bound), and
-    # distributions whose version is part of the solver's identity (e.g. a wrapped tool)
-    search_options: ClassVar[dict[str, tuple]] = {}
-    search_bound: ClassVar[int | None] = None
-    depends_on: ClassVar[tuple[str, ...]] = ()
-    # the structural damping fields of Mechanism (eta, c) the method models
+    plan_bound: ClassVar[int] = 40
+    options: ClassVar[dict[str, object]] = {}
     models_damping: ClassVar[tuple[str, ...]] = ()
-    # the search's cost model [s per step]: (overhead, per unknown), or None (step_cost_s)
-    step_cost: ClassVar[tuple[float, float] | None] = None
-    step_cost_options: ClassVar[dict[tuple[str, object], tuple[float, float]]] = {}
+    hints: ClassVar[Hints] = Hints()
 
     def __init_subclass__(cls, **kwargs):
         """Hold a concrete subclass to the contract where it is defined: a missing or
@@ -101,6 +95,11 @@ class Solver(ABC):
         if any(getattr(getattr(cls, hook), "__isabstractmethod__", False)
                for hook in ("stability", "integrate")):  # fmt: skip
             return
+        fields = getattr(cls, "grid_fields", None)
+        if isinstance(fields, tuple) and fields and not hasattr(cls, "min_grid"):
+            cls.min_grid = (1,) * len(fields)
+        if isinstance(fields, tuple) and fields and not hasattr(cls, "grid_help"):
+            cls.grid_help = f"'{','.join(map(str, fields))}' (positive integers)"
         for problem in _contract_problems(cls):
             raise ContractError(f"{cls.__module__}.{cls.__qualname__}: {problem}")
 
@@ -180,48 +179,6 @@ class Solver(ABC):
         """Unknowns of the grid, for cost estimates (default: the sum of its integers)."""
         return max(1, sum(grid))
 
-    def step_cost_model(self) -> tuple[float, float] | None:
-        """The cost model of this instance's options: (overhead, per unknown) [s per step],
-        or None."""
-        cost = self.step_cost
-        for (option, value), option_cost in self.step_cost_options.items():
-            if self.opts.get(option) == value:
-                cost = option_cost
-        return cost
-
-    def step_cost_s(self, grid: Grid) -> float | None:
-        """Nominal CPU time [s] of one step on the grid by the cost model (None without
-        one): a prediction that is the same on every machine, so that the benchmark's
-        search leaves out the same runs everywhere (``qrbench.harness.search``)."""
-        cost = self.step_cost_model()
-        if cost is None:
-            return None
-        overhead, per_unknown = cost
-        return overhead + per_unknown * self.size(grid)
-
-    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
-        """Relative sizes of the grid integers along the search ladder (default: equal).
-        Methods with one integer per region return the regions' lengths."""
-        return (1.0,) * len(self.grid_fields)
-
-    def search_grids(self, mech: Mechanism) -> list[Grid]:
-        """The grids the cost-frontier search walks, coarsest first: the total size grows by
-        about 1.25 per rung from ``min_grid``, split as ``grid_weights``, up to
-        ``search_bound`` (default ``plan_bound``) in the largest integer."""
-        top = self.search_bound or self.plan_bound
-        weights = np.asarray(self.grid_weights(mech), float)
-        weights = weights / weights.max()
-        low = np.asarray(self.min_grid)
-        out: list[Grid] = []
-        scale = float(max(low / weights))
-        while True:
-            grid = tuple(int(g) for g in np.maximum(low, np.round(scale * weights)))
-            if max(grid) > top:
-                return out
-            if not out or grid != out[-1]:
-                out.append(grid)
-            scale = max(scale * 1.25, scale + 1.0)
-
     # ---- hooks -------------------------------------------------------------------------
     @abstractmethod
     def stability(self, mech: Mechanism, grid: Grid, dt: float) -> Verdict:
@@ -255,26 +212,6 @@ class Solver(ABC):
         its mean position, where the method knows it (None: it does not say). Default:
         None."""
         return None
-
-    def error_orders(self) -> tuple[float | None, float | None]:
-        """(temporal, spatial): the orders of the tip history's error in dt and in the grid
-        spacing, for the run's error estimate (``solvers.estimate``); None where the method
-        does not know it (the estimate then uses the order it observes). Default: neither."""
-        return None, None
-
-    def refined_grid(self, grid: Grid, factor: float) -> Grid | None:
-        """The grid with its spacing divided by ``factor`` (2: twice as fine, 0.5: twice as
-        coarse), for the error estimate; None where there is none. Default: every integer
-        times factor, None below ``min_grid``, beyond ``grid_limit`` or for a grid without
-        integers (then no estimate is made)."""
-        if not grid:
-            return None
-        out = tuple(math.floor(g * factor + 0.5) for g in grid)
-        if out == tuple(grid) or any(g < low for g, low in zip(out, self.min_grid, strict=True)):
-            return None
-        if self.grid_limit and any(g > top for g, top in zip(out, self.grid_limit, strict=True)):
-            return None
-        return out
 
     def setup(self, mech: Mechanism, grid: Grid) -> None:
         """One-off preparation for (mechanism, grid) before the timed loop, such as modal
@@ -321,24 +258,28 @@ class ContractError(TypeError):
     """A Solver subclass that breaks the solver contract (missing or malformed class data)."""
 
 
+# the harness's wishes that were class data or hooks of Solver, now fields of ``hints``
+HINTS = ("search_options", "search_bound", "step_cost", "step_cost_options", "depends_on",
+         "grid_weights", "error_orders", "refined_grid")  # fmt: skip
+
+
 def _contract_problems(cls) -> list[str]:
     """What is wrong with the class data of a concrete Solver subclass (nothing: [])."""
     problems = []
     for attr, what in (("name", "the registry name, e.g. 'fem'"),
-                       ("grid_fields", "names of the grid-spec integers, e.g. ('N_1', 'N_2')"),
-                       ("grid_help", "what a grid spec is, for messages"),
-                       ("min_grid", "the smallest grid, one integer per field")):  # fmt: skip
+                       ("grid_fields", "names of the grid-spec integers, e.g. ('N_1', 'N_2')")):
         if not hasattr(cls, attr):
             problems.append(f"class attribute {attr} is missing ({what})")
     if problems:
         return problems
-    fields, low = cls.grid_fields, cls.min_grid
+    fields = cls.grid_fields
     if not (isinstance(cls.name, str) and cls.name):
         problems.append(f"name must be a non-empty string, got {cls.name!r}")
     if not (isinstance(fields, tuple) and fields and all(isinstance(f, str) for f in fields)):
-        problems.append(f"grid_fields must be a non-empty tuple of names, got {fields!r}")
-    elif not (isinstance(low, tuple) and len(low) == len(fields)
-              and all(isinstance(g, int) and g >= 1 for g in low)):  # fmt: skip
+        return [*problems, f"grid_fields must be a non-empty tuple of names, got {fields!r}"]
+    low = cls.min_grid
+    if not (isinstance(low, tuple) and len(low) == len(fields)
+            and all(isinstance(g, int) and g >= 1 for g in low)):  # fmt: skip
         problems.append(f"min_grid must be {len(fields)} integers >= 1 (one per grid field "
                         f"{', '.join(fields)}), got {low!r}")
     elif cls.grid_limit is not None and len(cls.grid_limit) != len(fields):
@@ -346,27 +287,21 @@ def _contract_problems(cls) -> list[str]:
                         f"{cls.grid_limit!r}")
     if not isinstance(cls.grid_help, str):
         problems.append(f"grid_help must be a string, got {cls.grid_help!r}")
-    if not isinstance(cls.options, dict):
-        problems.append(f"options must be a dict of name -> default, got {cls.options!r}")
-    else:
-        unknown = sorted(set(cls.search_options) - set(cls.options))
-        if unknown:
-            problems.append(f"search_options names {unknown[0]!r}, which is not an option")
     if not (isinstance(cls.plan_bound, int) and cls.plan_bound >= 1):
         problems.append(f"plan_bound must be an integer >= 1, got {cls.plan_bound!r}")
-    if cls.search_bound is not None and not isinstance(cls.search_bound, int):
-        problems.append(f"search_bound must be an integer or None, got {cls.search_bound!r}")
-    unknown = sorted({option for option, _ in cls.step_cost_options} - set(cls.options))
-    if unknown:
-        problems.append(f"step_cost_options names {unknown[0]!r}, which is not an option")
-    for cost in (cls.step_cost, *cls.step_cost_options.values()):
-        if cost is not None and not (isinstance(cost, tuple) and len(cost) == 2 and all(
-                isinstance(c, int | float) and math.isfinite(c) and c >= 0 for c in cost)):
-            problems.append("step_cost must be None or (overhead, per unknown), two seconds "
-                            f">= 0, got {cost!r}")
     bad = sorted(set(cls.models_damping) - set(DAMPING))
     if bad:
         problems.append(f"models_damping names {bad[0]!r}, not one of {', '.join(DAMPING)}")
+    moved = [name for name in HINTS if hasattr(cls, name)]
+    if moved:
+        problems.append(f"{moved[0]} is a hint for the harness now: declare "
+                        f"hints = Hints({moved[0]}=...) (qrbench.solvers.hints)")
+    if not isinstance(cls.options, dict):
+        problems.append(f"options must be a dict of name -> default, got {cls.options!r}")
+    elif not isinstance(cls.hints, Hints):
+        problems.append(f"hints must be a qrbench.solvers.hints.Hints, got {cls.hints!r}")
+    else:
+        problems.extend(cls.hints.problems(cls.options))
     return problems
 
 

@@ -137,6 +137,9 @@ def checked(solver, raw: Raw, n_steps: int, sample_steps: np.ndarray, v_bound: f
     if v_tip.shape != sample_steps.shape:
         raise SolverError(f"{solver.name}: integrate returned tip samples of shape "
                           f"{v_tip.shape} for {sample_steps.size} requested steps")
+    if not isinstance(raw.steps_done, int | np.integer) or isinstance(raw.steps_done, bool):
+        raise SolverError(f"{solver.name}: integrate returned steps_done = {raw.steps_done!r}, "
+                          "not a count of steps (Raw(v_tip, steps_done, diverged, ...))")
     steps, diverged = int(raw.steps_done), bool(raw.diverged)
     if not 0 <= steps <= n_steps:
         raise SolverError(f"{solver.name}: integrate says it took {steps} steps of "

@@ -10,7 +10,7 @@ E (1 - 2^-p) and E (2^p - 1), so
 
     E = d_f / (1 - 2^-p),    and    d_c / d_f = 2^p    (the check of the asymptotic range).
 
-With the method's known order p (``Solver.error_orders``) the run is in its asymptotic
+With the method's known order p (``Hints.error_orders``) the run is in its asymptotic
 range when the observed order log2(d_c / d_f) lies within ORDER_SLACK of p; otherwise the
 estimate says "unreliable" rather than give a number. Without a known order the observed
 one is used, and must be at least MIN_ORDER. Where 2 h is no admissible level (below the
@@ -47,6 +47,7 @@ from functools import cache
 import numpy as np
 from scipy.optimize import brentq
 
+from qrbench.solvers.hints import error_orders, refined_grid
 from qrbench.solvers.results import SolverError
 
 ORDER_SLACK = 1.0  # observed order within p -+ this: in the asymptotic range
@@ -155,8 +156,8 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
     if not verdict.stable:
         return ErrorEstimate("unreliable", "the run is predicted unstable ("
                              f"{'; '.join(verdict.violated)}): no refinement of it is")  # fmt: skip
-    p_time, p_space = solver.error_orders()
-    coarse, fine, finer = (solver.refined_grid(grid, f) for f in (0.5, 2.0, 4.0))
+    p_time, p_space = error_orders(solver)
+    coarse, fine, finer = (refined_grid(solver, grid, f) for f in (0.5, 2.0, 4.0))
     if fine is None:
         why = f"{solver.name} gives no grid finer than {solver.grid_str(grid)}: no estimate"
         return ErrorEstimate("none", why)
@@ -179,7 +180,7 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
         # the coarser grid at 4 dt; where halving rounds a region's count up (19 / 2 to 10)
         # its limit can fall just short of 4 dt, and the count rounded down is the level
         # (``spacing`` takes its true ratio)
-        down = solver.refined_grid(grid, 0.5 - 1e-9)
+        down = refined_grid(solver, grid, 0.5 - 1e-9)
         coarse = next((g for g in (coarse, down) if admissible(g, 4.0 * dt)), coarse)
         space = [[(coarse, 4.0 * dt), (grid, dt), (fine, dt / shrink)]]
     elif admissible(coarse, dt):

@@ -2,12 +2,9 @@
 rule it applies, and the recording of tip samples and snapshots. Each helper is compiled
 into the loop that calls it (``inline="always"``), so the rule lives here once at no cost.
 
-The contract of a loop (``Solver.integrate``): from rest at theta = 0, step j takes the
-state from t = j dt to (j + 1) dt; the tip value after step j is the sample of step index
-j + 1 when that index is in ``sample_steps`` (index 0 is the rest state); a snapshot of
-step index i is the state at t = i dt. The run has diverged at the first step whose tip
-value is beyond ``v_bound`` or not finite, or at a node check (every NODE_CHECK_EVERY steps
-and at the last) that finds any unknown so; it returns (steps done, diverged).
+The contract the loops keep is ``Solver``'s (``solvers.base``). Here, in its terms: the
+tip value after step j is the sample of step index j + 1 when that index is in
+``sample_steps``, and the skeleton returns (steps done, diverged).
 """
 
 from __future__ import annotations

@@ -68,22 +68,21 @@ class Solution:
 class Raw:
     """What ``integrate`` hands back: samples at the requested steps, and where it stopped.
 
-    Fields:
+    Fields (the first two required):
         v_tip: v(L) [length unit] at each requested sample step (NaN where not reached)
-        x_snap, v_snap: whole-rod profiles (snapshots x points) over physical x, or None
-            when ``snap_state`` carries them for ``Solver.profiles``
         steps_done: the steps taken (n_steps unless it stopped early)
-        diverged: stopped by the divergence rule (a non-finite value or |v| > v_bound)
-        peak: max |v(L)| over every step taken (NaN: taken from the samples)
-        snap_state: the solver's own state at each snapshot step (e.g. modal coordinates)
+        diverged: stopped by the divergence rule (a non-finite value or |v| > v_bound) [False]
+        x_snap, v_snap: whole-rod profiles (snapshots x points) over physical x, or None
+            when there are none or ``snap_state`` carries them for ``Solver.profiles`` [None]
+        peak: max |v(L)| over every step taken [NaN: taken from the samples]
+        snap_state: the solver's own state at each snapshot step (e.g. modal coordinates),
+            from which ``profiles`` makes the whole-rod profiles after the timed solve [None]
     """
 
     v_tip: np.ndarray
-    x_snap: np.ndarray | None
-    v_snap: np.ndarray | None
     steps_done: int
-    diverged: bool
-    peak: float = math.nan  # max |v(L)| over every step taken (nan: the samples' is used)
-    # the solver's own state at each snapshot step (e.g. modal coordinates), when it makes
-    # the whole-rod profiles from it in ``profiles``, after the timed solve
+    diverged: bool = False
+    x_snap: np.ndarray | None = None
+    v_snap: np.ndarray | None = None
+    peak: float = math.nan
     snap_state: np.ndarray | None = None

@@ -105,7 +105,7 @@ PLUGIN = '''
 """A solver outside the repository: the quasi-static response, registered by entry point."""
 import math
 import numpy as np
-from qrbench import Raw, Solver, Verdict
+from qrbench import Hints, Raw, Solver, Verdict
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.overhang import quasi_static
 
@@ -119,7 +119,7 @@ class QuasiStatic(Solver):
     min_grid = (1,)
     plan_bound = 3
     options = {"scale": 1.0}
-    search_options = {}
+    hints = Hints(search_options={})
 
     def stability(self, mech, grid, dt):
         return Verdict(stable=True, criteria={}, dt_max=math.inf)
@@ -129,7 +129,7 @@ class QuasiStatic(Solver):
         tip = GAIN * self.opts["scale"] * np.array(
             [quasi_static(mech, x1, a, np.array([mech.L]))[0]
              for x1, a in zip(kin.x1, kin.phi_tt)])
-        return Raw(tip, np.zeros((0, 1)), np.zeros((0, 1)), n_steps, False)
+        return Raw(tip, n_steps, x_snap=np.zeros((0, 1)), v_snap=np.zeros((0, 1)))
 '''
 
 

@@ -5,6 +5,7 @@ method, a run outside its asymptotic range, a wrong order, and plug-ins."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from qrbench import api
 from qrbench.cli.main import main
 from qrbench.registry import get
 from qrbench.solvers.estimate import estimate_error, richardson
+from qrbench.solvers.hints import refined_grid
 from qrbench.solvers.planner import largest_dt
 from qrbench.solvers.signal import relative_errors
 
@@ -109,7 +111,7 @@ def test_a_wrong_declared_order_is_caught(S0, monkeypatch):
     dt = 0.9 * largest_dt(s, S0, g)
     sol = s.solve(S0, g, dt, S0.period, samples=2001)
     assert estimate_error(s, S0, g, dt, sol).status == "ok"
-    monkeypatch.setattr(type(s), "error_orders", lambda self: (2.0, 4.0))
+    monkeypatch.setattr(type(s), "hints", replace(s.hints, error_orders=lambda opts: (2.0, 4.0)))
     est = estimate_error(s, S0, g, dt, sol)
     assert est.status == "unreliable" and "not the method's 4" in est.why
 
@@ -118,7 +120,7 @@ def test_a_plugin_gets_the_default_rule_or_says_it_has_none(S0, plugin_solver, m
     cls = get(plugin_solver)
     res = api.run(S0, plugin_solver, "4", 1e-4, revolutions=0.5, estimate_error=True)
     assert res.error_estimate.status == "ok"  # grid x2 and dt / 2 by the default rule
-    monkeypatch.setattr(cls, "refined_grid", lambda self, grid, factor: None)
+    monkeypatch.setattr(cls, "hints", replace(cls.hints, refined_grid=lambda grid, factor: None))
     res = api.run(S0, plugin_solver, "4", 1e-4, revolutions=0.5, estimate_error=True)
     assert res.error_estimate.status == "none" and "no estimate" in res.error_estimate.why
 
@@ -152,7 +154,7 @@ def test_a_coarse_grid_rounded_up_past_its_limit_is_taken_rounded_down(S0, grid)
     admissible")."""
     s = get("fdm-variable")()
     dt = 0.99 * largest_dt(s, S0, grid)
-    assert not s.stability(S0, s.refined_grid(grid, 0.5), 4.0 * dt).stable  # the case in point
+    assert not s.stability(S0, refined_grid(s, grid, 0.5), 4.0 * dt).stable  # the case in point
     sol = s.solve(S0, grid, dt, S0.period, samples=2001)
     est = estimate_error(s, S0, grid, dt, sol)
     ref = get("fem")(time_order=4).solve(S0, *REFERENCES["S0"], S0.period, samples=2001)

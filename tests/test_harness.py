@@ -131,8 +131,8 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     assert (shared["measured_at"] == now.set_index("key").loc[shared.index, "measured_at"]).all()
 
     # the plug-in declares a searched option: a new code identity and a second option value
-    module.write_text(module.read_text().replace("search_options = {}",
-                                                 'search_options = {"scale": (1.0, 2.0)}'))
+    module.write_text(module.read_text().replace("Hints(search_options={})",
+                                                 'Hints(search_options={"scale": (1.0, 2.0)})'))
     bench(out, user_case)
     now = results(out)
     assert set(now[now["solver"] == "quasi-static"]["options"].fillna("")) == {"", "scale=2.0"}

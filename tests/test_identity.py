@@ -72,7 +72,7 @@ class Crude(Solver):
         return Verdict(stable=True, dt_max=math.inf)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
-        return Raw(GAIN * np.zeros(sample_steps.size), None, None, n_steps, False)
+        return Raw(GAIN * np.zeros(sample_steps.size), n_steps)
 '''
 
 

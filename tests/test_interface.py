@@ -269,7 +269,8 @@ def test_the_python_api_gives_plan_snapshots_peak_and_a_readable_solver_help(S0)
     assert res.max_abs_v_tip >= np.abs(res.v_tip).max() and not res.beyond_model_range
     assert {"max_abs_v_tip", "snapshot_s", "beyond_model_range"} <= set(res.metadata)
     text = pydoc.render_doc(qrbench.Solver, renderer=pydoc.plaintext)
-    for needed in ("Required class data", "grid_fields", "min_grid", "models_damping"):
+    for needed in ("Its class data", "grid_fields", "min_grid", "models_damping", "hints",
+                   "Its hooks", "integrate(mech, grid, dt, n_steps"):
         assert needed in text
     assert "steps_done" in pydoc.render_doc(qrbench.Raw, renderer=pydoc.plaintext)
 

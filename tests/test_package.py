@@ -153,3 +153,44 @@ def test_the_readme_plugin_is_complete_and_runs(tmp_path, monkeypatch, capsys):
     mine = rows[rows["solver"] == name]
     assert len(mine) > 0 and (mine["status"] == "completed").all()
     sys.modules.pop(module, None)
+
+
+def contract_names() -> set[str]:
+    """Every name of the solver contract: the classes a plug-in imports, Solver's class data
+    and methods, and the fields of what its hooks return and of the optional hints."""
+    import dataclasses
+
+    from qrbench.solvers.base import PeriodicStepper, Solver
+    from qrbench.solvers.hints import Hints
+    from qrbench.solvers.results import Raw, Verdict
+
+    names = {"Solver", "Raw", "Verdict", "Hints", "PeriodicStepper"}
+    for cls in (Solver, PeriodicStepper):
+        names |= {n for n in dir(cls) if not n.startswith("_")} | set(cls.__annotations__)
+    for record in (Raw, Verdict, Hints):
+        names |= {f.name for f in dataclasses.fields(record)}
+    return names
+
+
+def test_the_readme_plugin_uses_few_names_of_the_contract():
+    """A new user met about 23 names writing the README's plug-in; it is held to ten, and
+    the README says which."""
+    import ast
+
+    tree = ast.parse(readme_block("### Writing a plug-in", "python"))
+    used = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name):
+            used.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            used.add(node.attr)
+        elif isinstance(node, ast.keyword) and node.arg:
+            used.add(node.arg)
+        elif isinstance(node, ast.FunctionDef):
+            used.add(node.name)
+        elif isinstance(node, ast.ImportFrom):
+            used |= {alias.name for alias in node.names}
+    mine = used & contract_names()
+    assert len(mine) <= 10, sorted(mine)
+    said = (ROOT / "README.md").read_text().split("names of the contract (", 1)[1].split(")")[0]
+    assert {w.strip("` \n") for w in said.split(",")} == mine, sorted(mine)

@@ -22,6 +22,7 @@ from qrbench.harness import references, runner
 from qrbench.harness.matrix import bench_case
 from qrbench.solvers import base
 from qrbench.solvers.fem.moving_node import MovingNodeFEM
+from qrbench.solvers.hints import Hints
 
 FAKE_FEM = '''
 from qrbench.solvers.fem.moving_node import MovingNodeFEM
@@ -46,6 +47,8 @@ import sys
 import threading
 import time
 
+from dataclasses import replace
+
 import numpy as np
 from qrbench import Raw
 from qrbench.solvers.galerkin.modal import ModalGalerkin
@@ -54,7 +57,8 @@ class Misbehaving(ModalGalerkin):
     """galerkin, broken on purpose by its option ``mode``."""
     name = "misbehaving"
     options = {"time_order": 2, "mode": "none"}
-    search_options = {"mode": ("raise", "stability", "nan", "sleep", "crash")}
+    hints = replace(ModalGalerkin.hints,
+                    search_options={"mode": ("raise", "stability", "nan", "sleep", "crash")})
 
     def stability(self, mech, grid, dt):
         if self.opts["mode"] == "stability":
@@ -85,7 +89,7 @@ class Misbehaving(ModalGalerkin):
         if mode == "stopped":  # a solve that gave up half-way without saying why
             raw.steps_done = n_steps // 2
         if mode == "idle":  # no step taken at all, and zeros for an answer
-            raw = Raw(np.zeros(len(sample_steps)), None, None, 0, False)
+            raw = Raw(np.zeros(len(sample_steps)), 0)
         if mode == "peak":  # half a rod's length at every sample, its own peak 0
             raw.v_tip[:] = 0.5 * mech.L
             raw.peak = 0.0
@@ -277,14 +281,13 @@ from qrbench import Raw, Solver, Verdict
 
 class Bare(Solver):
     name = "bare"
-    grid_fields = ("points",)
-    min_grid = (1,)  # grid_help left out
+    min_grid = (1,)  # grid_fields left out
 
     def stability(self, mech, grid, dt):
         return Verdict(stable=True, dt_max=math.inf)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
-        return Raw(None, None, None, n_steps, False)
+        return Raw(None, n_steps)
 '''
 
 
@@ -294,25 +297,37 @@ def test_a_plugin_missing_class_data_is_listed_unusable_naming_it(tmp_path, monk
     assert main(["solvers"]) == 0
     out = capsys.readouterr().out
     assert "bare           unusable: 'bare' (qr-bare) cannot be loaded: ContractError: " \
-           "qr_bare.Bare: class attribute grid_help is missing" in out
+           "qr_bare.Bare: class attribute grid_fields is missing" in out
     assert "galerkin       grid" in out and "Traceback" not in out
     assert main(["run", "--solver", "bare", *RUN]) == 2
-    assert "class attribute grid_help is missing" in one_line(capsys)
+    assert "class attribute grid_fields is missing" in one_line(capsys)
 
 
 def test_the_solver_contract_is_checked_where_a_class_is_defined():
     with pytest.raises(base.ContractError, match="min_grid must be 2 integers >= 1"):
         class Wrong(MovingNodeFEM):
             min_grid = (1,)
-    with pytest.raises(base.ContractError, match="search_options names 'order'"):
+    with pytest.raises(base.ContractError, match="hints.search_options names 'order'"):
         class Unknown(MovingNodeFEM):
-            search_options = {"order": (2, 4)}
-    with pytest.raises(base.ContractError, match="step_cost must be None or"):
+            hints = Hints(search_options={"order": (2, 4)})
+    with pytest.raises(base.ContractError, match="hints.step_cost must be None or"):
         class Costless(MovingNodeFEM):
-            step_cost = (1e-6,)
-    with pytest.raises(base.ContractError, match="step_cost_options names 'order'"):
+            hints = Hints(step_cost=(1e-6,))
+    with pytest.raises(base.ContractError, match="hints.step_cost_options names 'order'"):
         class OtherCost(MovingNodeFEM):
-            step_cost_options = {("order", 4): (1e-6, 1e-7)}
+            hints = Hints(step_cost_options={("order", 4): (1e-6, 1e-7)})
+    with pytest.raises(base.ContractError, match="hints.error_orders must be a function"):
+        class Orderly(MovingNodeFEM):
+            hints = Hints(error_orders=(2.0, 4.0))
+    # the harness's wishes were class data: a plug-in that still declares one is told where
+    # it goes now, not silently searched without it
+    with pytest.raises(base.ContractError, match=r"search_options is a hint for the harness "
+                                                 r"now: declare hints = Hints\(search_options"):
+        class Old(MovingNodeFEM):
+            search_options = {"time_order": (2, 4)}
+    with pytest.raises(base.ContractError, match="hints must be a qrbench.solvers.hints.Hints"):
+        class Loose(MovingNodeFEM):
+            hints = {"search_bound": 10}
 
     class Partial(base.Solver):  # a hook left abstract: a base for others, not checked
         name = "partial"
@@ -447,7 +462,7 @@ class NoSuper(Solver):
         return Verdict(stable=True, dt_max=math.inf)
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
-        return Raw(self.gain * np.ones(sample_steps.size), None, None, n_steps, False)
+        return Raw(self.gain * np.ones(sample_steps.size), n_steps)
 """
 
 
@@ -493,3 +508,20 @@ def test_a_plugins_writes_to_descriptor_1_leave_the_json_whole(misbehaving):
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["status"] == "completed"
     assert "hello from the plug-in's C code" in done.stderr
+
+
+def test_a_raw_in_the_old_field_order_is_one_line(S0):
+    """Raw's fields were (v_tip, x_snap, v_snap, steps_done, diverged); a plug-in written
+    for that order hands None as the step count, which was a TypeError traceback."""
+    class OldOrder(base.Solver):
+        name = "old-order"
+        grid_fields = ("points",)
+
+        def stability(self, mech, grid, dt):
+            return base.Verdict(stable=True)
+
+        def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound):
+            return base.Raw(np.zeros(sample_steps.size), None, None, n_steps, False)
+
+    with pytest.raises(base.SolverError, match="returned steps_done = None, not a count"):
+        OldOrder().solve(S0, "1", 1e-4, 0.01)

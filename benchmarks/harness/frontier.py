@@ -16,6 +16,7 @@ from qrbench.harness.runs import evaluate, failure_reason
 from qrbench.harness.search import FrontierSearch, Point
 from qrbench.registry import normal_options, solver_for
 from qrbench.solvers import base
+from qrbench.solvers.hints import search_grids, step_cost_model, step_cost_s
 
 
 # ---- the search -------------------------------------------------------------------------
@@ -44,10 +45,10 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
     it). ``cost`` is the row's column the search weighs: the calibrated cost
     (``timing.NOMINAL_CAL_S``), so that rows timed on a slow worker or reused from another
     machine's bench are weighed like the rest, whose budget ``max_run_s`` the solver's cost
-    model predicts (``Solver.step_cost_s``) when it has one; or the raw ``cpu_s_min`` where
+    model predicts (``hints.step_cost_s``) when it has one; or the raw ``cpu_s_min`` where
     a budget is this process's own CPU time (advise), predicted from the times measured."""
     solver = solver_for(solver_name, options)
-    grids = solver.search_grids(case.mech)
+    grids = search_grids(solver, case.mech)
 
     def evaluate_point(grid, d: int) -> Point:
         run = Run(case.label, solver_name, solver.grid_str(grid), case.sample_dt / d, options,
@@ -64,9 +65,9 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
         return max(1, round(case.t_end * d / case.sample_dt))
 
     model = None  # the solver's cost model predicts calibrated cost, not this process's CPU
-    if cost == "cost_s" and solver.step_cost_model() is not None:
+    if cost == "cost_s" and step_cost_model(solver) is not None:
         def model(grid, d: int) -> float:
-            return solver.step_cost_s(grid) * steps(d)
+            return step_cost_s(solver, grid) * steps(d)
 
     return FrontierSearch(grids, DIVISORS, first_index(solver, case), evaluate_point, steps,
                           max_run_s, model)  # fmt: skip
@@ -75,9 +76,9 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
 def option_axes(solver_name: str) -> list[tuple[tuple[str, str], ...]]:
     """Every combination of the solver's searched options (one: the defaults)."""
     cls = registry.get(solver_name)
-    names = sorted(cls.search_options)
+    names = sorted(cls.hints.search_options)
     out = []
-    for combo in itertools.product(*(cls.search_options[n] for n in names)):
+    for combo in itertools.product(*(cls.hints.search_options[n] for n in names)):
         # values equal to the default are left out, so the run is named as without the axis
         chosen = {n: v for n, v in zip(names, combo, strict=True) if v != cls.options.get(n)}
         out.append(normal_options(chosen))

@@ -1,7 +1,7 @@
 """The cost-frontier search: for one solver on one case, the cheapest run whose error meets a
 target, found by walking the solver's grid ladder and bisecting the step on each grid.
 
-With a ``cost_model`` (the solver's nominal cost per step, ``Solver.step_cost``: a cost that
+With a ``cost_model`` (the solver's nominal cost per step, ``Hints.step_cost``: a cost that
 grows with the grid and the step count), which runs it evaluates depends on their errors and
 step counts only, never on a measured time, so two searches of the same code on any machines
 evaluate the same runs and differ only in the times they measure (which decide the cheapest

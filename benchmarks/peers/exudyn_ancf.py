@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
+from qrbench.solvers.hints import Hints
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.loop import STOP
 from qrbench.solvers.mechanism import Mechanism
@@ -58,9 +59,8 @@ class ExudynANCF(Solver):
     grid_help = "'n' (ANCF cable elements over L, e.g. '16')"
     min_grid = (2,)
     plan_bound = 64
-    depends_on = ("exudyn",)
     options = {"newton_rtol": 1e-6}
-    search_options = {"newton_rtol": (1e-6, 1e-4)}
+    hints = Hints(search_options={"newton_rtol": (1e-6, 1e-4)}, depends_on=("exudyn",))
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Exudyn's implicit generalized-alpha: no step limit of its own."""
@@ -146,7 +146,7 @@ class ExudynANCF(Solver):
         out_tip[reached] = np.interp(sample_steps[reached] * dt, t[: last + 1], v[: last + 1])
         diverged = done < n_steps and not stopped
         empty = np.zeros((0, 1))
-        return Raw(out_tip, empty, empty, min(done, n_steps), diverged)
+        return Raw(out_tip, min(done, n_steps), diverged, empty, empty)
 
 
 def link_and_slider(mbs, ei, mech: Mechanism, tip_node: int, ground_marker: int,

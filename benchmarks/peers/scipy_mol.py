@@ -26,6 +26,7 @@ from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
 from qrbench.solvers.fem import frozen as fem_frozen
 from qrbench.solvers.fem import matrices as fem_matrices
 from qrbench.solvers.fem import moving_node as fem
+from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.kinematics import frame, kin_params
 from qrbench.solvers.loop import STOP
 from qrbench.solvers.mechanism import Mechanism
@@ -41,10 +42,9 @@ class ScipyMOL(Solver):
     grid_fields, grid_help, min_grid = FEM.grid_fields, FEM.grid_help, FEM.min_grid
     models_damping = FEM.models_damping
     plan_bound = 12
-    search_bound = 32
-    depends_on = ("scipy",)
     options = {"method": "Radau", "rtol": 1e-6}
-    search_options = {"method": METHODS, "rtol": (1e-4, 1e-6, 1e-8)}
+    hints = Hints(search_options={"method": METHODS, "rtol": (1e-4, 1e-6, 1e-8)},
+                  search_bound=32, grid_weights=region_lengths, depends_on=("scipy",))
 
     def __init__(self, **options):
         super().__init__(**options)
@@ -61,9 +61,6 @@ class ScipyMOL(Solver):
         shortening them to the grid's fastest mode: ``omega_max_dt`` says how far the
         largest step asked for is beyond it)."""
         return Verdict(True, self.fem.stability(mech, grid, dt).criteria)
-
-    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
-        return self.fem.grid_weights(mech)
 
     def size(self, grid) -> int:
         return self.fem.size(grid)
@@ -132,4 +129,4 @@ class ScipyMOL(Solver):
                 z = np.zeros(nd)
                 z[free] = rows[s][:nf]
                 fem.snapshot(z, n1, n2, frame(s * dt, kin)[0], mech.L, out_x[p], out_v[p])
-        return Raw(out_tip, out_x, out_v, done, diverged, peak)
+        return Raw(out_tip, done, diverged, out_x, out_v, peak)

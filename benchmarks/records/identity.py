@@ -9,7 +9,7 @@ docstring or comment fix re-measures nothing while a changed constant or stateme
 The solver's code identity is the digest of its module and every module it imports,
 transitively, that belongs to this project or to the solver's own top-level package (found
 by reading the imports, with no import side effects); for a plug-in also its distribution's
-name and version, and the versions of any distributions it lists in ``depends_on``. The
+name and version, and the versions of any distributions it lists in ``hints.depends_on``. The
 code that measures a row, judges its errors or makes a study row enters its key the same
 way (``PROTOCOL``, ``METRIC``, the study keys).
 """
@@ -149,7 +149,7 @@ def solver_identity(name: str, builtin: bool = False) -> dict:
         ident["distribution"] = f"{dist_name} {dist.version if dist is not None else '?'}"
     own_package = cls.__module__.split(".")[0]
     ident["source"] = digest(source_closure(cls.__module__, (*PROJECT_PACKAGES, own_package)))
-    ident["depends_on"] = {d: _dist_version(d) for d in cls.depends_on}
+    ident["depends_on"] = {d: _dist_version(d) for d in cls.hints.depends_on}
     return ident
 
 

@@ -38,6 +38,7 @@ import numpy as np
 from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
 from qrbench.solvers.fd.common import damping_coefficients, tip_step
 from qrbench.solvers.fd.march import run_march
+from qrbench.solvers.hints import Hints
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import K_EI, K_L, K_RHOA, PHI_T, PHI_TT, X1, X1_T
 from qrbench.solvers.mechanism import Mechanism
@@ -262,18 +263,15 @@ class FixedGrid(Solver):
     grid_help = "'N_f' (intervals over L, e.g. '36')"
     min_grid = (5,)
     plan_bound = 70
-    search_bound = 300
     options = {"strict_geometry": False}
     models_damping = ("eta", "c")
-    step_cost = (9.4e-8, 1.0e-9)
+    # central differences in time; in space second order (the printed scheme's three-point
+    # curvature at the joint: first)
+    hints = Hints(search_bound=300, step_cost=(9.4e-8, 1.0e-9),
+                  error_orders=lambda opts: (2.0, 1.0 if opts["strict_geometry"] else 2.0))
 
     def size(self, grid) -> int:
         return grid[0] - 1  # interior nodes
-
-    def error_orders(self):
-        """Central differences in time; in space second order (the printed scheme's
-        three-point curvature at the joint: first)."""
-        return 2.0, 1.0 if self.opts["strict_geometry"] else 2.0
 
     def check_model(self, mech: Mechanism) -> None:
         """Also refuse Kelvin-Voigt damping in the printed scheme: its three-point slaves

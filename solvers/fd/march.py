@@ -116,4 +116,4 @@ def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sampl
         size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps, v_bound,
         out_tip, out_x, out_v, peak, STOP, three_level,
     )  # fmt: skip
-    return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))
+    return Raw(out_tip, done, diverged, out_x, out_v, float(peak[0]))

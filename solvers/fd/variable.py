@@ -24,6 +24,7 @@ import numpy as np
 from qrbench.solvers.base import Raw, Solver, Verdict
 from qrbench.solvers.fd.common import damping_coefficients, tip_step
 from qrbench.solvers.fd.march import run_march
+from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import K_EI, K_ETA, K_L, K_RHOA, PHI_T, PHI_TT, X1, X1_T, X1_TT
 from qrbench.solvers.mechanism import Mechanism
@@ -279,19 +280,13 @@ class VariableGrid(Solver):
     grid_help = "'n,m' (intervals in regions 1 and 2, e.g. '14,14')"
     min_grid = (2, 2)
     plan_bound = 40
-    search_bound = 200
     models_damping = ("eta", "c")
-    step_cost = (8.8e-8, 1.3e-9)
-
-    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
-        return mech.mean_regions
+    # central differences in time and in both mapped coordinates
+    hints = Hints(search_bound=200, grid_weights=region_lengths, step_cost=(8.8e-8, 1.3e-9),
+                  error_orders=lambda opts: (2.0, 2.0))
 
     def size(self, grid) -> int:
         return sum(grid) - 1  # interior nodes of both regions
-
-    def error_orders(self):
-        """Central differences in time and in both mapped coordinates."""
-        return 2.0, 2.0
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """Eqs. (33)-(34): mu_v1 < 0.5 and mu_v2 < 0.5 at the shortest region lengths (less

@@ -59,12 +59,13 @@ from qrbench.solvers.fd.stencils4 import (
     D2L,
     D2R,
     D4C,
-    JOINT,
     TIP_FREE,
     TIP_GAIN,
     TIP_SHEAR,
+    joint_ghosts,
 )
 from qrbench.solvers.fd.variable import VariableGrid, mapped_snapshot
+from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import (
     K_EI,
@@ -119,67 +120,6 @@ def _central(y, K, F, q0, q1, i0, c4, c0, cx, x0, c2, c1, cm):
         K[F + q] = -c4 * d4 + c0 * y[q] - cx * x - i * (c2 * i * d2 + c1 * d1 + cm * d1p)
         i += 1.0
         x += 1.0
-
-
-@numba.njit(**JIT)
-def _solve4(ws):
-    """ws[16:20] := A^-1 ws[16:20] for the 4 x 4 matrix A row-major in ws[:16]
-    (overwritten): Gaussian elimination with partial pivoting, on the flat array (views
-    and small arrays cost the step more than the arithmetic)."""
-    for c in range(4):
-        p = c
-        for r in range(c + 1, 4):
-            if abs(ws[4 * r + c]) > abs(ws[4 * p + c]):
-                p = r
-        if p != c:
-            for q in range(c, 4):
-                ws[4 * c + q], ws[4 * p + q] = ws[4 * p + q], ws[4 * c + q]
-            ws[16 + c], ws[16 + p] = ws[16 + p], ws[16 + c]
-        inv = 1.0 / ws[4 * c + c]
-        for r in range(c + 1, 4):
-            f = ws[4 * r + c] * inv
-            for q in range(c + 1, 4):
-                ws[4 * r + q] -= f * ws[4 * c + q]
-            ws[16 + r] -= f * ws[16 + c]
-    for c in range(3, -1, -1):
-        for q in range(c + 1, 4):
-            ws[16 + c] -= ws[4 * c + q] * ws[16 + q]
-        ws[16 + c] /= ws[4 * c + c]
-
-
-@numba.njit(**JIT)
-def joint_ghosts(y, ws, o1, o2, n, rho, sigma):
-    """u_{n+1}, u_{n+2} (region 1) and w_{-1}, w_{-2} (region 2) from the joint's
-    conditions: v', v'' and v'''' continuous (13e, f and, as v = 0 there at every instant,
-    v_tt and so v'''' of (12) from both sides agree), and the jump of v^(5) that (12)
-    differentiated in x gives, EI [v^(5)] + rhoA x1_t^2 [v'''] = 0. In units of each side's
-    spacing (rho = H1 / H2, sigma = rhoA x1_t^2 H1^2 / EI)."""
-    # ws (30 entries): the matrix (16, row-major), the right side (4), and each region's
-    # derivatives d = 1..5 from its nodes alone (5 + 5)
-    for d in range(5):
-        sign = -1.0 if d % 2 == 0 else 1.0  # (-1)^(d+1): the mirror of derivative d+1
-        a1, a2 = 0.0, 0.0
-        for q in range(6):
-            a1 += JOINT[d, q] * y[o1 + n - 5 + q]
-            a2 += JOINT[d, 5 - q] * y[o2 + q]
-        ws[20 + d], ws[25 + d] = a1, sign * a2
-    r = 0
-    for d in (0, 1, 3):  # the continuous derivatives 1, 2 and 4
-        rd = rho ** (d + 1)
-        rs = rd * (-1.0 if d % 2 == 0 else 1.0)
-        ws[4 * r], ws[4 * r + 1] = JOINT[d, 6], JOINT[d, 7]
-        ws[4 * r + 2], ws[4 * r + 3] = -rs * JOINT[d, 6], -rs * JOINT[d, 7]
-        ws[16 + r] = rd * ws[25 + d] - ws[20 + d]
-        r += 1
-    r5, r3 = rho**5, rho**3
-    ws[12] = -(JOINT[4, 6] + sigma * JOINT[2, 6])
-    ws[13] = -(JOINT[4, 7] + sigma * JOINT[2, 7])
-    ws[14] = -(r5 * JOINT[4, 6] + sigma * r3 * JOINT[2, 6])
-    ws[15] = -(r5 * JOINT[4, 7] + sigma * r3 * JOINT[2, 7])
-    ws[19] = ws[24] - r5 * ws[29] + sigma * (ws[22] - r3 * ws[27])
-    _solve4(ws)
-    y[o1 + n + 1], y[o1 + n + 2] = ws[16], ws[17]
-    y[o2 - 1], y[o2 - 2] = ws[18], ws[19]
 
 
 @numba.njit(**JIT)
@@ -329,13 +269,10 @@ class VariableGrid4(VariableGrid):
     grid_help = "'n,m' (intervals in regions 1 and 2, n >= 3 and m >= 6, e.g. '8,8')"
     min_grid = (3, 6)
     plan_bound = 24
-    search_bound = 120
     models_damping = ()
-    step_cost = (1.3e-6, 1.9e-8)
-
-    def error_orders(self):
-        """RK4 in time, seven-point differences in space."""
-        return 4.0, 4.0
+    # RK4 in time, seven-point differences in space
+    hints = Hints(search_bound=120, grid_weights=region_lengths, step_cost=(1.3e-6, 1.9e-8),
+                  error_orders=lambda opts: (4.0, 4.0))
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """The conditions of ``stability.rk4_violations`` (k rho < 2 sqrt(2) on a grid whose

@@ -39,6 +39,7 @@ from qrbench.solvers.fem.matrices import (
     constrain,
     free_dofs,
 )
+from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import K_L, X1, frame, frozen_frame, kin_params
 from qrbench.solvers.loop import (
@@ -132,30 +133,24 @@ class MovingNodeFEM(Solver, PeriodicStepper):
     grid_help = "'n1,n2' (elements in regions 1 and 2, e.g. '3,3')"
     min_grid = (1, 1)
     plan_bound = 12
-    search_bound = 48
     models_damping = ("eta", "c")
     options = {"time_order": 2}
-    search_options = {"time_order": (2, 4)}
-    step_cost = (3.3e-7, 2.8e-8)
-    step_cost_options = {("time_order", 4): (1.5e-6, 1.4e-7)}
+    # the Newmark step's order in time; cubic Hermite elements, whose frequencies converge
+    # at order 4 (tests/test_fem.py)
+    hints = Hints(search_options={"time_order": (2, 4)}, search_bound=48,
+                  grid_weights=region_lengths, step_cost=(3.3e-7, 2.8e-8),
+                  step_cost_options={("time_order", 4): (1.5e-6, 1.4e-7)},
+                  error_orders=lambda opts: (float(opts["time_order"]), 4.0))
 
     def __init__(self, **options):
         super().__init__(**options)
         self.ends = substeps(self.opts["time_order"])
-
-    def grid_weights(self, mech: Mechanism) -> tuple[float, ...]:
-        return mech.mean_regions
 
     def setup(self, mech: Mechanism, grid) -> None:
         constants(*grid)  # the constant integrals, outside the timed solve
 
     def size(self, grid) -> int:
         return 2 * sum(grid)  # nodal values and slopes, less the two pinned values
-
-    def error_orders(self):
-        """The Newmark step's order; cubic Hermite elements, whose frequencies converge at
-        order 4 (``tests/test_fem.py``)."""
-        return float(self.opts["time_order"]), 4.0
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """``newmark.verdict``: the coefficients here vary with the crank, slowly against
@@ -205,6 +200,6 @@ class MovingNodeFEM(Solver, PeriodicStepper):
             c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, np.zeros(nd), np.zeros(nd),
             sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, v_bound, peak, STOP,
         )  # fmt: skip
-        return Raw(out_tip, out_x, out_v, done, diverged, float(peak[0]))
+        return Raw(out_tip, done, diverged, out_x, out_v, float(peak[0]))
 
 

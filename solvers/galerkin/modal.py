@@ -37,6 +37,7 @@ import numpy as np
 
 from qrbench.solvers.base import PeriodicStepper, Raw, Solver, Verdict
 from qrbench.solvers.galerkin.table import ModalTable, interpolate, offsets, quadrature
+from qrbench.solvers.hints import Hints
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import (
     K_C,
@@ -217,10 +218,12 @@ class ModalGalerkin(Solver, PeriodicStepper):
     plan_bound = 12
     snapshot_points = 101
     options = {"time_order": 2}
-    search_options = {"time_order": (2, 4)}
     models_damping = ("eta", "c")
-    step_cost = (4.5e-8, 5.5e-8)
-    step_cost_options = {("time_order", 4): (2.6e-7, 2.1e-7)}
+    # the Newmark step's order in time; the modal truncation has no fixed order in the
+    # mode count, so the estimate observes it
+    hints = Hints(search_options={"time_order": (2, 4)}, step_cost=(4.5e-8, 5.5e-8),
+                  step_cost_options={("time_order", 4): (2.6e-7, 2.1e-7)},
+                  error_orders=lambda opts: (float(opts["time_order"]), None))
 
     def __init__(self, **options):
         super().__init__(**options)
@@ -240,11 +243,6 @@ class ModalGalerkin(Solver, PeriodicStepper):
 
     def size(self, grid) -> int:
         return grid[0]  # modal coordinates
-
-    def error_orders(self):
-        """The Newmark step's order; the modal truncation has no fixed order in the mode
-        count, so the estimate observes it."""
-        return float(self.opts["time_order"]), None
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """``newmark.verdict`` with the top retained mode."""
@@ -285,7 +283,7 @@ class ModalGalerkin(Solver, PeriodicStepper):
                                  dt, self.ends, n_steps, np.zeros(n),
                                  np.zeros(n), sample_steps, out_tip,
                                  snap_steps, out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
-        return Raw(out_tip, None, None, done, diverged, float(peak[0]), snap_state=out_q)
+        return Raw(out_tip, done, diverged, peak=float(peak[0]), snap_state=out_q)
 
     def profiles(self, mech, grid, dt, snap_steps, raw):
         """v = sum q_k Y_k(x; x1) at each snapshot, with the modes of that snapshot's x1 (a
