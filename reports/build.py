@@ -32,9 +32,6 @@ from qrbench.reports.analysis import (
     completed,
     conclusions,
     cost_model,
-    damped_frame,
-    latest_studies,
-    loss_studies,
     paper_cpu,
     scaling,
     solvers_in,
@@ -43,6 +40,7 @@ from qrbench.reports.analysis import (
 )
 from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.markdown import export
+from qrbench.reports.studies import damped_frame, latest_studies, loss_studies
 from qrbench.reports.texts import (
     COST_MODEL,
     CRANK_SPEED,

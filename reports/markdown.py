@@ -17,15 +17,13 @@ from qrbench.reports.analysis import (
     NOT_SEARCHED,
     completed,
     conclusions,
-    damped_frame,
     higher_order_verdict,
-    latest_studies,
-    loss_studies,
     paper_cpu,
     time_to_accuracy,
 )
 from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.figures import draw_chart, loss_figure, work_precision_figure
+from qrbench.reports.studies import damped_frame, latest_studies, loss_studies
 
 
 def pipe_table(frame: pd.DataFrame) -> str:

@@ -302,8 +302,8 @@ def test_the_designer_table_reads_the_studies():
     the rows of the report's Floquet studies (a failed point is left out)."""
     import pandas as pd
 
-    from qrbench.reports.analysis import damped_frame
     from qrbench.reports.markdown import pipe_table
+    from qrbench.reports.studies import damped_frame
 
     speed = np.arange(10.0, 110.0, 10.0)
     radius = np.array([0.9, 1.01, 1.02, 0.9, 0.9, 0.9, 1.1, 0.9, 0.9, 1.2])

@@ -160,10 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--solver", required=True, help="a registered solver name")
         p.add_argument("--dt", type=_positive_float, required=dt_help is None,
                        help=dt_help or "time step [s]")  # fmt: skip
-        p.add_argument(
-            "--set", action="append", default=[], metavar="KEY=VALUE",
-            help="override a mechanism field or set a solver option (repeatable)",
-        )  # fmt: skip
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a mechanism field or set a solver option (repeatable)")
 
     plan = sub.add_parser("plan", help="stability of every grid up to a bound")
     common(plan, dt_help="time step [s]; with --grid it may be left out: the largest stable "
