@@ -70,9 +70,9 @@ class Solver(ABC):
       ``loop.NODE_CHECK_EVERY`` steps and at the last) that finds any unknown so; it returns
       ``Raw(v_tip, steps_done, diverged)``, and the driver applies the same rule to the
       samples, whoever wrote them;
-    * the stop flag: a nonzero ``loop.STOP[0]``, looked at every ``loop.STOP_EVERY`` steps,
-      ends the run early with what it has (Ctrl-C); the loop writes its step into
-      ``STOP[1]``.
+    * the stop flag: the run's own (``loop.stop_flag()``, read where ``integrate`` starts);
+      a nonzero flag[0], looked at every ``loop.STOP_EVERY`` steps, ends the run early with
+      what it has (Ctrl-C); the loop writes its step into flag[1].
     """
 
     name: ClassVar[str]

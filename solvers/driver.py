@@ -16,7 +16,7 @@ from time import process_time as _process_time
 
 import numpy as np
 
-from qrbench.solvers.loop import STOP
+from qrbench.solvers.loop import running
 from qrbench.solvers.results import Raw, Solution, SolverError
 
 MAX_STEPS = 2e9  # no run takes more steps than this
@@ -206,10 +206,11 @@ def solution(solver, mech, dt, n_steps, sample_steps, snap_steps, raw: Raw, cpu_
 
 def interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     """Run ``integrate(*args)`` in a worker thread (the compiled loops release the GIL);
-    on KeyboardInterrupt in this thread, raise STOP, wait for the loop to return what it
-    has, and report it as interrupted. A run still going after PROGRESS_AFTER_S shows its
-    progress on stderr (a bar on a terminal, a line every 30 s in a log), from the step the
-    solver writes into STOP[1]; one that writes none still shows it is under way."""
+    on KeyboardInterrupt in this thread, raise the run's own stop flag (``loop.stop_flag``
+    in the worker thread), wait for the loop to return what it has, and report it as
+    interrupted. A run still going after PROGRESS_AFTER_S shows its progress on stderr (a
+    bar on a terminal, a line every 30 s in a log), from the step the solver writes into
+    flag[1]; one that writes none still shows it is under way."""
     import threading
 
     from qrbench.solvers.progress import Progress
@@ -219,16 +220,18 @@ def interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
     # as finished while it still runs (CPython before 3.13)
     finished = threading.Event()
 
+    stop = np.zeros(2, np.int64)  # this run's, not the process's: runs in other threads go on
+
     def work() -> None:
         try:
-            box["raw"] = integrate(*args)
+            with running(stop):
+                box["raw"] = integrate(*args)
         except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
             box["error"] = exc
         finally:
             finished.set()
 
     interrupted = False
-    STOP[:] = 0
     started, bar = time.monotonic(), None
     threading.Thread(target=work, name="qrbench-solve", daemon=True).start()
     try:
@@ -236,14 +239,13 @@ def interruptibly(integrate, args, n_steps: int) -> tuple[Raw, bool]:
             if bar is None and time.monotonic() - started > PROGRESS_AFTER_S:
                 bar = Progress(n_steps, "run", unit="step", started=started)
             if bar is not None:
-                bar.update(done=int(STOP[1]))
+                bar.update(done=int(stop[1]))
     except KeyboardInterrupt:
         interrupted = True
-        STOP[0] = 1
+        stop[0] = 1
         while not finished.wait(0.1):
             pass
     finally:
-        STOP[0] = 0
         if bar is not None:
             bar.close()
     if "error" in box:

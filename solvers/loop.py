@@ -9,16 +9,19 @@ tip value after step j is the sample of step index j + 1 when that index is in
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from contextvars import ContextVar
+
 import numba
 import numpy as np
 
 from qrbench.solvers.jit import JIT
 
-# the compiled loops end early when STOP[0] is nonzero, looking every STOP_EVERY steps: how
-# an interrupted run (Ctrl-C) stops within a moment and keeps what it computed; there they
-# also write the step they are at into STOP[1], for the progress of a long run
-STOP = np.zeros(2, np.int64)
+# the compiled loops end early when their run's stop flag [0] is nonzero, looking every
+# STOP_EVERY steps: how an interrupted run (Ctrl-C) stops within a moment and keeps what it
+# computed; they also write the step they are at into [1], for the progress of a long run
 STOP_EVERY = 1024
+_RUN_STOP: ContextVar[np.ndarray | None] = ContextVar("qrbench_run_stop", default=None)
 # the loops check every unknown against the divergence bound this often and at the last
 # step, on the step count alone: checked at the sample steps, a run's verdict depended on
 # how many samples it was asked for (fdm-variable-4 at 1.01 of its limit "completed" with 11
@@ -26,6 +29,23 @@ STOP_EVERY = 1024
 NODE_CHECK_EVERY = 64
 
 INLINE = {**JIT, "inline": "always"}
+
+
+def stop_flag() -> np.ndarray:
+    """The stop flag of the run under way in this thread (``Solver``'s contract), which a
+    time loop polls; outside a driver's interruptible run, a fresh flag nothing raises."""
+    flag = _RUN_STOP.get()
+    return flag if flag is not None else np.zeros(2, np.int64)
+
+
+@contextmanager
+def running(flag: np.ndarray):
+    """``flag`` is the stop flag of the run made inside this block (in this thread)."""
+    token = _RUN_STOP.set(flag)
+    try:
+        yield flag
+    finally:
+        _RUN_STOP.reset(token)
 
 
 @numba.njit(**INLINE)

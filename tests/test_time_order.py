@@ -168,3 +168,36 @@ def test_the_damped_composition_is_predicted_stable_where_its_backward_substep_i
     assert s2.solve(mech, grid, 5e-6, T, samples=200).completed
     for dt in beside[1:]:
         assert s4.solve(mech, grid, dt, T, samples=200).completed, dt
+
+
+@pytest.mark.parametrize("name", ["fdm-fixed", "fem", "galerkin"])
+def test_a_raised_stop_flag_ends_its_own_run_and_no_other(S0, name):
+    """The stop flag was one array for the whole process: a Ctrl-C of one run stopped every
+    run of the process. Each run polls its own (``loop.stop_flag``): two runs in two
+    threads, one with its flag raised, which stops at its first look, the other whole."""
+    import threading
+
+    from qrbench.solvers.loop import STOP_EVERY, running
+
+    solver = get(name)()
+    grid = {"fdm-fixed": "24", "fem": "3,3", "galerkin": "3"}[name]
+    dt = 0.5 * solver.stability(S0, solver.parse_grid(grid), 1e-4).dt_max
+    dt = min(dt, S0.period / 400)
+    n = 4 * STOP_EVERY
+    args = (S0, solver.parse_grid(grid), dt, n, np.arange(0, n + 1, 64), np.zeros(0, np.int64),
+            S0.L)
+    solver.solve(S0, grid, dt, dt * 8)  # compiled before the two runs
+    raw = {}
+
+    def run(key, raised):
+        flag = np.array([1 if raised else 0, 0], np.int64)
+        with running(flag):
+            raw[key] = solver.integrate(*args)
+
+    threads = [threading.Thread(target=run, args=(k, k == "stopped")) for k in ("stopped", "whole")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert raw["whole"].steps_done == n and not raw["whole"].diverged
+    assert raw["stopped"].steps_done < n and not raw["stopped"].diverged

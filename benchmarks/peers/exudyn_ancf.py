@@ -35,7 +35,7 @@ import numpy as np
 from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
 from qrbench.solvers.hints import Hints
 from qrbench.solvers.kinematics import kinematics
-from qrbench.solvers.loop import STOP
+from qrbench.solvers.loop import stop_flag
 from qrbench.solvers.mechanism import Mechanism
 
 # aluminium's density in each unit system, for the axial stiffness only: kg/m^3, and
@@ -116,15 +116,15 @@ class ExudynANCF(Solver):
         sims.solution.sensors.writePeriod = dt
         sims.show.computationTime = False
         sims.show.statistics = False
-        stopped = []
+        stopped, stop = [], stop_flag()
 
         def after_step(mbs, t: float) -> bool:
             # the step reached, for the progress line of a long run; False ends the run
             # after this step when the user asked to stop (Ctrl-C)
-            STOP[1] = int(t / dt + 0.5)
-            if STOP[0]:
+            stop[1] = int(t / dt + 0.5)
+            if stop[0]:
                 stopped.append(t)
-            return not STOP[0]
+            return not stop[0]
 
         mbs.SetPostStepUserFunction(after_step)
         out_tip = np.full(sample_steps.size, np.nan)

@@ -11,7 +11,7 @@ tolerance is rtol times the rod length L: a deflection's scale); the step never 
 ``--dt`` (max_step). They are stepped as solve_ivp steps them, samples taken from each
 step's dense output as its ``t_eval`` does; stepping here rather than calling solve_ivp
 is what lets a run apply the project's rules at every step: the divergence test on v(L)
-(and on the nodal deflections at samples), the largest |v(L)|, and an interrupt (loop.STOP)
+(and on the nodal deflections at samples), the largest |v(L)|, and an interrupt (loop.stop_flag)
 that keeps the samples so far. A run whose integrator gives up (its step underflows) is
 recorded as diverged at the time it reached. The grid spec is fem's, ``n1,n2``.
 """
@@ -28,7 +28,7 @@ from qrbench.solvers.fem import matrices as fem_matrices
 from qrbench.solvers.fem import moving_node as fem
 from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.kinematics import frame, kin_params
-from qrbench.solvers.loop import STOP
+from qrbench.solvers.loop import stop_flag
 from qrbench.solvers.mechanism import Mechanism
 
 METHODS = ("Radau", "BDF", "DOP853")
@@ -104,13 +104,14 @@ class ScipyMOL(Solver):
         k = 1 if wanted.size and wanted[0] == 0 else 0
         got[:k] = 0.0
         peak, diverged, reached = 0.0, False, 0.0
-        while ode.status == "running" and not STOP[0]:
+        stop = stop_flag()
+        while ode.status == "running" and not stop[0]:
             ode.step()
             if ode.status == "failed" or not abs(ode.y[tip]) <= v_bound:
                 diverged = True
                 break
             peak = max(peak, abs(ode.y[tip]))
-            STOP[1] = int(ode.t / dt)
+            stop[1] = int(ode.t / dt)
             j = int(np.searchsorted(wanted, ode.t / dt + 1e-9, side="right"))
             if j > k:
                 got[k:j] = ode.dense_output()(wanted[k:j] * dt).T

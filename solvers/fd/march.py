@@ -28,12 +28,12 @@ from qrbench.solvers.base import Raw
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import K_THETA_DOT, X1, frame, frame_sc, kin_params
 from qrbench.solvers.loop import (
-    STOP,
     any_beyond,
     node_check_due,
     record,
     snapshot_due,
     stop_asked,
+    stop_flag,
     tip_diverged,
 )
 
@@ -114,6 +114,6 @@ def run_march(step, snapshot, size, tip, n_nodes, ipar, mech, dt, n_steps, sampl
     peak = np.zeros(1)
     done, diverged = march_of(step, snapshot)(
         size, tip, ipar, kin_params(mech), dt, n_steps, sample_steps, snap_steps, v_bound,
-        out_tip, out_x, out_v, peak, STOP, three_level,
+        out_tip, out_x, out_v, peak, stop_flag(), three_level,
     )  # fmt: skip
     return Raw(out_tip, done, diverged, out_x, out_v, float(peak[0]))

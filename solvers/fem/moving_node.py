@@ -43,12 +43,12 @@ from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import K_L, X1, frame, frozen_frame, kin_params
 from qrbench.solvers.loop import (
-    STOP,
     any_beyond,
     node_check_due,
     record,
     snapshot_due,
     stop_asked,
+    stop_flag,
     tip_diverged,
 )
 from qrbench.solvers.mechanism import Mechanism
@@ -185,7 +185,7 @@ class MovingNodeFEM(Solver, PeriodicStepper):
         none = np.zeros((0, n1 + n2 + 1))
         _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, d, v,
                               steps, tip, np.zeros(0, np.int64), none, none, frozen_x1,
-                              self.divergence_bound(mech), np.zeros(1), STOP)  # fmt: skip
+                              self.divergence_bound(mech), np.zeros(1), stop_flag())  # fmt: skip
         return np.r_[d[free], v[free]], tip, diverged
 
     def integrate(self, mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound) -> Raw:
@@ -198,7 +198,7 @@ class MovingNodeFEM(Solver, PeriodicStepper):
         peak = np.zeros(1)
         done, diverged = newmark(
             c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, np.zeros(nd), np.zeros(nd),
-            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, v_bound, peak, STOP,
+            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, v_bound, peak, stop_flag(),
         )  # fmt: skip
         return Raw(out_tip, done, diverged, out_x, out_v, float(peak[0]))
 

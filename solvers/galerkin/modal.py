@@ -58,12 +58,12 @@ from qrbench.solvers.kinematics import (
     kinematics,
 )
 from qrbench.solvers.loop import (
-    STOP,
     any_beyond,
     node_check_due,
     record,
     snapshot_due,
     stop_asked,
+    stop_flag,
     tip_diverged,
 )
 from qrbench.solvers.mechanism import Mechanism
@@ -267,7 +267,7 @@ class ModalGalerkin(Solver, PeriodicStepper):
                                  dt, self.ends, n_steps, q, qd, steps, tip,
                                  np.zeros(0, np.int64),
                                  np.zeros((0, n)), frozen_x1, self.divergence_bound(mech),
-                                 np.zeros(1), STOP)  # fmt: skip
+                                 np.zeros(1), stop_flag())  # fmt: skip
         return np.r_[q, qd], tip, diverged
 
     def state_size(self, grid) -> int:
@@ -282,7 +282,7 @@ class ModalGalerkin(Solver, PeriodicStepper):
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
                                  dt, self.ends, n_steps, np.zeros(n),
                                  np.zeros(n), sample_steps, out_tip,
-                                 snap_steps, out_q, 0.0, v_bound, peak, STOP)  # fmt: skip
+                                 snap_steps, out_q, 0.0, v_bound, peak, stop_flag())  # fmt: skip
         return Raw(out_tip, done, diverged, peak=float(peak[0]), snap_state=out_q)
 
     def profiles(self, mech, grid, dt, snap_steps, raw):
