@@ -14,6 +14,7 @@ import numpy as np
 
 from qrbench.solvers import driver
 from qrbench.solvers.hints import Hints
+from qrbench.solvers.jit import prepare_cache
 from qrbench.solvers.kinematics import kinematics
 from qrbench.solvers.mechanism import DAMPING, Mechanism
 from qrbench.solvers.results import Raw, Solution, SolverError, Verdict
@@ -102,6 +103,12 @@ class Solver(ABC):
             cls.grid_help = f"'{','.join(map(str, fields))}' (positive integers)"
         for problem in _contract_problems(cls):
             raise ContractError(f"{cls.__module__}.{cls.__qualname__}: {problem}")
+
+    def __new__(cls, *args, **kwargs):
+        # numba's disk cache made current before any of this solver's compiled code loads,
+        # even for a plug-in whose ``__init__`` skips this class's
+        prepare_cache()
+        return super().__new__(cls)
 
     def check_model(self, mech: Mechanism) -> None:
         """Refuse a mechanism this method would not model faithfully (damping it ignores)."""

@@ -1,4 +1,5 @@
-"""One set of compiler options for every compiled loop, and a guard for numba's disk cache.
+"""One set of compiler options for every compiled loop, and the management of numba's disk
+cache, an explicit call (``prepare_cache``): importing this package changes no file.
 
 ``error_model="numpy"`` drops the zero-division checks Python semantics would add to each
 division; the fast-math subset allows fused multiply-adds and reassociation but keeps NaN
@@ -6,27 +7,31 @@ and infinity semantics, which the divergence test relies on.
 
 Numba's cache checks only the source file of the function it loads, not the files of the
 compiled functions it calls (a step in one module calls the tip balance of another). So the
-cache is keyed on all of this package's sources at once: when any of them changes, the
-package's cached machine code is dropped before anything is compiled.
+cache is keyed on all of this package's sources at once: ``prepare_cache`` drops the
+package's cached machine code when any of them changed since it was written. Every solver
+runs it when it is made (``Solver.__new__``), before any of its compiled code can load;
+code that calls a compiled function without a solver (a test) runs it first itself.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import sys
-import tempfile
 from pathlib import Path
 
-JIT = {
-    "cache": True,
-    "nogil": True,  # a run can go on in a worker thread while the main one handles Ctrl-C
-    "error_model": "numpy",
-    "fastmath": {"nsz", "arcp", "contract", "reassoc"},
-}
 
-
-def _guard_cache() -> None:
+@functools.cache
+def prepare_cache() -> None:
+    """Drop this package's cached machine code if any of its sources changed since it was
+    cached (once per process; a forked worker inherits the parent's check). Where no cache
+    is written (``cache_usable``), one warning instead."""
+    if not JIT["cache"]:
+        sys.stderr.write("qrbench: warning: no writable numba cache beside the sources or in "
+                         "the user's cache folder; compiled code is not cached (each process "
+                         "compiles it anew)\n")
+        return
     here = Path(__file__).parent
     sources = sorted(here.rglob("*.py"))
     digest = hashlib.sha256()
@@ -56,22 +61,21 @@ def _writable(folder: Path) -> bool:
     return os.access(folder, os.W_OK | os.X_OK)
 
 
-def cache_location() -> None:
+def cache_usable() -> bool:
     """Numba caches beside the sources, else under NUMBA_CACHE_DIR or the user's cache
-    folder; where none of them is writable (a read-only install, no home) it raises at
-    import. Then the cache goes to a temporary folder, with one warning."""
+    folder; where none of them is writable (a read-only install, no home) it raises where
+    a cached function is defined. Then nothing is cached (a read, no file made)."""
     import numba
 
     here = Path(__file__).parent / "__pycache__"
     user = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else (
         Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba")
-    if _writable(here) or _writable(user):
-        return
-    numba.config.CACHE_DIR = tempfile.mkdtemp(prefix="qrbench-numba-")
-    sys.stderr.write(f"qrbench: warning: no writable numba cache beside the sources or in "
-                     f"{user}; compiled code is cached in {numba.config.CACHE_DIR} for this "
-                     "process only\n")
+    return _writable(here) or _writable(user)
 
 
-_guard_cache()
-cache_location()
+JIT = {
+    "cache": cache_usable(),  # decided before any compiled function is defined
+    "nogil": True,  # a run can go on in a worker thread while the main one handles Ctrl-C
+    "error_model": "numpy",
+    "fastmath": {"nsz", "arcp", "contract", "reassoc"},
+}

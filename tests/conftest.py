@@ -14,6 +14,14 @@ import pytest
 from qrbench.cases import load_case
 
 
+def pytest_sessionstart(session):
+    # tests call compiled functions without making a solver: numba's cache made current
+    # first, as a solver does (``jit.prepare_cache``)
+    from qrbench.solvers.jit import prepare_cache
+
+    prepare_cache()
+
+
 def free_port() -> int:
     import socket
 

@@ -12,6 +12,7 @@ import resource
 import stat
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -363,10 +364,37 @@ def test_no_writable_numba_cache_falls_back_with_one_warning(monkeypatch, capsys
 
     monkeypatch.setattr(jit, "_writable", lambda folder: False)
     monkeypatch.setattr(numba.config, "CACHE_DIR", "")
-    jit.cache_location()
-    assert numba.config.CACHE_DIR and os.access(numba.config.CACHE_DIR, os.W_OK)
+    assert not jit.cache_usable()  # then nothing is cached, and numba raises nowhere
+    monkeypatch.setitem(jit.JIT, "cache", False)
+    jit.prepare_cache.__wrapped__()
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "warning" in err
+
+
+def test_importing_the_library_changes_no_file_and_a_solver_refreshes_the_cache(tmp_path):
+    """Importing solvers/jit.py hashed every source and deleted numba's cache files (an
+    import's side effect). The cache is made current when a solver is made, before any of
+    its compiled code loads: stale files outlive the imports and go with the first solver."""
+    import shutil
+
+    root = Path(__file__).resolve().parent.parent
+    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
+    shutil.copytree(root / "benchmarks", tmp_path / "qrbench", ignore=skip)
+    shutil.copytree(root / "solvers", tmp_path / "qrbench" / "solvers", ignore=skip)
+    shutil.copytree(root / "reports", tmp_path / "qrbench" / "reports", ignore=skip)
+    caches = [tmp_path / "qrbench" / "solvers" / d / "__pycache__" for d in ("", "fd", "fem")]
+    for cache in caches:
+        cache.mkdir()
+        (cache / "stale.nbi").write_text("a stale index")
+    code = ("import pathlib, sys; from qrbench.solvers.fd.fixed import FixedGrid; "
+            "from qrbench.solvers.fem.moving_node import MovingNodeFEM; "
+            "caches = [pathlib.Path(p) for p in sys.argv[1:]]; "
+            "print(all((c / 'stale.nbi').exists() for c in caches)); FixedGrid(); "
+            "print(any((c / 'stale.nbi').exists() for c in caches))")
+    done = subprocess.run([sys.executable, "-c", code, *map(str, caches)], cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": str(tmp_path)}, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert done.stdout.split() == ["True", "False"], done.stdout + done.stderr
 
 
 def test_a_solver_without_profiles_asked_for_snapshots(plugin_solver, S0):
