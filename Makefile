@@ -32,10 +32,12 @@ $(STAMP): pyproject.toml $(FILES)
 
 install: $(STAMP)
 
-# ruff, then the import layers of pyproject.toml ([tool.importlinter])
+# ruff, the import layers of pyproject.toml ([tool.importlinter]), then the type check of the
+# installed package ([tool.mypy]; the strict editable install is the source tree's files)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports --no-cache
+	$(VENV)/bin/mypy -p qrbench
 
 PEERS := $(VENV)/.peers
 
@@ -95,4 +97,4 @@ bench-base: $(STAMP)
 	$(PY) -m qrbench.checks.gate --record-base HEAD
 
 clean:
-	rm -rf $(VENV) reports/out .pytest_cache .benchmarks
+	rm -rf $(VENV) reports/out .pytest_cache .benchmarks .mypy_cache

@@ -42,6 +42,7 @@ def run_figure(mech: Mechanism, sol: Solution, title: str):
     snaps = sol.t_snap if sol.t_snap is not None else np.zeros(0)
     colors = plt.cm.viridis(np.linspace(0, 1, max(1, snaps.size)))
     for k, t in enumerate(snaps):
+        assert sol.x_snap is not None and sol.v_snap is not None  # beside their times
         axes[2].plot(sol.x_snap[k], sol.v_snap[k], lw=0.8, color=colors[k], label=f"{t:.4g} s")
     if snaps.size:
         legend_off_data(axes[2], fontsize=7, title="t")
@@ -83,7 +84,7 @@ def mechanism_frames(mech: Mechanism, sol: Solution, magnify: float | None = Non
     """Per snapshot: the points of the crank, the deflected rod, link and slider in the
     fixed frame, with the magnification used (default: the largest deflection drawn at
     5 % of L)."""
-    if sol.t_snap is None or not sol.t_snap.size:
+    if sol.t_snap is None or not sol.t_snap.size or sol.x_snap is None or sol.v_snap is None:
         raise ValueError("animation: the run has no whole-rod snapshots")
     peak = float(np.max(np.abs(sol.v_snap))) or 1.0
     factor = magnify if magnify is not None else 0.05 * mech.L / peak

@@ -232,7 +232,8 @@ def higher_order_verdict(table: pd.DataFrame, solver: str = "fdm-variable-4",
     case? One line per case and target from the time-to-accuracy table (each method's
     cheapest run found by its own search), and the answer: beaten means cheaper by more
     than ``timing.NOISE``; closer is a tie."""
-    lines, beaten = [], {r: [] for r in rivals}
+    lines: list[str] = []
+    beaten: dict[str, list[str]] = {r: [] for r in rivals}
     for (case, target), g in table.groupby(["case", "target"], sort=True):
         if not any(math.isclose(target, t) for t in targets):
             continue

@@ -5,6 +5,7 @@ folder), and their splicing into the README (``splice_readme``)."""
 from __future__ import annotations
 
 import re
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -99,7 +100,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
         draw(folder / name)
     for name, text in texts.items():
         marked = f"{MARKDOWN_MARK}\n{text}"
-        atomic_write(folder / f"{name}.md", lambda tmp, marked=marked: tmp.write_text(marked))
+        atomic_write(folder / f"{name}.md", partial(Path.write_text, data=marked))
 
 
 def splice_readme(readme: Path, folder: Path) -> int:

@@ -175,7 +175,7 @@ def solution(solver, mech, dt, n_steps, sample_steps, snap_steps, raw: Raw, cpu_
     given = raw.v_snap is not None and raw.v_snap.shape[0] == snap_steps.size
     if snap_steps.size and not given:  # a solver without whole-rod profiles
         t_snap, x_snap, v_snap = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0))
-    elif snap_steps.size:
+    elif snap_steps.size and raw.x_snap is not None and raw.v_snap is not None:
         ok = snap_steps <= raw.steps_done
         ok &= np.all(np.isfinite(raw.v_snap), axis=1)
         t_snap, x_snap, v_snap = snap_steps[ok] * dt, raw.x_snap[ok], raw.v_snap[ok]

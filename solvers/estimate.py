@@ -268,6 +268,7 @@ def estimate_error(solver, mech, grid, dt: float, run) -> ErrorEstimate:
     if why:
         return ErrorEstimate("unreliable", why, orders=orders, cost_s=cost[0], cost_ratio=ratio)
     # signed histories, so that parts of opposite sign cancel as in the run's own error
+    assert t_fam.history is not None and s_fam.history is not None  # no why: a history
     if explicit:  # the diagonal holds both parts
         total_h, spatial_h = s_fam.history, s_fam.history - t_fam.history
     else:

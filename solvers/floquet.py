@@ -64,7 +64,8 @@ def period_map(solver: Solver, mech: Mechanism, grid, steps: int, scale: float =
     return PeriodMap(Phi, z_p, dt, steps, scale)
 
 
-def periodic_tip(solver: Solver, mech: Mechanism, grid, pm: PeriodMap, revolutions: int = 1):
+def periodic_tip(solver: PeriodicStepper, mech: Mechanism, grid, pm: PeriodMap,
+                 revolutions: int = 1):
     """(t, v_tip) of the periodic response over ``revolutions`` periods from the shooting
     state, sampled every step. Near a resonance the response of the linear model can exceed
     the solvers' divergence bound (|v| > L): so it is the forced response from rest plus the

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,7 +51,7 @@ class Hints:
     grid_weights: Callable[[Mechanism], tuple[float, ...]] | None = None
     step_cost: Cost | None = None
     step_cost_options: Mapping[tuple[str, object], Cost] = field(default_factory=dict)
-    error_orders: Callable[[Mapping[str, object]], Orders] | None = None
+    error_orders: Callable[[Mapping[str, Any]], Orders] | None = None
     refined_grid: Callable[[Grid, float], Grid | None] | None = None
     depends_on: tuple[str, ...] = ()
 

@@ -20,6 +20,7 @@ import hashlib
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 
 @functools.cache
@@ -68,12 +69,13 @@ def cache_usable() -> bool:
     import numba
 
     here = Path(__file__).parent / "__pycache__"
-    user = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else (
+    chosen = getattr(numba.config, "CACHE_DIR", "")  # NUMBA_CACHE_DIR
+    user = Path(chosen) if chosen else (
         Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "numba")
     return _writable(here) or _writable(user)
 
 
-JIT = {
+JIT: dict[str, Any] = {
     "cache": cache_usable(),  # decided before any compiled function is defined
     "nogil": True,  # a run can go on in a worker thread while the main one handles Ctrl-C
     "error_model": "numpy",

@@ -53,7 +53,7 @@ def rotation(omega: np.ndarray, dt: float, time_order: int) -> np.ndarray:
     dt [s]: the sum of 2 arctan(omega h / 2) over the substeps h."""
     ends = substeps(time_order)
     lengths = np.diff(np.r_[0.0, ends]) * dt
-    return sum(2.0 * np.arctan(np.asarray(omega) * h / 2.0) for h in lengths)
+    return np.sum([2.0 * np.arctan(np.asarray(omega) * h / 2.0) for h in lengths], axis=0)
 
 
 def backward_substep(mech: Mechanism, w_max: float, dt: float, time_order: int):

@@ -106,7 +106,8 @@ def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float,
     def det(beta_L):
         return _determinants(np.atleast_1d(beta_L) / mech.L, x1, b, tip_mass / mech.rhoA)
 
-    lo = hi = None
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
     if near is not None:
         lo, hi = near * mech.L - 0.005, near * mech.L + 0.005
         if not np.all(np.sign(det(lo)) * np.sign(det(hi)) < 0):
@@ -118,6 +119,7 @@ def _roots(mech: Mechanism, x1: float, count: int, tip_mass: float,
         if change.size < count:
             raise RuntimeError(f"only {change.size} roots of the frequency equation found")
         lo, hi = grid[change], grid[change + 1]
+    assert lo is not None and hi is not None
     f_lo, f_hi = det(lo), det(hi)
     for _ in range(100):  # Illinois regula falsi on every bracket at once
         mid = hi - f_hi * (hi - lo) / (f_hi - f_lo)

@@ -20,7 +20,8 @@ class Progress:
         self.stream = stream or sys.stderr
         self.total, self.what, self.unit, self.every = total, what, unit, every
         now = time.monotonic()
-        self.done, self.t0, self.last = 0, now if started is None else started, None
+        self.done, self.t0 = 0, now if started is None else started
+        self.last: float | None = None
         self.shown = 0  # how many were done at the last line
         self.bar = None
         self.what = printable(what)

@@ -84,7 +84,7 @@ def slowed_tree(dest: Path, solver: str) -> Path:
         else:
             shutil.copy(src, dest / part)
     module, cls = entry_points(group="qrbench.solvers")[solver].value.split(":")
-    source = Path(importlib.import_module(module).__file__).resolve().relative_to(ROOT)
+    source = Path(str(importlib.import_module(module).__file__)).resolve().relative_to(ROOT)
     with open(dest / source, "a") as f:
         f.write(f"\n\n_solve_once = {cls}.solve\n\n\n"
                 "def _solve_twice(self, *args, **kwargs):\n"

@@ -183,10 +183,12 @@ class Worker:
                             f"not its install in {side.site}")  # fmt: skip
 
     def send(self, request: dict) -> None:
+        assert self.proc.stdin is not None  # started with stdin=PIPE
         self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
 
     def read(self) -> dict:
+        assert self.proc.stdout is not None  # and stdout=PIPE
         line = self.proc.stdout.readline()
         if not line:
             lines = self.log.read_text().strip().splitlines() or ["(no output)"]
@@ -198,6 +200,7 @@ class Worker:
         return self.read()
 
     def close(self) -> None:
+        assert self.proc.stdin is not None
         self.proc.stdin.close()
         self.proc.wait()
 

@@ -27,7 +27,8 @@ from qrbench.solvers.signal import spectrum
 def _split_settings(pairs: list[str], solver_cls) -> tuple[dict, dict]:
     """--set pairs -> (mechanism changes, solver options); unknown keys are errors."""
     mech_fields = {f.name: f for f in fields(Mechanism)}
-    mech, opts = {}, {}
+    mech: dict[str, object] = {}
+    opts: dict[str, str] = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
         key = key.strip()

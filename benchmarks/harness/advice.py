@@ -30,6 +30,7 @@ from qrbench import registry
 from qrbench.harness.frontier import make_search, option_axes, searched_space
 from qrbench.harness.matrix import DIVISORS, bench_case, options_from_text
 from qrbench.harness.references import FLOOR, reference
+from qrbench.harness.search import FrontierSearch
 from qrbench.records import store
 from qrbench.registry import solver_for
 from qrbench.solvers import base
@@ -66,7 +67,8 @@ def advise(case_spec: str, tol: float, out: Path, solvers: list[str] | None = No
     for name in names:
         registry.get(name)
     chains = [(name, opts) for name in names for opts in option_axes(name)]
-    found, searched = [], []
+    found: list[dict] = []
+    searched: list[str] = []
     with store.exclusive(out):
         least = FLOOR * reference(case, out)["err"]
         if tol < least:  # no run can claim it: say so now, not after the budget is spent
@@ -101,7 +103,7 @@ def _search_chain(case, name, opts, out, tol, share, found, searched) -> float:
     appends its cheapest run to ``found`` and what it searched to ``searched``; returns
     the CPU time it took."""
     start = time.process_time()
-    holder = {}
+    holder: dict[str, FrontierSearch] = {}
 
     def after_point(row) -> None:  # no run predicted to cost more than what is left
         holder["fs"].max_run_s = run_cap(share - (time.process_time() - start))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from qrbench.harness.runs import evaluate, failure_reason
 from qrbench.harness.search import FrontierSearch, Point
 from qrbench.registry import normal_options, solver_for
 from qrbench.solvers import base
+from qrbench.solvers.base import Grid
 from qrbench.solvers.hints import search_grids, step_cost_model, step_cost_s
 
 
@@ -39,7 +41,7 @@ def first_index(solver: base.Solver, case: BenchCase):
 
 def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s: float,
                 fresh_after: float = 0.0, rows: list | None = None,
-                after_point=None, cost: str = "cost_s") -> FrontierSearch:  # fmt: skip
+                after_point=None, cost: str = "cost_s") -> FrontierSearch[Grid]:  # fmt: skip
     """A frontier search of real runs; each evaluated row is appended to ``rows`` and
     passed to ``after_point`` (which may lower the search's ``max_run_s``, or raise to end
     it). ``cost`` is the row's column the search weighs: the calibrated cost
@@ -67,7 +69,7 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
     model = None  # the solver's cost model predicts calibrated cost, not this process's CPU
     if cost == "cost_s" and step_cost_model(solver) is not None:
         def model(grid, d: int) -> float:
-            return step_cost_s(solver, grid) * steps(d)
+            return cast(float, step_cost_s(solver, grid)) * steps(d)
 
     return FrontierSearch(grids, DIVISORS, first_index(solver, case), evaluate_point, steps,
                           max_run_s, model)  # fmt: skip
@@ -110,7 +112,7 @@ def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: 
     return rows, found
 
 
-def searched_space(fs: FrontierSearch, sample_dt: float) -> dict:
+def searched_space(fs: FrontierSearch[Grid], sample_dt: float) -> dict:
     """What a search evaluated: its run count, the grids and the steps [s] it reached."""
     grids = sorted({g for g, _ in fs.memo}, key=fs.grids.index)
     divs = [int(DIVISORS[i]) for _, i in fs.memo]

@@ -74,7 +74,8 @@ def _lost(fn, args, reason: str) -> tuple[list, list]:
     why; a fixed run's loss ends the bench in one line."""
     if fn is not search_task:
         raise SolverError(f"{_task_name(fn, args)}: {reason}")
-    return [], not_searched(*args[:4], reason)
+    case, solver_name, options, targets = args[:4]
+    return [], not_searched(case, solver_name, options, targets, reason)
 
 
 def _merge(rows: list[dict]) -> pd.DataFrame:

@@ -116,7 +116,7 @@ def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> 
                 row.update(judge(hist["t"], hist["v"], bool(hist["completed"]), ref))
                 store.save_row(out, row)
         measured = row is None
-        if measured:
+        if row is None:
             row = measure(case, run, key, out, ref)
             store.save_row(out, row)
     row["tags"] = " ".join(run.tags)

@@ -62,6 +62,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -70,6 +71,8 @@ SAME = 0.05  # errors of two grids this close (relative) are one temporal error
 PLATEAU = 8  # halvings a temporal plateau may last (the large crank's lasts about five)
 UNMOVED = 1e-3  # errors this close (relative) are one error that no refinement moved
 UNMOVED_GRIDS = 3  # neighbouring grids that must all have it to end the walk
+
+G = TypeVar("G", bound=Hashable)  # a grid: whatever the caller's evaluate takes
 
 
 @dataclass(frozen=True)
@@ -83,33 +86,33 @@ class Point:
 
 
 @dataclass(frozen=True)
-class Found:
-    grid: Hashable
+class Found(Generic[G]):
+    grid: G
     index: int  # position on the divisor ladder
     point: Point
 
 
-class FrontierSearch:
+class FrontierSearch(Generic[G]):
     """The search over one solver's grids on one case; evaluations are memoised and shared
     between targets and with ``scan``."""
 
-    def __init__(self, grids: Sequence[Hashable], divisors: np.ndarray,
-                 first_index: Callable[[Hashable], int | None],
-                 evaluate: Callable[[Hashable, int], Point], steps: Callable[[int], int],
+    def __init__(self, grids: Sequence[G], divisors: np.ndarray,
+                 first_index: Callable[[G], int | None],
+                 evaluate: Callable[[G, int], Point], steps: Callable[[int], int],
                  max_run_s: float,
-                 cost_model: Callable[[Hashable, int], float] | None = None):  # fmt: skip
+                 cost_model: Callable[[G, int], float] | None = None):  # fmt: skip
         self.grids = list(grids)
         self._pos = {g: k for k, g in enumerate(self.grids)}  # a grid's rung on the ladder
         self.divisors = divisors
         self._first_index = first_index
-        self._firsts: dict[Hashable, int | None] = {}
+        self._firsts: dict[G, int | None] = {}
         self._evaluate = evaluate
         self.steps = steps
         self.max_run_s = max_run_s
         self.cost_model = cost_model  # (grid, divisor) -> predicted cost [s], or None
-        self.memo: dict[tuple[Hashable, int], Point] = {}
-        self._per_step: dict[Hashable, float] = {}
-        self._best: Found | None = None  # the cheapest run found so far by ``cheapest``
+        self.memo: dict[tuple[G, int], Point] = {}
+        self._per_step: dict[G, float] = {}
+        self._best: Found[G] | None = None  # the cheapest run found so far by ``cheapest``
 
     def first_index(self, grid) -> int | None:
         """The grid's first admissible ladder position (memoised: a stability verdict may
@@ -182,7 +185,7 @@ class FrontierSearch:
         """Is p's error the grid's own? Yes unless the scheme's step is free and the next
         finer grid at the same step (when affordable) has the same error."""
         pos = self._pos[grid]
-        if pos + 1 == len(self.grids) or self.first_index(grid) > 0:
+        if pos + 1 == len(self.grids) or (self.first_index(grid) or 0) > 0:
             return True
         finer = self.grids[pos + 1]
         first = self.first_index(finer)
@@ -233,7 +236,7 @@ class FrontierSearch:
             return False
         return max(errs) - min(errs) <= UNMOVED * min(errs)
 
-    def cheapest(self, target: float) -> Found | None:
+    def cheapest(self, target: float) -> Found[G] | None:
         """The cheapest run found with error <= target, or None within the budget."""
         self._best = None
         top = len(self.divisors) - 1
@@ -254,19 +257,20 @@ class FrontierSearch:
             failed = start - 1 if start > first else None
             before = None
             plateau = 0
+            reached = True  # False: this grid cannot meet the target
             while not p.err <= target:
                 failed, j = i, self.halved(i)
                 if j > top or self._left_out(grid, j, target):
-                    p = None
+                    reached = False
                     break
                 q = self.point(grid, j)
                 if not math.isfinite(q.cost):  # refused (e.g. too many steps): grid done
-                    p = None
+                    reached = False
                     break
                 stalled = math.isfinite(p.err) and q.err > SATURATED * p.err
                 plateau = plateau + 1 if stalled else 0
                 if not q.err <= target and plateau > PLATEAU:
-                    p = None  # no step helps: an error neither grid nor step moves
+                    reached = False  # no step helps: an error neither grid nor step moves
                     break
                 if not q.err <= target and stalled:
                     if before is not None and q.err > p.err < self.memo[(grid, before)].err:
@@ -275,10 +279,10 @@ class FrontierSearch:
                             failed, i, p = before, low, self.memo[(grid, low)]
                             break
                     if self._spatial(grid, j, q, target):
-                        p = None  # the step no longer matters: this grid cannot get there
+                        reached = False  # the step no longer matters: this grid cannot get there
                         break
                 before, i, p = i, j, q
-            if p is None:
+            if not reached:
                 continue
             lo, hi = failed, i
             if lo is not None and not self._left_out(grid, lo + 1, target):
@@ -293,7 +297,7 @@ class FrontierSearch:
                 self._best = found
         return self._best
 
-    def cheapest_made(self, target: float) -> Found | None:
+    def cheapest_made(self, target: float) -> Found[G] | None:
         """Of the runs evaluated so far, the cheapest with error <= target (the answer of a
         search stopped part-way)."""
         met = [(p.cost, key) for key, p in self.memo.items() if p.err <= target]
@@ -302,10 +306,10 @@ class FrontierSearch:
         grid, index = min(met, key=lambda m: m[0])[1]
         return Found(grid, index, self.memo[(grid, index)])
 
-    def scan(self, target: float, bound: float) -> Found | None:
+    def scan(self, target: float, bound: float) -> Found[G] | None:
         """Every (grid, step) of the ladder predicted to cost less than ``bound`` [s],
         evaluated: the cheapest with error <= target (the dense check of ``cheapest``)."""
-        best: Found | None = None
+        best: Found[G] | None = None
         for grid in self.grids:
             first = self.first_index(grid)
             if first is None:

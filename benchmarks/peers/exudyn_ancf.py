@@ -134,7 +134,7 @@ class ExudynANCF(Solver):
             raise SolverError(f"exudyn: the dynamic solver failed ({exc})") from None
         if not ok and not stopped:  # Newton gave up: a failure of the tool, not a divergence
             raise SolverError("exudyn: the dynamic solver failed (DYNAMIC SOLVER FAILED)")
-        data = mbs.GetSensorStoredData(sensor)
+        data = np.asarray(mbs.GetSensorStoredData(sensor), dtype=float)
         t, x, y = data[:, 0], data[:, 1], data[:, 2]
         phi = kinematics(mech, t).phi
         v = x * np.cos(phi) - y * np.sin(phi)  # (B - O) . e_j

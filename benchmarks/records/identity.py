@@ -27,7 +27,7 @@ from dataclasses import asdict
 from functools import cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from qrbench import registry
 from qrbench.solvers.mechanism import Mechanism
@@ -76,7 +76,7 @@ def _without_docstrings(tree: ast.AST) -> ast.AST:
 
 @cache
 def _tree(path: Path, mtime_ns: int) -> ast.Module:
-    return _without_docstrings(ast.parse(path.read_text(), str(path)))
+    return cast(ast.Module, _without_docstrings(ast.parse(path.read_text(), str(path))))
 
 
 def _parsed(path: Path) -> ast.Module:
@@ -144,7 +144,7 @@ def solver_identity(name: str, builtin: bool = False) -> dict:
     cls = registry.get(name, builtin)
     dist = getattr(ep, "dist", None)
     dist_name = registry.distribution(ep)
-    ident = {"solver": name, "class": f"{cls.__module__}.{cls.__qualname__}"}
+    ident: dict[str, object] = {"solver": name, "class": f"{cls.__module__}.{cls.__qualname__}"}
     if dist_name.lower() != registry.BUILT_IN:
         ident["distribution"] = f"{dist_name} {dist.version if dist is not None else '?'}"
     own_package = cls.__module__.split(".")[0]

@@ -103,7 +103,7 @@ def check_replaceable(path: str | Path, columns: tuple[str, ...] | None = None) 
                               "give another path, or move it aside", str(path))  # fmt: skip
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Call ``write(tmp)`` on a temporary path in the target's folder, then rename."""
     path = Path(path)
     real = check_writable(path)

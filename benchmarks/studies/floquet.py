@@ -8,6 +8,7 @@ import functools
 import json
 import math
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pandas as pd
@@ -17,7 +18,7 @@ from qrbench.records.identity import floquet_study_key, point_key, study_identit
 from qrbench.records.io import atomic_write
 from qrbench.registry import solver_for
 from qrbench.solvers import floquet
-from qrbench.solvers.base import SolverError
+from qrbench.solvers.base import PeriodicStepper, SolverError
 from qrbench.solvers.mechanism import Mechanism
 from qrbench.studies.sweep import grid_points, run_study, swept
 from qrbench.timing.protocol import within_limit
@@ -50,7 +51,8 @@ def floquet_point(case: str, mech: Mechanism, solver: str, grid: str, steps: int
         n = steps or default_steps(s, mech, grid)
         row.update(dt=mech.period / n, steps_per_period=n)
         pm = within_limit(floquet.period_map, s, mech, grid, n)
-        _, tip = floquet.periodic_tip(s, mech, grid, pm)
+        # period_map refused a solver without a period map
+        _, tip = floquet.periodic_tip(cast(PeriodicStepper, s), mech, grid, pm)
         amplitude = float(np.max(np.abs(tip)))
         if not np.isfinite(amplitude):
             raise SolverError("no periodic response: I - Phi is singular (a resonance of the "
@@ -132,7 +134,7 @@ def studies(out: Path, quick: bool, fresh_after: float = 0.0) -> dict[str, Path]
         path = out / f"floquet_{case}_{key}.csv"
         if not path.exists() or path.stat().st_mtime < fresh_after:
             frame = floquet_chart(case, solver, grid, params)
-            atomic_write(path, lambda tmp, frame=frame: frame.to_csv(tmp, index=False))
+            atomic_write(path, functools.partial(frame.to_csv, index=False))
         paths[name] = path
     text = json.dumps({name: p.name for name, p in paths.items()}, indent=1)
     atomic_write(out / "studies.json", lambda tmp: tmp.write_text(text))

@@ -145,8 +145,9 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
         row["max_abs_v_tip_last_rev"] = float(np.max(np.abs(v_last))) if v_last.size else np.nan
         row["rms_v_tip_last_rev"] = float(np.sqrt(np.mean(v_last**2))) if v_last.size else np.nan
         settled = sol.t >= min(T, sol.t[-1] / 2)  # skip the first revolution's transient
-        f, amp = spectrum(sol.t[settled], sol.v_tip[settled]) if settled.sum() > 4 else ([], [])
-        order = np.argsort(amp)[::-1][:PEAKS] if len(amp) else []
+        f, amp = (spectrum(sol.t[settled], sol.v_tip[settled]) if settled.sum() > 4 else
+                  (np.zeros(0), np.zeros(0)))  # fmt: skip
+        order = np.argsort(amp)[::-1][:PEAKS]
         for i in range(PEAKS):
             row[f"f{i + 1}_hz"] = float(f[order[i]]) if i < len(order) else np.nan
             row[f"a{i + 1}"] = float(amp[order[i]]) if i < len(order) else np.nan

@@ -15,13 +15,17 @@ import math
 import os
 import resource
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
 from qrbench.timing import calibration
+
+T = TypeVar("T")  # what a function run within the limit returns
 
 MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3, 15, 0.5
 BATCH_S = 1e-3  # a sample is at least this long: shorter runs are solved in batches
@@ -291,7 +295,7 @@ def _demoted(thread) -> bool:
     return True
 
 
-def within_limit(fn, *args, **kwargs):
+def within_limit(fn: Callable[..., T], *args, **kwargs) -> T:
     """``fn(*args, **kwargs)`` in a thread of its own, TimeoutError after the run limit
     (``Conditions.run_limit_s``) of wall time, OutOfBudget once a CPU budget
     (``cpu_budget``) is spent: a run that never returns (a plug-in's solve that sleeps,

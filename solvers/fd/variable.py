@@ -18,6 +18,8 @@ region hold that side's joint curvature instead (``kelvin_voigt_ghosts``), the t
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numba
 import numpy as np
 
@@ -280,7 +282,7 @@ class VariableGrid(Solver):
     grid_help = "'n,m' (intervals in regions 1 and 2, e.g. '14,14')"
     min_grid = (2, 2)
     plan_bound = 40
-    models_damping = ("eta", "c")
+    models_damping: ClassVar[tuple[str, ...]] = ("eta", "c")
     # central differences in time and in both mapped coordinates
     hints = Hints(search_bound=200, grid_weights=region_lengths, step_cost=(8.8e-8, 1.3e-9),
                   error_orders=lambda opts: (2.0, 2.0))

@@ -242,8 +242,8 @@ def operator(kin: np.ndarray, grid, fr) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=4096)
-def _spectrum(kin: tuple, grid) -> tuple[float, float]:
-    kin = np.array(kin)
+def _spectrum(kin_key: tuple, grid) -> tuple[float, float]:
+    kin = np.array(kin_key)  # a tuple for the cache's key
     period = 2.0 * math.pi / kin[K_THETA_DOT]
     mu = np.concatenate([np.linalg.eigvals(operator(kin, grid, frame(t, kin)))
                          for t in (0.0, 0.5 * period)])  # fmt: skip

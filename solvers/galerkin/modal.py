@@ -225,7 +225,7 @@ class ModalGalerkin(Solver, PeriodicStepper):
                   step_cost_options={("time_order", 4): (2.6e-7, 2.1e-7)},
                   error_orders=lambda opts: (float(opts["time_order"]), None))
 
-    def __init__(self, **options):
+    def __init__(self, **options) -> None:
         super().__init__(**options)
         self.ends = substeps(self.opts["time_order"])
         self._tables: dict[tuple, ModalTable] = {}
