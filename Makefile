@@ -32,12 +32,14 @@ $(STAMP): pyproject.toml $(FILES)
 
 install: $(STAMP)
 
-# ruff, the import layers of pyproject.toml ([tool.importlinter]), then the type check of the
-# installed package ([tool.mypy]; the strict editable install is the source tree's files)
+# ruff, the import layers of pyproject.toml ([tool.importlinter]), the type check of the
+# installed package ([tool.mypy]; the strict editable install is the source tree's files),
+# then the search for dead code ([tool.vulture])
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/lint-imports --no-cache
 	$(VENV)/bin/mypy -p qrbench
+	$(VENV)/bin/vulture
 
 PEERS := $(VENV)/.peers
 
