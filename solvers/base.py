@@ -5,6 +5,7 @@ studies."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from abc import ABC, abstractmethod
@@ -97,10 +98,11 @@ class Solver(ABC):
                for hook in ("stability", "integrate")):  # fmt: skip
             return
         fields = getattr(cls, "grid_fields", None)
-        if isinstance(fields, tuple) and fields and not hasattr(cls, "min_grid"):
-            cls.min_grid = (1,) * len(fields)
-        if isinstance(fields, tuple) and fields and not hasattr(cls, "grid_help"):
-            cls.grid_help = f"'{','.join(map(str, fields))}' (positive integers)"
+        if isinstance(fields, tuple) and fields:  # the defaults of the optional grid data
+            if not hasattr(cls, "min_grid"):
+                cls.min_grid = (1,) * len(fields)
+            if not hasattr(cls, "grid_help"):
+                cls.grid_help = f"'{','.join(map(str, fields))}' (positive integers)"
         for problem in _contract_problems(cls):
             raise ContractError(f"{cls.__module__}.{cls.__qualname__}: {problem}")
 
@@ -132,7 +134,10 @@ class Solver(ABC):
     def opts(self) -> dict:
         """The options in force: the defaults (``options``) with those given replaced (a
         plug-in whose ``__init__`` does not call this class's has the defaults)."""
-        return self.__dict__.setdefault("_opts", dict(self.options))
+        try:
+            return self.__dict__["_opts"]
+        except KeyError:  # no copy of the defaults on every read, only on the first
+            return self.__dict__.setdefault("_opts", dict(self.options))
 
     # ---- grids -------------------------------------------------------------------------
     @classmethod
@@ -265,11 +270,6 @@ class ContractError(TypeError):
     """A Solver subclass that breaks the solver contract (missing or malformed class data)."""
 
 
-# the harness's wishes that were class data or hooks of Solver, now fields of ``hints``
-HINTS = ("search_options", "search_bound", "step_cost", "step_cost_options", "depends_on",
-         "grid_weights", "error_orders", "refined_grid")  # fmt: skip
-
-
 def _contract_problems(cls) -> list[str]:
     """What is wrong with the class data of a concrete Solver subclass (nothing: [])."""
     problems = []
@@ -299,7 +299,8 @@ def _contract_problems(cls) -> list[str]:
     bad = sorted(set(cls.models_damping) - set(DAMPING))
     if bad:
         problems.append(f"models_damping names {bad[0]!r}, not one of {', '.join(DAMPING)}")
-    moved = [name for name in HINTS if hasattr(cls, name)]
+    # the harness's wishes were class data or hooks of Solver: each field of Hints now
+    moved = [f.name for f in dataclasses.fields(Hints) if hasattr(cls, f.name)]
     if moved:
         problems.append(f"{moved[0]} is a hint for the harness now: declare "
                         f"hints = Hints({moved[0]}=...) (qrbench.solvers.hints)")

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import replace
 
 import numba
 import numpy as np
@@ -65,7 +66,6 @@ from qrbench.solvers.fd.stencils4 import (
     joint_ghosts,
 )
 from qrbench.solvers.fd.variable import VariableGrid, mapped_snapshot
-from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
 from qrbench.solvers.kinematics import (
     K_EI,
@@ -270,9 +270,10 @@ class VariableGrid4(VariableGrid):
     min_grid = (3, 6)
     plan_bound = 24
     models_damping = ()
+    # fdm-variable's hints (the ladder split by region) with its own reach, cost and orders:
     # RK4 in time, seven-point differences in space
-    hints = Hints(search_bound=120, grid_weights=region_lengths, step_cost=(1.3e-6, 1.9e-8),
-                  error_orders=lambda opts: (4.0, 4.0))
+    hints = replace(VariableGrid.hints, search_bound=120, step_cost=(1.3e-6, 1.9e-8),
+                    error_orders=lambda opts: (4.0, 4.0))
 
     def stability(self, mech: Mechanism, grid, dt: float) -> Verdict:
         """The conditions of ``stability.rk4_violations`` (k rho < 2 sqrt(2) on a grid whose
