@@ -4,14 +4,28 @@ package through a throwaway distribution on sys.path (the test double of the int
 from __future__ import annotations
 
 import importlib
+import shutil
 import signal
 import sys
 import textwrap
 from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 from qrbench.cases import load_case
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def package_copy(dest: Path) -> Path:
+    """qrbench as installed (benchmarks/ with solvers/ and reports/ inside), copied to
+    ``dest/qrbench`` for a test to edit; ``dest``, to put on PYTHONPATH."""
+    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
+    shutil.copytree(ROOT / "benchmarks", dest / "qrbench", ignore=skip)
+    shutil.copytree(ROOT / "solvers", dest / "qrbench" / "solvers", ignore=skip)
+    shutil.copytree(ROOT / "reports", dest / "qrbench" / "reports", ignore=skip)
+    return dest
 
 
 def pytest_sessionstart(session):

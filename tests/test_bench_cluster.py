@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import loopback_cluster, seeded
+from conftest import loopback_cluster, package_copy, seeded
 
 # the paper's two grids on S0: their fixed runs (Tables 1 and 2) and their searches
 BENCH = ["--quick", "--case", "S0", "--solver", "fdm-fixed", "--solver", "fdm-variable"]
@@ -142,14 +142,8 @@ def test_a_worker_running_other_code_is_refused_in_one_line(tmp_path):
     takes four repeats, not three) would write rows of its code under keys of its own: the
     bench refuses it before any work, naming the worker and what differs."""
     import re
-    import shutil
 
-    root = Path(__file__).resolve().parent.parent
-    other = tmp_path / "other"
-    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
-    shutil.copytree(root / "benchmarks", other / "qrbench", ignore=skip)
-    shutil.copytree(root / "solvers", other / "qrbench" / "solvers", ignore=skip)
-    shutil.copytree(root / "reports", other / "qrbench" / "reports", ignore=skip)
+    other = package_copy(tmp_path / "other")
     timing = other / "qrbench" / "timing" / "protocol.py"
     text, count = re.subn(r"^MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 3,",
                           "MIN_REPEATS, MAX_REPEATS, MIN_TOTAL_S = 4,", timing.read_text(),

@@ -12,12 +12,11 @@ import resource
 import stat
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import as_at_a_terminal
+from conftest import as_at_a_terminal, package_copy
 
 from qrbench import registry
 from qrbench.cases import case_path, load_case
@@ -375,13 +374,7 @@ def test_importing_the_library_changes_no_file_and_a_solver_refreshes_the_cache(
     """Importing solvers/jit.py hashed every source and deleted numba's cache files (an
     import's side effect). The cache is made current when a solver is made, before any of
     its compiled code loads: stale files outlive the imports and go with the first solver."""
-    import shutil
-
-    root = Path(__file__).resolve().parent.parent
-    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
-    shutil.copytree(root / "benchmarks", tmp_path / "qrbench", ignore=skip)
-    shutil.copytree(root / "solvers", tmp_path / "qrbench" / "solvers", ignore=skip)
-    shutil.copytree(root / "reports", tmp_path / "qrbench" / "reports", ignore=skip)
+    package_copy(tmp_path)
     caches = [tmp_path / "qrbench" / "solvers" / d / "__pycache__" for d in ("", "fd", "fem")]
     for cache in caches:
         cache.mkdir()

@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from conftest import package_copy
+
 BUILTINS = ("fdm-fixed", "fdm-variable", "fdm-variable-4", "fem", "galerkin", "scipy-mol")
 # every row of a bench is keyed by run_key, which holds code_digest: equal digests, equal
 # keys, nothing re-measured; one run per solver shows it for the keys themselves
@@ -35,14 +35,6 @@ def _keys(path: Path, names) -> dict:
     done = subprocess.run([sys.executable, "-c", KEYS, *names], env=env, capture_output=True,
                           text=True, timeout=300, check=True)  # fmt: skip
     return json.loads(done.stdout)
-
-
-def _copy(tmp_path: Path) -> Path:
-    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
-    shutil.copytree(ROOT / "benchmarks", tmp_path / "qrbench", ignore=skip)
-    shutil.copytree(ROOT / "solvers", tmp_path / "qrbench" / "solvers", ignore=skip)
-    shutil.copytree(ROOT / "reports", tmp_path / "qrbench" / "reports", ignore=skip)
-    return tmp_path
 
 
 def _edit(path: Path, old: str, new: str) -> None:
@@ -96,7 +88,7 @@ def test_docstrings_change_no_key_and_a_constant_exactly_its_solvers_plugin_help
     docstring and comment pass over a solver, the shared base and the plug-in's helper
     module changes no key; a constant changed in fdm-fixed's module and in the plug-in's
     helper changes exactly those two solvers' keys."""
-    tree = _copy(tmp_path)
+    tree = package_copy(tmp_path)
     pkg = _plugin(tree)
     names = (*BUILTINS, "crude")
     before = _keys(tree, names)
@@ -120,7 +112,7 @@ def test_the_measuring_code_is_in_every_key_by_its_syntax(tmp_path):
     calibration.warm, runs.failure_reason and the per-run limit: edits there re-measured
     nothing. It is the syntax of the measuring code and what it imports, as a solver's: a
     docstring there changes no key, each of those edits changes every key."""
-    tree = _copy(tmp_path)
+    tree = package_copy(tmp_path)
     names = ("galerkin",)
     before = _keys(tree, names)
     pkg = tree / "qrbench"

@@ -4,25 +4,15 @@ breaks them), and go-to-definition follows qrbench's imports into the working tr
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from conftest import package_copy
 
 ROOT = Path(__file__).resolve().parent.parent
 LINT = Path(sys.executable).with_name("lint-imports")
-
-
-def _tree(tmp_path: Path) -> Path:
-    """qrbench as installed (benchmarks/ with solvers/ and reports/ inside), copied."""
-    pkg = tmp_path / "qrbench"
-    skip = shutil.ignore_patterns("__pycache__", "suites", "out", "figures")
-    shutil.copytree(ROOT / "benchmarks", pkg, ignore=skip)
-    shutil.copytree(ROOT / "solvers", pkg / "solvers", ignore=skip)
-    shutil.copytree(ROOT / "reports", pkg / "reports", ignore=skip)
-    return tmp_path
 
 
 def _lint(path: Path) -> subprocess.CompletedProcess:
@@ -34,7 +24,7 @@ def _lint(path: Path) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize("upward", [None, "import qrbench.timing.protocol",
                                     "from qrbench import registry"])
 def test_the_library_imports_nothing_above_it(tmp_path, upward):
-    tree = _tree(tmp_path)
+    tree = package_copy(tmp_path)
     if upward:
         base = tree / "qrbench" / "solvers" / "base.py"
         base.write_text(base.read_text() + f"\n{upward}  # noqa\n")
@@ -60,7 +50,7 @@ def test_siblings_that_must_not_know_each_other_do_not(tmp_path, module, line, b
     """Siblings of a layer are independent, and so are the method families and the two
     finite-difference grids; the search and the studies are forbidden what they must not
     know. The first three imports broke no contract while siblings were split by ':'."""
-    tree = _tree(tmp_path)
+    tree = package_copy(tmp_path)
     path = tree / "qrbench" / module
     path.write_text(path.read_text() + f"\n{line}  # noqa\n")
     done = _lint(tree)
@@ -69,7 +59,7 @@ def test_siblings_that_must_not_know_each_other_do_not(tmp_path, module, line, b
 
 
 def test_a_new_module_needs_a_layer(tmp_path):
-    tree = _tree(tmp_path)
+    tree = package_copy(tmp_path)
     (tree / "qrbench" / "stray.py").write_text("X = 1\n")
     done = _lint(tree)
     assert done.returncode != 0 and "stray" in done.stdout + done.stderr
