@@ -2,8 +2,14 @@
 cache, an explicit call (``prepare_cache``): importing this package changes no file.
 
 ``error_model="numpy"`` drops the zero-division checks Python semantics would add to each
-division; the fast-math subset allows fused multiply-adds and reassociation but keeps NaN
-and infinity semantics, which the divergence test relies on.
+division. No fast-math: a run's result must be a function of its inputs alone. Numba
+compiles a callee on its own and again inside each loop that calls it, and which copy a run
+executes depends on whether its process compiled the loop or loaded it from the cache, and
+on what it loaded before. With reassociation or contraction into fused multiply-adds
+allowed, the optimiser rounds each copy its own way, so the same run gave other bits in
+another process, and an adaptive integrator (scipy's DOP853 at a loose tolerance) turned
+them into other steps, another CPU time and another error. Evaluated in IEEE order as
+written, every copy computes the same bits.
 
 Numba's cache checks only the source file of the function it loads, not the files of the
 compiled functions it calls (a step in one module calls the tip balance of another). So the
@@ -79,5 +85,5 @@ JIT: dict[str, Any] = {
     "cache": cache_usable(),  # decided before any compiled function is defined
     "nogil": True,  # a run can go on in a worker thread while the main one handles Ctrl-C
     "error_model": "numpy",
-    "fastmath": {"nsz", "arcp", "contract", "reassoc"},
+    "fastmath": False,  # see the module's docstring
 }

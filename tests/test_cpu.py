@@ -1,8 +1,8 @@
 """The same results on another processor: every compiled loop built for numba's generic
-x86-64 target (no AVX, no fused multiply-add) gives the tip history of this machine's
-build to far below any tolerance the other tests assert. The loops are compiled with the
-fast-math subset of ``solvers/jit.py`` (contraction into FMA and reassociation), which is
-where processors may differ (README, "Results on any processor")."""
+x86-64 target (no AVX, no fused multiply-add) gives this machine's tip history bit for bit.
+Without fast-math (``solvers/jit.py``) a target changes the instructions, not the IEEE
+operations or their order; what is left to differ between machines is the math library
+(README, "Results on any processor")."""
 
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ import qrbench
 
 RUNS = (("fdm-fixed", "36", 5e-6), ("fdm-variable", "14,14", 5e-6), ("fem", "3,3", 5e-5),
         ("galerkin", "4", 5e-5))  # fmt: skip
-AGREE = 1e-9  # relative to the peak; the tightest error a solver test asserts is 3e-8
 
 CODE = """
 import sys, numpy as np, qrbench
@@ -40,6 +39,4 @@ def test_the_generic_target_gives_this_machines_results(tmp_path):
     for name, grid, dt in RUNS:
         solver = qrbench.available_solvers()[name]()
         here = solver.solve(mech, grid, dt, 5 * mech.period, samples=2001)
-        diff = np.abs(generic[name] - here.v_tip).max() / np.abs(here.v_tip).max()
-        print(f"{name}: generic target against this machine's {diff:.1e}")
-        assert diff < AGREE, name
+        np.testing.assert_array_equal(generic[name], here.v_tip, err_msg=name)

@@ -61,12 +61,9 @@ def test_each_scheme_loads_its_own_loop_from_the_cache_in_a_new_process():
     assert all(hits >= 1 and misses == 0 for hits, misses in again["loops"].values()), again
     for (name, case, _), a, b in zip(RUNS, first["tips"], again["tips"], strict=True):
         assert a is not None and b is not None, (name, case)
-        a, b = np.array(a), np.array(b)
-        # a process that compiled the loop calls the functions it compiled on the way, one
-        # that loads it calls the loop's own copies, which fast-math may round apart (the
-        # README gives by how much); a wrong pair's machine code is off by far more, or dies
-        np.testing.assert_allclose(b, a, rtol=0, atol=1e-7 * np.abs(a).max(),
-                                   err_msg=f"{name} on {case}")  # fmt: skip
+        # the same bits whether the loop was compiled or loaded (no fast-math); a wrong
+        # pair's machine code is off by far more, or dies
+        np.testing.assert_array_equal(np.array(b), np.array(a), err_msg=f"{name} on {case}")
 
 
 @numba.njit

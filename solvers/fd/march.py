@@ -11,9 +11,9 @@ cache: numba lowers a function-typed argument as the address of a Python object,
 valid in one process only, and the loop would compile anew in each.
 
 A process that compiles a loop runs it calling the functions it compiled on the way; one
-that loads it calls the loop's own copies of them, which fast-math may round differently.
-The two tip histories agree far below any grid's own error, but not bit for bit: the
-README ("Performance") gives by how much, ``tests/test_fd_march.py`` bounds it.
+that loads it calls the loop's own copies of them. Without fast-math (``solvers/jit.py``)
+the copies compute the same bits, so the tip history does not depend on which process ran
+it (``tests/test_fd_march.py``).
 """
 
 from __future__ import annotations
