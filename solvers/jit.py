@@ -14,7 +14,8 @@ written, every copy computes the same bits.
 Numba's cache checks only the source file of the function it loads, not the files of the
 compiled functions it calls (a step in one module calls the tip balance of another). So the
 cache is keyed on all of this package's sources at once: ``prepare_cache`` drops the
-package's cached machine code when any of them changed since it was written. Every solver
+package's cached machine code, in whichever folder numba keeps it, when any of them
+changed since it was written. Every solver
 runs it when it is made (``Solver.__new__``), before any of its compiled code can load;
 code that calls a compiled function without a solver (a test) runs it first itself.
 """
@@ -45,20 +46,35 @@ def prepare_cache() -> None:
     for source in sources:
         digest.update(source.relative_to(here).as_posix().encode())
         digest.update(source.read_bytes())
-    stamp = here / "__pycache__" / "numba-sources.sha256"
-    try:
-        if stamp.read_text() == digest.hexdigest():
-            return
-    except OSError:
-        pass
-    try:
-        for cache in sorted({source.parent / "__pycache__" for source in sources}):
-            cache.mkdir(exist_ok=True)
+    # each folder numba caches in gets its own stamp: with NUMBA_CACHE_DIR set, or no
+    # writable folder beside the sources, the cache is elsewhere and would go stale unseen
+    for cache in sorted({folder for folder in map(_cache_folder, sources) if folder}):
+        stamp = cache / "numba-sources.sha256"
+        try:
+            if stamp.read_text() == digest.hexdigest():
+                continue
+        except OSError:
+            pass
+        try:
             for stale in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
                 stale.unlink(missing_ok=True)
-        stamp.write_text(digest.hexdigest())
-    except OSError:
-        pass  # a read-only install: numba then falls back to compiling in memory
+            stamp.write_text(digest.hexdigest())
+        except OSError:
+            pass  # numba then cannot write there either, and compiles in memory
+
+
+def _cache_folder(source: Path) -> Path | None:
+    """The folder numba files the compiled functions of ``source`` in: its first cache
+    locator that applies (NUMBA_CACHE_DIR, ``__pycache__`` beside the source, the user's
+    cache folder) and can be written (the locator makes the folder), or None."""
+    from numba.core.caching import FunctionCache  # the cache of every njit(cache=True)
+
+    locators: list[Any] = FunctionCache._impl_class._locator_classes
+    for locator in locators:
+        found = locator.from_function(_cache_folder, str(source))
+        if found is not None:
+            return Path(found.get_cache_path())
+    return None
 
 
 def _writable(folder: Path) -> bool:

@@ -390,6 +390,33 @@ def test_importing_the_library_changes_no_file_and_a_solver_refreshes_the_cache(
     assert done.stdout.split() == ["True", "False"], done.stdout + done.stderr
 
 
+def test_a_cache_outside_the_sources_goes_when_another_file_changes(tmp_path):
+    """With NUMBA_CACHE_DIR set numba caches away from the sources, where the one stamp
+    beside them did not look: after an edit of newmark.py's predictor, which galerkin's
+    loop calls from another file, the loop still loaded its old machine code and gave the
+    old tip (1.5e-4 m where the edited code gives 0.15 m over a revolution)."""
+    package_copy(tmp_path)
+    code = ("import qrbench; m = qrbench.load_case('S0'); "
+            "s = qrbench.available_solvers()['galerkin']().solve(m, '2', 5e-5, m.period, "
+            "samples=11); print(s.v_tip.tobytes().hex())")
+
+    def tip(cache: str) -> str:
+        env = {**os.environ, "PYTHONPATH": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / cache)}
+        done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done.stdout
+
+    before = tip("cache")
+    newmark = tmp_path / "qrbench" / "solvers" / "newmark.py"
+    text = newmark.read_text()
+    assert "h1 = 0.5 * dt" in text
+    newmark.write_text(text.replace("h1 = 0.5 * dt", "h1 = 0.75 * dt", 1))
+    after = tip("cache")
+    assert after != before
+    assert after == tip("empty cache")
+
+
 def test_a_solver_without_profiles_asked_for_snapshots(plugin_solver, S0):
 
     sol = registry.get(plugin_solver)().solve(S0, "1", 1e-4, S0.period, snapshots=5)
