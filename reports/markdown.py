@@ -55,6 +55,21 @@ def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def headline_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """The README's headline: for each case and target, the cheapest run the searches found
+    (its method, setting, calibrated CPU time and error) and the next method's factor."""
+    ran = table[~table["grid"].isin(("not reached", "cannot run this case", NOT_SEARCHED))]
+    rows = []
+    for (case, target), group in ran.groupby(["case", "target"], sort=True):
+        best, *rest = group.sort_values("x_fastest", kind="stable").itertuples()
+        setting = f"{best.grid}, {best.options}" if best.options else best.grid
+        rows.append({"case": case, "target": f"{target:.2%}", "cheapest": best.solver,
+                     "grid, options": setting, "dt [s]": f"{best.dt:.3g}",
+                     "CPU [ms]": f"{best.cost_s * 1e3:.3g}", "error": f"{best.err_claim:.2g}",
+                     "next": f"{rest[0].solver} x{rest[0].x_fastest:.1f}" if rest else ""})
+    return pd.DataFrame(rows)
+
+
 def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
     """The paper's CPU-time claims beside ours (``analysis.paper_cpu``) as text."""
     return pd.DataFrame([{
@@ -66,13 +81,15 @@ def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
 
 
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
-    """The README's blocks: S0's work-precision figure, the time-to-accuracy table, the
-    generated conclusions, the fourth-order verdict, the paper's CPU claims, S0's Floquet
-    chart, the damped response and the error-estimate study, from the results in ``out``.
-    Each is made only when every file it would replace in ``folder`` is one qrbench wrote
-    (``io.check_replaceable``), checked before any is written."""
+    """The README's and the docs' blocks: S0's work-precision figure, the time-to-accuracy
+    table and its headline, the generated conclusions, the fourth-order verdict, the
+    paper's CPU claims, S0's Floquet chart, the damped response and the error-estimate
+    study, from the results in ``out``. Each is made only when every file it would replace
+    in ``folder`` is one qrbench wrote (``io.check_replaceable``), checked before any is
+    written."""
     table = time_to_accuracy(frame, store.load_search(out))
     texts = {"time_to_accuracy": pipe_table(time_to_accuracy_cells(table)),
+             "headline": pipe_table(headline_cells(table)),
              "conclusions": conclusions(table), "fourth_order": higher_order_verdict(table),
              "paper_cpu": pipe_table(paper_cpu_cells(paper_cpu(frame)))}  # fmt: skip
     # file name -> what writes it there; the figures drawn only once every name is checked

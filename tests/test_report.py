@@ -200,3 +200,27 @@ def test_a_target_below_what_the_reference_judges_is_said_so():
     text = conclusions(time_to_accuracy(frame, searched))
     assert "below what the reference can judge (no error under 8.3e-05 is claimed)" in text
     assert "within the budget" not in text
+
+
+def test_the_headline_names_each_case_and_targets_cheapest_run_and_the_next():
+    from qrbench.reports.markdown import headline_cells
+
+    nan = math.nan
+    rows = [  # case, target, solver, grid, options, dt, err_claim, cost_s, x_fastest
+        ("S0", 1e-3, "fdm-fixed", "not reached", "", nan, nan, nan, nan),
+        ("S0", 1e-3, "fem", "3,2", "", 5e-5, 1.3e-4, 4.9e-3, 2.7),
+        ("S0", 1e-3, "galerkin", "4", "time_order=4", 2.5e-4, 4e-4, 1.8e-3, 1.0),
+        ("S0", 1e-3, "fdm-variable-4", "11,7", "", 2.2e-5, 6.7e-4, 2.2e-2, 12.4),
+        ("S1", 1e-2, "fdm-fixed", "not reached", "", nan, nan, nan, nan),
+        ("S1", 1e-2, "fem", "1,1", "", 2.5e-4, 6.3e-3, 7.4e-4, 1.0),
+    ]
+    table = pd.DataFrame(rows, columns=["case", "target", "solver", "grid", "options", "dt",
+                                        "err_claim", "cost_s", "x_fastest"])  # fmt: skip
+    head = headline_cells(table).to_dict("records")
+    assert head == [
+        {"case": "S0", "target": "0.10%", "cheapest": "galerkin",
+         "grid, options": "4, time_order=4", "dt [s]": "0.00025", "CPU [ms]": "1.8",
+         "error": "0.0004", "next": "fem x2.7"},
+        {"case": "S1", "target": "1.00%", "cheapest": "fem", "grid, options": "1,1",
+         "dt [s]": "0.00025", "CPU [ms]": "0.74", "error": "0.0063", "next": ""},
+    ]

@@ -311,9 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"folder with results.csv; {WHERE}")
     report.add_argument("--export", type=_path, help="also write the README's figures, tables and "
                         "conclusions into this folder")  # fmt: skip
-    report.add_argument("--readme", type=_path,
-                        help="with --export: replace the README's generated blocks "
-                             "(<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them")
+    report.add_argument("--readme", type=_path, action="append",
+                        help="with --export: replace this Markdown file's generated blocks "
+                             "(<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them "
+                             "(repeatable: the README and the docs pages)")
     return parser
 
 

@@ -230,6 +230,6 @@ def cmd_report(args) -> int:
     if args.readme:
         from qrbench.reports.markdown import splice_readme
 
-        print(f"{splice_readme(Path(args.readme), Path(args.export))} blocks replaced in "
-              f"{args.readme}")
+        for page in args.readme:
+            print(f"{splice_readme(Path(page), Path(args.export))} blocks replaced in {page}")
     return 0
