@@ -15,8 +15,8 @@ PACKAGE_DIRS := solvers solvers/fd solvers/fem solvers/galerkin benchmarks bench
 	reports/templates
 FILES := $(VENV)/.package-files
 
-.PHONY: test bench bench-quick report readme scan bench-check timing-check bench-base lint \
-	install clean FORCE
+.PHONY: test bench bench-quick report readme docs scan bench-check timing-check bench-base \
+	lint install clean FORCE
 
 $(FILES): FORCE
 	@mkdir -p $(VENV)
@@ -73,11 +73,24 @@ report: $(STAMP)
 	done; \
 	if [ $$found = 0 ]; then echo "make report: no results yet (make bench or make bench-quick)" >&2; exit 2; fi
 
-# the README's generated blocks (tables, conclusions, figures, make bench's advise example)
-# from reports/out: make bench itself writes only there, leaving the checkout clean
+# the generated blocks (tables, conclusions, figures, make bench's advise example) of the
+# README and the docs pages, from reports/out: make bench itself writes only there, leaving
+# the checkout clean
 readme: $(STAMP)
 	@if [ -f reports/out/advise.md ]; then cp reports/out/advise.md reports/figures/advise.md; fi
-	$(VENV)/bin/qrbench report --out reports/out --export reports/figures --readme README.md
+	$(VENV)/bin/qrbench report --out reports/out --export reports/figures \
+		$(addprefix --readme ,README.md $(shell grep -rl '<!-- qrbench:' docs))
+
+DOCS := $(VENV)/.docs
+
+$(DOCS): $(STAMP)
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[test,docs]'
+	touch $(DOCS)
+
+# the documentation site into reports/out/docs (open index.html), every warning an error:
+# a broken link between pages, a missing file, a docstring autodoc cannot read
+docs: $(DOCS)
+	$(VENV)/bin/sphinx-build -q -W --keep-going -b html docs reports/out/docs
 
 # the frontier search against a dense scan of grid x dt (README, "Is the search right?")
 scan: $(STAMP)

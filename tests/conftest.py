@@ -61,7 +61,7 @@ def loopback_cluster(tmp_path, workers: int = 1, env=lambda i: {}):
     address = f"tcp://127.0.0.1:{port}"
     log = tmp_path / f"scheduler-{port}.log"
     with open(log, "w") as sink:
-        # every port on loopback, the HTTP servers' too (README, "On a Dask cluster")
+        # every port on loopback, the HTTP servers' too (docs/harness/timing.md)
         procs = [subprocess.Popen([str(bin_dir / "dask"), "scheduler", "--host", "127.0.0.1",
                                    "--port", str(port), "--dashboard-address", "127.0.0.1:0"],
                                   start_new_session=True, stdout=subprocess.DEVNULL,

@@ -67,8 +67,7 @@ def on_cluster(tmp_path_factory, local):
 def same_rows(got: pd.DataFrame, local: pd.DataFrame) -> None:
     """The same row keys as the local bench's (the search evaluates runs by their errors and
     step counts, never by measured times: ``qrbench.harness.search``), with the same statuses and
-    errors (to 1e-6: the first processes after a change of the package compile its loops
-    and round apart from those that load them, README "Performance")."""
+    errors (to 1e-6 relative, far below any difference the search tells apart)."""
     assert sorted(got.index) == sorted(local.index)
     assert (got["status"] == local.loc[got.index, "status"]).all()
     pd.testing.assert_series_equal(got["err_max_rel"], local.loc[got.index, "err_max_rel"],

@@ -1,4 +1,4 @@
-"""The README's loopback Dask recipe, run as written (a scheduler and two workers, each with
+"""The docs' loopback Dask recipe, run as written (a scheduler and two workers, each with
 its nanny): every port its processes listen on is bound to 127.0.0.1, none to every
 interface (Dask's default for the HTTP servers, which serve the worker addresses), and a
 bench runs on it."""
@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def recipe() -> list[list[str]]:
-    """The recipe's dask command lines, from the README's block after "On loopback:"."""
-    text = (ROOT / "README.md").read_text()
+    """The recipe's dask command lines, from the docs' block after "On loopback:"."""
+    text = (ROOT / "docs" / "harness" / "timing.md").read_text()
     block = text[text.index("On loopback:"):].split("\n\n")[1]
     lines = [line.strip().rstrip("&").strip() for line in block.splitlines()]
     return [shlex.split(line) for line in lines if line.startswith("dask ")]

@@ -2,7 +2,7 @@
 x86-64 target (no AVX, no fused multiply-add) gives this machine's tip history bit for bit.
 Without fast-math (``solvers/jit.py``) a target changes the instructions, not the IEEE
 operations or their order; what is left to differ between machines is the math library
-(README, "Results on any processor")."""
+(docs/harness/processors.md)."""
 
 from __future__ import annotations
 

@@ -850,9 +850,9 @@ def test_compare_heads_two_benches_of_one_commit_by_their_folders(tmp_path):
 ])  # fmt: skip
 def test_a_malformed_setting_is_one_line_before_any_work(monkeypatch, tmp_path, capsys,
                                                         variable, value):
-    """Each environment variable of README's table: one line and exit 2 before the bench
-    makes its folder (QRBENCH_MACHINE_SLOWDOWN=0 was read as 1, and "x" raised in every
-    worker)."""
+    """Each environment variable of the docs' table (reference/contract.md): one line and
+    exit 2 before the bench makes its folder (QRBENCH_MACHINE_SLOWDOWN=0 was read as 1, and
+    "x" raised in every worker)."""
     monkeypatch.setenv(variable, value)
     out = tmp_path / "out"
     assert main(["bench", "--quick", "--case", "S0", "--solver", "galerkin", "--out",

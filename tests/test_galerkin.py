@@ -121,8 +121,8 @@ class TestS1LoadedModes(TestS1Modes):
 
 class TestL0Modes(ModeConvergence):
     """Up to 16 modes by default: L0's long stroke takes 833 table knots at 16 modes and
-    1665 at 30, whose table building takes a while (README, "Galerkin with time-dependent
-    modes"); ``QRBENCH_L0_MODES=30`` adds 30."""
+    1665 at 30, whose table building takes a while (docs/methods/galerkin.md);
+    ``QRBENCH_L0_MODES=30`` adds 30."""
 
     case, min_rate = "L0", 2.5
     reference = (("8,10", 2e-6), ("12,16", 1e-6))

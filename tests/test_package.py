@@ -61,13 +61,26 @@ def test_the_distribution_installs_only_the_qrbench_package(tmp_path):
         assert out[1] == "1.0" and out[2] == hidden, out
 
 
-def test_the_readme_python_example_runs(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # it saves a figure
-    text = (ROOT / "README.md").read_text()
-    section = text.split("## Python API", 1)[1]
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+def test_the_readme_python_example_runs(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    code = doc_block("README.md", "## Python", "python")
     exec(compile(code, "README.md", "exec"), {})  # noqa: S102 - the README's own example
-    assert (tmp_path / "s0_fem.png").stat().st_size > 10_000
+    assert capsys.readouterr().out.startswith("completed ")
+
+
+def test_the_readme_commands_are_the_cli_s():
+    """Each command line of the README parses as the CLI's parser has it (a renamed option
+    fails here; the docs' tutorials run theirs, tests/test_docs.py)."""
+    import shlex
+
+    from qrbench.cli.args import build_parser
+
+    lines = doc_block("README.md", "## Three commands", "sh").splitlines()
+    assert len(lines) == 3
+    for line in lines:
+        words = shlex.split(line.partition("#")[0])
+        assert words[0] == "qrbench"
+        build_parser().parse_args(words[1:])
 
 
 def test_every_cited_document_exists():
@@ -88,44 +101,17 @@ def test_every_cited_document_exists():
     assert not bare, bare
 
 
-def quick_start_commands() -> list[tuple[list[str], int]]:
-    """The README's quick-start commands after `make test`, continuation lines joined,
-    each with the exit code its comment names (0 unless it says "exit N")."""
-    import shlex
-
-    text = (ROOT / "README.md").read_text()
-    block = text.split("After either, the command-line tool is", 1)[1]
-    block = block.split("```sh\n", 1)[1].split("```", 1)[0].replace("\\\n", " ")
-    found = []
-    for line in block.splitlines():
-        command, _, comment = line.partition("#")
-        code = re.search(r"exit (\d)", comment)
-        found.append((shlex.split(command)[1:], int(code.group(1)) if code else 0))
-    return found
-
-
-def test_the_readme_quick_start_runs_on_a_fresh_clone(tmp_path, monkeypatch, capsys):
-    """Every command of the quick start but the bench (make bench's job) runs as written,
-    in order, in an empty folder: the case file it uses is made by an earlier line."""
-    from qrbench.cli.main import main
-
-    monkeypatch.chdir(tmp_path)
-    commands = quick_start_commands()
-    assert len(commands) >= 12 and commands[0][0] == ["cases"]
-    for args, code in commands:
-        if args[0] == "bench":
-            continue
-        assert main(args) == code, (args, capsys.readouterr().err)
-    assert (tmp_path / "s1.gif").stat().st_size > 0 and (tmp_path / "l0_fft.csv").exists()
-
-
-def readme_block(after: str, kind: str) -> str:
-    """The first ```kind block of the README after the text ``after``."""
-    text = (ROOT / "README.md").read_text().split(after, 1)[1]
+def doc_block(page: str, after: str, kind: str) -> str:
+    """The first ```kind block of ``page`` (a path from the repository's root) after the
+    text ``after``."""
+    text = (ROOT / page).read_text().split(after, 1)[1]
     return text.split(f"```{kind}\n", 1)[1].split("```", 1)[0]
 
 
-def test_the_readme_plugin_is_complete_and_runs(tmp_path, monkeypatch, capsys):
+PLUGIN = ("docs/tutorials/plugin.md", "# Writing a plug-in")  # the tutorial and its title
+
+
+def test_the_plugin_tutorial_is_complete_and_runs(tmp_path, monkeypatch, capsys):
     """The plug-in section's files as they stand, registered by their own pyproject's
     entry point (pip's part done by hand: a dist-info with that entry point), then the
     section's commands: a run and a quick bench in which it takes part."""
@@ -136,16 +122,16 @@ def test_the_readme_plugin_is_complete_and_runs(tmp_path, monkeypatch, capsys):
 
     from qrbench.cli.main import main
 
-    section = "### Writing a plug-in"
-    project = tomllib.loads(readme_block(section, "toml"))
+    page, section = PLUGIN
+    project = tomllib.loads(doc_block(page, section, "toml"))
     entries = project["project"]["entry-points"]["qrbench.solvers"]
-    source = readme_block(section, "python")
+    source = doc_block(page, section, "python")
     (name, target), = entries.items()
     module = target.split(":")[0]
     install_plugin(tmp_path, monkeypatch, project["project"]["name"], module, source,
                    f"{name} = {target}")  # fmt: skip
     monkeypatch.chdir(tmp_path)
-    commands = [shlex.split(line) for line in readme_block(section, "sh").splitlines()]
+    commands = [shlex.split(line) for line in doc_block(page, section, "sh").splitlines()]
     assert commands[0][:2] == ["pip", "install"]
     for command in commands[1:]:
         assert command[0] == "qrbench" and main(command[1:]) == 0, capsys.readouterr().err
@@ -172,12 +158,12 @@ def contract_names() -> set[str]:
     return names
 
 
-def test_the_readme_plugin_uses_few_names_of_the_contract():
+def test_the_plugin_tutorial_uses_few_names_of_the_contract():
     """A new user met about 23 names writing the README's plug-in; it is held to ten, and
-    the README says which."""
+    the tutorial says which."""
     import ast
 
-    tree = ast.parse(readme_block("### Writing a plug-in", "python"))
+    tree = ast.parse(doc_block(*PLUGIN, "python"))
     used = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Name):
@@ -192,5 +178,5 @@ def test_the_readme_plugin_uses_few_names_of_the_contract():
             used |= {alias.name for alias in node.names}
     mine = used & contract_names()
     assert len(mine) <= 10, sorted(mine)
-    said = (ROOT / "README.md").read_text().split("names of the contract (", 1)[1].split(")")[0]
+    said = (ROOT / PLUGIN[0]).read_text().split("names of the contract (", 1)[1].split(")")[0]
     assert {w.strip("` \n") for w in said.split(",")} == mine, sorted(mine)

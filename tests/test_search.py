@@ -1,7 +1,7 @@
 """The cost-frontier search on synthetic error and cost surfaces, where the true cheapest
 point is known by brute force: implicit-like (error = spatial + temporal, any step) and
 explicit-like (a stability bound on the step), with grids whose spatial error floor lies
-above the target. The real-run version of this check is ``qrbench scan`` (README)."""
+above the target. The real-run version of this check is ``qrbench scan`` (docs/harness/index.md)."""
 
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ def test_search_finds_the_brute_force_optimum(surface, first, target, modelled):
     assert found.point.err <= target
     # the same candidate set: the search's answer is within SEARCH_GAP of the optimum (the
     # explicit surface: the optimum itself; the implicit one at the two tightest targets
-    # stops on a grid or step one rung off, README "Is the search right?")
+    # stops on a grid or step one rung off, docs/harness/index.md, "Is the search right?")
     assert found.point.cost <= SEARCH_GAP * truth, (found.point.cost, truth)
     assert found.point.cost >= truth - 1e-15
     assert len(calls) < 0.05 * len(GRIDS) * len(DIVISORS)  # and cheaply

@@ -1,5 +1,5 @@
-"""The frontier search checked against a dense scan of the same region (README, "Is the
-search right?")."""
+"""The frontier search checked against a dense scan of the same region (docs/harness/index.md,
+"Is the search right?")."""
 
 from __future__ import annotations
 

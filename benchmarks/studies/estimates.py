@@ -1,4 +1,4 @@
-"""The error-estimate study of ``make bench`` (README, "How accurate is one run?"): every
+"""The error-estimate study of ``make bench`` (docs/tutorials/accuracy.md): every
 case x solver x setting of ``matrix.toml`` [estimates], each run as the bench runs it (its
 whole revolutions, the case's samples) with its a-posteriori estimate
 (``solvers.estimate``) and its true error against the case's converged reference.

@@ -49,11 +49,11 @@ CALIBRATION_S = 1.1e-3  # about one calibration loop, for the cost prediction ab
 # the ratios of each sample to the calibration timed just before it) times NOMINAL_CAL_S,
 # i.e. CPU seconds on a machine whose loop takes that long (about this project's AMD EPYC).
 # Raw CPU times of one run on one machine swing between speeds that the calibration follows
-# (README, "Timings you can compare"); the ratio cancels them and a slower machine alike.
+# (docs/harness/timing.md); the ratio cancels them and a slower machine alike.
 NOMINAL_CAL_S = 1.0e-3
 # Costs closer than this factor are not told apart: one run's calibrated cost still moves
 # between two benches of the same code (one process's memory layout, which the calibration
-# does not see; measured in the README). ``qrbench compare`` calls no smaller change
+# does not see; docs/harness/timing.md). ``qrbench compare`` calls no smaller change
 # significant, and the time-to-accuracy table calls methods this close a tie.
 NOISE = 1.5
 

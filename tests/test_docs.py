@@ -1,0 +1,74 @@
+"""The documentation's tutorials run as written: each page's ```console commands (the lines
+after "$ ", continuation lines joined, each expecting exit 0 unless its comment says
+"exit N") and its ```python blocks, in the page's order, in an empty folder. A renamed
+option or a changed name in the API fails here. The plug-in tutorial, which installs a
+package, runs in tests/test_package.py."""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+
+from qrbench.cli.main import main
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+PAGES = ["getting-started.md", "tutorials/reproduce-paper.md", "tutorials/accuracy.md",
+         "tutorials/sweeps.md", "tutorials/python-api.md"]  # fmt: skip
+# what a page's run must leave behind, beyond its exit codes
+LEAVES = {"getting-started.md": ["s1.gif", "l0_fft.csv", "mine/results.csv"],
+          "tutorials/reproduce-paper.md": ["s0_fem.png", "paper/index.html"],
+          "tutorials/sweeps.md": ["s0_sweep.parquet", "s0_floquet.png"],
+          "tutorials/python-api.md": ["s0_fem.png"]}  # fmt: skip
+
+
+def steps(page: str) -> list[tuple[str, object]]:
+    """The page's runnable blocks in order: ("python", code) or ("command", (args, exit))."""
+    found = []
+    text = (DOCS / page).read_text()
+    for kind, body in re.findall(r"^```(console|python)\n(.*?)^```", text, re.S | re.M):
+        if kind == "python":
+            found.append(("python", body))
+            continue
+        for line in body.replace("\\\n", " ").splitlines():
+            if not line.startswith("$ "):
+                continue  # a command's printed output, shown, not compared
+            command, _, comment = line[2:].partition("#")
+            code = re.search(r"exit (\d+)", comment)
+            words = shlex.split(command)
+            assert words[0] == "qrbench", f"{page}: {line}"
+            found.append(("command", (words[1:], int(code.group(1)) if code else 0)))
+    return found
+
+
+def test_every_tutorial_page_is_run_here():
+    """A new page of docs/tutorials/ is run by this module or by the plug-in's test."""
+    pages = {f"tutorials/{p.name}" for p in (DOCS / "tutorials").glob("*.md")}
+    assert pages - {"tutorials/index.md", "tutorials/plugin.md"} <= set(PAGES)
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_the_page_runs_as_written(page, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    found = steps(page)
+    assert found, f"{page}: nothing to run"
+    namespace: dict = {}
+    for kind, what in found:
+        if kind == "python":
+            exec(compile(what, page, "exec"), namespace)  # noqa: S102 - the page's own code
+        else:
+            args, code = what
+            assert main(args) == code, (args, capsys.readouterr().err[-2000:])
+    for name in LEAVES.get(page, []):
+        assert (tmp_path / name).stat().st_size > 0, name
+
+
+def test_the_api_reference_names_every_public_name():
+    import qrbench
+
+    text = (DOCS / "reference" / "api.md").read_text()
+    missing = [n for n in qrbench.__all__ if n != "__version__" and f"qrbench.{n}\n" not in text]
+    assert not missing, missing
+
