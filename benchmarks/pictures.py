@@ -111,7 +111,7 @@ def animate(mech: Mechanism, sol: Solution, path: str | Path, title: str,
             magnify: float | None = None, fps: int = 20) -> Path:  # fmt: skip
     """A GIF of the mechanism moving over the run's snapshots. The fixed parts are drawn
     once and each frame draws only the moving ones on a copy of them (a whole redraw per
-    frame, twice as matplotlib's writer does it, took 0.4 s a frame). A crank too small
+    frame, twice as matplotlib's writer does it, was the animation's whole cost). A crank too small
     to see at the rod's scale (r under 5 % of L) gets an inset around A at its own scale."""
     from PIL import Image
 

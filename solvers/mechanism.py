@@ -172,7 +172,7 @@ class Mechanism:
     def from_toml(cls, path: str | Path) -> Mechanism:
         """Load a case file; every failure is a one-line ``MechanismError``. Only a regular
         file of at most MAX_CASE_BYTES is read (a FIFO once blocked the command forever, a
-        link to /dev/zero was read until memory ran out, 2 million keys took a minute)."""
+        link to /dev/zero was read until memory ran out, millions of keys took minutes)."""
         path = Path(path)
         try:
             fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO's open does not wait

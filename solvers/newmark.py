@@ -16,9 +16,8 @@ substep of length h.
 Why five substeps and not Yoshida's three (g, 1 - 2 g, g, g = 1 / (2 - 2^(1/3))): per unit
 of work Suzuki's phase error is about 9 times smaller (error constants 9.2e-4 against
 0.063 per step in (omega h)^5, at 5/3 the work), the triple jump being no better than three
-plain substeps once omega h > 0.35; measured on the cost frontier (``qrbench bench``), the
-cheapest run within 1e-4 on L0 took 10 ms with five substeps (galerkin 5 at 5e-5 s) and
-16 ms with three (at 2e-5 s); on S0 within 1e-3, 2.4 against 3.7 ms (galerkin 4).
+plain substeps once omega h > 0.35; the cost frontier (``qrbench bench``) found the five
+substeps cheaper at the same error.
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ class Progress:
     def restart(self) -> None:
         """Count rate and time to go from now: the counted work starts only now (a bench's
         tasks, after the references it made first: counted from the bench's start, its
-        first line once said "about 10079 s to go" for a bench that took 753 s)."""
+        first line overstated the time to go many times over)."""
         self.t0 = time.monotonic()
         if self.bar is not None:
             self.bar.reset(total=self.total)

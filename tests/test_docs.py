@@ -72,3 +72,19 @@ def test_the_api_reference_names_every_public_name():
     missing = [n for n in qrbench.__all__ if n != "__version__" and f"qrbench.{n}\n" not in text]
     assert not missing, missing
 
+
+# measured times in a comment, a docstring or the Makefile go stale there: the obvious forms
+# (the calibrated unit, the calibration loop's time "x 1 ms", is a definition)
+MEASURED = re.compile(r"\btook [0-9]|(?<!x )(?<!times )\b[0-9](\.[0-9]+)? ?ms\b")
+
+
+def test_no_measured_time_in_the_code_or_the_makefile():
+    root = DOCS.parent
+    sources = [p for d in ("solvers", "benchmarks", "reports") for p in (root / d).rglob("*.py")
+               if "out" not in p.relative_to(root).parts]  # fmt: skip
+    found = []
+    for path in [*sources, root / "Makefile"]:
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            if MEASURED.search(line):
+                found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
+    assert not found, "\n".join(found)

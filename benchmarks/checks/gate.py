@@ -215,9 +215,8 @@ def time_sides(head: Side, base: Side, runs: dict, pairs: int = PAIRS, rounds: i
     with tempfile.TemporaryDirectory() as logs:
         for pair in range(pairs):
             # both sides of a pair on one core, the pairs taking the cores in turn: the cores
-            # of a virtual machine run at different speeds (galerkin's run took 1.35 ms on
-            # one and 2.3 ms on the other), which timed one side on each would take for a
-            # change of the code
+            # of a virtual machine can run at different speeds, which timed one side on each
+            # would take for a change of the code
             core = cores[pair % len(cores)]
             workers = [Worker(side, Path(logs) / f"{pair}-{which}.log", core)
                        for which, side in (("head", head), ("base", base))]  # fmt: skip

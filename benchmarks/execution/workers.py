@@ -56,8 +56,8 @@ def die_with_parent(parent: int) -> None:
 def pin(cores, lock_fd, parent: int) -> None:
     """Worker initializer: die with the bench; take one core for this process alone, and
     one BLAS thread (the pool the fork inherits has a thread per core of the machine;
-    pinned to one core, they spin against each other: a scipy-mol run whose Radau
-    factorizes 110 x 110 matrices took 73 s of CPU instead of 0.6 s); drop the folder
+    pinned to one core, they spin against each other, and a scipy-mol run whose Radau
+    factorizes its matrices took a hundred times its CPU time); drop the folder
     lock's descriptor (the parent holds the lock)."""
     import signal
 

@@ -20,7 +20,7 @@ import numpy as np
 from qrbench.solvers.jit import JIT
 
 NODES = 36  # S0's fixed grid
-STEPS = 20_000  # about 1 ms on a 2020s x86 core
+STEPS = 20_000  # long enough to time, short enough to pair with every sample
 
 
 @numba.njit(**JIT)

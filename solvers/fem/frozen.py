@@ -71,8 +71,9 @@ DENSE_EIGEN_DOFS = 400  # above this many DOFs the top frequency comes from ARPA
 def omega_max(mech: Mechanism, grid) -> float:
     """The highest natural frequency [rad/s] of the grid with the joint frozen at its mean
     position H: K x = w^2 M x, both symmetric, M positive definite. Dense for small grids;
-    beyond DENSE_EIGEN_DOFS by Lanczos on the sparse matrices (a dense eigensolve of
-    2000,2000 took 100 s and 1.5 GB; they agree to 2e-15 where both run)."""
+    beyond DENSE_EIGEN_DOFS by Lanczos on the sparse matrices (a dense eigensolve's time
+    and memory grow as the cube and square of the size; ``tests/test_fem.py`` checks that
+    the two agree where both run)."""
     if 2 * sum(grid) <= DENSE_EIGEN_DOFS:
         M, K = frozen_matrices(mech, grid, mech.H)
         return math.sqrt(max(np.linalg.eigvals(np.linalg.solve(M, K)).real))
