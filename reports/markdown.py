@@ -36,10 +36,10 @@ def pipe_table(frame: pd.DataFrame) -> str:
 
 
 def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
-    """The time-to-accuracy table (``analysis.time_to_accuracy``) as the README's text."""
+    """The time-to-accuracy table (``analysis.time_to_accuracy``) as text; what each search
+    covered is its own table (``searched_cells``), so that neither is wider than a page."""
     rows = []
     for r in table.itertuples():
-        space = f"{r.searched_runs} runs, grids {r.grids}, dt {r.dt_range} s"
         cells = {"case": r.case, "target": f"{r.target:.2%}", "solver": r.solver}
         if r.grid in ("not reached", "cannot run this case", NOT_SEARCHED):
             cells.update({"grid": r.grid, "options": "", "dt [s]": "", "error": "",
@@ -51,8 +51,16 @@ def time_to_accuracy_cells(table: pd.DataFrame) -> pd.DataFrame:
                           "CPU [ms], calibrated": f"{r.cost_s * 1e3:.3g}",
                           "x fastest": f"{r.x_fastest:.2f}" + (" (tie)" if r.tie and
                                                                r.x_fastest > 1.0 else "")})
-        rows.append({**cells, "searched": space})
+        rows.append(cells)
     return pd.DataFrame(rows)
+
+
+def searched_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """What each row's search of the time-to-accuracy table covered: how many runs it
+    evaluated, over which grids and steps (each searched option's range, " / " apart)."""
+    return pd.DataFrame([{"case": r.case, "target": f"{r.target:.2%}", "solver": r.solver,
+                          "runs": r.searched_runs, "grids": r.grids,
+                          "dt [s]": r.dt_range} for r in table.itertuples()])  # fmt: skip
 
 
 def headline_cells(table: pd.DataFrame) -> pd.DataFrame:
@@ -81,14 +89,15 @@ def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
 
 
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
-    """The README's and the docs' blocks: S0's work-precision figure, the time-to-accuracy
-    table and its headline, the generated conclusions, the fourth-order verdict, the
-    paper's CPU claims, S0's Floquet chart, the damped response and the error-estimate
-    study, from the results in ``out``. Each is made only when every file it would replace
-    in ``folder`` is one qrbench wrote (``io.check_replaceable``), checked before any is
-    written."""
+    """The README's and the docs' blocks, from the results in ``out``: S0's work-precision
+    figure, the time-to-accuracy table, what its searches covered and its headline, the
+    generated conclusions, the fourth-order verdict, the paper's CPU claims, S0's Floquet
+    chart, the damped response and the error-estimate study. Each is made only when every
+    file it would replace in ``folder`` is one qrbench wrote (``io.check_replaceable``),
+    checked before any is written."""
     table = time_to_accuracy(frame, store.load_search(out))
     texts = {"time_to_accuracy": pipe_table(time_to_accuracy_cells(table)),
+             "searched": pipe_table(searched_cells(table)),
              "headline": pipe_table(headline_cells(table)),
              "conclusions": conclusions(table), "fourth_order": higher_order_verdict(table),
              "paper_cpu": pipe_table(paper_cpu_cells(paper_cpu(frame)))}  # fmt: skip

@@ -224,3 +224,19 @@ def test_the_headline_names_each_case_and_targets_cheapest_run_and_the_next():
         {"case": "S1", "target": "1.00%", "cheapest": "fem", "grid, options": "1,1",
          "dt [s]": "0.00025", "CPU [ms]": "0.74", "error": "0.0063", "next": ""},
     ]
+
+
+def test_what_each_search_covered_is_a_table_of_its_own():
+    """The time-to-accuracy table with the searched space as its last column was wider than
+    the docs' page; the space is now its own table, row for row."""
+    from qrbench.reports.markdown import searched_cells, time_to_accuracy_cells
+
+    table = pd.DataFrame([{"case": "S0", "target": 1e-3, "solver": "fem", "grid": "3,2",
+                           "robust": True, "options": "", "dt": 5e-5, "err_claim": 1.3e-4,
+                           "cost_s": 4.9e-3, "x_fastest": 2.7, "tie": False,
+                           "searched_runs": 64, "grids": "1,1 .. 11,7 / 1,1 .. 42,28",
+                           "dt_range": "0.00025 .. 0.0005 / 3.13e-05 .. 0.0005"}])  # fmt: skip
+    assert "searched" not in time_to_accuracy_cells(table).columns
+    assert searched_cells(table).to_dict("records") == [
+        {"case": "S0", "target": "0.10%", "solver": "fem", "runs": 64,
+         "grids": "1,1 .. 11,7 / 1,1 .. 42,28", "dt [s]": "0.00025 .. 0.0005 / 3.13e-05 .. 0.0005"}]
