@@ -10,6 +10,7 @@ import qrbench
 
 project = "qrbench"
 author = "the qrbench maintainers"
+copyright = f"2026, {author}"
 release = version = qrbench.__version__
 
 extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinxarg.ext"]
@@ -26,6 +27,8 @@ autodoc_default_options = {"members": True, "show-inheritance": True}
 
 html_theme = "furo"
 html_title = "qrbench"
+html_static_path = ["_static"]
+html_css_files = ["tables.css"]
 
 
 def _plain_text(app, what, name, obj, options, lines):
