@@ -74,6 +74,14 @@ class Result:
     compile_s = property(lambda self: self.solution.compile_s)
     snapshot_s = property(lambda self: self.solution.snapshot_s)
 
+    def __repr__(self) -> str:
+        """What a run is and how it ended, on one line: the run, its status, steps, largest
+        |v(L)| and CPU time (the arrays are fields to read, not to print)."""
+        options = "".join(f" {k}={v}" for k, v in self.options.items())
+        return (f"<Result {self.case} {self.solver} {self.grid}{options} dt={self.dt:g} s: "
+                f"{self.status}, {self.steps} steps, max |v_tip| = {self.max_abs_v_tip:.6g} "
+                f"{self.length_unit}, cpu {self.cpu_s:.3g} s>")
+
     @property
     def metadata(self) -> dict:
         return {"case": self.case, "solver": self.solver, "grid": self.grid, "dt": self.dt,

@@ -311,3 +311,14 @@ def test_result_plot_keeps_its_labels_in_the_figure_and_its_legend_off_the_data(
         extent = text.get_window_extent(renderer)
         assert figure.x0 <= extent.x0 and extent.x1 <= figure.x1
         assert figure.y0 <= extent.y0 and extent.y1 <= figure.y1
+
+
+def test_a_results_repr_says_how_the_run_ended():
+    """repr(Result) showed the run's labels and neither its status nor its peak."""
+    import qrbench
+
+    res = qrbench.run("S0", "galerkin", "2", 5e-5, revolutions=0.25)
+    text = repr(res)
+    assert text.startswith("<Result S0 galerkin 2 time_order=2 dt=5e-05 s: completed, ")
+    assert f"{res.steps} steps" in text and f"{res.max_abs_v_tip:.6g} m" in text
+    assert "\n" not in text and "array" not in text
