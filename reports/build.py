@@ -39,7 +39,7 @@ from qrbench.reports.analysis import (
     time_to_accuracy,
 )
 from qrbench.reports.estimates import estimate_figure, estimate_summary
-from qrbench.reports.markdown import export
+from qrbench.reports.markdown import export, headline_cells
 from qrbench.reports.studies import damped_frame, latest_studies, loss_studies
 from qrbench.reports.texts import (
     COST_MODEL,
@@ -160,15 +160,20 @@ class Section:
     absent: Callable[[Context], str] | None = None
 
 
-def _findings(table: pd.DataFrame) -> str:
-    """The conclusions as an HTML list (their Markdown bold as strong)."""
-    if table.empty:
-        return ""
+def _findings(c: Context) -> tuple[str, str]:
+    """The first screen: per case and target, the cheapest run, its cost and how sure (the
+    case's reference error, below which errors are not told apart); then the conclusions as
+    an HTML list (their Markdown bold as strong)."""
+    if c.tta.empty:
+        return FINDINGS, ""
+    head = headline_cells(c.tta).rename(columns={"target": "target error"})  # text already
+    head.insert(len(head.columns) - 1, "reference error",
+                [f"{c.refs[case]['err']:.1g}" if case in c.refs else "" for case in head["case"]])
     items = []
-    for line in conclusions(table).splitlines():
+    for line in conclusions(c.tta).splitlines():
         text = html.escape(line.removeprefix("* "))
         items.append("<li>" + re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text) + "</li>")
-    return "<ul>" + "".join(items) + "</ul>"
+    return FINDINGS, html_table(head) + "<ul>" + "".join(items) + "</ul>"
 
 
 def _stability_text(table: pd.DataFrame, flags: pd.Series) -> str:
@@ -274,7 +279,7 @@ def _over_commits(c: Context) -> tuple[str, str]:
 
 
 SECTIONS = (
-    Section("findings", "What the rows say", lambda c: (FINDINGS, _findings(c.tta))),
+    Section("findings", "What the rows say", _findings),
     Section("work-precision", "Work-precision", _work_precision),
     Section("time-to-accuracy", "Time to accuracy: the cheapest run found by search",
             lambda c: (SEARCH, html_table(c.tta))),

@@ -1,8 +1,9 @@
 """The report's prose: each section's introduction, as HTML."""
 
-FINDINGS = ("<p>Generated from the time-to-accuracy table below: per case and target error, "
-            "the cheapest run each method's search found, and how many times dearer the "
-            "others are.</p>")
+FINDINGS = ("<p>Per case and target error: the cheapest run any method's search found, its "
+            "calibrated CPU time and error, and how sure it is (the case's reference error: "
+            "errors below it are not told apart); then, from the time-to-accuracy table "
+            "below, how many times dearer the others are.</p>")
 WORK_PRECISION = (
     "<p>Dots: the search's points; crosses: the paper's settings; lines: each solver's Pareto "
     "front. Hover a point for its run. Maximum error of v(L, t) over 5 revolutions against "

@@ -87,6 +87,9 @@ def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     for section in ("findings", "work-precision", "time-to-accuracy"):
         assert f'id="{section}"' in page, section
     assert page.index('id="findings"') < page.index('id="work-precision"')
+    # its first screen: the cheapest run per target and how sure, the reference's error
+    findings = page.split('id="findings"', 1)[1].split('id="work-precision"', 1)[0]
+    assert "reference error" in findings and f"{refs['mine']['err']:.1g}" in findings
     assert "<h1>qrbench: 2 methods on" in page and "(no rows)" not in page
     assert 'id="stability"' not in page and "Not in this folder" in page
     import importlib.util  # the peer, not run, is named with whether Exudyn is there
