@@ -65,11 +65,16 @@ def test_the_page_runs_as_written(page, tmp_path, monkeypatch, capsys):
         assert (tmp_path / name).stat().st_size > 0, name
 
 
-def test_the_api_reference_names_every_public_name():
+def test_the_api_reference_names_every_public_name_and_library_module():
+    import pkgutil
+
     import qrbench
+    import qrbench.solvers
 
     text = (DOCS / "reference" / "api.md").read_text()
     missing = [n for n in qrbench.__all__ if n != "__version__" and f"qrbench.{n}\n" not in text]
+    modules = pkgutil.walk_packages(qrbench.solvers.__path__, "qrbench.solvers.")
+    missing += [m.name for m in modules if not m.ispkg and f"automodule:: {m.name}\n" not in text]
     assert not missing, missing
 
 
