@@ -12,8 +12,8 @@ factor beyond which ``qrbench compare`` calls a change significant).
 
 Why not a stored baseline: a solver's time relative to any calibration loop is a property of
 the processor (cache sizes, vector units, branch behaviour differ per loop), so ratios
-written on one CPU failed on another with no change (on an AMD EPYC, 1.2-2.3 times the
-ratios of the machine that wrote them). Timing both versions in alternation cancels the
+written on one CPU failed on another with no change (an AMD EPYC read ratios well above
+those of the machine that wrote them). Timing both versions in alternation cancels the
 processor and a neighbour's load alike; process CPU time leaves out the time a loaded
 machine keeps a side waiting, and fresh pairs average out one process's memory layout, which
 alone moves a compiled loop's speed by up to a third.

@@ -6,8 +6,8 @@ on its circle by prescribed coordinates, and lets J slide along the cable
 (``ObjectJointSliding2D``). The rod starts rotating rigidly with the kinematics' phi_t(0),
 so v = v_t = 0 in the rotating frame, as for our solvers. Exudyn integrates with its
 generalized-alpha solver at the step dt, its Newton iterations to the relative tolerance
-``newton_rtol`` (an option; Exudyn's own 1e-8 costs S0 19 times the time of 1e-6 for a
-change of 1e-5 in the history, and on L0 with 16 elements is never reached, which is why L0
+``newton_rtol`` (an option; Exudyn's own 1e-8 costs S0 many times the time of 1e-6 for a
+small change in the history, and on L0 with 16 elements is never reached, which is why L0
 failed with DYNAMIC SOLVER FAILED). Its cable is extensible: the axial stiffness is that of
 a solid round aluminium rod with the case's EI and rhoA (``axial_stiffness``), stiff enough
 that stretching is negligible; the density is taken in the case's units (in kg/m^3 on L0's

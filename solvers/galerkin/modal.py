@@ -287,8 +287,8 @@ class ModalGalerkin(Solver, PeriodicStepper):
 
     def profiles(self, mech, grid, dt, snap_steps, raw):
         """v = sum q_k Y_k(x; x1) at each snapshot, with the modes of that snapshot's x1 (a
-        root search each: outside the timed solve, it cost 20 times the solve at 100
-        snapshots)."""
+        root search each: outside the timed solve, which a hundred snapshots would
+        otherwise outweigh many times)."""
         (n,) = grid
         tip_mass = self.table(mech, n).tip_mass
         x = np.linspace(0.0, mech.L, self.snapshot_points)
