@@ -173,7 +173,8 @@ def _findings(c: Context) -> tuple[str, str]:
     for line in conclusions(c.tta).splitlines():
         text = html.escape(line.removeprefix("* "))
         items.append("<li>" + re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text) + "</li>")
-    return FINDINGS, html_table(head) + "<ul>" + "".join(items) + "</ul>"
+    # no target reached: the conclusions say so, with no empty table above them
+    return FINDINGS, (html_table(head) if len(head) else "") + "<ul>" + "".join(items) + "</ul>"
 
 
 def _stability_text(table: pd.DataFrame, flags: pd.Series) -> str:

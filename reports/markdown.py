@@ -63,9 +63,13 @@ def searched_cells(table: pd.DataFrame) -> pd.DataFrame:
                           "dt [s]": r.dt_range} for r in table.itertuples()])  # fmt: skip
 
 
+HEADLINE = ("case", "target", "cheapest", "grid, options", "dt [s]", "CPU [ms]", "error", "next")
+
+
 def headline_cells(table: pd.DataFrame) -> pd.DataFrame:
     """The README's headline: for each case and target, the cheapest run the searches found
-    (its method, setting, calibrated CPU time and error) and the next method's factor."""
+    (its method, setting, calibrated CPU time and error) and the next method's factor; no
+    rows where no target was reached."""
     ran = table[~table["grid"].isin(("not reached", "cannot run this case", NOT_SEARCHED))]
     rows = []
     for (case, target), group in ran.groupby(["case", "target"], sort=True):
@@ -75,7 +79,7 @@ def headline_cells(table: pd.DataFrame) -> pd.DataFrame:
                      "grid, options": setting, "dt [s]": f"{best.dt:.3g}",
                      "CPU [ms]": f"{best.cost_s * 1e3:.3g}", "error": f"{best.err_claim:.2g}",
                      "next": f"{rest[0].solver} x{rest[0].x_fastest:.1f}" if rest else ""})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=list(HEADLINE))
 
 
 def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:

@@ -240,3 +240,15 @@ def test_what_each_search_covered_is_a_table_of_its_own():
     assert searched_cells(table).to_dict("records") == [
         {"case": "S0", "target": "0.10%", "solver": "fem", "runs": 64,
          "grids": "1,1 .. 11,7 / 1,1 .. 42,28", "dt [s]": "0.00025 .. 0.0005 / 3.13e-05 .. 0.0005"}]
+
+
+def test_a_headline_with_no_target_reached_has_its_columns_and_no_rows():
+    """A bench whose every search fell short (one plug-in's row, "not reached") broke the
+    report's findings: the headline had no columns to add the reference's error to."""
+    from qrbench.reports.markdown import HEADLINE, headline_cells
+
+    table = pd.DataFrame([{"case": "S0", "target": 1e-3, "solver": "fem", "grid": "not reached",
+                           "options": "", "dt": math.nan, "err_claim": math.nan,
+                           "cost_s": math.nan, "x_fastest": math.nan}])  # fmt: skip
+    head = headline_cells(table)
+    assert list(head.columns) == list(HEADLINE) and head.empty
