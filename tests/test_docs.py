@@ -93,3 +93,22 @@ def test_no_measured_time_in_the_code_or_the_makefile():
             if MEASURED.search(line):
                 found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
     assert not found, "\n".join(found)
+
+
+# in a page's prose a measured time or speed ratio goes stale the same way; it belongs on a
+# dated page of docs/measurements/ or in a block the harness regenerates. A measurement has
+# digits a definition lacks: "took 3", "0.59 ms", "x1.23", where a rule says "1 ms", "x1.5".
+PROSE = re.compile(r"\btook [0-9]|\b[0-9]+\.[0-9]+ ?(ms|us|ns|µs)\b|\bx[0-9]+\.[0-9]{2}\b")
+GENERATED = re.compile(r"<!-- qrbench:(\w+) -->.*?<!-- /qrbench:\1 -->", re.S)
+
+
+def test_no_measured_time_in_the_prose_of_the_readme_or_the_docs():
+    root = DOCS.parent
+    pages = [root / "README.md", *(p for p in DOCS.rglob("*.md") if "measurements" not in p.parts)]
+    found = []
+    for path in pages:
+        prose = GENERATED.sub(lambda m: "\n" * m.group(0).count("\n"), path.read_text())
+        for number, line in enumerate(prose.splitlines(), 1):
+            if PROSE.search(line):
+                found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
+    assert not found, "\n".join(found)
