@@ -116,6 +116,8 @@ def test_bad_outputs_are_refused_before_the_run(tmp_path, capsys, extra, fragmen
                          ("m_C", "1e+308"), ("rhoA", "1e+300"))],
     (["plan", "--case", "S0", "--solver", "fdm-variable", "--dt", "5e-6", "--max-grid",
       "100000"], "more than 100000"),
+    (["bench", "--quick", "--solver", "scipy-mol", "--case", "S1", "--out", "{d}/b"],
+     "nothing to run: the quick matrix has no search target and no fixed run for scipy-mol"),
 ])  # fmt: skip
 def test_inputs_that_once_gave_tracebacks_get_one_line(tmp_path, capsys, args, fragment):
     assert main([a.replace("{d}", str(tmp_path)) for a in args]) == 2

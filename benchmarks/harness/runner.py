@@ -178,6 +178,11 @@ def plan(out: Path, chosen: list[BenchCase], names: list[str], quick: bool = Fal
     for run in fixed_runs(quick):
         if run.case in labels and run.solver in names:
             tasks.append((fixed_task, (labels[run.case], run, out, fresh_after)))
+    if not tasks:  # a bench of nothing would write empty tables over nothing measured
+        matrix_name = "the quick matrix" if quick else "the matrix"
+        raise SolverError(f"nothing to run: {matrix_name} has no search target and no fixed "
+                          f"run for {', '.join(names)} on {', '.join(labels)} (matrix.toml); "
+                          "give --targets" + (", or leave out --quick" if quick else ""))
     return BenchPlan(out, chosen, names, tasks, quick, fresh_after)
 
 
@@ -249,13 +254,13 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
     chosen, names = select(cases, solvers)
     fresh_after = time.time() if refresh else 0.0
     out = bench_folder(out)
+    bench = plan(out, chosen, names, quick, targets, max_run_s, fresh_after)  # before any file
     with store.exclusive(out, wait) as lock_fd:
         # what the bench will read and extend at its end is read now: a damaged file is
         # named before any work, not after (DamagedFile)
         store.load_results(out)
         store.load_search(out)
         store.read_results(out / "history.parquet")
-        bench = plan(out, chosen, names, quick, targets, max_run_s, fresh_after)
         workers = workers or len(usable_cores())
         rows, found = execute(bench, lock_fd, workers, scheduler_address(scheduler))
         done = persist(bench, rows, found)
