@@ -311,8 +311,7 @@ def build(out: Path, export_to: Path | None = None) -> Path:
     searched = store.load_search(out)
     if export_to is not None:
         export(frame, out, export_to)
-    ref_path = out / "references.json"
-    refs = store.read_json(ref_path) if ref_path.exists() else {}
+    refs = store.read_references(out)
     context = Context(out, frame, searched, refs, time_to_accuracy(frame, searched))
     shown, missing = [], []
     for section in SECTIONS:

@@ -58,6 +58,24 @@ def results(out) -> pd.DataFrame:
     return pd.read_csv(out / "results.csv", dtype={"grid": str})
 
 
+def test_a_bench_of_one_case_keeps_the_references_of_the_others_rows(plugin_solver, tmp_path):
+    """A bench of S1 alone into a folder holding S0's and L0's rows kept those rows but
+    wrote references.json with S1's reference only, so the report lost the other cases'
+    reference errors: each case whose rows stay keeps its reference."""
+    out = tmp_path / "out"
+    cases = []
+    for speed in ("300.0", "320.0"):
+        cases.append(tmp_path / f"at{speed[:3]}.toml")
+        cases[-1].write_text(CASE.replace("theta_dot = 300.0", f"theta_dot = {speed}"))
+    for case in cases:
+        done = qrbench("bench", "--quick", "--case", str(case), "--solver", "quasi-static",
+                       "--out", str(out))  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+    refs = json.loads((out / "references.json").read_text())
+    assert set(refs) == set(results(out)["case"]) == {"at300", "at320"}
+    assert "at300" in (out / "index.html").read_text().split('id="work-precision"')[1]
+
+
 def test_plugin_and_case_file_benchmarked_and_recomputed_exactly_when_changed(
     plugin_solver, user_case, tmp_path
 ):

@@ -227,9 +227,13 @@ def persist(bench: BenchPlan, rows: list[dict], found: list[dict]) -> dict:
     store.write_table(searched, out, "search")
     store.write_manifest(out, frame, searched)
     store.append_history(out, frame, commit()["label"])
-    meta = {c.label: {"err": reference(c, out)["err"], "sample_dt": c.sample_dt,
-                      "settings": [r.setting for r in c.reference],
-                      "file": reference_path(c, out).name} for c in chosen}
+    # the rows kept from earlier benches of other cases keep the references they were
+    # measured against (a bench of S1 alone once dropped S0's and L0's from the report)
+    cases = set(frame["case"])
+    kept = {label: v for label, v in store.read_references(out).items() if label in cases}
+    meta = {**kept, **{c.label: {"err": reference(c, out)["err"], "sample_dt": c.sample_dt,
+                                 "settings": [r.setting for r in c.reference],
+                                 "file": reference_path(c, out).name} for c in chosen}}
     text = json.dumps(meta, indent=1)
     atomic_write(out / "references.json", lambda tmp: tmp.write_text(text))
     # a report from before shows the tables these replaced (``qrbench bench`` builds the
@@ -261,6 +265,7 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
         store.load_results(out)
         store.load_search(out)
         store.read_results(out / "history.parquet")
+        store.read_references(out)
         workers = workers or len(usable_cores())
         rows, found = execute(bench, lock_fd, workers, scheduler_address(scheduler))
         done = persist(bench, rows, found)

@@ -86,6 +86,13 @@ def read_json(path: Path) -> dict:
     return value
 
 
+def read_references(out: Path) -> dict:
+    """A bench folder's ``references.json``: per case label, its reference's estimated
+    error, sample interval, settings and file ({} in a new folder)."""
+    path = out / "references.json"
+    return read_json(path) if path.exists() else {}
+
+
 class BusyError(RuntimeError):
     """Another bench holds the folder and the caller asked not to wait."""
 
