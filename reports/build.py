@@ -89,7 +89,7 @@ NAMES = {"cpu_s_min": "CPU [s] (min)", "cpu_s_median": "CPU [s] (median)",
          "t_diverged": "diverged at [s]", "estimated_error": "estimated error (rel.)",
          "sample_dt": "sample interval [s]", "dt": "dt [s]", "fitted_exponent": "exponent",
          "crit_mu_f": "mu_f", "crit_mu_v1": "mu_v1", "crit_mu_v2": "mu_v2",
-         "check_geometry_ok": "geometry (29) ok"}  # fmt: skip
+         "check_geometry_ok": "geometry (29) ok", "floor": "error floor (rel.)"}  # fmt: skip
 
 
 def _column_format(values: pd.Series):
@@ -251,6 +251,21 @@ def _work_precision(c: Context) -> tuple[str, str]:
     return WORK_PRECISION, html_table(refs) + "".join(parts)
 
 
+# the time-to-accuracy table in two, each no wider than the page: what each search found,
+# then what it covered and how the found run's time spread
+FOUND = ["case", "target", "solver", "grid", "dt", "options", "err_claim", "cost_s",
+         "x_fastest", "tie", "robust", "floor"]  # fmt: skip
+COVERED = ["case", "target", "solver", "searched_runs", "grids", "dt_range", "max_run_s",
+           "cost_q1", "cost_q3", "cpu_s_min", "reason"]  # fmt: skip
+
+
+def _time_to_accuracy(c: Context) -> tuple[str, str]:
+    if c.tta.empty:
+        return SEARCH, ""
+    return SEARCH, (html_table(c.tta[FOUND]) + "<h3>What each search covered</h3>"
+                    + html_table(c.tta[COVERED]))  # fmt: skip
+
+
 def _stability(c: Context) -> tuple[str, str]:
     table, flags = stability(c.frame)
     return _stability_text(table, flags), html_table(table, flags)
@@ -283,7 +298,7 @@ SECTIONS = (
     Section("findings", "What the rows say", _findings),
     Section("work-precision", "Work-precision", _work_precision),
     Section("time-to-accuracy", "Time to accuracy: the cheapest run found by search",
-            lambda c: (SEARCH, html_table(c.tta))),
+            _time_to_accuracy),
     Section("paper-cpu", "The paper's CPU-time claims",
             lambda c: (PAPER_CPU, html_table(paper_cpu(c.frame)))),
     Section("stability", "Stability: Tables 1 and 2", _stability),

@@ -252,3 +252,22 @@ def test_a_headline_with_no_target_reached_has_its_columns_and_no_rows():
                            "cost_s": math.nan, "x_fastest": math.nan}])  # fmt: skip
     head = headline_cells(table)
     assert list(head.columns) == list(HEADLINE) and head.empty
+
+
+def test_the_time_to_accuracy_table_is_two_that_fit_the_page_and_lose_no_column():
+    """The report's time-to-accuracy table had 20 columns, its last ones behind a scroll
+    bar: it is two tables of at most 12, which together show every column."""
+    from qrbench.reports.analysis import time_to_accuracy
+    from qrbench.reports.build import COVERED, FOUND
+
+    frame = pd.DataFrame([{"case": "S0", "solver": "fem", "grid": "2,2", "dt": 1e-4,
+                           "options": "", "tags": "search", "status": "completed",
+                           "err_claim": 1e-3, "cost_s": 1e-3, "cpu_s_min": 1e-3,
+                           "cpu_ratio": 1.0, "cpu_ratio_q1": 1.0, "cpu_ratio_q3": 1.0}])
+    searched = pd.DataFrame([{"case": "S0", "solver": "fem", "options": "", "target": 1e-2,
+                              "found": True, "grid": "2,2", "dt": 1e-4, "cost_s": 1e-3,
+                              "err_claim": 1e-3, "points": 1, "grids_evaluated": "2,2",
+                              "dt_range": "0.0001 .. 0.0001", "max_run_s": 2.0}])
+    columns = set(time_to_accuracy(frame, searched).columns)
+    assert set(FOUND) | set(COVERED) == columns
+    assert max(len(FOUND), len(COVERED)) <= 12 < len(columns)
