@@ -91,8 +91,9 @@ def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
     """The designer's view: per case (a column), the periodic tip amplitude and the
     spectral radius against the crank speed, one line per loss factor."""
 
+    # constrained layout keeps each column's tick labels clear of the next one's y-label
     fig, axes = pyplot().subplots(2, len(frames), figsize=(6 * len(frames), 7), sharex="col",
-                                  squeeze=False)  # fmt: skip
+                                  squeeze=False, layout="constrained")  # fmt: skip
     for col, (case, by_loss) in enumerate(frames.items()):
         for loss, frame in sorted(by_loss.items()):
             label = f"loss factor {loss:.1%}" if loss else "undamped (the paper)"
@@ -103,8 +104,9 @@ def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
         axes[0, col].set_title(f"{case}: periodic response by shooting ({first['solver']} "
                                f"{first['grid']})")  # fmt: skip
         axes[0, col].set_ylabel(f"periodic max |v_tip| [{first['length_unit']}]")
-        axes[1, col].axhline(1.0, color="k", lw=0.6)
-        axes[1, col].set_ylabel("spectral radius (> 1: parametric resonance)")
+        # the label stays as short as the axis is tall; the line says what 1 means
+        axes[1, col].axhline(1.0, color="k", lw=0.6, label="1: above it, parametric resonance")
+        axes[1, col].set_ylabel("spectral radius")
         axes[1, col].set_xlabel("theta_dot [rad/s]")
         for ax in axes[:, col]:
             ax.grid(alpha=0.3)

@@ -271,3 +271,29 @@ def test_the_time_to_accuracy_table_is_two_that_fit_the_page_and_lose_no_column(
     columns = set(time_to_accuracy(frame, searched).columns)
     assert set(FOUND) | set(COVERED) == columns
     assert max(len(FOUND), len(COVERED)) <= 12 < len(columns)
+
+
+def test_the_damped_response_figure_keeps_each_label_clear_of_ticks_and_other_axes():
+    """The right column's y-label of the damped-response figure sat over its own log tick
+    labels (minor ones, printed where the axis spans less than a decade) and the other
+    column: every y-label now clears every tick label and every other axes."""
+    from qrbench.reports.figures import loss_figure
+
+    speeds = np.linspace(20, 2000, 50)
+
+    def study(scale):
+        return pd.DataFrame({"theta_dot": speeds, "solver": "galerkin", "grid": "4",
+                             "length_unit": "m", "spectral_radius": 1 - 0.1 / speeds,
+                             "periodic_max_abs_v_tip": scale * (1 + speeds / 4000)})
+
+    fig = loss_figure({"S0": {0.0: study(1e-3), 0.02: study(9e-4)},
+                       "S1": {0.0: study(2e-2), 0.02: study(1.9e-2)}})  # fmt: skip
+    renderer = fig.canvas.get_renderer()
+    fig.draw(renderer)
+    for ax in fig.axes:
+        label = ax.yaxis.label.get_window_extent(renderer)
+        ticks = [t.get_window_extent(renderer) for t in ax.get_yticklabels(which="both")
+                 if t.get_visible() and t.get_text()]
+        assert ticks and not any(label.overlaps(t) for t in ticks), ax.get_title()
+        others = [o.get_window_extent(renderer) for o in fig.axes if o is not ax]
+        assert not any(label.overlaps(o) for o in others), ax.get_title()
