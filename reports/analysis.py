@@ -327,3 +327,21 @@ def scaling(frame: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
                                     "cpu_per_step_us": s.to_numpy()}))  # fmt: skip
     return (pd.concat(points, ignore_index=True) if points else pd.DataFrame(),
             pd.DataFrame(fits))
+
+
+def peer_summary(frame: pd.DataFrame, solver: str) -> pd.DataFrame:
+    """A solver's rows in one line per case: how many runs and how many completed, the
+    smallest error any reached and the cheapest completed run (each with its settings). The
+    report shows this and leaves the rows themselves to its appendix."""
+    lines = []
+    for case, rows in frame[frame["solver"] == solver].groupby("case", sort=True):
+        done = completed(rows).assign(cost_s=lambda f: cost(f))
+        line = {"case": case, "runs": len(rows), "completed": len(done)}
+        for what, pick in (("most accurate", done["err_claim"]), ("cheapest", done["cost_s"])):
+            best = done.loc[pick.idxmin()] if not done.empty else None
+            line[what] = ("" if best is None else
+                          f"{best['grid']} @ {best['dt']:.3g} s {best['options']}".strip())
+            line[f"{what}: error"] = np.nan if best is None else best["err_claim"]
+            line[f"{what}: CPU [s]"] = np.nan if best is None else best["cost_s"]
+        lines.append(line)
+    return pd.DataFrame(lines)

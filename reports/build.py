@@ -33,6 +33,7 @@ from qrbench.reports.analysis import (
     conclusions,
     cost_model,
     paper_cpu,
+    peer_summary,
     scaling,
     solvers_in,
     stability,
@@ -158,6 +159,7 @@ class Section:
     title: str
     make: Callable[[Context], tuple[str, str]]
     absent: Callable[[Context], str] | None = None
+    appendix: bool = False  # raw rows, after the sections that read them
 
 
 def _findings(c: Context) -> tuple[str, str]:
@@ -192,12 +194,20 @@ def _stability_text(table: pd.DataFrame, flags: pd.Series) -> str:
 
 
 def _peer(c: Context) -> tuple[str, str]:
-    rows = c.frame[c.frame["solver"] == "exudyn"]
-    if rows.empty:
+    summary = peer_summary(c.frame, "exudyn")
+    if summary.empty:
         return "", ""  # named among the sections not in this folder, with why (``_no_peer``)
-    return ("<p>Exudyn's ANCF cables with a sliding joint, by case, elements, step and "
-            "Newton tolerance (<code>newton_rtol</code>).</p>",
-            html_table(rows[["case", "grid", "dt", "options", "status", "cpu_s_min",
+    return ("<p>Exudyn's ANCF cables with a sliding joint, searched over elements, step and "
+            "Newton tolerance (<code>newton_rtol</code>): per case, its most accurate and its "
+            "cheapest completed run (calibrated CPU, as everywhere in this report). Its "
+            f"searches are in the time-to-accuracy table; all {int(summary['runs'].sum())} "
+            'rows are in <a href="#peer-rows">the appendix</a>.</p>', html_table(summary))
+
+
+def _peer_rows(c: Context) -> tuple[str, str]:
+    rows = c.frame[c.frame["solver"] == "exudyn"]
+    return ("<p>Every Exudyn row of this folder, by case, elements, step and options.</p>",
+            html_table(rows[["case", "grid", "dt", "options", "status", "cost_s",
                              "err_max_rel"]]))  # fmt: skip
 
 
@@ -313,6 +323,7 @@ SECTIONS = (
     Section("estimates", "Error estimates: a run's own refinement against the reference",
             _estimates),
     Section("over-commits", "Timing over commits", _over_commits),
+    Section("peer-rows", "The peer tool's rows", _peer_rows, appendix=True),
 )  # fmt: skip
 
 
@@ -328,13 +339,15 @@ def build(out: Path, export_to: Path | None = None) -> Path:
         export(frame, out, export_to)
     refs = store.read_references(out)
     context = Context(out, frame, searched, refs, time_to_accuracy(frame, searched))
-    shown, missing = [], []
+    shown: list[dict] = []
+    appendices: list[dict] = []
+    missing: list[str] = []
     for section in SECTIONS:
         intro, body = section.make(context)
         if body:
-            shown.append({"key": section.key, "title": section.title, "intro": intro,
-                          "body": body})  # fmt: skip
-        elif section.key != "findings":
+            (appendices if section.appendix else shown).append(
+                {"key": section.key, "title": section.title, "intro": intro, "body": body})
+        elif section.key != "findings" and not section.appendix:
             why = section.absent(context) if section.absent is not None else ""
             missing.append(f"{section.title} ({why})" if why else section.title)
     first = frame.iloc[0] if not frame.empty else {}
@@ -346,5 +359,6 @@ def build(out: Path, export_to: Path | None = None) -> Path:
              "mechanism")  # fmt: skip
     env = Environment(loader=PackageLoader("qrbench.reports", "templates"), autoescape=True)
     page = env.get_template("report.html").render(
-        title=title, meta=meta, runs=len(frame), solvers=solvers, shown=shown, missing=missing)
+        title=title, meta=meta, runs=len(frame), solvers=solvers, shown=shown, missing=missing,
+        appendices=appendices)
     return atomic_write(out / "index.html", lambda tmp: tmp.write_text(page))

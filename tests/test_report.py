@@ -254,6 +254,31 @@ def test_a_headline_with_no_target_reached_has_its_columns_and_no_rows():
     assert list(head.columns) == list(HEADLINE) and head.empty
 
 
+def test_the_peer_section_sums_up_each_case_and_leaves_its_rows_to_the_appendix():
+    """The Exudyn section was a raw table of about 150 rows: now one line per case, with
+    the most accurate and the cheapest completed run, and the rows in an appendix."""
+    from qrbench.reports.analysis import peer_summary
+
+    def row(case, grid, dt, status, err, cost):
+        return {"case": case, "solver": "exudyn", "grid": grid, "dt": dt, "options": "",
+                "status": status, "err_claim": err, "cost_s": cost, "cpu_s_min": cost}
+
+    frame = pd.DataFrame([row("S0", "8", 1e-5, "completed", 2e-3, 1.0),
+                          row("S0", "16", 5e-6, "completed", 4e-4, 3.0),
+                          row("S0", "32", 2e-6, "diverged", np.inf, 0.5),
+                          row("S1", "8", 1e-5, "failed", np.nan, np.nan),
+                          {**row("S0", "4,4", 1e-5, "completed", 1e-9, 1e-3),
+                           "solver": "fem"}])  # fmt: skip
+    table = peer_summary(frame, "exudyn").set_index("case")
+    assert table.loc["S0", ["runs", "completed"]].tolist() == [3, 2]
+    assert table.loc["S0", "most accurate"] == "16 @ 5e-06 s"
+    assert table.loc["S0", "most accurate: error"] == 4e-4
+    assert table.loc["S0", "cheapest"] == "8 @ 1e-05 s"  # the diverged run is not a result
+    assert table.loc["S0", "cheapest: CPU [s]"] == 1.0
+    assert table.loc["S1", ["runs", "completed"]].tolist() == [1, 0]
+    assert table.loc["S1", "cheapest"] == "" and math.isnan(table.loc["S1", "cheapest: error"])
+
+
 def test_the_time_to_accuracy_table_is_two_that_fit_the_page_and_lose_no_column():
     """The report's time-to-accuracy table had 20 columns, its last ones behind a scroll
     bar: it is two tables of at most 12, which together show every column."""
