@@ -313,9 +313,9 @@ SECTIONS = (
             lambda c: (PAPER_CPU, html_table(paper_cpu(c.frame)))),
     Section("stability", "Stability: Tables 1 and 2", _stability),
     Section("histories", "Tip deflection, Figs. 5-9", lambda c: (
-        "", "".join(png(f) for f in figures.history_figures(c.out, c.frame)))),
+        "", "".join(png(f) for f in figures.history_figures(c.out, c.frame).values()))),
     Section("spectra", "Tip spectra, Figs. 10-11", lambda c: (
-        "", "".join(png(f) for f in figures.spectrum_figures(c.out, c.frame, c.refs)))),
+        "", "".join(png(f) for f in figures.spectrum_figures(c.out, c.frame, c.refs).values()))),
     Section("scaling", "Cost scaling", _scaling),
     Section("peer", "The peer tool (Exudyn)", _peer, _no_peer),
     Section("crank-speed", "Crank-speed studies: Floquet stability and periodic response",

@@ -5,6 +5,7 @@ parameter) and the damped response at each loss factor."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -155,10 +156,16 @@ def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = Non
     return fig
 
 
-def history_figures(out: Path, frame: pd.DataFrame) -> list:
-    """The tip histories in the layout of the paper's Figs. 5-9 (``matrix.figures``), one
-    figure each that has a stored history to draw."""
-    figs = []
+def paper_figure_file(title: str) -> str:
+    """The file a paper-figure's drawing is exported to, from its title: "Fig. 5a: ..." ->
+    "paper_fig5a.png", "Figs. 7a, 8a: ..." -> "paper_figs7a8a.png"."""
+    return "paper_" + re.sub(r"[^0-9a-z]+", "", title.split(":")[0].lower()) + ".png"
+
+
+def history_figures(out: Path, frame: pd.DataFrame) -> dict:
+    """The tip histories in the layout of the paper's Figs. 5-9 (``matrix.figures``), by
+    title, one figure each that has a stored history to draw."""
+    figs = {}
     for title, runs in matrix.figures().items():
         fig, ax = pyplot().subplots(figsize=(11, 3.8))
         drawn, unit = 0, ""
@@ -182,14 +189,14 @@ def history_figures(out: Path, frame: pd.DataFrame) -> list:
         ax.set_title(title)
         ax.grid(alpha=0.3)
         legend_off_data(ax, below=True, fontsize=7, ncol=2)
-        figs.append(fig)
+        figs[title] = fig
     return figs
 
 
-def spectrum_figures(out: Path, frame: pd.DataFrame, refs: dict) -> list:
+def spectrum_figures(out: Path, frame: pd.DataFrame, refs: dict) -> dict:
     """The tip spectra of the paper's Figs. 10-11 (``matrix.spectra``) beside the converged
-    reference's, one figure each that has a stored history."""
-    figs = []
+    reference's, by title, one figure each that has a stored history."""
+    figs = {}
     for title, run in matrix.spectra().items():
         data, row = stored_history(out, frame, run)
         if data is None:
@@ -214,7 +221,7 @@ def spectrum_figures(out: Path, frame: pd.DataFrame, refs: dict) -> list:
         ax.set_ylabel(f"amplitude [{matrix.bench_case(run.case).mech.length_unit}]")
         ax.set_title(f"{title}: {run.solver} {run.grid}, FFT over 5 revolutions")
         ax.grid(alpha=0.3)
-        figs.append(fig)
+        figs[title] = fig
     return figs
 
 

@@ -23,7 +23,14 @@ from qrbench.reports.analysis import (
     time_to_accuracy,
 )
 from qrbench.reports.estimates import estimate_figure, estimate_summary
-from qrbench.reports.figures import draw_chart, loss_figure, work_precision_figure
+from qrbench.reports.figures import (
+    draw_chart,
+    history_figures,
+    loss_figure,
+    paper_figure_file,
+    spectrum_figures,
+    work_precision_figure,
+)
 from qrbench.reports.studies import damped_frame, latest_studies, loss_studies
 
 
@@ -95,8 +102,9 @@ def paper_cpu_cells(claims: pd.DataFrame) -> pd.DataFrame:
 def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     """The README's and the docs' blocks, from the results in ``out``: S0's work-precision
     figure, the time-to-accuracy table, what its searches covered and its headline, the
-    generated conclusions, the fourth-order verdict, the paper's CPU claims, S0's Floquet
-    chart, the damped response and the error-estimate study. Each is made only when every
+    generated conclusions, the fourth-order verdict, the paper's CPU claims, the paper's
+    Figs. 5-11 as the bench drew them (``figures.paper_figure_file`` names them), S0's
+    Floquet chart, the damped response and the error-estimate study. Each is made only when every
     file it would replace in ``folder`` is one qrbench wrote (``io.check_replaceable``),
     checked before any is written."""
     table = time_to_accuracy(frame, store.load_search(out))
@@ -108,6 +116,10 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     # file name -> what writes it there; the figures drawn only once every name is checked
     figures = {"work_precision_S0.png": lambda p: save_figure(
         work_precision_figure(completed(frame), "S0"), p, dpi=90, tight=True)}  # fmt: skip
+    drawn = {**history_figures(out, frame),
+             **spectrum_figures(out, frame, store.read_references(out))}
+    for title, fig in drawn.items():
+        figures[paper_figure_file(title)] = partial(save_figure, fig, dpi=80, tight=True)
     study = latest_studies(out).get("S0")
     if study is not None:
         chart = store.read_table(study)

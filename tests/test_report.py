@@ -322,3 +322,14 @@ def test_the_damped_response_figure_keeps_each_label_clear_of_ticks_and_other_ax
         assert ticks and not any(label.overlaps(t) for t in ticks), ax.get_title()
         others = [o.get_window_extent(renderer) for o in fig.axes if o is not ax]
         assert not any(label.overlaps(o) for o in others), ax.get_title()
+
+
+def test_each_paper_figure_has_a_file_of_its_own():
+    """``qrbench report --export`` writes the paper's Figs. 5-11 under names made from their
+    titles: no two titles share a file."""
+    from qrbench.harness import matrix
+    from qrbench.reports.figures import paper_figure_file
+
+    names = [paper_figure_file(t) for t in [*matrix.figures(), *matrix.spectra()]]
+    assert len(set(names)) == len(names) and paper_figure_file("Figs. 7a, 8a: x") == \
+        "paper_figs7a8a.png"
