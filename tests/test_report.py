@@ -324,12 +324,19 @@ def test_the_damped_response_figure_keeps_each_label_clear_of_ticks_and_other_ax
         assert not any(label.overlaps(o) for o in others), ax.get_title()
 
 
-def test_each_paper_figure_has_a_file_of_its_own():
+def test_each_paper_figure_has_a_file_of_its_own_and_the_docs_show_every_one():
     """``qrbench report --export`` writes the paper's Figs. 5-11 under names made from their
-    titles: no two titles share a file."""
+    titles, which the method pages show: no two titles share a file, and every figure of
+    the matrix is on a page of docs/methods/."""
+    from pathlib import Path
+
     from qrbench.harness import matrix
     from qrbench.reports.figures import paper_figure_file
 
-    names = [paper_figure_file(t) for t in [*matrix.figures(), *matrix.spectra()]]
+    titles = [*matrix.figures(), *matrix.spectra()]
+    names = [paper_figure_file(t) for t in titles]
     assert len(set(names)) == len(names) and paper_figure_file("Figs. 7a, 8a: x") == \
         "paper_figs7a8a.png"
+    pages = Path(__file__).resolve().parent.parent / "docs" / "methods"
+    shown = "".join(p.read_text() for p in pages.glob("*.md"))
+    assert [n for n in names if f"reports/figures/{n})" not in shown] == []
