@@ -84,3 +84,13 @@ def test_go_to_definition_reaches_the_working_tree():
                                         .splitlines(), 1) if t.startswith("from qrbench.solvers"))
     solver = registry.goto(line, len("from qrbench.solvers.base import "), follow_imports=True)
     assert Path(solver[0].module_path).resolve() == ROOT / "solvers" / "base.py"
+
+
+def test_no_module_is_over_350_lines():
+    """A module holds one idea: past 350 lines it holds two (the report's builder reached 364
+    with its HTML helpers in it; they are ``reports/html.py`` now)."""
+    modules = [p for d in ("solvers", "benchmarks", "reports") for p in (ROOT / d).rglob("*.py")
+               if "out" not in p.relative_to(ROOT).parts]  # fmt: skip
+    long = {str(p.relative_to(ROOT)): n for p in modules
+            if (n := len(p.read_text().splitlines())) > 350}  # fmt: skip
+    assert modules and not long, long

@@ -90,7 +90,8 @@ def test_the_stability_table_shades_exactly_the_rows_that_disagree_and_says_so()
     import re
 
     from qrbench.reports.analysis import stability
-    from qrbench.reports.build import _stability_text, html_table
+    from qrbench.reports.build import _stability_text
+    from qrbench.reports.html import html_table
 
     rows = pd.DataFrame({
         "case": "S0", "tags": "paper", "solver": ["fdm-fixed", "fdm-fixed", "fdm-variable"],
