@@ -20,6 +20,7 @@ from pathlib import Path
 import pandas as pd
 from jinja2 import Environment, PackageLoader
 
+from qrbench.harness.matrix import bench_case
 from qrbench.harness.references import GROWTH
 from qrbench.records import store
 from qrbench.records.io import atomic_write, check_replaceable
@@ -149,7 +150,7 @@ def crank_speed(out: Path) -> str:
         parts.append(f"<h3>{what}, {len(chart)} crank speeds, largest spectral radius "
                      f"{worst:.4f}</h3>"
                      + png(figures.chart_figure(chart, f"{case} {solver} {grid}: Floquet stability",
-                                                 unit)))  # fmt: skip
+                                                 unit, bench_case(case).mech)))  # fmt: skip
     by_case = loss_studies(out)
     if by_case:
         parts.append("<h3>With structural damping: what a real rod does</h3><p>Kelvin-Voigt "

@@ -23,7 +23,8 @@ from qrbench.reports.analysis import (
     stored_history,
     tagged,
 )
-from qrbench.solvers.mechanism import field_label
+from qrbench.solvers.mechanism import Mechanism, field_label
+from qrbench.solvers.overhang import first_frequency
 from qrbench.solvers.signal import spectrum
 from qrbench.studies.sweep import SWEEPABLE
 
@@ -35,13 +36,28 @@ def swept_fields(frame: pd.DataFrame) -> list[str]:
     return [c for c in fields_ if frame[c].nunique() > 1] or fields_
 
 
-def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str) -> Path:
+def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str,
+               mech: Mechanism | None = None) -> Path:  # fmt: skip
     """The stability chart and the periodic amplitude against the parameters, as PNG."""
 
-    return save_figure(chart_figure(frame, title, unit), path, dpi=90, tight=True)
+    return save_figure(chart_figure(frame, title, unit, mech), path, dpi=90, tight=True)
 
 
-def chart_figure(frame: pd.DataFrame, title: str, unit: str):
+def speed_marks(frame: pd.DataFrame, mech: Mechanism) -> dict[str, float]:
+    """Where a chart over the crank speed marks the case's operating speed, omega_1 and
+    2 omega_1 (the primary and the principal parametric resonance), omega_1 of the case with
+    the study's other settings (those every point shares) applied."""
+    shared = {c: float(frame[c].iloc[0]) for c in frame.columns
+              if c in SWEEPABLE and c != "theta_dot" and frame[c].nunique() == 1}  # fmt: skip
+    omega_1 = first_frequency(mech.with_(**shared))
+    return {"operating speed": mech.theta_dot, "omega_1": omega_1, "2 omega_1": 2 * omega_1}
+
+
+def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None):
+    """The chart of a Floquet study: over one swept field, the spectral radius (every point
+    above 1 marked, so a resonance one point wide shows) and the periodic amplitude; over
+    the crank speed with the case ``mech`` given, the speeds of ``speed_marks`` too. Over two
+    fields, both as colour maps with the radius-1 contour."""
 
     plt = pyplot()
     params = swept_fields(frame)
@@ -55,8 +71,16 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
         axes[0].plot(x, radius, "-", lw=1, label="spectral radius")
         unstable = radius > 1.0 + 1e-6
         if unstable.any():  # a legend entry only for what is drawn
-            axes[0].fill_between(x, 1.0, radius, where=unstable, color="r",
-                                 alpha=0.3, label="parametric resonance (> 1)")  # fmt: skip
+            axes[0].fill_between(x, 1.0, radius, where=unstable, color="r", alpha=0.3)
+            axes[0].plot(x[unstable], radius[unstable], "o", color="r", ms=3,
+                         label="parametric resonance (> 1)")  # fmt: skip
+        if mech is not None and params == ["theta_dot"]:
+            for (what, speed), style in zip(speed_marks(frame, mech).items(),
+                                            ("-", "--", ":"), strict=True):  # fmt: skip
+                if x.min() <= speed <= x.max():
+                    for ax in axes:
+                        ax.axvline(speed, color="0.35", lw=0.9, ls=style,
+                                   label=f"{what}, {speed:.4g} rad/s")  # fmt: skip
         axes[0].axhline(1.0, color="k", lw=0.6)
         axes[0].set_ylabel("spectral radius")
         off = float(radius.sub(1.0).abs().max())
@@ -68,6 +92,8 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str):
         axes[0].legend(fontsize=8, loc="upper left")
         axes[1].semilogy(x, frame["periodic_max_abs_v_tip"], "-", lw=1)
         axes[1].set_ylabel(f"periodic max |v_tip| [{unit}]")
+        if axes[1].get_legend_handles_labels()[0]:
+            axes[1].legend(fontsize=8, loc="upper left")
         axes[1].set_xlabel(label[params[0]])
     else:
         a, b = params[:2]

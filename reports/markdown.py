@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from qrbench.harness.matrix import bench_case
 from qrbench.pictures import save_figure
 from qrbench.records import store
 from qrbench.records.io import MARKDOWN_MARK, atomic_write, check_replaceable
@@ -124,7 +125,7 @@ def export(frame: pd.DataFrame, out: Path, folder: Path) -> None:
     if study is not None:
         chart = store.read_table(study)
         figures["floquet_S0.png"] = lambda p: draw_chart(
-            chart, p, "S0 galerkin 4: Floquet stability", "m")  # fmt: skip
+            chart, p, "S0 galerkin 4: Floquet stability", "m", bench_case("S0").mech)
     by_case = loss_studies(out)
     if by_case:
         figures["damped_response.png"] = lambda p: save_figure(loss_figure(by_case), p, dpi=90,

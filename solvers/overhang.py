@@ -219,10 +219,15 @@ def quasi_static(
     return np.where(x <= x1, P.polyval(x, c1), P.polyval(x, c2))
 
 
-def loss_factor_eta(mech: Mechanism, loss: float) -> float:
-    """The Kelvin-Voigt retardation time eta [s] that gives the loss factor ``loss``
-    (2 zeta) at the first mode of the rod with the joint at its mean position H and the tip's
-    reference mass: eta = loss / omega_1 (docs/MODEL.md, section 3)."""
+def first_frequency(mech: Mechanism) -> float:
+    """omega_1 [rad/s]: the first natural frequency of the rod with the joint at its mean
+    position H and the tip's reference mass, the one loss factors and resonances refer to."""
     from qrbench.solvers.tip import reference_mass
 
-    return loss / frequencies(mech, mech.H, 1, tip_mass=reference_mass(mech))[0]
+    return float(frequencies(mech, mech.H, 1, tip_mass=reference_mass(mech))[0])
+
+
+def loss_factor_eta(mech: Mechanism, loss: float) -> float:
+    """The Kelvin-Voigt retardation time eta [s] that gives the loss factor ``loss``
+    (2 zeta) at the first mode: eta = loss / omega_1 (docs/MODEL.md, section 3)."""
+    return loss / first_frequency(mech)

@@ -341,3 +341,31 @@ def test_each_paper_figure_has_a_file_of_its_own_and_the_docs_show_every_one():
     pages = Path(__file__).resolve().parent.parent / "docs" / "methods"
     shown = "".join(p.read_text() for p in pages.glob("*.md"))
     assert [n for n in names if f"reports/figures/{n})" not in shown] == []
+
+
+def test_the_floquet_chart_marks_every_unstable_point_the_operating_speed_and_omega_1():
+    """A single crank speed with radius above 1 (S0 at 1760 rad/s, 1.0083) was left unshaded
+    between two stable neighbours although the legend said red means > 1; and the chart
+    marked neither the case's operating speed nor omega_1. Every point above 1 is a red
+    marker now, and the speeds are lines on both panels, omega_1 that of the case with the
+    study's shared settings (here a heavier link)."""
+    from qrbench.cases import load_case
+    from qrbench.reports.figures import chart_figure
+    from qrbench.solvers.overhang import first_frequency
+
+    mech = load_case("S0")
+    speeds = np.arange(20.0, 2001.0, 20.0)
+    radius = np.where(speeds == 1760.0, 1.0083, 1.0)
+    frame = pd.DataFrame({"theta_dot": speeds, "m_BC": 0.5, "spectral_radius": radius,
+                          "periodic_max_abs_v_tip": 1e-3 + 0 * speeds})  # fmt: skip
+    fig = chart_figure(frame, "S0", "m", mech)
+    top, bottom = fig.axes
+    red = [line for line in top.get_lines() if line.get_label() == "parametric resonance (> 1)"]
+    assert len(red) == 1 and list(red[0].get_xdata()) == [1760.0]
+    omega_1 = first_frequency(mech.with_(m_BC=0.5))
+    assert omega_1 != first_frequency(mech)
+    for ax in (top, bottom):
+        marked = {line.get_label().split(",")[0]: line.get_xdata()[0] for line in ax.get_lines()
+                  if "rad/s" in line.get_label()}  # fmt: skip
+        assert marked == {"operating speed": mech.theta_dot, "omega_1": omega_1,
+                          "2 omega_1": 2 * omega_1}

@@ -213,7 +213,7 @@ def cmd_floquet(args) -> int:
                         args.scheduler, args.restart, args.workers)  # fmt: skip
     if args.chart:
         title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
-        draw_chart(frame, Path(args.chart), title, mech.length_unit)
+        draw_chart(frame, Path(args.chart), title, mech.length_unit, mech)
     worst = frame["spectral_radius"].max()
     print(f"{_points_done(frame, args.param)} in {out}; largest spectral radius {worst:.6g}")
     return 0
