@@ -74,3 +74,22 @@ def test_free_tip_without_link_slider_and_load():
     assert tip_coefficients(0.0, 0.0, 0.0, 1.0, 1.2, 0.1, 0.99, 5.0, 30.0, 0.01, 1.0, 2.0) == (
         0.0, 0.0, 0.0, 0.0,
     )  # fmt: skip
+
+
+def test_a_positive_slider_load_pulls_the_tip_towards_minus_v():
+    """The sign docs/MODEL.md (section 1) and every case file state for F: a positive load
+    pushes the slider from B towards C (+X), so its work is -F cos phi delta v_L and the
+    rod's tip, held statically by the joint, deflects towards -v, by F cos phi of the load."""
+    from qrbench.cases import load_case
+    from qrbench.solvers.overhang import quasi_static
+
+    mech = load_case("S0")
+    for phi in (0.0, 0.3):
+        *_, P = tip_coefficients(0.0, 0.0, 100.0, mech.L, 1.2 * mech.L, np.sin(phi), np.cos(phi),
+                                 0.0, 0.0, 0.0, 0.0, 0.0)  # fmt: skip
+        assert P == pytest.approx(100.0 * np.cos(phi))
+        tip = quasi_static(mech, mech.H, 0.0, np.array([mech.L]), tip_force=P)[0]
+        # the overhang b = L - H as a cantilever from the joint's pinned span: the closed
+        # form v_L = -P b^2 (x1 + b) / (3 EI) for a load -P at the tip
+        b = mech.L - mech.H
+        assert tip < 0 and tip == pytest.approx(-P * b**2 * (mech.H + b) / (3 * mech.EI))
