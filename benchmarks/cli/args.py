@@ -6,19 +6,17 @@ diverged (its output up to the divergence is still written), 130 a run stopped b
 (its output so far is written).
 
 This module is the command line's grammar (its docstring is ``qrbench --help``'s text):
-every subcommand and option with its checks (a bad value is one line, exit 2), the exit
-codes, and the check of output paths.
+every subcommand and option with its checks (a bad value is one line, exit 2) and the exit
+codes; ``outputs`` checks the paths a command will write.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
-from dataclasses import dataclass
 from pathlib import Path
 
-from qrbench.records.io import check_replaceable, check_writable, is_special
+from qrbench.records.io import is_special
 
 EXIT_BAD_INPUT = 2
 
@@ -316,35 +314,3 @@ def build_parser() -> argparse.ArgumentParser:
                              "(<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them "
                              "(repeatable: the README and the docs pages)")
     return parser
-
-
-@dataclass(frozen=True)
-class Output:
-    """An output of a command: its path (None: not asked for) and what a file qrbench wrote
-    there looks like, which alone it may replace: a table with the header ``columns``, a
-    study file that the study itself checks (``study``), or else a file carrying qrbench's
-    mark (``io.MARK``: Markdown, HTML, PNG, GIF)."""
-
-    path: str | None
-    columns: tuple[str, ...] | None = None
-    study: bool = False
-
-
-def check_outputs(*outputs: Output, inputs: tuple = ()) -> None:
-    """Every output path writable and distinct, none resolving onto one of the command's
-    ``inputs`` (a case file, say, through a link) and none an existing file qrbench did not
-    write, before any work is done."""
-    held = {os.path.realpath(p): str(p) for p in inputs if p is not None and Path(p).is_file()}
-    seen: dict[str, str] = {}
-    for out in outputs:
-        if out.path is None:
-            continue
-        real = str(check_writable(out.path))
-        if real in held:
-            raise UsageError(f"{out.path}: is {held[real]}, an input of this command; give "
-                             "another path")  # fmt: skip
-        if real in seen:
-            raise UsageError(f"{out.path}: named for two outputs (also as {seen[real]})")
-        if not out.study:
-            check_replaceable(out.path, out.columns)
-        seen[real] = out.path

@@ -14,7 +14,8 @@ import numpy as np
 
 from qrbench import registry
 from qrbench.cases import BUILTIN, DESCRIPTIONS, case_file, case_path, load_case
-from qrbench.cli.args import EXIT_DIVERGED, EXIT_INTERRUPTED, Output, UsageError, check_outputs
+from qrbench.cli.args import EXIT_DIVERGED, EXIT_INTERRUPTED, UsageError
+from qrbench.cli.outputs import Output, check_outputs
 from qrbench.execution.workers import Crashed, apart
 from qrbench.records.io import atomic_write_table
 from qrbench.solvers import driver, planner

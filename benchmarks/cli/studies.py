@@ -8,7 +8,8 @@ from pathlib import Path
 
 from qrbench import registry
 from qrbench.cases import case_file, load_case
-from qrbench.cli.args import Output, UsageError, check_outputs
+from qrbench.cli.args import UsageError
+from qrbench.cli.outputs import Output, check_outputs
 from qrbench.records.io import MARKDOWN_MARK, atomic_write, check_replaceable
 from qrbench.solvers.base import PeriodicStepper
 
