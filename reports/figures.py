@@ -37,10 +37,10 @@ def swept_fields(frame: pd.DataFrame) -> list[str]:
 
 
 def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str,
-               mech: Mechanism | None = None) -> Path:  # fmt: skip
+               mech: Mechanism | None = None, limit: float | None = None) -> Path:  # fmt: skip
     """The stability chart and the periodic amplitude against the parameters, as PNG."""
 
-    return save_figure(chart_figure(frame, title, unit, mech), path, dpi=90, tight=True)
+    return save_figure(chart_figure(frame, title, unit, mech, limit), path, dpi=90, tight=True)
 
 
 def speed_marks(frame: pd.DataFrame, mech: Mechanism) -> dict[str, float]:
@@ -53,11 +53,13 @@ def speed_marks(frame: pd.DataFrame, mech: Mechanism) -> dict[str, float]:
     return {"operating speed": mech.theta_dot, "omega_1": omega_1, "2 omega_1": 2 * omega_1}
 
 
-def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None):
+def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None,
+                 limit: float | None = None):  # fmt: skip
     """The chart of a Floquet study: over one swept field, the spectral radius (every point
-    above 1 marked, so a resonance one point wide shows) and the periodic amplitude; over
-    the crank speed with the case ``mech`` given, the speeds of ``speed_marks`` too. Over two
-    fields, both as colour maps with the radius-1 contour."""
+    above 1 marked, so a resonance one point wide shows) and the periodic amplitude, with the
+    amplitude ``limit`` a design allows as a line; over the crank speed with the case
+    ``mech`` given, the speeds of ``speed_marks`` too. Over two fields, both as colour maps
+    with the radius-1 contour."""
 
     plt = pyplot()
     params = swept_fields(frame)
@@ -92,6 +94,8 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | N
         axes[0].legend(fontsize=8, loc="upper left")
         axes[1].semilogy(x, frame["periodic_max_abs_v_tip"], "-", lw=1)
         axes[1].set_ylabel(f"periodic max |v_tip| [{unit}]")
+        if limit is not None:
+            axes[1].axhline(limit, color="g", lw=0.9, ls="--", label=f"limit {limit:g} {unit}")
         if axes[1].get_legend_handles_labels()[0]:
             axes[1].legend(fontsize=8, loc="upper left")
         axes[1].set_xlabel(label[params[0]])

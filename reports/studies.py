@@ -35,10 +35,11 @@ def loss_studies(out: Path) -> dict[str, dict[float, pd.DataFrame]]:
     return {case: by_loss for case, by_loss in found.items() if len(by_loss) > 1}
 
 
-def _zones(theta_dot: np.ndarray, unstable: np.ndarray) -> str:
-    """The crank-speed ranges where ``unstable`` holds, as 'a-b' items."""
+def zones(values: np.ndarray, held: np.ndarray) -> str:
+    """The ranges of the sorted sampled ``values`` where ``held`` holds, as 'a-b' items
+    ('none' where it never does)."""
     spans, start = [], None
-    for x, bad in zip(theta_dot, unstable, strict=True):
+    for x, bad in zip(values, held, strict=True):
         if bad and start is None:
             start = x
         if bad:
@@ -68,8 +69,18 @@ def damped_frame(by_case: dict[str, dict[float, pd.DataFrame]]) -> pd.DataFrame:
                 "amplitude peak at theta_dot [rad/s]": f"{speed[amp.idxmax()]:g}",
                 "largest spectral radius": f"{rad.max():.4f}",
                 "radius peak at theta_dot [rad/s]": f"{speed[rad.idxmax()]:g}",
-                "crank speeds with radius > 1 [rad/s]": _zones(speed.to_numpy(), unstable),
+                "crank speeds with radius > 1 [rad/s]": zones(speed.to_numpy(), unstable),
                 "crank speeds with amplitude > L [rad/s]":
-                    _zones(speed.to_numpy(), f["periodic_beyond_bound"].astype(bool).to_numpy()),
+                    zones(speed.to_numpy(), f["periodic_beyond_bound"].astype(bool).to_numpy()),
             })  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def safe_zones(frame: pd.DataFrame, field: str, limit: float) -> str:
+    """The sampled values of ``field`` (a Floquet study swept over it alone) where the
+    response is safe: the point completed, no multiplier grows (spectral radius at most 1)
+    and the periodic max |v_tip| is at most ``limit`` [the case's length unit]."""
+    f = frame.sort_values(field)
+    safe = ((f["status"] == "completed") & (f["spectral_radius"] <= 1.0 + 1e-6)
+            & (f["periodic_max_abs_v_tip"] <= limit))  # fmt: skip
+    return zones(f[field].to_numpy(), safe.to_numpy())

@@ -120,3 +120,47 @@ def test_a_swept_value_that_makes_the_mechanism_invalid_is_a_failed_row(tmp_path
     assert rows.loc[0.7, "status"] == "failed"
     assert rows.loc[0.7, "reason"].startswith("MechanismError: r: must be < H")
     assert (rows.loc[[0.1, 0.4], "status"] == "completed").all()
+
+
+def test_the_safe_crank_speeds_are_those_stable_and_under_the_limit(tmp_path, capsys):
+    """A designer's answer from a Floquet study: the swept values where the point completed,
+    no multiplier grows and the periodic amplitude stays under the limit, against a brute
+    force over random studies; and from ``qrbench floquet --safe-below`` on S0, where the
+    amplitude grows with the crank speed below omega_1 (so the safe speeds are those up to
+    the limit's crossing)."""
+    import pandas as pd
+
+    from qrbench.cli.main import main
+    from qrbench.reports.studies import safe_zones
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(1, 12))
+        frame = pd.DataFrame({"theta_dot": rng.permutation(np.arange(n) * 10.0 + 20.0),
+                              "status": rng.choice(["completed", "diverged"], n, p=[0.9, 0.1]),
+                              "spectral_radius": rng.choice([1.0, 1.02], n, p=[0.8, 0.2]),
+                              "periodic_max_abs_v_tip": rng.uniform(0.0, 2.0, n)})
+        ok = frame.sort_values("theta_dot")
+        good = [x for x, s, r, a in ok[["theta_dot", "status", "spectral_radius",
+                                         "periodic_max_abs_v_tip"]].itertuples(index=False)
+                if s == "completed" and r <= 1.0 and a <= 1.0]  # fmt: skip
+        spans = safe_zones(frame, "theta_dot", 1.0)
+        listed = [] if spans == "none" else [
+            x for item in spans.split(", ") for lo, _, hi in [item.partition("-")]
+            for x in ok["theta_dot"] if float(lo) <= x <= float(hi or lo)]  # fmt: skip
+        assert listed == good, (spans, good)
+
+    out = tmp_path / "f.csv"
+    assert main(["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+                 "theta_dot=100:400:100", "--out", str(out), "--safe-below", "1e-3"]) == 0
+    study = pd.read_csv(out).sort_values("theta_dot")
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    under = study[study["periodic_max_abs_v_tip"] <= 1e-3]["theta_dot"]
+    assert 0 < len(under) < len(study)  # the limit falls inside the range
+    assert line.endswith(f"theta_dot [rad/s]: {under.min():g}-{under.max():g}") or \
+        (len(under) == 1 and line.endswith(f": {under.min():g}")), line
+    assert main(["floquet", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--param",
+                 "theta_dot=100:200:100", "--param", "r=0.005:0.006:0.001", "--out",
+                 str(tmp_path / "g.csv"), "--safe-below", "1e-3"]) == 2  # fmt: skip
+    assert "needs a study over one field; this one varies 2 (theta_dot, r)" in \
+        capsys.readouterr().err

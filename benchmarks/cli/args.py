@@ -303,6 +303,10 @@ def build_parser() -> argparse.ArgumentParser:
                      f"retained mode, at least 200; at most {MAX_PERIOD_STEPS})")
     flo.add_argument("--chart", type=_suffixed(".png"), metavar="FILE.png",
                      help="stability chart FILE.png")
+    flo.add_argument("--safe-below", type=_positive_float, metavar="V",
+                     help="the largest periodic tip amplitude allowed [the case's length "
+                          "unit]: print where the swept field keeps the response stable and "
+                          "under it (a study over one field)")  # fmt: skip
 
     report = sub.add_parser("report", help="rebuild the HTML report from stored results")
     report.add_argument("--out", default=DEFAULT_OUT, type=_path,

@@ -198,6 +198,8 @@ def _points_done(frame, params: list[str]) -> str:
 
 def cmd_floquet(args) -> int:
     from qrbench.reports.figures import draw_chart
+    from qrbench.reports.studies import safe_zones
+    from qrbench.solvers.mechanism import field_label
     from qrbench.studies.floquet import run_floquet
     from qrbench.studies.sweep import grid_points
 
@@ -208,15 +210,24 @@ def cmd_floquet(args) -> int:
     solver.parse_grid(args.grid)
     if not isinstance(solver, PeriodicStepper):
         raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
-    grid_points(args.param)  # bad values fail here, before any cluster starts
+    points = grid_points(args.param)  # bad values fail here, before any cluster starts
+    varied = [k for k in points[0] if len({p[k] for p in points}) > 1]
+    if args.safe_below is not None and len(varied) != 1:
+        raise UsageError(f"--safe-below: needs a study over one field; this one varies "
+                         f"{len(varied)} ({', '.join(varied) or 'none'})")  # fmt: skip
     out = Path(args.out)
     frame = run_floquet(out, args.case, args.solver, args.grid, args.param, args.steps,
                         args.scheduler, args.restart, args.workers)  # fmt: skip
     if args.chart:
         title = f"{mech.name or args.case} {args.solver} {args.grid}: Floquet stability"
-        draw_chart(frame, Path(args.chart), title, mech.length_unit, mech)
+        draw_chart(frame, Path(args.chart), title, mech.length_unit, mech, args.safe_below)
     worst = frame["spectral_radius"].max()
     print(f"{_points_done(frame, args.param)} in {out}; largest spectral radius {worst:.6g}")
+    if args.safe_below is not None:
+        (field,) = varied
+        print(f"safe (spectral radius <= 1, periodic max |v_tip| <= {args.safe_below:g} "
+              f"{mech.length_unit}) at {field_label(field, mech.units)}: "
+              f"{safe_zones(frame, field, args.safe_below)}")  # fmt: skip
     return 0
 
 
