@@ -24,7 +24,7 @@ from qrbench.harness.matrix import bench_case
 from qrbench.harness.references import GROWTH
 from qrbench.records import store
 from qrbench.records.io import atomic_write, check_replaceable
-from qrbench.reports import figures
+from qrbench.reports import charts, figures
 from qrbench.reports.analysis import (
     completed,
     conclusions,
@@ -149,7 +149,7 @@ def crank_speed(out: Path) -> str:
         what = html.escape(f"{case}: {solver} {grid}")
         parts.append(f"<h3>{what}, {len(chart)} crank speeds, largest spectral radius "
                      f"{worst:.4f}</h3>"
-                     + png(figures.chart_figure(chart, f"{case} {solver} {grid}: Floquet stability",
+                     + png(charts.chart_figure(chart, f"{case} {solver} {grid}: Floquet stability",
                                                  unit, bench_case(case).mech)))  # fmt: skip
     by_case = loss_studies(out)
     if by_case:

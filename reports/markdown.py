@@ -23,9 +23,9 @@ from qrbench.reports.analysis import (
     paper_cpu,
     time_to_accuracy,
 )
+from qrbench.reports.charts import draw_chart
 from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.figures import (
-    draw_chart,
     history_figures,
     loss_figure,
     paper_figure_file,

@@ -87,7 +87,7 @@ def test_the_chart_joins_points_in_swept_order_with_units_and_a_readable_radius(
     the axis said theta_dot without its unit; radii 1e-8 from 1 drew 9-decimal ticks."""
     import pandas as pd
 
-    from qrbench.reports.figures import chart_figure
+    from qrbench.reports.charts import chart_figure
 
     speeds = np.array([160.0, 20.0, 340.0, 90.0, 500.0, 250.0])
     frame = pd.DataFrame({"theta_dot": speeds, "spectral_radius": 1.0 + 1e-8 * np.sin(speeds),

@@ -350,7 +350,7 @@ def test_the_floquet_chart_marks_every_unstable_point_the_operating_speed_and_om
     marker now, and the speeds are lines on both panels, omega_1 that of the case with the
     study's shared settings (here a heavier link)."""
     from qrbench.cases import load_case
-    from qrbench.reports.figures import chart_figure
+    from qrbench.reports.charts import chart_figure
     from qrbench.solvers.overhang import first_frequency
 
     mech = load_case("S0")

@@ -197,7 +197,7 @@ def _points_done(frame, params: list[str]) -> str:
 
 
 def cmd_floquet(args) -> int:
-    from qrbench.reports.figures import draw_chart
+    from qrbench.reports.charts import draw_chart
     from qrbench.reports.studies import safe_zones
     from qrbench.solvers.mechanism import field_label
     from qrbench.studies.floquet import run_floquet

@@ -1,0 +1,110 @@
+"""The chart of a Floquet study over mechanism fields: its spectral radius and periodic
+amplitude (``chart_figure``), over one field as curves (with the case's operating speed,
+omega_1 and 2 omega_1 where the field is the crank speed) or over two as colour maps."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from qrbench.pictures import pyplot, save_figure
+from qrbench.solvers.mechanism import Mechanism, field_label
+from qrbench.solvers.overhang import first_frequency
+from qrbench.studies.sweep import SWEEPABLE
+
+
+def swept_fields(frame: pd.DataFrame) -> list[str]:
+    """The parameters a study swept (its mechanism-field columns that take more than one
+    value, or all of them if none does), in the order given."""
+    fields_ = [c for c in frame.columns if c in SWEEPABLE]
+    return [c for c in fields_ if frame[c].nunique() > 1] or fields_
+
+
+def draw_chart(frame: pd.DataFrame, path: Path, title: str, unit: str,
+               mech: Mechanism | None = None, limit: float | None = None) -> Path:  # fmt: skip
+    """The stability chart and the periodic amplitude against the parameters, as PNG."""
+
+    return save_figure(chart_figure(frame, title, unit, mech, limit), path, dpi=90, tight=True)
+
+
+def speed_marks(frame: pd.DataFrame, mech: Mechanism) -> dict[str, float]:
+    """Where a chart over the crank speed marks the case's operating speed, omega_1 and
+    2 omega_1 (the primary and the principal parametric resonance), omega_1 of the case with
+    the study's other settings (those every point shares) applied."""
+    shared = {c: float(frame[c].iloc[0]) for c in frame.columns
+              if c in SWEEPABLE and c != "theta_dot" and frame[c].nunique() == 1}  # fmt: skip
+    omega_1 = first_frequency(mech.with_(**shared))
+    return {"operating speed": mech.theta_dot, "omega_1": omega_1, "2 omega_1": 2 * omega_1}
+
+
+def mark_speeds(axes, x: pd.Series, marks: dict[str, float]) -> None:
+    """Each speed of ``marks`` inside the swept range as a labelled vertical line on every
+    one of ``axes``."""
+    for (what, speed), style in zip(marks.items(), ("-", "--", ":"), strict=True):
+        if x.min() <= speed <= x.max():
+            for ax in axes:
+                ax.axvline(speed, color="0.35", lw=0.9, ls=style,
+                           label=f"{what}, {speed:.4g} rad/s")  # fmt: skip
+
+
+def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None,
+                 limit: float | None = None):  # fmt: skip
+    """The chart of a Floquet study: over one swept field, the spectral radius (every point
+    above 1 marked, so a resonance one point wide shows) and the periodic amplitude, with the
+    amplitude ``limit`` a design allows as a line; over the crank speed with the case
+    ``mech`` given, the speeds of ``speed_marks`` too. Over two fields, both as colour maps
+    with the radius-1 contour."""
+
+    plt = pyplot()
+    params = swept_fields(frame)
+    frame = frame.sort_values(params[::-1])  # a line joins the points in the swept order
+    units = frame["units"].iloc[0] if "units" in frame and not frame.empty else ""
+    label = {p: field_label(p, units) for p in params}
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=len(params) == 1)
+    if len(params) == 1:
+        x = frame[params[0]]
+        radius = frame["spectral_radius"]
+        axes[0].plot(x, radius, "-", lw=1, label="spectral radius")
+        unstable = radius > 1.0 + 1e-6
+        if unstable.any():  # a legend entry only for what is drawn
+            axes[0].fill_between(x, 1.0, radius, where=unstable, color="r", alpha=0.3)
+            axes[0].plot(x[unstable], radius[unstable], "o", color="r", ms=3,
+                         label="parametric resonance (> 1)")  # fmt: skip
+        if mech is not None and params == ["theta_dot"]:
+            mark_speeds(axes, x, speed_marks(frame, mech))
+        axes[0].axhline(1.0, color="k", lw=0.6)
+        axes[0].set_ylabel("spectral radius")
+        off = float(radius.sub(1.0).abs().max())
+        if off < 1e-3:  # all at 1 but round-off (L0's 1e-8 drew 9-decimal ticks): 1 +- 1 %
+            axes[0].set_ylim(0.99, 1.01)
+            axes[0].text(0.01, 0.05, f"every radius within {off:.1e} of 1: neutrally stable",
+                         transform=axes[0].transAxes, fontsize=8)  # fmt: skip
+        axes[0].ticklabel_format(axis="y", useOffset=False)
+        axes[0].legend(fontsize=8, loc="upper left")
+        axes[1].semilogy(x, frame["periodic_max_abs_v_tip"], "-", lw=1)
+        axes[1].set_ylabel(f"periodic max |v_tip| [{unit}]")
+        if limit is not None:
+            axes[1].axhline(limit, color="g", lw=0.9, ls="--", label=f"limit {limit:g} {unit}")
+        if axes[1].get_legend_handles_labels()[0]:
+            axes[1].legend(fontsize=8, loc="upper left")
+        axes[1].set_xlabel(label[params[0]])
+    else:
+        a, b = params[:2]
+        piv = frame.pivot_table(index=b, columns=a, values="spectral_radius")
+        im = axes[0].pcolormesh(piv.columns, piv.index, piv.to_numpy(), shading="auto")
+        axes[0].contour(piv.columns, piv.index, piv.to_numpy(), levels=[1.0 + 1e-6], colors="r")
+        fig.colorbar(im, ax=axes[0], label="spectral radius")
+        axes[0].set_xlabel(label[a])
+        axes[0].set_ylabel(label[b])
+        amp = frame.pivot_table(index=b, columns=a, values="periodic_max_abs_v_tip")
+        im2 = axes[1].pcolormesh(amp.columns, amp.index, np.log10(amp.to_numpy()), shading="auto")
+        fig.colorbar(im2, ax=axes[1], label=f"log10 periodic max |v_tip| [{unit}]")
+        axes[1].set_xlabel(label[a])
+        axes[1].set_ylabel(label[b])
+    axes[0].set_title(title)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig
+
