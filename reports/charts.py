@@ -1,6 +1,7 @@
-"""The chart of a Floquet study over mechanism fields: its spectral radius and periodic
-amplitude (``chart_figure``), over one field as curves (with the case's operating speed,
-omega_1 and 2 omega_1 where the field is the crank speed) or over two as colour maps."""
+"""The charts of a study over mechanism fields: a Floquet study's spectral radius and
+periodic amplitude (``chart_figure``), a sweep's peak tip deflections (``sweep_figure``),
+over one field as curves (with the case's operating speed, omega_1 and 2 omega_1 where the
+field is the crank speed) or over two as colour maps."""
 
 from __future__ import annotations
 
@@ -108,3 +109,45 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | N
         ax.grid(alpha=0.3)
     return fig
 
+
+def draw_sweep(frame: pd.DataFrame, path: Path, title: str, unit: str,
+               mech: Mechanism | None = None) -> Path:  # fmt: skip
+    """A sweep's chart (``sweep_figure``) as PNG."""
+    return save_figure(sweep_figure(frame, title, unit, mech), path, dpi=90, tight=True)
+
+
+def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None):
+    """A sweep's max |v_tip| over the whole run (the start-up transient included) and over
+    its last revolution against the swept field, each diverged or failed point a red cross
+    on the axis; over two fields, the last revolution's as a colour map."""
+    params = swept_fields(frame)
+    frame = frame.sort_values(params[::-1])
+    units = frame["units"].iloc[0] if "units" in frame and not frame.empty else ""
+    done = frame[frame["status"] == "completed"]
+    fig, ax = pyplot().subplots(figsize=(11, 4.5))
+    if len(params) == 1:
+        (p,) = params
+        ax.semilogy(done[p], done["max_abs_v_tip"], "-o", ms=3, lw=1,
+                    label="max |v_tip|, whole run")  # fmt: skip
+        ax.semilogy(done[p], done["max_abs_v_tip_last_rev"], "-o", ms=3, lw=1,
+                    label="max |v_tip|, last revolution")  # fmt: skip
+        bad = frame[frame["status"] != "completed"]
+        if not bad.empty:
+            low = ax.get_ylim()[0]
+            ax.plot(bad[p], np.full(len(bad), low), "x", color="r", ms=7, clip_on=False,
+                    label="diverged or failed")  # fmt: skip
+        if mech is not None and p == "theta_dot":
+            mark_speeds([ax], frame[p], speed_marks(frame, mech))
+        ax.set_xlabel(field_label(p, units))
+        ax.set_ylabel(f"max |v_tip| [{unit}]")
+        ax.legend(fontsize=8, loc="upper left")
+    else:
+        a, b = params[:2]
+        amp = done.pivot_table(index=b, columns=a, values="max_abs_v_tip_last_rev")
+        im = ax.pcolormesh(amp.columns, amp.index, np.log10(amp.to_numpy()), shading="auto")
+        fig.colorbar(im, ax=ax, label=f"log10 max |v_tip|, last revolution [{unit}]")
+        ax.set_xlabel(field_label(a, units))
+        ax.set_ylabel(field_label(b, units))
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    return fig

@@ -20,7 +20,7 @@ PAGES = ["getting-started.md", "tutorials/reproduce-paper.md", "tutorials/accura
 # what a page's run must leave behind, beyond its exit codes
 LEAVES = {"getting-started.md": ["s1.gif", "l0_fft.csv", "mine/results.csv"],
           "tutorials/reproduce-paper.md": ["s0_fem.png", "paper/index.html"],
-          "tutorials/sweeps.md": ["s0_sweep.parquet", "s0_floquet.png"],
+          "tutorials/sweeps.md": ["s0_sweep.parquet", "s0_sweep.png", "s0_floquet.png"],
           "tutorials/python-api.md": ["s0_fem.png"]}  # fmt: skip
 
 

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 from conftest import as_at_a_terminal, loopback_cluster
@@ -428,3 +429,27 @@ def test_points_beyond_the_models_range_are_flagged_and_said(tmp_path):
                                                                                 "max_abs_v_tip"]
     said = [line for line in done.stderr.splitlines() if "beyond the small-deflection" in line]
     assert len(said) == 1 and "1 of 2 points" in said[0] and "F = 100000" in said[0], said
+
+
+def test_the_sweep_chart_draws_every_completed_point_and_crosses_the_others():
+    """``qrbench sweep --chart``: a sweep wrote a table only. The chart draws both peaks of
+    every completed point against the swept field, a red cross at each diverged or failed
+    one, and over the crank speed the case's operating speed and omega_1."""
+    from qrbench.cases import load_case
+    from qrbench.reports.charts import sweep_figure
+    from qrbench.solvers.overhang import first_frequency
+
+    mech = load_case("S0")
+    speeds = np.arange(50.0, 1001.0, 50.0)
+    status = np.where(speeds == 500.0, "diverged", "completed")
+    frame = pd.DataFrame({"theta_dot": speeds, "status": status, "units": "SI",
+                          "max_abs_v_tip": speeds * 1e-5, "max_abs_v_tip_last_rev": speeds * 9e-6})
+    ax = sweep_figure(frame, "S0", "m", mech).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    for name in ("max |v_tip|, whole run", "max |v_tip|, last revolution"):
+        assert list(lines[name].get_xdata()) == [s for s in speeds if s != 500.0]
+    assert list(lines["diverged or failed"].get_xdata()) == [500.0]
+    assert lines["operating speed, 100 rad/s"].get_xdata()[0] == mech.theta_dot
+    assert lines[f"omega_1, {first_frequency(mech):.4g} rad/s"].get_xdata()[0] == \
+        first_frequency(mech)
+    assert ax.get_xlabel() == "theta_dot [rad/s]"

@@ -119,14 +119,19 @@ def cmd_compare(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from qrbench.reports.charts import draw_sweep
     from qrbench.studies.sweep import run_sweep
 
     out = Path(args.out)
-    check_outputs(Output(args.out, study=True), inputs=(case_file(args.case),))
+    check_outputs(Output(args.out, study=True), Output(args.chart),
+                  inputs=(case_file(args.case),))  # fmt: skip
     mech = load_case(args.case)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
     print(f"{_points_done(frame, args.param)} in {out}")
+    if args.chart:
+        title = f"{mech.name or args.case} {args.solver} {args.grid}, dt {args.dt:g} s: sweep"
+        draw_sweep(frame, Path(args.chart), title, mech.length_unit, mech)
     peak = _peak(frame, args.param, mech.length_unit)
     if peak:
         print(peak)
