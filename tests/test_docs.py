@@ -112,3 +112,25 @@ def test_no_measured_time_in_the_prose_of_the_readme_or_the_docs():
             if PROSE.search(line):
                 found.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
     assert not found, "\n".join(found)
+
+
+def test_no_cli_help_holds_a_restructuredtext_substitution():
+    """The CLI reference renders every option's help as reStructuredText, where |name| is a
+    substitution: one undefined failed the docs build in CI, which make test does not run
+    (a "max |v_tip|" in sweep's --chart)."""
+    import argparse
+
+    from qrbench.cli.args import build_parser
+
+    substitution = re.compile(r"(?<![|\w])\|[^|\s](?:[^|]*[^|\s])?\|(?![|\w])")
+    parsers = [build_parser()]
+    found = []
+    while parsers:
+        parser = parsers.pop()
+        texts = [parser.description or "", parser.epilog or ""]
+        for action in parser._actions:
+            texts.append(action.help or "")
+            if isinstance(action, argparse._SubParsersAction):
+                parsers.extend(action.choices.values())
+        found += [t for t in texts if substitution.search(t)]
+    assert not found, found

@@ -296,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--revolutions", type=_positive_float, default=5.0,
                        help="crank revolutions per point, from rest at theta = 0")
     sweep.add_argument("--chart", type=_suffixed(".png"), metavar="FILE.png",
-                       help="chart of max |v_tip| over the swept fields FILE.png")
+                       help="chart of the largest tip deflection over the swept fields FILE.png")
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)
