@@ -22,6 +22,12 @@ def _region1(beta, x, x1):
     return (np.exp(beta * (x - x1)) - np.exp(-beta * (x + x1))) / (1.0 + np.exp(-2.0 * beta * x1))
 
 
+def _region1_even(beta, x, x1):
+    """cosh(beta x) / cosh(beta x1), the x-derivative of ``_region1`` over beta, from
+    decaying exponentials likewise."""
+    return (np.exp(beta * (x - x1)) + np.exp(-beta * (x + x1))) / (1.0 + np.exp(-2.0 * beta * x1))
+
+
 @numba.njit(**JIT)
 def _region2(beta, s, b):
     """The basis of region 2 that vanishes at s = 0 and stays O(1) for any beta:
@@ -147,31 +153,41 @@ def modes(mech: Mechanism, x1: float, count: int, x: np.ndarray, weights: np.nda
     [0, L]) and signed so that its slope at O is positive. With a mass the modes carry the
     tip shear, EI Y_i'''(L) = -omega_i^2 tip_mass Y_i(L). ``curvature``: also Y_xx at x,
     (omega, Y, Y_xx)."""
-    beta = _roots(mech, x1, count, tip_mass)
+    omega, Y = mode_derivatives(mech, x1, count, x, x > x1, weights, tip_mass, near)
+    return (omega, Y[0], Y[2]) if curvature else (omega, Y[0])
+
+
+def mode_derivatives(mech: Mechanism, x1: float, count: int, x: np.ndarray, right: np.ndarray,
+                     weights: np.ndarray, tip_mass: float = 0.0,
+                     near: np.ndarray | None = None):  # fmt: skip
+    """(omega [rad/s], Y) as ``modes`` gives them, with Y[k, i] the k-th x-derivative
+    (k = 0..3) of mode i at the points x, each point taken in region 2 where ``right`` and
+    in region 1 elsewhere: a point beyond its region continues that region's closed form,
+    so both one-sided values at the joint (x = x1) are there, and the x1-rates of either
+    at fixed x. The points with weight carry the norm; a continued point must have none."""
+    beta = _roots(mech, x1, count, tip_mass, near)
     b = mech.L - x1
     x = np.asarray(x, dtype=float)
-    Y = np.zeros((count, x.size))
-    Yxx = np.zeros((count, x.size))
-    left = x <= x1
-    s = x[~left] - x1
+    right = np.asarray(right, dtype=bool)
+    Y = np.zeros((4, count, x.size))
+    xl, s = x[~right], x[right] - x1
     for i, bt in enumerate(beta):
         # the null vector of the 5 x 5 system gives (A, B, C, D, E)
         _, _, vt = np.linalg.svd(_frequency_matrix(bt, x1, b, tip_mass * bt / mech.rhoA))
         A, B, C, D, E = vt[-1]
-        xl = x[left]
-        r1, f = _region1(bt, xl, x1), _region2(bt, s, b)
-        Y[i, left] = A * np.sin(bt * xl) + B * r1
-        Y[i, ~left] = C * f[0, 0] + D * f[0, 1] + E * f[0, 2]
-        if curvature:
-            Yxx[i, left] = bt**2 * (-A * np.sin(bt * xl) + B * r1)
-            Yxx[i, ~left] = bt**2 * (C * f[2, 0] + D * f[2, 1] + E * f[2, 2])
+        sn, cs = np.sin(bt * xl), np.cos(bt * xl)
+        sh, ch = _region1(bt, xl, x1), _region1_even(bt, xl, x1)
+        f = _region2(bt, s, b)
+        for k in range(4):
+            # d^k/dx^k of sin and of sinh: sin, cos, -sin, -cos and sinh, cosh, sinh, cosh
+            trig = (sn, cs, -sn, -cs)[k]
+            hyp = (sh, ch)[k % 2]
+            Y[k, i, ~right] = bt**k * (A * trig + B * hyp)
+            Y[k, i, right] = bt**k * (C * f[k, 0] + D * f[k, 1] + E * f[k, 2])
         tip = _region2(bt, np.array([b]), b)[0, :, 0] @ np.array([C, D, E])
-        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[i] ** 2) + tip_mass * tip**2)
-        scale = np.sign(A + B / np.cosh(bt * x1)) / norm
-        Y[i] *= scale
-        Yxx[i] *= scale
-    omega = mech.a * beta**2
-    return (omega, Y, Yxx) if curvature else (omega, Y)
+        norm = np.sqrt(np.sum(weights * mech.rhoA * Y[0, i] ** 2) + tip_mass * tip**2)
+        Y[:, i] *= np.sign(A + B / np.cosh(bt * x1)) / norm
+    return mech.a * beta**2, Y
 
 
 def quasi_static(
