@@ -20,11 +20,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from qrbench import registry
 from qrbench.cases import load_case as _load_case
 from qrbench.solvers.base import Solution, Solver, SolverError
 from qrbench.solvers.estimate import ErrorEstimate
 from qrbench.solvers.estimate import estimate_error as estimate_run_error
+from qrbench.solvers.loads import load_columns
 from qrbench.solvers.mechanism import Mechanism
 
 
@@ -46,7 +49,10 @@ class Result:
     model's range. ``t_snap`` [s], ``x_snap`` and ``v_snap`` (snapshots x points) [length
     unit] are the whole-rod profiles asked for with ``snapshots``. ``cpu_s`` is the solve's
     CPU time, ``compile_s`` the one-off compilation (or cache load) before it and
-    ``snapshot_s`` the making of the profiles after it."""
+    ``snapshot_s`` the making of the profiles after it. ``loads`` (asked for with
+    ``loads=True``) is a ``qrbench.solvers.loads.Loads``: the bending moment at the joint
+    and along the rod and the forces of the pin O, the joint and the link on the rod at the
+    samples, in the case's force and length units (None: the method reports none)."""
 
     case: str
     solver: str
@@ -57,6 +63,7 @@ class Result:
     length_unit: str  # m or in
     solution: Solution = field(repr=False)
     error_estimate: ErrorEstimate | None = None  # asked for with estimate_error=True
+    asked_loads: bool = False  # asked for with loads=True (``loads`` is None where not reported)
 
     # the solution's fields, read through (see the class docstring for each)
     t = property(lambda self: self.solution.t)
@@ -73,6 +80,7 @@ class Result:
     cpu_s = property(lambda self: self.solution.cpu_s)
     compile_s = property(lambda self: self.solution.compile_s)
     snapshot_s = property(lambda self: self.solution.snapshot_s)
+    loads = property(lambda self: self.solution.loads)
 
     def __repr__(self) -> str:
         """What a run is and how it ended, on one line: the run, its status, steps, largest
@@ -93,10 +101,15 @@ class Result:
                 **(self.error_estimate.as_dict() if self.error_estimate else {})}  # fmt: skip
 
     def to_pandas(self):
-        """A DataFrame of t, v_tip, x1 with the metadata in ``.attrs``."""
+        """A DataFrame of t, v_tip, x1 with the metadata in ``.attrs``; with ``loads=True``
+        also the loads' columns (``qrbench.solvers.loads.COLUMNS``), each "not reported"
+        where the method reports none, and only the samples that have them."""
         import pandas as pd
 
-        frame = pd.DataFrame({"t": self.t, "v_tip": self.v_tip, "x1": self.x1})
+        rows, loads = (load_columns(self.loads, self.t) if self.asked_loads
+                       else (np.ones(self.t.size, bool), {}))  # fmt: skip
+        frame = pd.DataFrame({"t": self.t[rows], "v_tip": self.v_tip[rows],
+                              "x1": self.x1[rows], **loads})  # fmt: skip
         frame.attrs.update(self.metadata)
         return frame
 
@@ -121,14 +134,16 @@ class Result:
 
 def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, dt: float,
         revolutions: float = 5.0, t_eval=None, samples: int = 4001, snapshots: int = 0,
-        estimate_error: bool = False, **options) -> Result:  # fmt: skip
+        estimate_error: bool = False, loads: bool = False, **options) -> Result:  # fmt: skip
     """Integrate from rest at theta = 0 over ``revolutions`` crank revolutions with step dt
     [s]. Samples: about ``samples`` uniform ones ending at t_end, or the times ``t_eval``
     [s] (whole numbers of steps). ``options`` are the solver's (e.g. strict_geometry=True).
     The scheme's stability is not checked here: ``Solver.stability`` predicts it.
     ``estimate_error``: also estimate the run's relative max error of v_tip from the
     method's own refinement (``Result.error_estimate``, ``qrbench.solvers.estimate``;
-    the refinement runs cost a few times the run, ``cost_ratio`` says how many)."""
+    the refinement runs cost a few times the run, ``cost_ratio`` says how many).
+    ``loads``: also the loads at every sample (``Result.loads``, ``qrbench.solvers.loads``;
+    None where the method reports none), made after the timed solve."""
     mech = case if isinstance(case, Mechanism) else load_case(case)
     if mech.theta_dot == 0.0:
         raise SolverError("run: theta_dot = 0 has no crank revolution (give t_eval or a speed)")
@@ -136,12 +151,12 @@ def run(case: str | Path | Mechanism, solver: str | Solver, grid: str | tuple, d
     spec = method.parse_grid(grid)
     t_end = revolutions * mech.period
     sol = method.solve(mech, spec, dt, t_end, samples=samples, snapshots=snapshots,
-                       t_eval=t_eval)  # fmt: skip
+                       t_eval=t_eval, loads=loads)  # fmt: skip
     estimate = estimate_run_error(method, mech, spec, dt, sol) if estimate_error else None
     return Result(case=mech.name or "case", solver=method.name, grid=method.grid_str(spec),
                   dt=dt, options=dict(method.opts), units=mech.units,
                   length_unit=mech.length_unit, solution=sol,
-                  error_estimate=estimate)  # fmt: skip
+                  error_estimate=estimate, asked_loads=loads)  # fmt: skip
 
 
 def plan(case: str | Path | Mechanism, solver: str | Solver, dt: float | None = None,

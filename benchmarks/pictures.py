@@ -5,6 +5,7 @@ factor, link and slider. Both are written atomically."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import numpy as np
 from qrbench.records.io import IMAGE_METADATA, MARK, atomic_write
 from qrbench.solvers.base import Solution
 from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.loads import unit as load_unit
 from qrbench.solvers.mechanism import Mechanism
 
 
@@ -27,10 +29,13 @@ def pyplot():
 
 
 def run_figure(mech: Mechanism, sol: Solution, title: str):
-    """Three panels: v(L, t); x1(t); the rod's deflection v(x) at the snapshot times."""
+    """Three panels: v(L, t); x1(t); the rod's deflection v(x) at the snapshot times; and
+    with the loads three more: M_J(t); the forces R_J, R_O, F_B over t; the moment M(x)
+    along the rod at eight of the samples."""
     plt = pyplot()
     unit = mech.length_unit
-    fig, axes = plt.subplots(3, 1, figsize=(9, 9), constrained_layout=True)
+    panels = 3 if sol.loads is None else 6
+    fig, axes = plt.subplots(panels, 1, figsize=(9, 3 * panels), constrained_layout=True)
     axes[0].plot(sol.t, sol.v_tip, lw=0.8)
     axes[0].set_ylabel(f"v(L, t) [{unit}]")
     axes[0].set_xlabel("t [s]")
@@ -51,10 +56,46 @@ def run_figure(mech: Mechanism, sol: Solution, title: str):
                      transform=axes[2].transAxes)  # fmt: skip
     axes[2].set_xlabel(f"x [{unit}] (rotating frame)")
     axes[2].set_ylabel(f"v(x) [{unit}]")
+    if sol.loads is not None:
+        loads_panels(axes[3:], mech, sol.loads)
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3), useOffset=False)
     return fig
+
+
+def loads_panels(axes, mech: Mechanism, loads) -> None:
+    """The loads on three panels: the joint's moment over t, the forces on the rod over t,
+    and the moment along the rod at eight evenly chosen samples."""
+    moment, force = (load_unit(name, mech.units) for name in ("M_J", "R_J"))
+    axes[0].plot(loads.t, loads.M_J, lw=0.8, color="C3")
+    axes[0].set_ylabel(f"M_J [{moment}]")
+    for k, (name, what) in enumerate((("R_J", "joint J"), ("R_O", "pin O"), ("F_B", "link"))):
+        axes[1].plot(loads.t, getattr(loads, name), lw=0.8, color=f"C{k + 4}",
+                     label=f"{name} ({what})")  # fmt: skip
+    axes[1].set_ylabel(f"force on the rod [{force}]")
+    legend_off_data(axes[1], fontsize=7)
+    for ax in axes[:2]:
+        ax.set_xlabel("t [s]")
+    pick = np.unique(np.linspace(0, loads.t.size - 1, 8).round().astype(int))
+    colors = pyplot().cm.viridis(np.linspace(0, 1, max(1, pick.size)))
+    for k, row in enumerate(pick):
+        axes[2].plot(loads.x[row], loads.M[row], lw=0.8, color=colors[k],
+                     label=f"{loads.t[row]:.4g} s")  # fmt: skip
+    if pick.size:
+        legend_off_data(axes[2], fontsize=7, title="t")
+    axes[2].set_xlabel(f"x [{mech.length_unit}] (rotating frame)")
+    axes[2].set_ylabel(f"M(x) [{moment}]")
+
+
+def fewer_snapshots(sol: Solution, count: int) -> Solution:
+    """The solution with at most ``count`` of its snapshots, evenly chosen."""
+    if sol.t_snap is None or sol.t_snap.size <= count:
+        return sol
+    assert sol.x_snap is not None and sol.v_snap is not None  # beside their times
+    pick = np.unique(np.linspace(0, sol.t_snap.size - 1, count).round().astype(int))
+    return dataclasses.replace(sol, t_snap=sol.t_snap[pick], x_snap=sol.x_snap[pick],
+                               v_snap=sol.v_snap[pick])  # fmt: skip
 
 
 def legend_off_data(ax, below: bool = False, **kw):

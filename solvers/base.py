@@ -17,6 +17,7 @@ from qrbench.solvers.contract import ContractError, contract_problems
 from qrbench.solvers.hints import Hints
 from qrbench.solvers.jit import prepare_cache
 from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.loads import Loads
 from qrbench.solvers.mechanism import DAMPING, Mechanism
 from qrbench.solvers.results import Raw, Solution, SolverError, Verdict
 
@@ -53,6 +54,9 @@ class Solver(ABC):
         setup(mech, grid): one-off work before the timed loop, such as modal tables [nothing]
         profiles(mech, grid, dt, snap_steps, raw) -> (x, v): the whole-rod profiles, made
             after the timed loop from what ``integrate`` kept [those it returned]
+        loads(mech, grid, dt, steps, raw) -> Loads: the bending moment and the forces of O,
+            J and the link on the rod (``solvers.loads``) at ``steps``, after the timed loop
+            from the states ``integrate`` kept there [None: not reported]
         size(grid): the unknowns of a grid, for cost models and the work guard [the sum of
             its integers]
         highest_frequency(mech, grid): the highest natural frequency [rad/s] the grid resolves
@@ -219,6 +223,13 @@ class Solver(ABC):
         Default: the profiles ``integrate`` returned."""
         return raw.x_snap, raw.v_snap
 
+    def loads(self, mech: Mechanism, grid: Grid, dt: float, steps: np.ndarray,
+              raw: Raw) -> Loads | None:  # fmt: skip
+        """The loads at the step indices ``steps`` (``solvers.loads.Loads``), from the states
+        ``integrate`` kept there (``raw.snap_state`` or its profiles, one row a step); run
+        after the timed solve, like ``profiles``. Default: None, the method reports none."""
+        return None
+
     def highest_frequency(self, mech: Mechanism, grid: Grid) -> float | None:
         """The highest natural frequency [rad/s] the grid resolves, with the joint frozen at
         its mean position, where the method knows it (None: it does not say). Default:
@@ -247,6 +258,7 @@ class Solver(ABC):
         t_eval: np.ndarray | None = None,
         max_work: float | None = None,
         interruptible: bool = False,
+        loads: bool = False,
     ) -> Solution:
         """Run from rest at theta = 0 to t_end [s] with step dt [s]; about ``samples`` tip
         values and ``snapshots`` whole-rod profiles, uniform in time and ending at the last
@@ -257,9 +269,11 @@ class Solver(ABC):
         one that plans to hold more than MEMORY_FRACTION of the machine's memory (the CLI's
         guard against runs of hours or an out-of-memory kill; None: no limit).
         ``interruptible`` runs the time loop in a worker thread, so that Ctrl-C ends it
-        within a moment with the samples so far (status ``interrupted``)."""
+        within a moment with the samples so far (status ``interrupted``). ``loads`` asks for
+        the loads at every sample (``Solution.loads``; None where the method reports
+        none): the loop keeps its state at the samples as at the snapshots."""
         return driver.solve(self, mech, grid, dt, t_end, samples, snapshots, sample_dt, t_eval,
-                            max_work, interruptible)  # fmt: skip
+                            max_work, interruptible, loads)  # fmt: skip
 
     def divergence_bound(self, mech: Mechanism) -> float:
         """|v| beyond the rod length is no solution of a small-deflection beam model."""

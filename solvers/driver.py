@@ -58,7 +58,7 @@ def cpu_clock() -> float:
 
 def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: int,
           sample_dt: float | None, t_eval: np.ndarray | None, max_work: float | None,
-          interruptible: bool) -> Solution:  # fmt: skip
+          interruptible: bool, loads: bool = False) -> Solution:  # fmt: skip
     """``Solver.solve`` of ``solver`` (its docstring says what each argument asks)."""
     grid = solver.parse_grid(grid)
     solver.check_model(mech)
@@ -91,7 +91,8 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
         n_samples = (np.size(t_eval) if t_eval is not None else
                      n_steps // stride + 1 if sample_dt is not None else
                      min(samples, n_steps + 1))  # fmt: skip
-        check_memory(solver.size(grid), n_samples, min(snapshots, n_steps + 1))
+        kept = min(snapshots, n_steps + 1) + (n_samples if loads else 0)
+        check_memory(solver.size(grid), n_samples, kept)
     if t_eval is not None:
         sample_steps = steps_at(np.asarray(t_eval, float), dt, n_steps)
     elif sample_dt is None:
@@ -99,13 +100,15 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
     else:
         sample_steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
     snap_steps = even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
+    # the steps whose states the loop keeps: the snapshots', and the samples' for the loads
+    kept_steps = np.union1d(snap_steps, sample_steps) if loads else snap_steps
     v_bound = solver.divergence_bound(mech)
     s0 = cpu_clock()
     solver.setup(mech, grid)
     setup_s = cpu_clock() - s0
     compile_s = _warm_up(solver, lambda: solver.integrate(
         mech, grid, dt, 2, even_steps(2, 2), np.zeros(0, np.int64), v_bound))
-    args = (mech, grid, dt, n_steps, sample_steps, snap_steps, v_bound)
+    args = (mech, grid, dt, n_steps, sample_steps, kept_steps, v_bound)
     c0 = cpu_clock()
     raw, interrupted = (interruptibly(solver.integrate, args, n_steps) if interruptible
                         else (solver.integrate(*args), False))  # fmt: skip
@@ -115,15 +118,40 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
                           "clock went back: something in the solve changed it); no time to "
                           "record")  # fmt: skip
     p0 = cpu_clock()
+    found = None
+    if loads:
+        found = solver.loads(mech, grid, dt, sample_steps, kept_at(raw, kept_steps, sample_steps))
+    loads_s = cpu_clock() - p0
+    p0 = cpu_clock()
+    raw = kept_at(raw, kept_steps, snap_steps)
     if snap_steps.size:
         x_snap, v_snap = solver.profiles(mech, grid, dt, snap_steps, raw)
         raw = dataclasses.replace(raw, x_snap=x_snap, v_snap=v_snap)
     snapshot_s = cpu_clock() - p0
     sol = solution(solver, mech, dt, n_steps, sample_steps, snap_steps, raw, cpu_s, compile_s,
                    v_bound, interrupted)  # fmt: skip
-    sol.snapshot_s = snapshot_s
-    sol.setup_s = setup_s
+    sol.snapshot_s, sol.loads_s, sol.setup_s = snapshot_s, loads_s, setup_s
+    if found is not None:
+        done = sample_steps <= sol.steps
+        finite = np.all([np.isfinite(v) for v in found.columns().values()], axis=0)
+        sol.loads = found.where(done & finite)
     return sol
+
+
+def kept_at(raw: Raw, kept_steps: np.ndarray, steps: np.ndarray) -> Raw:
+    """``raw`` with its kept states (``snap_state``, ``x_snap``, ``v_snap``) at ``steps``
+    alone, a subset of the ``kept_steps`` the loop kept them at (a plug-in's array of
+    another length is none: ``solution`` treats it as no profiles, as before)."""
+    if steps.size == kept_steps.size:
+        return raw
+    at = np.searchsorted(kept_steps, steps)
+
+    def rows(kept: np.ndarray | None) -> np.ndarray | None:
+        held = None if kept is None else np.asarray(kept)
+        return held[at] if held is not None and len(held) == kept_steps.size else None
+
+    return dataclasses.replace(raw, snap_state=rows(raw.snap_state), x_snap=rows(raw.x_snap),
+                               v_snap=rows(raw.v_snap))  # fmt: skip
 
 
 def checked(solver, raw: Raw, n_steps: int, sample_steps: np.ndarray, v_bound: float,

@@ -6,8 +6,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from qrbench.solvers.loads import Loads
 
 
 class SolverError(ValueError):
@@ -58,6 +62,10 @@ class Solution:
     # max |v_tip| past SMALL_DEFLECTION of L: the linear small-deflection model no longer
     # describes the rod (near a resonance, say), whatever the numbers
     beyond_model_range: bool = False
+    # the loads at the samples, asked for with ``loads`` (None: not asked for, or the
+    # method reports none), and the CPU time [s] of making them after the solve
+    loads: Loads | None = None
+    loads_s: float = 0.0
 
     @property
     def completed(self) -> bool:

@@ -18,7 +18,7 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 PAGES = ["getting-started.md", "tutorials/reproduce-paper.md", "tutorials/accuracy.md",
          "tutorials/sweeps.md", "tutorials/python-api.md"]  # fmt: skip
 # what a page's run must leave behind, beyond its exit codes
-LEAVES = {"getting-started.md": ["s1.gif", "l0_fft.csv", "mine/results.csv"],
+LEAVES = {"getting-started.md": ["s1.gif", "l0_fft.csv", "s1_loads.csv", "mine/results.csv"],
           "tutorials/reproduce-paper.md": ["s0_fem.png", "paper/index.html"],
           "tutorials/sweeps.md": ["s0_sweep.parquet", "s0_sweep.png", "s0_floquet.png"],
           "tutorials/python-api.md": ["s0_fem.png"]}  # fmt: skip

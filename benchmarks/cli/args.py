@@ -193,6 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--magnify", type=_positive_float, help="deflection magnification of "
                      "the animation (default: the largest deflection drawn at 5 %% of L)")
     run.add_argument("--json", action="store_true", help="print a JSON summary")
+    run.add_argument("--loads", action="store_true", help="also the loads at every sample: "
+                     "the bending moment at the joint and its largest along the rod, the "
+                     "forces of the pin O, the joint and the link on the rod (docs/MODEL.md, "
+                     "section 10), as columns of --out and peaks in the summary")  # fmt: skip
     run.add_argument("--estimate-error", action="store_true", help="also estimate the run's "
                      "relative max error of v_tip from the method's own refinement (extra "
                      "runs at 2 dt, dt/2 and a coarser and a finer grid: a few times the "

@@ -21,6 +21,9 @@ class Output:
 
     path: str | None
     columns: tuple[str, ...] | None = None
+    # another header a table of this output may have (``run --out`` with and without
+    # ``--loads``): a table qrbench wrote with it is replaced too
+    alike: tuple[str, ...] | None = None
     study: bool = False
 
 
@@ -40,5 +43,10 @@ def check_outputs(*outputs: Output, inputs: tuple = ()) -> None:
         if real in seen:
             raise UsageError(f"{out.path}: named for two outputs (also as {seen[real]})")
         if not out.study:
-            check_replaceable(out.path, out.columns)
+            try:
+                check_replaceable(out.path, out.columns)
+            except FileExistsError:
+                if out.alike is None:
+                    raise
+                check_replaceable(out.path, out.alike)
         seen[real] = out.path

@@ -15,12 +15,16 @@ import numpy as np
 from qrbench import registry
 from qrbench.cases import BUILTIN, DESCRIPTIONS, case_file, case_path, load_case
 from qrbench.cli.args import EXIT_DIVERGED, EXIT_INTERRUPTED, UsageError
+from qrbench.cli.lines import estimate_line, loads_line
 from qrbench.cli.outputs import Output, check_outputs
 from qrbench.execution.workers import Crashed, apart
 from qrbench.records.io import atomic_write_table
 from qrbench.solvers import driver, planner
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.estimate import estimate_error
+from qrbench.solvers.loads import COLUMNS as LOADS
+from qrbench.solvers.loads import NOT_REPORTED, load_columns
+from qrbench.solvers.loads import peaks as load_peaks
 from qrbench.solvers.mechanism import Mechanism, MechanismError
 from qrbench.solvers.signal import spectrum
 
@@ -168,26 +172,6 @@ def _print_accuracy(mech, dt: float, row: dict) -> None:
              if row.get("omega_max_dt", 0) > 1 else "the grid's top mode is followed too"))
 
 
-def _fewer_snapshots(sol, count: int):
-    """The solution with at most ``count`` of its snapshots, evenly chosen."""
-    import dataclasses
-
-    if sol.t_snap is None or sol.t_snap.size <= count:
-        return sol
-    pick = np.unique(np.linspace(0, sol.t_snap.size - 1, count).round().astype(int))
-    return dataclasses.replace(sol, t_snap=sol.t_snap[pick], x_snap=sol.x_snap[pick],
-                               v_snap=sol.v_snap[pick])  # fmt: skip
-
-
-def _estimate_line(e) -> str:
-    if e.status != "ok":
-        return f"{e.status} ({e.why})"
-    # the method refined against itself: what its own equations leave out does not show
-    return (f"{e.total:.2g} relative max error of v_tip, of the discretisation only (the "
-            f"solver's own equations refined: an error in them does not show; temporal "
-            f"{e.temporal:.2g}, spatial {e.spatial:.2g}; {e.why})")
-
-
 @contextlib.contextmanager
 def _stdout_to_stderr():
     """For the block, whatever is written to stdout, by Python or to file descriptor 1
@@ -233,11 +217,13 @@ def cmd_run(args) -> int:
 
 
 TRACE_COLUMNS = ("t", "v_tip", "x1")  # run --out: the tip's history and the joint's place
+LOADS_TRACE = TRACE_COLUMNS + tuple(LOADS)  # run --loads --out: and the loads at each sample
 SPECTRUM_COLUMNS = ("f_hz", "amplitude")  # run --spectrum
 
 
 def _run(args, report) -> int:
-    check_outputs(Output(args.out, TRACE_COLUMNS), Output(args.spectrum, SPECTRUM_COLUMNS),
+    trace = (LOADS_TRACE, TRACE_COLUMNS) if args.loads else (TRACE_COLUMNS, LOADS_TRACE)
+    check_outputs(Output(args.out, *trace), Output(args.spectrum, SPECTRUM_COLUMNS),
                   Output(args.plot), Output(args.animate), inputs=(case_file(args.case),))
     if args.out or args.spectrum:
         import pandas  # noqa: F401 - loaded before the run, so a Ctrl-C'd run ends at once
@@ -259,7 +245,7 @@ def _run(args, report) -> int:
         sol = solver.solve(mech, grid, args.dt, args.revolutions * mech.period, args.samples,
                            snapshots=snapshots,
                            max_work=None if args.force else driver.WORK_LIMIT,
-                           interruptible=True)  # fmt: skip
+                           interruptible=True, loads=args.loads)  # fmt: skip
         return sol, (estimate_error(solver, mech, grid, args.dt, sol)
                      if args.estimate_error else None)  # fmt: skip
 
@@ -276,7 +262,7 @@ def _run(args, report) -> int:
         from qrbench import pictures
 
         if args.plot:
-            pictures.save_figure(pictures.run_figure(mech, _fewer_snapshots(sol, 8), title),
+            pictures.save_figure(pictures.run_figure(mech, pictures.fewer_snapshots(sol, 8), title),
                                  args.plot)  # fmt: skip
         if args.animate:
             if sol.t_snap is None or not sol.t_snap.size:
@@ -286,8 +272,10 @@ def _run(args, report) -> int:
             except ValueError as exc:  # a magnification past what can be drawn
                 raise UsageError(f"--animate: {exc}") from None
     if args.out:
-        atomic_write_table(args.out, dict(zip(TRACE_COLUMNS, (sol.t, sol.v_tip, sol.x1),
-                                              strict=True)))  # fmt: skip
+        rows, loads = (load_columns(sol.loads, sol.t) if args.loads
+                       else (np.ones(sol.t.size, bool), {}))  # fmt: skip
+        atomic_write_table(args.out, {"t": sol.t[rows], "v_tip": sol.v_tip[rows],
+                                      "x1": sol.x1[rows], **loads})  # fmt: skip
     if args.spectrum and sol.t.size >= 4:
         f_hz, amp = spectrum(sol.t, sol.v_tip)
         atomic_write_table(args.spectrum, dict(zip(SPECTRUM_COLUMNS, (f_hz, amp), strict=True)))
@@ -313,6 +301,9 @@ def _run(args, report) -> int:
         "predicted_stable": verdict.stable,
         "beyond_model_range": sol.beyond_model_range,
     }
+    if args.loads:
+        summary.update({"loads": NOT_REPORTED} if sol.loads is None else
+                       {**load_peaks(sol.loads), "loads_s": sol.loads_s})  # fmt: skip
     if estimate is not None:
         summary.update(estimate.as_dict())
     # a diverged run's peak is the bound it passed (the value that passed it is no number)
@@ -328,7 +319,9 @@ def _run(args, report) -> int:
             f"{mech.length_unit}, solve {sol.cpu_s * 1e3:.1f} ms cpu", file=report
         )
         if estimate is not None:
-            print(f"error estimate: {_estimate_line(estimate)}", file=report)
+            print(f"error estimate: {estimate_line(estimate)}", file=report)
+        if args.loads:
+            print(f"loads: {loads_line(solver.name, mech, summary)}", file=report)
         if summary["snapshots"]:
             print(f"{summary['snapshots']} whole-rod snapshots: recorded in the time loop, "
                   f"their profiles made in {sol.snapshot_s * 1e3:.1f} ms cpu after it (not "

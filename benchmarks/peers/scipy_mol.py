@@ -26,6 +26,7 @@ from qrbench.solvers.base import Raw, Solver, SolverError, Verdict
 from qrbench.solvers.fem import frozen as fem_frozen
 from qrbench.solvers.fem import matrices as fem_matrices
 from qrbench.solvers.fem import moving_node as fem
+from qrbench.solvers.fem.loads import element_loads
 from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.kinematics import frame, kin_params
 from qrbench.solvers.loop import stop_flag
@@ -123,11 +124,17 @@ class ScipyMOL(Solver):
         done = n_steps if ode.status == "finished" else int(math.floor(reached / dt + 1e-9))
         rows = dict(zip(wanted[:k], got[:k], strict=True))
         out_tip = np.array([rows[s][tip] if s in rows else np.nan for s in sample_steps])
-        out_x = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
-        out_v = np.full_like(out_x, np.nan)
+        states = np.full((snap_steps.size, 2 * nd), np.nan)  # (d, v) as fem keeps them
         for p, s in enumerate(snap_steps):
             if s in rows:
-                z = np.zeros(nd)
-                z[free] = rows[s][:nf]
-                fem.snapshot(z, n1, n2, frame(s * dt, kin)[0], mech.L, out_x[p], out_v[p])
-        return Raw(out_tip, done, diverged, out_x, out_v, peak)
+                states[p] = 0.0
+                states[p, free], states[p, nd + free] = rows[s][:nf], rows[s][nf:]
+        return Raw(out_tip, done, diverged, peak=peak, snap_state=states)
+
+    def profiles(self, mech, grid, dt, snap_steps, raw):
+        """fem's: the nodal deflections at the nodes' places."""
+        return fem.nodal_profiles(mech, *grid, snap_steps * dt, raw.snap_state)
+
+    def loads(self, mech, grid, dt, steps, raw):
+        """fem's, from this semi-discretization's states (``solvers.fem.loads``)."""
+        return element_loads(mech, *grid, steps * dt, raw.snap_state)

@@ -30,6 +30,7 @@ import numpy as np
 
 from qrbench.solvers.base import PeriodicStepper, Raw, Solver, Verdict
 from qrbench.solvers.fem.frozen import omega_max
+from qrbench.solvers.fem.loads import element_loads
 from qrbench.solvers.fem.matrices import (
     BW,
     acceleration,
@@ -41,7 +42,7 @@ from qrbench.solvers.fem.matrices import (
 )
 from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
-from qrbench.solvers.kinematics import K_L, X1, frame, frozen_frame, kin_params
+from qrbench.solvers.kinematics import frame, frozen_frame, kin_params, kinematics
 from qrbench.solvers.loop import (
     any_beyond,
     node_check_due,
@@ -56,11 +57,12 @@ from qrbench.solvers.newmark import correct, predict, substeps, verdict
 
 
 @numba.njit(**JIT)
-def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip, snap_steps, out_x,
-            out_v, frozen_x1, v_bound, peak, stop):  # fmt: skip
+def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip, snap_steps,
+            out_state, frozen_x1, v_bound, peak, stop):  # fmt: skip
     """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
     from the state (d, v) at t = 0, updated in place; tip samples at ``sample_steps``,
-    nodal deflections over physical x at ``snap_steps``. Every work array is made once.
+    the state (d, v) at ``snap_steps`` into the rows of ``out_state``. Every work array is
+    made once.
     ``frozen_x1`` > 0 freezes the joint there with every rate zero (for the energy and
     frequency checks). The run diverges when |v(L)| exceeds ``v_bound`` or turns non-finite
     at a step, or any nodal deflection does at a node check (``solvers.loop``, whose
@@ -89,7 +91,7 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
     acc[:] = rhs
     s_i, p_i = record(0, sample_steps, 0, d[tip], out_tip), 0
     if snapshot_due(0, snap_steps, 0):
-        snapshot(d, n1, n2, frame_at(0.0)[X1], kin[K_L], out_x[0], out_v[0])
+        out_state[0, :nd], out_state[0, nd:] = d, v
         p_i = 1
     for j in range(n_steps):
         if stop_asked(j, stop):
@@ -112,17 +114,9 @@ def newmark(c1, c2, n1, n2, kin, dt, ends, n_steps, d, v, sample_steps, out_tip,
             return j + 1, True
         s_i = record(s_i, sample_steps, j + 1, d[tip], out_tip)
         if snapshot_due(p_i, snap_steps, j + 1):
-            snapshot(d, n1, n2, frame_at((j + 1) * dt)[X1], kin[K_L], out_x[p_i], out_v[p_i])
+            out_state[p_i, :nd], out_state[p_i, nd:] = d, v
             p_i += 1
     return n_steps, False
-
-
-@numba.njit(**JIT)
-def snapshot(d, n1, n2, x1, L, x_row, v_row):
-    """Nodal deflections at the nodes' physical positions (they ride with the regions)."""
-    for i in range(n1 + n2 + 1):
-        x_row[i] = x1 * i / n1 if i <= n1 else x1 + (L - x1) * (i - n1) / n2
-        v_row[i] = d[2 * i]
 
 
 class MovingNodeFEM(Solver, PeriodicStepper):
@@ -182,9 +176,8 @@ class MovingNodeFEM(Solver, PeriodicStepper):
         d[free], v[free] = state[: free.size], state[free.size :]
         steps = np.zeros(0, np.int64) if sample_steps is None else sample_steps
         tip = np.full(steps.size, np.nan)
-        none = np.zeros((0, n1 + n2 + 1))
         _, diverged = newmark(c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, d, v,
-                              steps, tip, np.zeros(0, np.int64), none, none, frozen_x1,
+                              steps, tip, np.zeros(0, np.int64), np.zeros((0, 2 * nd)), frozen_x1,
                               self.divergence_bound(mech), np.zeros(1), stop_flag())  # fmt: skip
         return np.r_[d[free], v[free]], tip, diverged
 
@@ -193,13 +186,30 @@ class MovingNodeFEM(Solver, PeriodicStepper):
         c1, c2 = constants(n1, n2)
         nd = 2 * (n1 + n2 + 1)
         out_tip = np.full(sample_steps.size, np.nan)
-        out_x = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
-        out_v = np.full((snap_steps.size, n1 + n2 + 1), np.nan)
+        out_state = np.full((snap_steps.size, 2 * nd), np.nan)  # unreached rows stay NaN
         peak = np.zeros(1)
         done, diverged = newmark(
             c1, c2, n1, n2, kin_params(mech), dt, self.ends, n_steps, np.zeros(nd), np.zeros(nd),
-            sample_steps, out_tip, snap_steps, out_x, out_v, 0.0, v_bound, peak, stop_flag(),
+            sample_steps, out_tip, snap_steps, out_state, 0.0, v_bound, peak, stop_flag(),
         )  # fmt: skip
-        return Raw(out_tip, done, diverged, out_x, out_v, float(peak[0]))
+        return Raw(out_tip, done, diverged, peak=float(peak[0]), snap_state=out_state)
+
+    def profiles(self, mech, grid, dt, snap_steps, raw):
+        """The nodal deflections at the nodes' physical positions (``nodal_profiles``)."""
+        return nodal_profiles(mech, *grid, snap_steps * dt, raw.snap_state)
+
+    def loads(self, mech, grid, dt, steps, raw):
+        """The joint's and the pin's forces as the constraint forces of their pinned
+        deflections, the link's from the tip balance, the moments from each element's
+        curvature (``fem.loads``)."""
+        return element_loads(mech, *grid, steps * dt, raw.snap_state)
 
 
+def nodal_profiles(mech: Mechanism, n1: int, n2: int, t: np.ndarray,
+                   states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(x, v) at the times t [s]: the nodal deflections of the states (d, v), one row a
+    time, at the nodes' physical positions (they ride with the regions)."""
+    x1 = kinematics(mech, t).x1[:, None]
+    i = np.arange(n1 + n2 + 1)[None, :]
+    x = np.where(i <= n1, x1 * i / n1, x1 + (mech.L - x1) * (i - n1) / n2)
+    return x, states[:, : 2 * (n1 + n2 + 1) : 2]

@@ -36,6 +36,7 @@ import numba
 import numpy as np
 
 from qrbench.solvers.base import PeriodicStepper, Raw, Solver, Verdict
+from qrbench.solvers.galerkin.loads import modal_loads
 from qrbench.solvers.galerkin.table import ModalTable, interpolate, offsets, quadrature
 from qrbench.solvers.hints import Hints
 from qrbench.solvers.jit import JIT
@@ -151,12 +152,12 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     """Average-acceleration Newmark steps (``ends``: the substeps of ``solvers.newmark``)
     from the modal state (q, qd) at theta = 0, updated in place (``m0``: the modes'
     reference tip mass; the damping is read from ``kin``); tip samples at ``sample_steps``,
-    modal states at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint there with every
-    rate and the tip load zero (for frequency checks). The run diverges when |v(L)| exceeds
-    ``v_bound`` or turns non-finite at a step, or any modal coordinate is non-finite at a
-    node check (``solvers.loop``, whose contract the loop keeps); ``peak[0]`` is raised to the
-    largest |v(L)| of every step. Every work array is made once, before the loop. Returns
-    (steps done, diverged)."""
+    modal states (q, q_t) at ``snap_steps``. ``frozen_x1`` > 0 freezes the joint there
+    with every rate and the tip load zero (for frequency checks). The run diverges when
+    |v(L)| exceeds ``v_bound`` or turns non-finite at a step, or any modal coordinate is
+    non-finite at a node check (``solvers.loop``, whose contract the loop keeps); ``peak[0]``
+    is raised to the largest |v(L)| of every step. Every work array is made once, before the
+    loop. Returns (steps done, diverged)."""
     Q = coef.shape[2]
     val, der = np.zeros(Q), np.zeros(Q)
     S = np.zeros((n, n))
@@ -178,7 +179,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
     s_i = record(0, sample_steps, 0, np.dot(val[oy : oy + n], q), out_tip)
     p_i = 0
     if snapshot_due(0, snap_steps, 0):
-        out_q[0, :] = q
+        out_q[0, :n], out_q[0, n:] = q, qd
         p_i = 1
     for j in range(n_steps):
         if stop_asked(j, stop):
@@ -203,7 +204,7 @@ def newmark(coef, lo, dx, n, m0, kin, dt, ends, n_steps, q, qd, sample_steps, ou
             return j + 1, True
         s_i = record(s_i, sample_steps, j + 1, tip, out_tip)
         if snapshot_due(p_i, snap_steps, j + 1):
-            out_q[p_i, :] = q
+            out_q[p_i, :n], out_q[p_i, n:] = q, qd
             p_i += 1
     return n_steps, False
 
@@ -266,7 +267,7 @@ class ModalGalerkin(Solver, PeriodicStepper):
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
                                  dt, self.ends, n_steps, q, qd, steps, tip,
                                  np.zeros(0, np.int64),
-                                 np.zeros((0, n)), frozen_x1, self.divergence_bound(mech),
+                                 np.zeros((0, 2 * n)), frozen_x1, self.divergence_bound(mech),
                                  np.zeros(1), stop_flag())  # fmt: skip
         return np.r_[q, qd], tip, diverged
 
@@ -277,7 +278,7 @@ class ModalGalerkin(Solver, PeriodicStepper):
         (n,) = grid
         tab = self.table(mech, n)
         out_tip = np.full(sample_steps.size, np.nan)
-        out_q = np.full((snap_steps.size, n), np.nan)  # unreached snapshots stay NaN
+        out_q = np.full((snap_steps.size, 2 * n), np.nan)  # unreached snapshots stay NaN
         peak = np.zeros(1)
         done, diverged = newmark(tab.coef, tab.lo, tab.dx, n, tab.tip_mass, kin_params(mech),
                                  dt, self.ends, n_steps, np.zeros(n),
@@ -299,5 +300,29 @@ class ModalGalerkin(Solver, PeriodicStepper):
                 xq, wq = quadrature(mech, x1s[p])
                 _, Y = modes(mech, x1s[p], n, np.r_[xq, x], np.r_[wq, np.zeros(x.size)],
                              tip_mass)  # fmt: skip
-                out_v[p] = raw.snap_state[p] @ Y[:, xq.size :]
+                out_v[p] = raw.snap_state[p, :n] @ Y[:, xq.size :]
         return np.tile(x, (snap_steps.size, 1)), out_v
+
+    def loads(self, mech, grid, dt, snap_steps, raw):
+        """The moments as modal sums and the forces from the rod's balances at each
+        snapshot (``galerkin.loads``), with the modes of that snapshot's x1."""
+        (n,) = grid
+        tab, t = self.table(mech, n), snap_steps * dt
+        q_tt = np.array([accelerations(tab, mech, t[p], state[:n], state[n:])
+                         for p, state in enumerate(raw.snap_state)]).reshape(t.size, n)
+        return modal_loads(mech, n, tab.tip_mass, t, raw.snap_state, q_tt,
+                           self.snapshot_points)  # fmt: skip
+
+
+def accelerations(tab: ModalTable, mech: Mechanism, t: float, q: np.ndarray,
+                  q_t: np.ndarray) -> np.ndarray:  # fmt: skip
+    """q_tt at t [s] from the modal state (q, q_t) and the modal equations."""
+    n = tab.count
+    fr = frame(t, kin_params(mech))
+    val, der = np.zeros(tab.coef.shape[2]), np.zeros(tab.coef.shape[2])
+    interpolate(tab.coef, tab.lo, tab.dx, fr[X1], val.size, n * n + n, val, der)
+    S, q_tt = np.zeros((n, n)), np.zeros(n)
+    _system(n, tab.tip_mass, (mech.c / mech.rhoA, mech.eta), val, der, fr, 0.0, 0.0, q_t, q, S,
+            q_tt)  # fmt: skip
+    lu_solve(S, q_tt)
+    return q_tt

@@ -1,0 +1,103 @@
+"""The loads a designer sizes the rod by (docs/MODEL.md, section 10): the bending moment
+along the rod, at the joint and at its largest, and the transverse forces of the pin O, the
+joint J and the link BC on the rod, at the steps a run keeps its states for. Each method
+makes them from its own discretisation (``Solver.loads``); what is shared is here: the
+record, its units, the tip force from the tip balance (13h), and the peak of a moment
+profile."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from qrbench.solvers.kinematics import TIP_C, TIP_K, TIP_M, TIP_P, frame, kin_params
+from qrbench.solvers.mechanism import Mechanism
+
+# the loads' names, as columns and fields, with what each is
+COLUMNS = {
+    "M_J": "bending moment at the joint, EI (v'' + eta v_txx) at x1",
+    "M_max": "largest |M(x)| along the rod",
+    "x_M_max": "where |M(x)| is largest",
+    "R_J": "transverse force of the joint J on the rod, +v, EI [v'''] at x1",
+    "R_O": "transverse force of the pin O on the rod, +v, EI v'''(0+)",
+    "F_B": "transverse force of the link BC on the tip B, +v, -EI v'''(L)",
+}
+MOMENTS = ("M_J", "M_max")
+
+
+def unit(name: str, units: str) -> str:
+    """The unit of the load ``name`` in the unit system ``units``."""
+    length, force = {"SI": ("m", "N"), "in-lbf-s": ("in", "lbf")}[units]
+    return f"{force} {length}" if name in MOMENTS else length if name == "x_M_max" else force
+
+
+@dataclass(frozen=True)
+class Loads:
+    """The loads at the times ``t`` [s] (one entry a time; see ``COLUMNS`` for each, in
+    force and length units of the case): ``M_J``, ``M_max``, ``x_M_max``, ``R_J``, ``R_O``,
+    ``F_B``; and the moment along the rod, ``M`` (times x points) at ``x``."""
+
+    t: np.ndarray
+    M_J: np.ndarray
+    M_max: np.ndarray
+    x_M_max: np.ndarray
+    R_J: np.ndarray
+    R_O: np.ndarray
+    F_B: np.ndarray
+    x: np.ndarray
+    M: np.ndarray
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The loads by name (``COLUMNS``), one value a time."""
+        return {name: getattr(self, name) for name in COLUMNS}
+
+    def where(self, keep: np.ndarray) -> Loads:
+        """The loads at the times ``keep`` selects."""
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[keep]
+                                            for f in dataclasses.fields(self)})  # fmt: skip
+
+
+def assembled(t: np.ndarray, x: np.ndarray, M: np.ndarray, M_J, R_J, R_O, F_B) -> Loads:
+    """The ``Loads`` of moment profiles M (times x points) at x, with the peak |M| and its
+    place read off each profile."""
+    at = np.argmax(np.abs(M), axis=1)
+    rows = np.arange(M.shape[0])
+    return Loads(t=t, M_J=np.asarray(M_J, float), M_max=np.abs(M[rows, at]),
+                 x_M_max=x[rows, at], R_J=np.asarray(R_J, float), R_O=np.asarray(R_O, float),
+                 F_B=np.asarray(F_B, float), x=x, M=M)  # fmt: skip
+
+
+def tip_force(mech: Mechanism, t: float, v_L: float, v_L_t: float, v_L_tt: float) -> float:
+    """F_B [force], the link's transverse force on the tip (+v), from the tip balance
+    (13h): -(M v_L_tt + C v_L_t + K v_L + P), the whole shear -EI (v''' + eta v_txxx)(L)."""
+    fr = frame(t, kin_params(mech))
+    # + 0.0: a tip at rest has no force, not -0.0
+    return -(fr[TIP_M] * v_L_tt + fr[TIP_C] * v_L_t + fr[TIP_K] * v_L + fr[TIP_P]) + 0.0
+
+
+NOT_REPORTED = "not reported"  # a load's column where the method has no loads hook
+
+
+def load_columns(loads: Loads | None, t: np.ndarray) -> tuple[np.ndarray, dict]:
+    """(rows, columns): which of the sample times t [s] have loads, and the loads' columns
+    at those: their values, or NOT_REPORTED in every row where the method reports none
+    (never zeros). A diverged run's last samples may have no finite loads."""
+    if loads is None:
+        return np.ones(t.size, bool), {name: np.full(t.size, NOT_REPORTED, dtype=object)
+                                       for name in COLUMNS}  # fmt: skip
+    rows = np.isin(t, loads.t)
+    return rows, loads.where(np.isin(loads.t, t)).columns()
+
+
+def peaks(loads: Loads) -> dict[str, float]:
+    """The largest magnitude of each load over the run (``max_abs_<name>``), the largest
+    moment's place ``x_M_max`` included (at the time of the largest ``M_max``); empty when
+    there are no samples."""
+    if not loads.t.size:
+        return {}
+    out = {f"max_abs_{name}": float(np.max(np.abs(getattr(loads, name))))
+           for name in COLUMNS if name != "x_M_max"}  # fmt: skip
+    out["x_M_max"] = float(loads.x_M_max[np.argmax(loads.M_max)])
+    return out
