@@ -113,7 +113,7 @@ def test_the_largest_moment_is_at_least_the_joints(damped_loads):
 
 
 def test_a_method_without_the_hook_reports_no_loads():
-    """The fixed grid has no loads hook yet: None, not zeros; the run itself is unchanged."""
+    """The fixed grid has no loads hook: None, not zeros; the run itself is unchanged."""
     from qrbench.solvers.fd.fixed import FixedGrid
 
     mech = load_case("S0")
@@ -164,3 +164,55 @@ def test_the_run_figure_draws_the_loads_when_there_are_some():
     assert labels[3:] == ["M_J [N m]", "force on the rod [N]", "M(x) [N m]"]
     sol.loads = None
     assert len(pictures.run_figure(mech, sol, "S1").axes) == 3
+
+
+@pytest.fixture(scope="module")
+def undamped_loads():
+    """The loads over a revolution of S1 at common times, from fem 16,12 and the variable
+    grids, each at a step a quarter of the coarser's for the finer grid."""
+    from qrbench.solvers.fd.variable import VariableGrid
+    from qrbench.solvers.fd.variable4 import VariableGrid4
+
+    mech = load_case("S1")
+    times = np.arange(100) * 6e-4  # whole numbers of every step below
+    runs = {"fem": (MovingNodeFEM, (16, 12), 1e-6), "coarse": (VariableGrid, (12, 12), 1e-6),
+            "fine": (VariableGrid, (24, 24), 2.5e-7), "fourth": (VariableGrid4, (24, 24), 2.5e-7)}
+    return {key: method().solve(mech, grid, dt, mech.period, t_eval=times, loads=True).loads
+            for key, (method, grid, dt) in runs.items()}  # fmt: skip
+
+
+def test_the_variable_grids_stencils_converge_to_fems_loads(undamped_loads):
+    """One-sided stencils on the variable grids' nodes: every load nearer fem's on the finer
+    grid, and within 2e-3 of its peak there, at second order and at fourth."""
+    fem = undamped_loads["fem"]
+    for name in ("M_J", "M_max", "R_J", "R_O", "F_B"):
+        fine = departure(undamped_loads["fine"], fem, name)
+        assert fine < min(2e-3, departure(undamped_loads["coarse"], fem, name)), name
+        assert departure(undamped_loads["fourth"], fem, name) < 2e-3, name
+
+
+def test_the_grids_report_no_loads_with_kelvin_voigt_damping():
+    """The moment's eta EI v_txx needs a rate the grids do not keep: none, not a wrong one."""
+    from qrbench.solvers.fd.variable import VariableGrid
+
+    mech = load_case("S1").with_(eta=1e-5)
+    assert VariableGrid().solve(mech, (12, 12), 1e-7, 0.002, loads=True).loads is None
+
+
+def test_the_fixed_grids_third_differences_diverge_so_it_reports_none():
+    """The refusal's evidence: the variable grids' stencils on the fixed grid's nodes give
+    a pin force further from fem's on the finer grid (the joint crossing nodes leaves
+    content at the grid's scale), so fdm-fixed has no loads hook."""
+    from qrbench.solvers.base import Solver
+    from qrbench.solvers.fd.fixed import FixedGrid
+    from qrbench.solvers.fd.loads import nodal_loads
+
+    mech, dt = load_case("S1"), 2.5e-7
+    fem = MovingNodeFEM().solve(mech, (16, 12), dt, mech.period, samples=41, loads=True).loads
+    off = []
+    for N in (36, 72):
+        sol = FixedGrid().solve(mech, (N,), dt, mech.period, samples=41, snapshots=41)
+        np.testing.assert_array_equal(sol.t_snap, fem.t)
+        off.append(departure(nodal_loads(mech, sol.t_snap, sol.x_snap, sol.v_snap), fem, "R_O"))
+    assert off[1] > 10 * off[0] and off[1] > 1e-2, off
+    assert FixedGrid.loads is Solver.loads

@@ -25,6 +25,7 @@ import numpy as np
 
 from qrbench.solvers.base import Raw, Solver, Verdict
 from qrbench.solvers.fd.common import damping_coefficients, tip_step
+from qrbench.solvers.fd.loads import nodal_loads
 from qrbench.solvers.fd.march import run_march
 from qrbench.solvers.hints import Hints, region_lengths
 from qrbench.solvers.jit import JIT
@@ -313,3 +314,7 @@ class VariableGrid(Solver):
             damped_step if damped else step, snapshot, size, tip, n + m + 1, ipar, mech, dt,
             n_steps, sample_steps, snap_steps, v_bound,
         )  # fmt: skip
+
+    def loads(self, mech, grid, dt, steps, raw):
+        """One-sided stencils on the nodal values (``fd.loads``)."""
+        return nodal_loads(mech, steps * dt, raw.x_snap, raw.v_snap)
