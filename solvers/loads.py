@@ -62,19 +62,20 @@ class Loads:
 def assembled(t: np.ndarray, x: np.ndarray, M: np.ndarray, M_J, R_J, R_O, F_B) -> Loads:
     """The ``Loads`` of moment profiles M (times x points) at x, with the peak |M| and its
     place read off each profile."""
+    def load(values) -> np.ndarray:  # + 0.0: a load at rest is 0, never -0 in a table
+        return np.asarray(values, float) + 0.0
+
     at = np.argmax(np.abs(M), axis=1)
     rows = np.arange(M.shape[0])
-    return Loads(t=t, M_J=np.asarray(M_J, float), M_max=np.abs(M[rows, at]),
-                 x_M_max=x[rows, at], R_J=np.asarray(R_J, float), R_O=np.asarray(R_O, float),
-                 F_B=np.asarray(F_B, float), x=x, M=M)  # fmt: skip
+    return Loads(t=t, M_J=load(M_J), M_max=np.abs(M[rows, at]), x_M_max=x[rows, at],
+                 R_J=load(R_J), R_O=load(R_O), F_B=load(F_B), x=x, M=load(M))  # fmt: skip
 
 
 def tip_force(mech: Mechanism, t: float, v_L: float, v_L_t: float, v_L_tt: float) -> float:
     """F_B [force], the link's transverse force on the tip (+v), from the tip balance
     (13h): -(M v_L_tt + C v_L_t + K v_L + P), the whole shear -EI (v''' + eta v_txxx)(L)."""
     fr = frame(t, kin_params(mech))
-    # + 0.0: a tip at rest has no force, not -0.0
-    return -(fr[TIP_M] * v_L_tt + fr[TIP_C] * v_L_t + fr[TIP_K] * v_L + fr[TIP_P]) + 0.0
+    return -(fr[TIP_M] * v_L_tt + fr[TIP_C] * v_L_t + fr[TIP_K] * v_L + fr[TIP_P])
 
 
 NOT_REPORTED = "not reported"  # a load's column where the method has no loads hook

@@ -216,3 +216,14 @@ def test_the_fixed_grids_third_differences_diverge_so_it_reports_none():
         off.append(departure(nodal_loads(mech, sol.t_snap, sol.x_snap, sol.v_snap), fem, "R_O"))
     assert off[1] > 10 * off[0] and off[1] > 1e-2, off
     assert FixedGrid.loads is Solver.loads
+
+
+def test_a_run_from_rest_starts_with_zero_loads_not_negative_zero():
+    """The first sample is the rest state: every load 0, and no "-0" in a table."""
+    from qrbench.solvers.fd.variable import VariableGrid
+
+    mech = load_case("S1")
+    for method, grid, dt in ((MovingNodeFEM, (6, 4), 1e-5), (VariableGrid, (12, 12), 1e-6)):
+        loads = method().solve(mech, grid, dt, 0.002, samples=5, loads=True).loads
+        first = [getattr(loads, name)[0] for name in ("M_J", "M_max", "R_J", "R_O", "F_B")]
+        assert all(value == 0.0 and not np.signbit(value) for value in first), first
