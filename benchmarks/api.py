@@ -20,14 +20,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from qrbench import registry
 from qrbench.cases import load_case as _load_case
 from qrbench.solvers.base import Solution, Solver, SolverError
 from qrbench.solvers.estimate import ErrorEstimate
 from qrbench.solvers.estimate import estimate_error as estimate_run_error
-from qrbench.solvers.loads import load_columns
+from qrbench.solvers.loads import trace
 from qrbench.solvers.mechanism import Mechanism
 
 
@@ -106,10 +104,7 @@ class Result:
         where the method reports none, and only the samples that have them."""
         import pandas as pd
 
-        rows, loads = (load_columns(self.loads, self.t) if self.asked_loads
-                       else (np.ones(self.t.size, bool), {}))  # fmt: skip
-        frame = pd.DataFrame({"t": self.t[rows], "v_tip": self.v_tip[rows],
-                              "x1": self.x1[rows], **loads})  # fmt: skip
+        frame = pd.DataFrame(trace(self.t, self.v_tip, self.x1, self.loads, self.asked_loads))
         frame.attrs.update(self.metadata)
         return frame
 

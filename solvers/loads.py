@@ -81,15 +81,19 @@ def tip_force(mech: Mechanism, t: float, v_L: float, v_L_t: float, v_L_tt: float
 NOT_REPORTED = "not reported"  # a load's column where the method has no loads hook
 
 
-def load_columns(loads: Loads | None, t: np.ndarray) -> tuple[np.ndarray, dict]:
-    """(rows, columns): which of the sample times t [s] have loads, and the loads' columns
-    at those: their values, or NOT_REPORTED in every row where the method reports none
-    (never zeros). A diverged run's last samples may have no finite loads."""
-    if loads is None:
-        return np.ones(t.size, bool), {name: np.full(t.size, NOT_REPORTED, dtype=object)
-                                       for name in COLUMNS}  # fmt: skip
-    rows = np.isin(t, loads.t)
-    return rows, loads.where(np.isin(loads.t, t)).columns()
+def trace(t: np.ndarray, v_tip: np.ndarray, x1: np.ndarray, loads: Loads | None,
+          with_loads: bool) -> dict[str, np.ndarray]:  # fmt: skip
+    """A run's table by column: t [s], v_tip, x1 at the samples and, ``with_loads``, the
+    loads' columns (COLUMNS) after them: their values at the samples that have them (a
+    diverged run's last samples may have no finite loads), or NOT_REPORTED in every row
+    where the method reports none (``loads`` None), never zeros."""
+    rows, columns = np.ones(t.size, bool), {}
+    if with_loads and loads is None:
+        columns = {name: np.full(t.size, NOT_REPORTED, dtype=object) for name in COLUMNS}
+    elif with_loads and loads is not None:
+        rows = np.isin(t, loads.t)
+        columns = loads.where(np.isin(loads.t, t)).columns()
+    return {"t": t[rows], "v_tip": v_tip[rows], "x1": x1[rows], **columns}
 
 
 def peaks(loads: Loads) -> dict[str, float]:

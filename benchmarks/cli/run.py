@@ -10,8 +10,6 @@ import os
 import sys
 from dataclasses import fields
 
-import numpy as np
-
 from qrbench import registry
 from qrbench.cases import BUILTIN, DESCRIPTIONS, case_file, case_path, load_case
 from qrbench.cli.args import EXIT_DIVERGED, EXIT_INTERRUPTED, UsageError
@@ -23,7 +21,7 @@ from qrbench.solvers import driver, planner
 from qrbench.solvers.base import SolverError
 from qrbench.solvers.estimate import estimate_error
 from qrbench.solvers.loads import COLUMNS as LOADS
-from qrbench.solvers.loads import NOT_REPORTED, load_columns
+from qrbench.solvers.loads import NOT_REPORTED, trace
 from qrbench.solvers.loads import peaks as load_peaks
 from qrbench.solvers.mechanism import Mechanism, MechanismError
 from qrbench.solvers.signal import spectrum
@@ -222,8 +220,8 @@ SPECTRUM_COLUMNS = ("f_hz", "amplitude")  # run --spectrum
 
 
 def _run(args, report) -> int:
-    trace = (LOADS_TRACE, TRACE_COLUMNS) if args.loads else (TRACE_COLUMNS, LOADS_TRACE)
-    check_outputs(Output(args.out, *trace), Output(args.spectrum, SPECTRUM_COLUMNS),
+    headers = (LOADS_TRACE, TRACE_COLUMNS) if args.loads else (TRACE_COLUMNS, LOADS_TRACE)
+    check_outputs(Output(args.out, *headers), Output(args.spectrum, SPECTRUM_COLUMNS),
                   Output(args.plot), Output(args.animate), inputs=(case_file(args.case),))
     if args.out or args.spectrum:
         import pandas  # noqa: F401 - loaded before the run, so a Ctrl-C'd run ends at once
@@ -272,10 +270,7 @@ def _run(args, report) -> int:
             except ValueError as exc:  # a magnification past what can be drawn
                 raise UsageError(f"--animate: {exc}") from None
     if args.out:
-        rows, loads = (load_columns(sol.loads, sol.t) if args.loads
-                       else (np.ones(sol.t.size, bool), {}))  # fmt: skip
-        atomic_write_table(args.out, {"t": sol.t[rows], "v_tip": sol.v_tip[rows],
-                                      "x1": sol.x1[rows], **loads})  # fmt: skip
+        atomic_write_table(args.out, trace(sol.t, sol.v_tip, sol.x1, sol.loads, args.loads))
     if args.spectrum and sol.t.size >= 4:
         f_hz, amp = spectrum(sol.t, sol.v_tip)
         atomic_write_table(args.spectrum, dict(zip(SPECTRUM_COLUMNS, (f_hz, amp), strict=True)))
