@@ -12,8 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qrbench.solvers.kinematics import TIP_C, TIP_K, TIP_M, TIP_P, frame, kin_params
-from qrbench.solvers.mechanism import Mechanism
+from qrbench.solvers.kinematics import TIP_C, TIP_K, TIP_M, TIP_P
 
 # the loads' names, as columns and fields, with what each is
 COLUMNS = {
@@ -71,10 +70,10 @@ def assembled(t: np.ndarray, x: np.ndarray, M: np.ndarray, M_J, R_J, R_O, F_B) -
                  R_J=load(R_J), R_O=load(R_O), F_B=load(F_B), x=x, M=load(M))  # fmt: skip
 
 
-def tip_force(mech: Mechanism, t: float, v_L: float, v_L_t: float, v_L_tt: float) -> float:
+def tip_force(fr, v_L: float, v_L_t: float, v_L_tt: float) -> float:
     """F_B [force], the link's transverse force on the tip (+v), from the tip balance
-    (13h): -(M v_L_tt + C v_L_t + K v_L + P), the whole shear -EI (v''' + eta v_txxx)(L)."""
-    fr = frame(t, kin_params(mech))
+    (13h) at the kinematic frame ``fr`` (``kinematics.frame``): -(M v_L_tt + C v_L_t + K v_L
+    + P), the whole shear -EI (v''' + eta v_txxx)(L)."""
     return -(fr[TIP_M] * v_L_tt + fr[TIP_C] * v_L_t + fr[TIP_K] * v_L + fr[TIP_P])
 
 

@@ -49,7 +49,7 @@ def element_loads(mech: Mechanism, n1: int, n2: int, t: np.ndarray,
         band_solve(S, rhs)
         app[BW:-BW] = rhs
         R_O[p], R_J[p] = (reaction(mass, force, app, c) for c in (0, 2 * n1))
-        F_B[p] = tip_force(mech, t[p], d[tip], v[tip], app[BW + tip])
+        F_B[p] = tip_force(fr, d[tip], v[tip], app[BW + tip])
         x_out[p], M_out[p] = moments(mech, n1, n2, fr[X1], fr[X1_T], d, v)
         M_J[p] = 0.5 * (M_out[p, n1 * POINTS - 1] + M_out[p, n1 * POINTS])
     return assembled(t, x_out, M_out, M_J, R_J, R_O, F_B)

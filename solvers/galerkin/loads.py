@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from qrbench.solvers.galerkin.table import quadrature
-from qrbench.solvers.kinematics import kinematics
+from qrbench.solvers.kinematics import frame, kin_params, kinematics
 from qrbench.solvers.loads import Loads, assembled, tip_force
 from qrbench.solvers.mechanism import Mechanism
 from qrbench.solvers.overhang import mode_derivatives
@@ -35,7 +35,7 @@ def modal_loads(mech: Mechanism, count: int, tip_mass: float, t: np.ndarray,
     """The loads at the times t [s] from the modal states (q, q_t) and accelerations q_tt
     of ``count`` modes carrying ``tip_mass``, the moment profile at ``points`` points along
     the rod and at the joint."""
-    kin = kinematics(mech, t)
+    kin, params = kinematics(mech, t), kin_params(mech)
     x_rod = np.linspace(0.0, mech.L, points)
     x_out, M_out = np.zeros((t.size, points + 1)), np.zeros((t.size, points + 1))
     M_J, R_J, R_O, F_B = (np.zeros(t.size) for _ in range(4))
@@ -63,7 +63,7 @@ def modal_loads(mech: Mechanism, count: int, tip_mass: float, t: np.ndarray,
         n = xq.size
         load = (mech.rhoA * (v_tt[:n] + xq * kin.phi_tt[p] - v[0, :n] * kin.phi_t[p] ** 2)
                 + mech.c * v_t[0, :n])  # fmt: skip
-        F_B[p] = tip_force(mech, t[p], v[0, n - 1], v_t[0, n - 1], v_tt[n - 1])
+        F_B[p] = tip_force(frame(t[p], params), v[0, n - 1], v_t[0, n - 1], v_tt[n - 1])
         R_O[p] = (M_J[p] + np.sum((wq * (x1 - xq) * load)[xq < x1])) / x1
         R_J[p] = np.sum(wq * load) - R_O[p] - F_B[p]
         order = np.argsort(np.r_[x_rod, x1], kind="stable")
