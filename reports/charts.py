@@ -1,7 +1,7 @@
 """The charts of a study over mechanism fields: a Floquet study's spectral radius and
-periodic amplitude (``chart_figure``), a sweep's peak tip deflections (``sweep_figure``),
-over one field as curves (with the case's operating speed, omega_1 and 2 omega_1 where the
-field is the crank speed) or over two as colour maps."""
+periodic amplitude (``chart_figure``), a sweep's peak tip deflections and loads
+(``sweep_figure``), over one field as curves (with the case's operating speed, omega_1 and
+2 omega_1 where the field is the crank speed) or over two as colour maps."""
 
 from __future__ import annotations
 
@@ -11,9 +11,14 @@ import numpy as np
 import pandas as pd
 
 from qrbench.pictures import pyplot, save_figure
+from qrbench.solvers.loads import unit as load_unit
 from qrbench.solvers.mechanism import Mechanism, field_label
 from qrbench.solvers.overhang import first_frequency
 from qrbench.studies.sweep import SWEEPABLE
+
+# the loads a sweep's chart draws below the tip, by their sweep column (``sweep.load_peaks``)
+SWEEP_LOADS = {"max_abs_M_max_last_rev": "max |M| along the rod",
+               "max_abs_R_J_last_rev": "max |R_J| at the joint"}  # fmt: skip
 
 
 def swept_fields(frame: pd.DataFrame) -> list[str]:
@@ -119,12 +124,19 @@ def draw_sweep(frame: pd.DataFrame, path: Path, title: str, unit: str,
 def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None):
     """A sweep's max |v_tip| over the whole run (the start-up transient included) and over
     its last revolution against the swept field, each diverged or failed point a red cross
-    on the axis; over two fields, the last revolution's as a colour map."""
+    on the axis, and below, where the method reports loads, the last revolution's largest
+    bending moment and joint force (``SWEEP_LOADS``); over two fields, the last revolution's
+    tip peak as a colour map."""
     params = swept_fields(frame)
     frame = frame.sort_values(params[::-1])
     units = frame["units"].iloc[0] if "units" in frame and not frame.empty else ""
     done = frame[frame["status"] == "completed"]
-    fig, ax = pyplot().subplots(figsize=(11, 4.5))
+    loaded = done[done["loads"] == "reported"] if "loads" in done else done.iloc[:0]
+    panels = 1 + len(SWEEP_LOADS) * (len(params) == 1 and not loaded.empty)
+    fig, axes = pyplot().subplots(panels, 1, figsize=(11, 4.5 + 2.5 * (panels - 1)),
+                                  sharex=True, squeeze=False)  # fmt: skip
+    axes = list(axes[:, 0])
+    ax = axes[0]
     if len(params) == 1:
         (p,) = params
         ax.semilogy(done[p], done["max_abs_v_tip"], "-o", ms=3, lw=1,
@@ -136,11 +148,17 @@ def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | N
             low = ax.get_ylim()[0]
             ax.plot(bad[p], np.full(len(bad), low), "x", color="r", ms=7, clip_on=False,
                     label="diverged or failed")  # fmt: skip
-        if mech is not None and p == "theta_dot":
-            mark_speeds([ax], frame[p], speed_marks(frame, mech))
-        ax.set_xlabel(field_label(p, units))
         ax.set_ylabel(f"max |v_tip| [{unit}]")
-        ax.legend(fontsize=8, loc="upper left")
+        for panel, (column, what) in zip(axes[1:], SWEEP_LOADS.items(), strict=False):
+            name = column.removeprefix("max_abs_").removesuffix("_last_rev")
+            panel.semilogy(loaded[p], loaded[column], "-o", ms=3, lw=1,
+                           label=f"{what}, last revolution")  # fmt: skip
+            panel.set_ylabel(f"{what} [{load_unit(name, units)}]")
+        if mech is not None and p == "theta_dot":
+            mark_speeds(axes, frame[p], speed_marks(frame, mech))
+        axes[-1].set_xlabel(field_label(p, units))
+        for panel in axes:
+            panel.legend(fontsize=8, loc="upper left")
     else:
         a, b = params[:2]
         amp = done.pivot_table(index=b, columns=a, values="max_abs_v_tip_last_rev")
@@ -149,5 +167,6 @@ def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | N
         ax.set_xlabel(field_label(a, units))
         ax.set_ylabel(field_label(b, units))
     ax.set_title(title)
-    ax.grid(alpha=0.3)
+    for panel in axes:
+        panel.grid(alpha=0.3)
     return fig

@@ -84,3 +84,18 @@ def safe_zones(frame: pd.DataFrame, field: str, limit: float) -> str:
     safe = ((f["status"] == "completed") & (f["spectral_radius"] <= 1.0 + 1e-6)
             & (f["periodic_max_abs_v_tip"] <= limit))  # fmt: skip
     return zones(f[field].to_numpy(), safe.to_numpy())
+
+
+def sweep_safe_zones(frame: pd.DataFrame, field: str, limits: dict[str, float]) -> str:
+    """The sampled values of ``field`` (a sweep over it alone) where the point completed
+    and each quantity of ``limits`` (``sweep.LIMITED``: its last revolution's peak) is at
+    most its limit; a point whose method reported no loads is safe by no load limit."""
+    from qrbench.studies.sweep import LIMITED
+
+    f = frame.sort_values(field)
+    safe = f["status"] == "completed"
+    for name, limit in limits.items():
+        column = LIMITED[name]
+        held = f[column] if column in f else pd.Series(np.nan, index=f.index)
+        safe &= held.astype(float) <= limit
+    return zones(f[field].to_numpy(), safe.to_numpy())

@@ -258,7 +258,7 @@ class Solver(ABC):
         t_eval: np.ndarray | None = None,
         max_work: float | None = None,
         interruptible: bool = False,
-        loads: bool = False,
+        loads: bool | np.ndarray = False,
     ) -> Solution:
         """Run from rest at theta = 0 to t_end [s] with step dt [s]; about ``samples`` tip
         values and ``snapshots`` whole-rod profiles, uniform in time and ending at the last
@@ -270,8 +270,9 @@ class Solver(ABC):
         guard against runs of hours or an out-of-memory kill; None: no limit).
         ``interruptible`` runs the time loop in a worker thread, so that Ctrl-C ends it
         within a moment with the samples so far (status ``interrupted``). ``loads`` asks for
-        the loads at every sample (``Solution.loads``; None where the method reports
-        none): the loop keeps its state at the samples as at the snapshots."""
+        the loads (``Solution.loads``; None where the method reports none) at every sample
+        (True) or at the times [s] given (each a whole number of steps, as ``t_eval``'s):
+        the loop keeps its state there as at the snapshots."""
         return driver.solve(self, mech, grid, dt, t_end, samples, snapshots, sample_dt, t_eval,
                             max_work, interruptible, loads)  # fmt: skip
 

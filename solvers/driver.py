@@ -58,7 +58,7 @@ def cpu_clock() -> float:
 
 def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: int,
           sample_dt: float | None, t_eval: np.ndarray | None, max_work: float | None,
-          interruptible: bool, loads: bool = False) -> Solution:  # fmt: skip
+          interruptible: bool, loads: bool | np.ndarray = False) -> Solution:  # fmt: skip
     """``Solver.solve`` of ``solver`` (its docstring says what each argument asks)."""
     grid = solver.parse_grid(grid)
     solver.check_model(mech)
@@ -91,7 +91,8 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
         n_samples = (np.size(t_eval) if t_eval is not None else
                      n_steps // stride + 1 if sample_dt is not None else
                      min(samples, n_steps + 1))  # fmt: skip
-        kept = min(snapshots, n_steps + 1) + (n_samples if loads else 0)
+        kept = min(snapshots, n_steps + 1) + (n_samples if loads is True else
+                                              np.size(loads) if loads is not False else 0)
         check_memory(solver.size(grid), n_samples, kept)
     if t_eval is not None:
         sample_steps = steps_at(np.asarray(t_eval, float), dt, n_steps)
@@ -100,8 +101,10 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
     else:
         sample_steps = np.arange(0, n_steps + 1, stride, dtype=np.int64)
     snap_steps = even_steps(n_steps, snapshots) if snapshots else np.zeros(0, np.int64)
-    # the steps whose states the loop keeps: the snapshots', and the samples' for the loads
-    kept_steps = np.union1d(snap_steps, sample_steps) if loads else snap_steps
+    load_steps = (sample_steps if loads is True else np.zeros(0, np.int64) if loads is False
+                  else steps_at(np.asarray(loads, float), dt, n_steps, "loads"))  # fmt: skip
+    # the steps whose states the loop keeps: the snapshots', and the loads'
+    kept_steps = np.union1d(snap_steps, load_steps)
     v_bound = solver.divergence_bound(mech)
     s0 = cpu_clock()
     solver.setup(mech, grid)
@@ -119,8 +122,8 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
                           "record")  # fmt: skip
     p0 = cpu_clock()
     found = None
-    if loads:
-        found = solver.loads(mech, grid, dt, sample_steps, kept_at(raw, kept_steps, sample_steps))
+    if loads is not False:
+        found = solver.loads(mech, grid, dt, load_steps, kept_at(raw, kept_steps, load_steps))
     loads_s = cpu_clock() - p0
     p0 = cpu_clock()
     raw = kept_at(raw, kept_steps, snap_steps)
@@ -132,7 +135,7 @@ def solve(solver, mech, grid, dt: float, t_end: float, samples: int, snapshots: 
                    v_bound, interrupted)  # fmt: skip
     sol.snapshot_s, sol.loads_s, sol.setup_s = snapshot_s, loads_s, setup_s
     if found is not None:
-        done = sample_steps <= sol.steps
+        done = load_steps <= sol.steps
         finite = np.all([np.isfinite(v) for v in found.columns().values()], axis=0)
         sol.loads = found.where(done & finite)
     return sol
@@ -316,18 +319,19 @@ def divisors(n: int) -> list[int]:
     return small + [n // d for d in reversed(small) if d * d != n]
 
 
-def steps_at(t_eval: np.ndarray, dt: float, n_steps: int) -> np.ndarray:
-    """Step indices of the requested sample times; each must be a whole number of steps."""
+def steps_at(t_eval: np.ndarray, dt: float, n_steps: int, what: str = "t_eval") -> np.ndarray:
+    """Step indices of the requested times (``what``: the argument that asked for them, as
+    errors name it); each must be a whole number of steps."""
     if t_eval.ndim != 1 or t_eval.size == 0 or not np.all(np.isfinite(t_eval)):
-        raise SolverError("t_eval: must be a non-empty 1-d array of finite times")
+        raise SolverError(f"{what}: must be a non-empty 1-d array of finite times")
     if t_eval.min() < 0.0 or t_eval.max() > (n_steps + 1e-6) * dt:
-        raise SolverError(f"t_eval: times must lie within [0, t_end = {n_steps * dt:.6g} s], "
+        raise SolverError(f"{what}: times must lie within [0, t_end = {n_steps * dt:.6g} s], "
                           f"got {t_eval.min():.6g} .. {t_eval.max():.6g} s")  # fmt: skip
     steps = np.round(t_eval / dt).astype(np.int64)
     off = np.abs(steps * dt - t_eval) > 1e-6 * dt
     if off.any():
-        raise SolverError(f"t_eval: {t_eval[off][0]!r} s is not a whole number of steps of "
+        raise SolverError(f"{what}: {t_eval[off][0]!r} s is not a whole number of steps of "
                           f"dt = {dt!r} s")  # fmt: skip
     if steps.min() < 0 or steps.max() > n_steps or np.any(np.diff(steps) <= 0):
-        raise SolverError("t_eval: times must increase strictly and lie within [0, t_end]")
+        raise SolverError(f"{what}: times must increase strictly and lie within [0, t_end]")
     return steps

@@ -8,6 +8,7 @@ profile."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,13 @@ def trace(t: np.ndarray, v_tip: np.ndarray, x1: np.ndarray, loads: Loads | None,
         rows = np.isin(t, loads.t)
         columns = loads.where(np.isin(loads.t, t)).columns()
     return {"t": t[rows], "v_tip": v_tip[rows], "x1": x1[rows], **columns}
+
+
+def times(dt: float, t_start: float, t_end: float, count: int) -> np.ndarray:
+    """About ``count`` + 1 times [s], whole steps of dt spread evenly over [t_start, t_end]
+    (the last step's included), where a run may ask for its loads (``Solver.solve``)."""
+    first, last = math.ceil(t_start / dt - 1e-9), max(1, round(t_end / dt))
+    return np.unique(np.round(np.linspace(min(first, last), last, count + 1))) * dt
 
 
 def peaks(loads: Loads) -> dict[str, float]:

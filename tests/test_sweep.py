@@ -46,6 +46,46 @@ def test_failed_point_is_a_row_with_its_reason():
     assert row["status"] == "failed" and "r: must be < H" in row["reason"]
 
 
+def test_a_points_load_peaks_are_its_last_revolutions_and_a_method_without_says_so():
+    """A sweep reports each point's largest loads over its last revolution, sampled at
+    LOAD_SAMPLES_PER_REV: they match the same run's loads at every step of that revolution
+    to within that sampling, not the first revolution's (the start-up transient's joint
+    force is another). fdm-fixed reports none: "not reported", and no peak."""
+    from qrbench.registry import solver_for
+    from qrbench.solvers.loads import peaks
+
+    mech, dt = load_case("S1"), 5e-5
+    row = sweep.run_point("S1", mech, "fem", "6,4", dt, 2.0, {"theta_dot": 100.0})
+    assert row["status"] == "completed" and row["loads"] == "reported"
+    T = mech.period
+    dense = solver_for("fem", ()).solve(mech, "6,4", dt, 2 * T, samples=2, loads=np.arange(
+        round(T / dt), round(2 * T / dt) + 1) * dt).loads  # fmt: skip
+    for name, value in peaks(dense).items():
+        if name != "x_M_max":
+            assert 0.99 * value <= row[f"{name}_last_rev"] <= value, name
+    first = solver_for("fem", ()).solve(mech, "6,4", dt, T, samples=401, loads=True).loads
+    assert abs(peaks(first)["max_abs_R_J"] / row["max_abs_R_J_last_rev"] - 1.0) > 0.05
+    fixed = sweep.run_point("S1", mech, "fdm-fixed", "24", 2e-6, 1.0, {"theta_dot": 100.0})
+    assert fixed["loads"] == "not reported" and "max_abs_M_J_last_rev" not in fixed
+
+
+def test_a_sweeps_safe_band_holds_every_limit_and_no_unreported_load():
+    """``sweep --safe-below``: the band is where every limit holds at a completed point; a
+    point without loads is safe by no load limit, and one that diverged by none."""
+    from qrbench.reports.studies import sweep_safe_zones
+
+    frame = pd.DataFrame({"theta_dot": [10.0, 20.0, 30.0, 40.0, 50.0, 60.0],
+                          "status": ["completed"] * 4 + ["diverged", "completed"],
+                          "max_abs_v_tip_last_rev": [1e-3, 2e-3, 3e-3, 1e-3, 1e-3, 1e-3],
+                          "max_abs_M_max_last_rev": [1.0, 2.0, 9.0, 1.0, 1.0, np.nan],
+                          "max_abs_R_J_last_rev": [5.0, 5.0, 5.0, 50.0, 5.0, np.nan]})
+    assert sweep_safe_zones(frame, "theta_dot", {"v_tip": 2.5e-3}) == "10-20, 40, 60"
+    assert sweep_safe_zones(frame, "theta_dot", {"v_tip": 2.5e-3, "M": 5.0}) == "10-20, 40"
+    assert sweep_safe_zones(frame, "theta_dot", {"M": 5.0, "R_J": 10.0}) == "10-20"
+    assert sweep_safe_zones(frame.drop(columns="max_abs_R_J_last_rev"), "theta_dot",
+                            {"R_J": 10.0}) == "none"  # fmt: skip
+
+
 def test_point_keys_are_exact_and_the_cap_counts_every_axis():
     """Points 1e-13 apart are distinct points (keys once rounded to 12 decimals merged 861
     points into 738 on resume); the cap on points is on the study, not per axis."""
@@ -443,8 +483,12 @@ def test_the_sweep_chart_draws_every_completed_point_and_crosses_the_others():
     speeds = np.arange(50.0, 1001.0, 50.0)
     status = np.where(speeds == 500.0, "diverged", "completed")
     frame = pd.DataFrame({"theta_dot": speeds, "status": status, "units": "SI",
-                          "max_abs_v_tip": speeds * 1e-5, "max_abs_v_tip_last_rev": speeds * 9e-6})
-    ax = sweep_figure(frame, "S0", "m", mech).axes[0]
+                          "max_abs_v_tip": speeds * 1e-5, "max_abs_v_tip_last_rev": speeds * 9e-6,
+                          "loads": np.where(speeds == 900.0, "not reported", "reported"),
+                          "max_abs_M_max_last_rev": speeds * 2.0,
+                          "max_abs_R_J_last_rev": speeds * 3.0})  # fmt: skip
+    fig = sweep_figure(frame, "S0", "m", mech)
+    ax, moment, force = fig.axes
     lines = {line.get_label(): line for line in ax.get_lines()}
     for name in ("max |v_tip|, whole run", "max |v_tip|, last revolution"):
         assert list(lines[name].get_xdata()) == [s for s in speeds if s != 500.0]
@@ -452,4 +496,40 @@ def test_the_sweep_chart_draws_every_completed_point_and_crosses_the_others():
     assert lines["operating speed, 100 rad/s"].get_xdata()[0] == mech.theta_dot
     assert lines[f"omega_1, {first_frequency(mech):.4g} rad/s"].get_xdata()[0] == \
         first_frequency(mech)
-    assert ax.get_xlabel() == "theta_dot [rad/s]"
+    assert force.get_xlabel() == "theta_dot [rad/s]"
+    assert moment.get_ylabel() == "max |M| along the rod [N m]"
+    assert force.get_ylabel() == "max |R_J| at the joint [N]"
+    loaded = [s for s in speeds if s not in (500.0, 900.0)]
+    for panel, factor in ((moment, 2.0), (force, 3.0)):
+        (line,) = [ln for ln in panel.get_lines() if "last revolution" in ln.get_label()]
+        assert list(line.get_xdata()) == loaded
+        assert list(line.get_ydata()) == [factor * s for s in loaded]
+    two = frame.assign(r=np.where(speeds < 500.0, 0.01, 0.02))  # over two fields: the map only
+    assert len(sweep_figure(two, "S0", "m", mech).axes) == 2  # the map and its colour bar
+
+
+def test_sweep_prints_its_peak_loads_and_the_safe_band_and_refuses_a_bad_limit(tmp_path, capsys):
+    """``qrbench sweep --safe-below M=..`` prints the peak loads and the band the file's rows
+    give; a limit on no known quantity, or a band over two fields, is one line and exit 2."""
+    from qrbench.cli.main import main
+    from qrbench.reports.studies import sweep_safe_zones
+
+    out = tmp_path / "s.csv"
+    args = ["sweep", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
+            "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out", str(out)]
+    assert main([*args, "--safe-below", "M=40", "--safe-below", "v_tip=1"]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    frame = pd.read_csv(out)
+    top = frame.loc[frame["max_abs_M_max_last_rev"].idxmax()]
+    assert lines[-2].startswith(f"peak loads over the last revolution: max |M| "
+                                f"{top['max_abs_M_max_last_rev']:.4g} N m at theta_dot = "
+                                f"{top['theta_dot']:g}")  # fmt: skip
+    band = sweep_safe_zones(frame, "theta_dot", {"M": 40.0, "v_tip": 1.0})
+    assert band not in ("none", "60-140")  # the limit falls inside the range
+    assert lines[-1] == ("safe (completed, last revolution's M <= 40 N m, v_tip <= 1 m) at "
+                         f"theta_dot [rad/s]: {band}")  # fmt: skip
+    assert main([*args, "--safe-below", "sigma=1"]) == 2
+    assert "expected NAME=LIMIT with NAME one of v_tip, M, R_J, got 'sigma=1'" in \
+        capsys.readouterr().err
+    assert main([*args, "--param", "r=0.005:0.006:0.001", "--safe-below", "M=1"]) == 2
+    assert "needs a sweep over one field; this one varies 2" in capsys.readouterr().err

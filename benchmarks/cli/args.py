@@ -132,6 +132,17 @@ def _frames(text: str) -> int:
     return value
 
 
+def _limit(text: str) -> tuple[str, float]:
+    """'M=5e3' -> ('M', 5000.0): a quantity of ``sweep.LIMITED`` and its positive limit."""
+    from qrbench.studies.sweep import LIMITED
+
+    name, sep, value = text.partition("=")
+    if not sep or name not in LIMITED:
+        raise argparse.ArgumentTypeError(f"expected NAME=LIMIT with NAME one of "
+                                         f"{', '.join(LIMITED)}, got {text!r}")  # fmt: skip
+    return name, _positive_float(value)
+
+
 def _targets(text: str) -> tuple[float, ...]:
     values = tuple(_positive_float(t) for t in text.split(",") if t.strip())
     if not values or any(v >= 1.0 for v in values):
@@ -300,7 +311,14 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--revolutions", type=_positive_float, default=5.0,
                        help="crank revolutions per point, from rest at theta = 0")
     sweep.add_argument("--chart", type=_suffixed(".png"), metavar="FILE.png",
-                       help="chart of the largest tip deflection over the swept fields FILE.png")
+                       help="chart FILE.png of the largest tip deflection over the swept "
+                            "fields, and below it the largest moment and joint force")
+    sweep.add_argument("--safe-below", type=_limit, action="append", metavar="NAME=LIMIT",
+                       help="a limit on the last revolution's largest v_tip [length], M (the "
+                            "bending moment along the rod) [force length] or R_J (the joint "
+                            "force) [force], in the case's units (repeatable): print where "
+                            "the swept field keeps every one under its limit (a sweep over "
+                            "one field)")  # fmt: skip
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)

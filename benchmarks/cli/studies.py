@@ -120,25 +120,76 @@ def cmd_compare(args) -> int:
 
 def cmd_sweep(args) -> int:
     from qrbench.reports.charts import draw_sweep
+    from qrbench.reports.studies import sweep_safe_zones
+    from qrbench.solvers.mechanism import field_label
     from qrbench.studies.sweep import run_sweep
 
     out = Path(args.out)
     check_outputs(Output(args.out, study=True), Output(args.chart),
                   inputs=(case_file(args.case),))  # fmt: skip
     mech = load_case(args.case)
+    limits = dict(args.safe_below or ())
+    varied = _varied(args.param) if limits else []
+    if limits and len(varied) != 1:
+        raise UsageError(f"--safe-below: needs a sweep over one field; this one varies "
+                         f"{len(varied)} ({', '.join(varied) or 'none'})")  # fmt: skip
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
     print(f"{_points_done(frame, args.param)} in {out}")
     if args.chart:
         title = f"{mech.name or args.case} {args.solver} {args.grid}, dt {args.dt:g} s: sweep"
         draw_sweep(frame, Path(args.chart), title, mech.length_unit, mech)
-    peak = _peak(frame, args.param, mech.length_unit)
-    if peak:
-        print(peak)
+    for line in (_peak(frame, args.param, mech.length_unit), _load_peak(frame, args.param, mech)):
+        if line:
+            print(line)
+    if limits:
+        (field,) = varied
+        shown = ", ".join(f"{name} <= {limit:g} {_limit_unit(name, mech)}"
+                          for name, limit in limits.items())  # fmt: skip
+        print(f"safe (completed, last revolution's {shown}) at "
+              f"{field_label(field, mech.units)}: {sweep_safe_zones(frame, field, limits)}")
     beyond = _beyond_range(frame, args.param)
     if beyond:
         print(beyond, file=sys.stderr)
     return 0
+
+
+def _varied(params: list[str]) -> list[str]:
+    """The fields a study's parameters give more than one value."""
+    from qrbench.studies.sweep import grid_points
+
+    points = grid_points(params)
+    return [k for k in points[0] if len({p[k] for p in points}) > 1]
+
+
+def _limit_unit(name: str, mech) -> str:
+    from qrbench.solvers.loads import unit
+
+    return mech.length_unit if name == "v_tip" else unit({"M": "M_max"}.get(name, name), mech.units)
+
+
+def _load_peak(frame, params: list[str], mech) -> str:
+    """The largest last-revolution bending moment and joint force among the study's
+    completed points whose method reports loads, and where each is; or why there are none."""
+    from qrbench.records.identity import point_key
+    from qrbench.solvers.loads import unit
+    from qrbench.studies.sweep import grid_points
+
+    asked = {point_key(p) for p in grid_points(params)}
+    if frame.empty or "loads" not in frame:
+        return ""
+    done = frame[frame["key"].isin(asked) & (frame["status"] == "completed")]
+    loaded = done[done["loads"] == "reported"]
+    if loaded.empty:
+        return "" if done.empty else "loads: not reported by this method at these settings"
+    names = sorted(grid_points(params)[0])
+    parts = []
+    for column, what, name in (("max_abs_M_max_last_rev", "max |M|", "M_max"),
+                               ("max_abs_R_J_last_rev", "max |R_J|", "R_J")):  # fmt: skip
+        top = loaded.loc[loaded[column].idxmax()]
+        at = ", ".join(f"{n} = {top[n]:.6g}" for n in names)
+        parts.append(f"{what} {top[column]:.4g} {unit(name, mech.units)} at {at}")
+    return f"peak loads over the last revolution: {'; '.join(parts)}"
 
 
 def _beyond_range(frame, params: list[str]) -> str:
@@ -206,7 +257,6 @@ def cmd_floquet(args) -> int:
     from qrbench.reports.studies import safe_zones
     from qrbench.solvers.mechanism import field_label
     from qrbench.studies.floquet import run_floquet
-    from qrbench.studies.sweep import grid_points
 
     check_outputs(Output(args.out, study=True), Output(args.chart),
                   inputs=(case_file(args.case),))  # fmt: skip
@@ -215,8 +265,7 @@ def cmd_floquet(args) -> int:
     solver.parse_grid(args.grid)
     if not isinstance(solver, PeriodicStepper):
         raise UsageError(f"--solver: {args.solver} has no period map (use galerkin or fem)")
-    points = grid_points(args.param)  # bad values fail here, before any cluster starts
-    varied = [k for k in points[0] if len({p[k] for p in points}) > 1]
+    varied = _varied(args.param)  # bad values fail here, before any cluster starts
     if args.safe_below is not None and len(varied) != 1:
         raise UsageError(f"--safe-below: needs a study over one field; this one varies "
                          f"{len(varied)} ({', '.join(varied) or 'none'})")  # fmt: skip

@@ -32,6 +32,8 @@ from qrbench.execution.cluster import SweepError, batches, client_for, close_qui
 from qrbench.records.identity import point_key, study_identity
 from qrbench.records.io import atomic_write_table
 from qrbench.registry import solver_for
+from qrbench.solvers.loads import NOT_REPORTED, Loads, peaks
+from qrbench.solvers.loads import times as load_times
 from qrbench.solvers.mechanism import Mechanism
 from qrbench.solvers.progress import Progress
 from qrbench.solvers.signal import spectrum
@@ -89,11 +91,16 @@ def swept(params: list[str]) -> list[str]:
 
 
 SAMPLES_PER_REV = 2000  # tip samples per crank revolution of each point
+# the loads' samples over each point's last revolution (a method's loads cost far more a
+# sample than its step); a load at N_v rod periods a revolution is sampled 400 / N_v
+# times a period, so its peak reads low by at most 1 - cos(pi N_v / 400)
+LOAD_SAMPLES_PER_REV = 400
 def study_of(mech: Mechanism, solver: str, grid: str, dt: float, revolutions: float,
              params: list[str]) -> dict:  # fmt: skip
     """The identity of a sweep: ``identity.study_identity`` with its step, length and sampling."""
     return study_identity(mech, solver, grid, swept(params), dt=float(dt),
-                          revolutions=float(revolutions), samples_per_rev=SAMPLES_PER_REV)
+                          revolutions=float(revolutions), samples_per_rev=SAMPLES_PER_REV,
+                          load_samples_per_rev=LOAD_SAMPLES_PER_REV)  # fmt: skip
 
 
 def _difference(done: pd.DataFrame, study: dict) -> str | None:
@@ -133,8 +140,11 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
         row.update(units=mech.units, length_unit=mech.length_unit)
         s = solver_for(solver, ())  # the worker's instance: tables and compilation once
         T = mech.period
-        sol = within_limit(s.solve, mech, grid, dt, revolutions * T,
-                           samples=int(SAMPLES_PER_REV * revolutions) + 1)  # fmt: skip
+        t_end = revolutions * T
+        sol = within_limit(s.solve, mech, grid, dt, t_end,
+                           samples=int(SAMPLES_PER_REV * revolutions) + 1,
+                           loads=load_times(dt, max(0.0, t_end - T), t_end,
+                                            LOAD_SAMPLES_PER_REV))  # fmt: skip
         row.update(status=sol.status, reason="" if sol.completed else
                    f"diverged at t = {sol.t_diverged:.6g} s", cpu_s=sol.cpu_s,
                    setup_s=sol.setup_s, compile_s=sol.compile_s,
@@ -144,6 +154,7 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
         v_last = sol.v_tip[last]
         row["max_abs_v_tip_last_rev"] = float(np.max(np.abs(v_last))) if v_last.size else np.nan
         row["rms_v_tip_last_rev"] = float(np.sqrt(np.mean(v_last**2))) if v_last.size else np.nan
+        row.update(load_peaks(sol.loads))
         settled = sol.t >= min(T, sol.t[-1] / 2)  # skip the first revolution's transient
         f, amp = (spectrum(sol.t[settled], sol.v_tip[settled]) if settled.sum() > 4 else
                   (np.zeros(0), np.zeros(0)))  # fmt: skip
@@ -154,6 +165,22 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
     except Exception as exc:  # noqa: BLE001 - a failed point is a result, not a crash
         row.update(status="failed", reason=f"{type(exc).__name__}: {exc}", cpu_s=np.nan)
     return row
+
+
+# what a sweep's safe band may limit (``sweep --safe-below NAME=LIMIT``): the last
+# revolution's largest tip deflection, bending moment along the rod and joint force
+LIMITED = {"v_tip": "max_abs_v_tip_last_rev", "M": "max_abs_M_max_last_rev",
+           "R_J": "max_abs_R_J_last_rev"}  # fmt: skip
+
+
+def load_peaks(loads: Loads | None) -> dict:
+    """A point's largest loads over its last revolution (``loads.peaks``, each name with
+    ``_last_rev``), with ``loads``: "reported", or "not reported" and no peaks where the
+    method reports none."""
+    if loads is None:
+        return {"loads": NOT_REPORTED}
+    return {"loads": "reported", **{f"{name}_last_rev": value
+                                    for name, value in peaks(loads).items()}}  # fmt: skip
 
 
 def run_points(case, mech, solver, grid, dt, revolutions, points, study) -> list[dict]:
