@@ -183,8 +183,10 @@ def full_bench(out: str | Path, cases: list[str] | None = None,
                solvers: list[str] | None = None, quick: bool = False,
                workers: int | None = None, refresh: bool = False, wait: bool = True,
                targets: tuple[float, ...] | None = None, max_run_s: float | None = None,
-               scheduler: str | None = None, studies: bool | None = None) -> dict:  # fmt: skip
-    """A bench (``qrbench.harness.runner.run_bench``) and, for the whole built-in matrix
+               scheduler: str | None = None, studies: bool | None = None,
+               metrics: tuple[str, ...] = ()) -> dict:  # fmt: skip
+    """A bench (``qrbench.harness.runner.run_bench``; ``metrics``: the quantities searched
+    beyond the matrix's, ``references.METRICS``) and, for the whole built-in matrix
     (or ``studies=True``), the studies its report shows: the Floquet charts and the check
     of the error estimates, under the bench folder's lock. Returns the bench's results
     (``frame``, ``search``, ``out``, ``runs``, ``measured``)."""
@@ -200,7 +202,8 @@ def full_bench(out: str | Path, cases: list[str] | None = None,
     full = studies if studies is not None else (cases is None and solvers is None)
     return run_bench(Path(out), cases=cases, solvers=solvers, quick=quick, workers=workers,
                      refresh=refresh, wait=wait, targets=targets, max_run_s=max_run_s,
-                     scheduler=scheduler, then=with_studies if full else None)  # fmt: skip
+                     scheduler=scheduler, then=with_studies if full else None,
+                     metrics=metrics)  # fmt: skip
 
 
 def bench(out: str | Path, cases: list[str] | None = None, solvers: list[str] | None = None,

@@ -150,3 +150,4 @@ def solver_for(name: str, options: tuple[tuple[str, str], ...],
     if key not in _SOLVERS:
         _SOLVERS[key] = get(name, builtin)(**dict(options))
     return _SOLVERS[key]
+

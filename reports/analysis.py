@@ -64,13 +64,16 @@ def pareto(s: pd.DataFrame) -> pd.DataFrame:
 NOT_SEARCHED = "not searched"  # a search chain that could not search (its worker died, say)
 
 
-def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
+def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame,
+                     metric: str = "tip") -> pd.DataFrame:  # fmt: skip
     """Per case, target and solver: the run that target's own search found cheapest (over
     the solver's option combinations), its cost (``cost_s``, with the quartiles of its
     samples) and its ratio to the fastest solver, with what the search covered. ``tie``:
     within ``timing.NOISE`` of the fastest, a difference two benches of the same code can
     show. ``robust`` is False where a smaller step on the same grid misses the target: the
-    point sits in a valley where spatial and temporal errors cancel."""
+    point sits in a valley where spatial and temporal errors cancel. The searches are those
+    for ``metric``'s error (``quantities.time_to_accuracy_of`` gives ``frame`` its claim)."""
+    searched = searched[searched.get("metric", pd.Series("tip", searched.index)) == metric]
     ok_all = frame[tagged(frame, "search")].assign(
         err_claim=lambda f: f["err_claim"].where(f["status"] == "completed", np.inf),
         cost_s=cost(frame))
@@ -97,7 +100,7 @@ def time_to_accuracy(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFram
                 row["grid"] = "cannot run this case"
             why = spaces["reason"].dropna() if "reason" in spaces else pd.Series([], dtype=str)
             why = why[why.astype(str).str.len() > 0]
-            if hits.empty and mine.empty and not why.empty:  # a chain that could not search
+            if hits.empty and not why.empty and (mine.empty or len(why) == len(spaces)):
                 row.update(grid=NOT_SEARCHED, reason=str(why.iloc[0]))
             if not hits.empty:
                 best = hits.sort_values(found_cost).iloc[0]

@@ -39,6 +39,14 @@ from qrbench.reports.analysis import (
 from qrbench.reports.estimates import estimate_figure, estimate_summary
 from qrbench.reports.html import html_table, png, svg
 from qrbench.reports.markdown import export, headline_cells
+from qrbench.reports.quantities import (
+    ERROR_LABELS,
+    QUANTITIES,
+    as_metric,
+    searched_metrics,
+    time_to_accuracy_of,
+    winners,
+)
 from qrbench.reports.studies import damped_frame, latest_studies, loss_studies
 from qrbench.reports.texts import (
     COST_MODEL,
@@ -50,6 +58,7 @@ from qrbench.reports.texts import (
     SEARCH,
     WORK_PRECISION,
 )
+from qrbench.reports.texts import QUANTITIES as QUANTITIES_TEXT
 from qrbench.studies.floquet import DESIGN
 
 
@@ -191,6 +200,24 @@ def _time_to_accuracy(c: Context) -> tuple[str, str]:
                     + html_table(c.tta[COVERED]))  # fmt: skip
 
 
+def _quantities(c: Context) -> tuple[str, str]:
+    """Which method wins per quantity, then each load's time-to-accuracy table and
+    work-precision figures."""
+    loads = [m for m in searched_metrics(c.searched) if m != "tip"]
+    if c.tta.empty or not loads:  # a bench that searched the tip alone (bench --quick)
+        return QUANTITIES_TEXT, ""
+    parts = [html_table(winners(c.frame, c.searched))]
+    for metric in loads:
+        parts.append(f"<h3>{html.escape(QUANTITIES[metric])}</h3>")
+        parts.append(html_table(time_to_accuracy_of(c.frame, c.searched, metric)[FOUND]))
+        ok = completed(as_metric(c.frame, metric))
+        for case in sorted(ok["case"].unique()):
+            titles: dict[str, str] = {}
+            fig = figures.work_precision_figure(ok, case, titles, ERROR_LABELS[metric])
+            parts.append(f"<h4>{html.escape(str(case))}</h4>" + svg(fig, titles))
+    return QUANTITIES_TEXT, "".join(parts)
+
+
 def _stability(c: Context) -> tuple[str, str]:
     table, flags = stability(c.frame)
     return _stability_text(table, flags), html_table(table, flags)
@@ -224,6 +251,8 @@ SECTIONS = (
     Section("work-precision", "Work-precision", _work_precision),
     Section("time-to-accuracy", "Time to accuracy: the cheapest run found by search",
             _time_to_accuracy),
+    Section("quantities", "Per quantity: the tip, the joint moment and the joint force",
+            _quantities, lambda c: "the bench searched the tip alone: bench --metric adds a load"),
     Section("paper-cpu", "The paper's CPU-time claims",
             lambda c: (PAPER_CPU, html_table(paper_cpu(c.frame)))),
     Section("stability", "Stability: Tables 1 and 2", _stability),

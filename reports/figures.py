@@ -52,10 +52,12 @@ def loss_figure(frames: dict[str, dict[float, pd.DataFrame]]):
     return fig
 
 
-def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = None):
+def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = None,
+                          error_label: str = "max |v_tip - v_ref| / max |v_ref|"):  # fmt: skip
     """Every search point of the case (dots) and the paper's settings (crosses); lines join
     each solver's Pareto front of the search points. Each point's gid is entered in
-    ``titles`` with its run, for hover labels."""
+    ``titles`` with its run, for hover labels. The error is ``err_claim`` (the tip's, or
+    another quantity's by ``quantities.as_metric``), ``error_label`` on its axis."""
     fig, ax = pyplot().subplots(figsize=(11, 6.5))
     sub = ok[ok["case"] == case]
     for k, solver in enumerate(solvers_in(sub)):
@@ -86,7 +88,7 @@ def work_precision_figure(ok: pd.DataFrame, case: str, titles: dict | None = Non
     ax.margins(0.06)
     ax.set_xlabel("CPU time of the solve, calibrated (median of ratios to the calibration "
                   "loop x 1 ms) [s]")
-    ax.set_ylabel("max |v_tip - v_ref| / max |v_ref|")
+    ax.set_ylabel(error_label)
     ax.set_title(f"{case}: work-precision over 5 revolutions")
     ax.grid(True, which="both", alpha=0.3)
     legend_off_data(ax, fontsize=9)

@@ -1,5 +1,7 @@
 """The report's prose: each section's introduction, as HTML."""
 
+from qrbench.harness.matrix import LOAD_SAMPLES
+
 FINDINGS = ("<p>Per case and target error: the cheapest run any method's search found, its "
             "calibrated CPU time and error, and how sure it is (the case's reference error: "
             "errors below it are not told apart); then, from the time-to-accuracy table "
@@ -53,3 +55,16 @@ COST_MODEL = (
 OVER_COMMITS = (
     "<p>Each solver's representative run in every bench recorded in "
     "<code>history.parquet</code> (<code>qrbench compare OLD NEW</code> lists every run).</p>")
+QUANTITIES = (
+    "<p>The quantities a designer sizes a part by differ in how fast each method converges to "
+    "them: a bending moment or a shear force from second or third differences, from cubic "
+    "elements or from a handful of modes converges at other rates than the deflection. Every "
+    "row of the bench carries, beside the tip's error, the errors of the joint moment M_J and "
+    "of the joint force R_J: the largest difference from the reference's at "
+    f"{LOAD_SAMPLES + 1} sample times over the run, relative to the reference's largest "
+    "magnitude (docs/MODEL.md, section 10). "
+    "The first table names the cheapest method per case, target and quantity. The searches "
+    "find the cheapest run for the tip; the cheapest run for another quantity is taken from the "
+    "runs those searches evaluated, so each claim for the moment or the force is over that "
+    "space. A method that reports no loads (fdm-fixed) is named as such. Below, per quantity, "
+    "the time-to-accuracy table and each case's work-precision points.</p>")

@@ -47,7 +47,8 @@ def rows(out: Path) -> pd.DataFrame:
 
 def chosen(out: Path) -> pd.DataFrame:
     s = pd.read_csv(out / "search.csv")
-    return s.set_index(["case", "solver", "options", "target"]).sort_index()[["grid", "dt"]]
+    return s.set_index(["case", "solver", "options", "metric", "target"]).sort_index()[["grid",
+                                                                                         "dt"]]
 
 
 @pytest.fixture(scope="module")

@@ -243,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="write the rows and tables only: no index.html (an older one, "
                        "which would not show these rows, is removed); `qrbench report` "
                        "builds it later")  # fmt: skip
+    bench.add_argument("--metric", choices=("moment", "joint_force"), action="append", default=[],
+                       help="search for this quantity's error too: the joint moment M_J or force "
+                       "R_J (repeatable; the full matrix searches both, --quick the tip alone)")
 
     adv = sub.add_parser("advise", help="which solver and settings meet a tolerance on a "
                          "case most cheaply: the frontier search, ranked")  # fmt: skip
@@ -315,10 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "fields, and below it the largest moment and joint force")
     sweep.add_argument("--safe-below", type=_limit, action="append", metavar="NAME=LIMIT",
                        help="a limit on the last revolution's largest v_tip [length], M (the "
-                            "bending moment along the rod) [force length] or R_J (the joint "
-                            "force) [force], in the case's units (repeatable): print where "
-                            "the swept field keeps every one under its limit (a sweep over "
-                            "one field)")  # fmt: skip
+                            "moment along the rod) [force length] or R_J (the joint force) "
+                            "[force] in the case's units (repeatable): print where the swept "
+                            "field keeps each under its limit (a sweep over one field)")
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)
@@ -341,4 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="with --export: replace this Markdown file's generated blocks "
                              "(<!-- qrbench:NAME --> ... <!-- /qrbench:NAME -->) by them "
                              "(repeatable: the README and the docs pages)")
+    report.add_argument("--metric", choices=("tip", "moment", "joint_force"), default="tip",
+                        help="print the cheapest run per case and target for this quantity's "
+                             "error: the tip deflection, the joint moment M_J or the joint "
+                             "force R_J (the report shows each the bench searched)")
     return parser

@@ -15,9 +15,11 @@ from qrbench.solvers.base import PeriodicStepper
 
 
 def cmd_bench(args) -> int:
+    import pandas as pd
+
     from qrbench.api import full_bench
+    from qrbench.harness.references import METRICS
     from qrbench.records.store import BusyError, load_search
-    from qrbench.reports.analysis import conclusions, time_to_accuracy
     from qrbench.reports.build import build
 
     out = Path(args.out)
@@ -27,7 +29,7 @@ def cmd_bench(args) -> int:
         done = full_bench(out, cases=args.case, solvers=args.solver, quick=args.quick,
                           workers=args.workers, refresh=args.refresh, wait=not args.no_wait,
                           targets=args.targets, max_run_s=args.max_run_s,
-                          scheduler=args.scheduler)  # fmt: skip
+                          scheduler=args.scheduler, metrics=tuple(args.metric))  # fmt: skip
     except BusyError as exc:
         raise UsageError(str(exc)) from None
     out = done["out"]  # the folder as resolved at the start
@@ -35,12 +37,24 @@ def cmd_bench(args) -> int:
               build(out))  # fmt: skip
     print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
           f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {report}")
-    table = time_to_accuracy(done["frame"], load_search(out))
-    if not table.empty:
-        print(f"the cheapest run found for each case and target in {out} (CPU time, "
-              "calibrated):")
-        print(conclusions(table, markdown=False), end="")
+    searched = load_search(out)
+    for metric in METRICS:  # each quantity this folder's searches are for
+        if metric in set(searched.get("metric", pd.Series(["tip"]))):
+            print(_cheapest(done["frame"], searched, out, metric), end="")
     return 0
+
+
+def _cheapest(frame, searched, out: Path, metric: str) -> str:
+    """The conclusions of the time-to-accuracy table for ``metric``, in plain lines."""
+    from qrbench.reports.analysis import conclusions
+    from qrbench.reports.quantities import QUANTITIES, time_to_accuracy_of
+
+    table = time_to_accuracy_of(frame, searched, metric)
+    if table.empty:
+        return ""
+    return (f"the cheapest run found for each case and target in {out}, by the error of the "
+            f"{QUANTITIES[metric]} (CPU time, calibrated):\n"
+            + conclusions(table, markdown=False))
 
 
 def cmd_scan(args) -> int:
@@ -292,7 +306,17 @@ def cmd_report(args) -> int:
         raise UsageError(f"--out: no results.csv in {args.out} (run `qrbench bench` first)")
     if args.readme and not args.export:
         raise UsageError("--readme: needs --export (the folder of the generated blocks)")
+    from qrbench.records.store import load_results, load_search
+    from qrbench.reports.quantities import searched_metrics
+
+    searched = load_search(Path(args.out))
+    if args.metric not in searched_metrics(searched):
+        raise UsageError(f"--metric {args.metric}: the bench in {args.out} searched no run for "
+                         f"it (qrbench bench --metric {args.metric} adds it)")  # fmt: skip
     print(build(Path(args.out), Path(args.export) if args.export else None))
+    if args.metric != "tip":
+        print(_cheapest(load_results(Path(args.out)), searched, Path(args.out), args.metric),
+              end="")  # fmt: skip
     if args.readme:
         from qrbench.reports.markdown import splice_readme
 

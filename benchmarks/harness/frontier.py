@@ -13,12 +13,14 @@ import numpy as np
 
 from qrbench import registry
 from qrbench.harness.matrix import DIVISORS, BenchCase, Run
+from qrbench.harness.references import METRICS
 from qrbench.harness.runs import evaluate, failure_reason
 from qrbench.harness.search import FrontierSearch, Point
 from qrbench.registry import normal_options, solver_for
 from qrbench.solvers import base
 from qrbench.solvers.base import Grid
 from qrbench.solvers.hints import search_grids, step_cost_model, step_cost_s
+from qrbench.solvers.loads import NOT_REPORTED
 
 
 # ---- the search -------------------------------------------------------------------------
@@ -39,16 +41,23 @@ def first_index(solver: base.Solver, case: BenchCase):
     return first
 
 
+class NoLoads(Exception):
+    """A search for a load's error reached a run that reports no loads."""
+
+
 def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s: float,
                 fresh_after: float = 0.0, rows: list | None = None,
-                after_point=None, cost: str = "cost_s") -> FrontierSearch[Grid]:  # fmt: skip
+                after_point=None, cost: str = "cost_s",
+                metric: str = "tip") -> FrontierSearch[Grid]:  # fmt: skip
     """A frontier search of real runs; each evaluated row is appended to ``rows`` and
     passed to ``after_point`` (which may lower the search's ``max_run_s``, or raise to end
     it). ``cost`` is the row's column the search weighs: the calibrated cost
     (``timing.NOMINAL_CAL_S``), so that rows timed on a slow worker or reused from another
     machine's bench are weighed like the rest, whose budget ``max_run_s`` the solver's cost
     model predicts (``hints.step_cost_s``) when it has one; or the raw ``cpu_s_min`` where
-    a budget is this process's own CPU time (advise), predicted from the times measured."""
+    a budget is this process's own CPU time (advise), predicted from the times measured.
+    ``metric`` is the quantity whose error the search meets (``references.METRICS``); one
+    of the loads ends the search at a run that reports none (``NoLoads``)."""
     solver = solver_for(solver_name, options)
     grids = search_grids(solver, case.mech)
 
@@ -60,7 +69,10 @@ def make_search(case: BenchCase, solver_name: str, options, out: Path, max_run_s
             rows.append(row)
         if after_point is not None:
             after_point(row)
-        err = row["err_claim"] if row["status"] == "completed" else math.inf
+        if metric != "tip" and row.get("loads") == NOT_REPORTED:
+            raise NoLoads(f"{solver_name} reports no loads at {run.setting}")
+        err = row[METRICS[metric]] if row["status"] == "completed" else math.nan
+        err = err if math.isfinite(err) else math.inf
         return Point(err=err, cost=row.get(cost, math.nan), steps=int(row["steps"]))
 
     def steps(d: int) -> int:
@@ -88,19 +100,25 @@ def option_axes(solver_name: str) -> list[tuple[tuple[str, str], ...]]:
 
 
 def search_task(case: BenchCase, solver_name: str, options, targets, max_run_s: float,
-                out: Path, fresh_after: float) -> tuple[list[dict], list[dict]]:  # fmt: skip
-    """One search chain: every evaluated row, and per target what was found."""
+                out: Path, fresh_after: float,
+                metric: str = "tip") -> tuple[list[dict], list[dict]]:  # fmt: skip
+    """One search chain for the error of ``metric``: every evaluated row, and per target
+    what was found."""
     rows: list[dict] = []
     found = []
     try:
-        fs = make_search(case, solver_name, options, out, max_run_s, fresh_after, rows)
+        fs = make_search(case, solver_name, options, out, max_run_s, fresh_after, rows,
+                         metric=metric)  # fmt: skip
+        bests = [fs.cheapest(target) for target in targets]
+    except NoLoads as exc:
+        return rows, not_searched(case, solver_name, options, targets, str(exc), metric)
     except Exception as exc:  # noqa: BLE001 - a plug-in's search hooks may fail: recorded
-        return rows, not_searched(case, solver_name, options, targets, failure_reason(exc))
-    for target in targets:
-        best = fs.cheapest(target)
+        return rows, not_searched(case, solver_name, options, targets, failure_reason(exc),
+                                  metric)  # fmt: skip
+    for target, best in zip(targets, bests, strict=True):
         found.append({
             "case": case.label, "solver": solver_name, "options": ",".join(
-                f"{k}={v}" for k, v in options), "target": target,
+                f"{k}={v}" for k, v in options), "target": target, "metric": metric,
             "found": best is not None,
             "grid": base.Solver.grid_str(best.grid) if best else "",
             "dt": case.sample_dt / DIVISORS[best.index] if best else math.nan,
@@ -123,9 +141,9 @@ def searched_space(fs: FrontierSearch[Grid], sample_dt: float) -> dict:
                         if divs else ""}  # fmt: skip
 
 
-def not_searched(case: BenchCase, solver_name: str, options, targets,
-                  reason: str) -> list[dict]:  # fmt: skip
+def not_searched(case: BenchCase, solver_name: str, options, targets, reason: str,
+                 metric: str = "tip") -> list[dict]:  # fmt: skip
     """The search outcomes of a chain that could not search, with the reason."""
-    return [{"case": case.label, "solver": solver_name, "target": target,
+    return [{"case": case.label, "solver": solver_name, "target": target, "metric": metric,
              "options": ",".join(f"{k}={v}" for k, v in options), "found": False,
              "reason": reason} for target in targets]  # fmt: skip

@@ -29,10 +29,14 @@ from qrbench.records.identity import case_digest
 from qrbench.registry import normal_options
 from qrbench.solvers import base
 from qrbench.solvers.base import SolverError
+from qrbench.solvers.loads import times as load_times
 from qrbench.solvers.mechanism import Mechanism
 from qrbench.solvers.overhang import frequencies
 
 REVOLUTIONS = 5
+# the bench compares a run's loads (docs/MODEL.md, section 10) with the reference's at this
+# many sample times over the run (a method's loads cost far more per sample than its step)
+LOAD_SAMPLES = 100
 # the search's candidate steps are sample_dt / d for d on this ladder: whole numbers about
 # 2^(1/6) apart, so a step found by bisection is within 12 % of the largest that would do
 DIVISORS = np.unique(np.round(2.0 ** (np.arange(0, 6 * 24) / 6.0))).astype(np.int64)
@@ -87,6 +91,9 @@ class BenchCase:
     source: str  # a built-in name, or the case file's absolute path
     sample_dt: float
     reference: tuple[Run, Run]
+    # whether the bench judges the loads of this case's runs (it searches a load's error):
+    # each run then makes its loads at ``load_times``, after its timed loop
+    judges_loads: bool = False
 
     @property
     def digest(self) -> str:
@@ -99,6 +106,13 @@ class BenchCase:
     @property
     def t_end(self) -> float:
         return REVOLUTIONS * self.mech.period
+
+    @property
+    def load_times(self) -> np.ndarray:
+        """The LOAD_SAMPLES + 1 sample times [s] spread over the run where the bench compares
+        a run's loads with the reference's (sample times, so whole steps of every run)."""
+        last = math.floor(self.t_end / self.sample_dt + 1e-9) * self.sample_dt
+        return load_times(self.sample_dt, 0.0, last, LOAD_SAMPLES)
 
 
 def _nice_below(x: float) -> float:
@@ -163,11 +177,13 @@ def bench_case(name_or_path: str) -> BenchCase:
 
 @dataclass(frozen=True)
 class SearchSpec:
-    """How the cost-frontier search runs for one solver: targets (relative maximum error)
-    and the CPU budget of one run [s]."""
+    """How the cost-frontier search runs for one solver: targets (relative maximum error),
+    the CPU budget of one run [s], and the quantities whose error it meets (a search each,
+    ``references.METRICS``)."""
 
     targets: tuple[float, ...]
     max_run_s: float
+    metrics: tuple[str, ...] = ("tip",)
 
 
 @cache
@@ -180,7 +196,8 @@ def search_spec(solver: str, quick: bool) -> SearchSpec:
     own = doc.get("solver", {}).get(solver, {})
     prefix = "quick_" if quick else ""
     merged = {**{k: v for k, v in doc.items() if k != "solver"}, **own}
-    return SearchSpec(tuple(merged[f"{prefix}targets"]), float(merged[f"{prefix}max_run_s"]))
+    return SearchSpec(tuple(merged[f"{prefix}targets"]), float(merged[f"{prefix}max_run_s"]),
+                      tuple(merged[f"{prefix}metrics"]))  # fmt: skip
 
 
 def _selected(entry: dict, values: dict, quick: bool) -> bool:

@@ -8,6 +8,8 @@ to add (``qrbench.api.full_bench``)."""
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import json
 import time
 from collections.abc import Callable
@@ -31,7 +33,7 @@ from qrbench.harness.matrix import (
     options_from_text,
     search_spec,
 )
-from qrbench.harness.references import reference
+from qrbench.harness.references import METRICS, reference
 from qrbench.harness.runs import fixed_task
 from qrbench.records import store
 from qrbench.records.identity import commit, error_key, reference_path, run_key
@@ -43,7 +45,9 @@ from qrbench.timing.protocol import conditions, under
 
 def _task_name(fn, args) -> str:
     if fn is search_task:
-        return f"search {args[0].label} {args[1]}" + "".join(f" {k}={v}" for k, v in args[2])
+        metric = "" if args[7] == "tip" else f" for {args[7]}"
+        return (f"search {args[0].label} {args[1]}" + "".join(f" {k}={v}" for k, v in args[2])
+                + metric)  # fmt: skip
     return args[1].setting
 
 
@@ -75,7 +79,7 @@ def _lost(fn, args, reason: str) -> tuple[list, list]:
     if fn is not search_task:
         raise SolverError(f"{_task_name(fn, args)}: {reason}")
     case, solver_name, options, targets = args[:4]
-    return [], not_searched(case, solver_name, options, targets, reason)
+    return [], not_searched(case, solver_name, options, targets, reason, args[7])
 
 
 def _merge(rows: list[dict]) -> pd.DataFrame:
@@ -160,21 +164,28 @@ class BenchPlan:
 
 def plan(out: Path, chosen: list[BenchCase], names: list[str], quick: bool = False,
          targets: tuple[float, ...] | None = None, max_run_s: float | None = None,
-         fresh_after: float = 0.0) -> BenchPlan:  # fmt: skip
-    """The tasks of the selected matrix: a search chain per case, solver and option
-    setting (``targets`` and ``max_run_s`` override the settings of ``matrix.toml``), and
-    the matrix's fixed runs of these cases and solvers."""
+         fresh_after: float = 0.0, metrics: tuple[str, ...] = ()) -> BenchPlan:  # fmt: skip
+    """The tasks of the selected matrix: a search chain per case, solver, option setting
+    and quantity whose error it meets (``references.METRICS``: the matrix's and
+    ``metrics``) (``targets`` and ``max_run_s`` override the settings of ``matrix.toml``),
+    and the matrix's fixed runs of these cases and solvers. Where any search is for a
+    load's error, every run of the bench makes its loads (``BenchCase.judges_loads``)."""
+    specs = {}
+    for name in names:
+        spec = search_spec(name, quick)
+        specs[name] = SearchSpec(targets if targets is not None else spec.targets,
+                                 max_run_s or spec.max_run_s,
+                                 tuple(m for m in METRICS if m in spec.metrics + metrics))
+    if any(m != "tip" for spec in specs.values() if spec.targets for m in spec.metrics):
+        chosen = [dataclasses.replace(c, judges_loads=True) for c in chosen]
     labels = {c.label: c for c in chosen}
     tasks: list[tuple[Callable, tuple]] = []
     for case in chosen:
-        for name in names:
-            spec = search_spec(name, quick)
-            spec = SearchSpec(targets if targets is not None else spec.targets,
-                              max_run_s or spec.max_run_s)  # fmt: skip
+        for name, spec in specs.items():
             if spec.targets:
-                for opts in option_axes(name):
+                for opts, metric in itertools.product(option_axes(name), spec.metrics):
                     tasks.append((search_task, (case, name, opts, spec.targets,
-                                                spec.max_run_s, out, fresh_after)))  # fmt: skip
+                                                spec.max_run_s, out, fresh_after, metric)))
     for run in fixed_runs(quick):
         if run.case in labels and run.solver in names:
             tasks.append((fixed_task, (labels[run.case], run, out, fresh_after)))
@@ -248,7 +259,8 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
               quick: bool = False, workers: int | None = None, refresh: bool = False,
               wait: bool = True, targets: tuple[float, ...] | None = None,
               max_run_s: float | None = None, scheduler: str | None = None,
-              then: Callable[[BenchPlan, int, int], object] | None = None) -> dict:  # fmt: skip
+              then: Callable[[BenchPlan, int, int], object] | None = None,
+              metrics: tuple[str, ...] = ()) -> dict:  # fmt: skip
     """Plan, execute and persist the selected matrix in ``out``, holding the folder's lock
     throughout; returns ``persist``'s results. ``scheduler`` (or DASK_SCHEDULER_ADDRESS):
     the tasks run on that Dask cluster's workers instead of this machine's processes.
@@ -258,7 +270,8 @@ def run_bench(out: Path, cases: list[str] | None = None, solvers: list[str] | No
     chosen, names = select(cases, solvers)
     fresh_after = time.time() if refresh else 0.0
     out = bench_folder(out)
-    bench = plan(out, chosen, names, quick, targets, max_run_s, fresh_after)  # before any file
+    bench = plan(out, chosen, names, quick, targets, max_run_s, fresh_after,
+                 metrics)  # before any file
     with store.exclusive(out, wait) as lock_fd:
         # what the bench will read and extend at its end is read now: a damaged file is
         # named before any work, not after (DamagedFile)

@@ -17,7 +17,7 @@ import numpy as np
 
 from qrbench.execution.workers import worker_name
 from qrbench.harness.matrix import REVOLUTIONS, BenchCase, Run
-from qrbench.harness.references import judge, reference
+from qrbench.harness.references import judge, judged_loads, reference
 from qrbench.records import store
 from qrbench.records.identity import code_digest, provenance, run_key
 from qrbench.registry import solver_for
@@ -57,8 +57,9 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
         row.update({"predicted_stable": verdict.stable,
                     **{f"crit_{k}": v for k, v in verdict.criteria.items()},
                     **{f"check_{k}": v for k, v in verdict.checks.items()}})  # fmt: skip
-        sol, timing = within_limit(timed_solves, solver, mech, grid, run.dt,
-                                           case.t_end, case.sample_dt)  # fmt: skip
+        sol, timing = within_limit(timed_solves, solver, mech, grid, run.dt, case.t_end,
+                                   case.sample_dt, loads=case.load_times
+                                   if case.judges_loads else False)  # fmt: skip
     except OutOfBudget:
         raise  # the budget's end, no result of the run's: nothing to store
     except Exception as exc:  # noqa: BLE001 - the solver cannot run this case: a result too
@@ -73,14 +74,15 @@ def measure(case: BenchCase, run: Run, key: str, out: Path, ref: dict) -> dict:
         dense = solver.solve(mech, grid, run.dt, min(case.t_end, 1.2 * sol.t_diverged),
                              samples=1001)  # fmt: skip
         t, v = dense.t, dense.v_tip
-    store.save_npz(hist, t=t, v=v, completed=np.bool_(sol.completed))
+    loads = judged_loads(sol.loads) if case.judges_loads else None
+    store.save_npz(hist, t=t, v=v, completed=np.bool_(sol.completed), **(loads or {}))
     row.update({
         "steps": sol.steps, "status": sol.status, "reason": "" if sol.completed else
         f"diverged at t = {sol.t_diverged:.6g} s", "t_diverged": sol.t_diverged,
         **timing.columns(), "setup_s": sol.setup_s,
         "peak_rss_mb": peak_rss_mb(),
         "history": str(hist.relative_to(out)), "beyond_model_range": sol.beyond_model_range,
-        **judge(sol.t, sol.v_tip, sol.completed, ref)})  # fmt: skip
+        **judge(sol.t, sol.v_tip, sol.completed, ref, loads)})  # fmt: skip
     return row
 
 
@@ -113,7 +115,8 @@ def evaluate(case: BenchCase, run: Run, out: Path, fresh_after: float = 0.0) -> 
             if hist is None:
                 row = None  # the history is gone or damaged: measure again
             else:
-                row.update(judge(hist["t"], hist["v"], bool(hist["completed"]), ref))
+                row.update(judge(hist["t"], hist["v"], bool(hist["completed"]), ref,
+                                 hist if case.judges_loads else None))  # fmt: skip
                 store.save_row(out, row)
         measured = row is None
         if row is None:

@@ -238,12 +238,14 @@ METRIC = digest(source_closure("qrbench.harness.references"))
 
 def run_identity(case: BenchCase, run: Run) -> dict:
     """What determines a run's solution: the case's values, the solver, its code, grid,
-    step and options, the length and sampling, the machine's libraries, the protocol."""
+    step and options, the length and sampling, whether its loads are judged, the machine's
+    libraries, the protocol."""
     solver = registry.solver_for(run.solver, run.options)
     return {"case": case.digest, "solver": run.solver, "code": code_digest(run.solver),
             "grid": solver.grid_str(solver.parse_grid(run.grid)), "dt": f"{run.dt:.12g}",
             "options": registry.normal_options(solver.opts), "revolutions": case.revolutions,
-            "sample_dt": case.sample_dt, "env": env_digest(), "protocol": PROTOCOL}
+            "sample_dt": case.sample_dt, "loads": case.judges_loads, "env": env_digest(),
+            "protocol": PROTOCOL}
 
 
 def run_key(case: BenchCase, run: Run, conditions: dict) -> str:
@@ -255,15 +257,17 @@ def run_key(case: BenchCase, run: Run, conditions: dict) -> str:
 
 def reference_key(case: BenchCase) -> str:
     """The identity of a case's reference: its values, the built-in FEM's code, the
-    reference settings, sampling and length, and the machine's libraries."""
+    reference settings, sampling and length, the loads' times, the machine's libraries, and
+    the code that makes it (``METRIC``'s: the reference is made where it is judged)."""
     return digest(case.digest, code_digest("fem", builtin=True),
                   [r.setting for r in case.reference], case.sample_dt, case.revolutions,
-                  env_digest())  # fmt: skip
+                  case.load_times.tolist(), env_digest(), METRIC)  # fmt: skip
 
 
 def error_key(case: BenchCase) -> str:
-    """What a row's errors depend on: the reference and the error metric."""
-    return digest(reference_key(case), METRIC)
+    """What a row's errors depend on: the reference and the error metric (which
+    ``reference_key`` holds)."""
+    return reference_key(case)
 
 
 def reference_path(case: BenchCase, out: Path) -> Path:

@@ -34,7 +34,7 @@ from qrbench.records.io import DamagedFile, atomic_write
 TEXT_COLUMNS = ("key", "run", "case", "case_digest", "case_source", "solver", "code_digest",
                 "grid", "options", "tags", "units", "length_unit", "status", "reason",
                 "history", "commit", "machine", "version", "bench_label",
-                "error_key", "worker", "cpu_samples", "cal_samples")  # fmt: skip
+                "error_key", "worker", "cpu_samples", "cal_samples", "loads")  # fmt: skip
 
 
 def _damaged(path: Path, why: str) -> DamagedFile:

@@ -97,12 +97,13 @@ class Timing:
                 "compile_s": self.compile_s}  # fmt: skip
 
 
-def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
-    """The solution and its ``Timing`` (the timing protocol)."""
+def timed_solves(solver, mech, grid, dt, t_end, sample_dt, loads=False):
+    """The solution and its ``Timing`` (the timing protocol); the solution is the first
+    solve's, with the ``loads`` it asks for (``Solver.solve``), made after its timed loop."""
     slow = conditions().factor(solver.name) * calibration.machine_slowdown()
 
-    def solve_s():
-        sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt)
+    def solve_s(loads=False):
+        sol = solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt, loads=loads)
         spent = sol.cpu_s
         for _ in range(slow - 1):  # an injected slowdown counts in the timing it slows
             spent += solver.solve(mech, grid, dt, t_end, sample_dt=sample_dt).cpu_s
@@ -110,7 +111,7 @@ def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
 
     calibration.warm()
     cal = calibration.calibration_s()
-    sol, first = solve_s()
+    sol, first = solve_s(loads)
     compile_s = sol.compile_s
     batch = batch_of(first / slow)
     # a short run's first solves are slow (cold caches; sized on the second, batches lasted
@@ -123,8 +124,7 @@ def timed_solves(solver, mech, grid, dt, t_end, sample_dt):
         cals.append(calibration.calibration_s())
         spent = 0.0
         for _ in range(batch):
-            sol, s = solve_s()
-            spent += s
+            spent += solve_s()[1]
         samples.append(spent / batch)
     return sol, Timing(tuple(samples), tuple(cals), batch, compile_s)
 
