@@ -30,7 +30,7 @@ def pyplot():
 
 def run_figure(mech: Mechanism, sol: Solution, title: str):
     """Three panels: v(L, t); x1(t); the rod's deflection v(x) at the snapshot times; and
-    with the loads three more: M_J(t); the forces R_J, R_O, F_B over t; the moment M(x)
+    with the loads three more: M_J(t) and T_A(t); the forces R_J, R_O, F_B over t; M(x)
     along the rod at eight of the samples."""
     plt = pyplot()
     unit = mech.length_unit
@@ -65,11 +65,13 @@ def run_figure(mech: Mechanism, sol: Solution, title: str):
 
 
 def loads_panels(axes, mech: Mechanism, loads) -> None:
-    """The loads on three panels: the joint's moment over t, the forces on the rod over t,
-    and the moment along the rod at eight evenly chosen samples."""
+    """The loads on three panels: the joint's moment and the crank's torque over t, the
+    forces on the rod over t, and the moment along the rod at eight evenly chosen samples."""
     moment, force = (load_unit(name, mech.units) for name in ("M_J", "R_J"))
-    axes[0].plot(loads.t, loads.M_J, lw=0.8, color="C3")
-    axes[0].set_ylabel(f"M_J [{moment}]")
+    axes[0].plot(loads.t, loads.M_J, lw=0.8, color="C3", label="M_J (moment at the joint)")
+    axes[0].plot(loads.t, loads.T_A, lw=0.8, color="C2", label="T_A (crank's drive torque)")
+    axes[0].set_ylabel(f"moment [{moment}]")
+    legend_off_data(axes[0], fontsize=7)
     for k, (name, what) in enumerate((("R_J", "joint J"), ("R_O", "pin O"), ("F_B", "link"))):
         axes[1].plot(loads.t, getattr(loads, name), lw=0.8, color=f"C{k + 4}",
                      label=f"{name} ({what})")  # fmt: skip

@@ -1,6 +1,7 @@
 """The loads a designer sizes the rod by (docs/MODEL.md, section 10): the bending moment
-along the rod, at the joint and at its largest, and the transverse forces of the pin O, the
-joint J and the link BC on the rod, at the steps a run keeps its states for. Each method
+along the rod, at the joint and at its largest, the transverse forces of the pin O, the
+joint J and the link BC on the rod, and the crank's driving torque, at the steps a run
+keeps its states for. Each method
 makes them from its own discretisation (``Solver.loads``); what is shared is here: the
 record, its units, the tip force from the tip balance (13h), and the peak of a moment
 profile."""
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qrbench.solvers.kinematics import TIP_C, TIP_K, TIP_M, TIP_P
+from qrbench.solvers.kinematics import TIP_C, TIP_K, TIP_M, TIP_P, kinematics
 
 # the loads' names, as columns and fields, with what each is
 COLUMNS = {
@@ -23,8 +24,9 @@ COLUMNS = {
     "R_J": "transverse force of the joint J on the rod, +v, EI [v'''] at x1",
     "R_O": "transverse force of the pin O on the rod, +v, EI v'''(0+)",
     "F_B": "transverse force of the link BC on the tip B, +v, -EI v'''(L)",
+    "T_A": "torque of the drive on the crank AJ about A, + along theta, to keep its speed",
 }
-MOMENTS = ("M_J", "M_max")
+MOMENTS = ("M_J", "M_max", "T_A")
 
 
 def unit(name: str, units: str) -> str:
@@ -37,7 +39,7 @@ def unit(name: str, units: str) -> str:
 class Loads:
     """The loads at the times ``t`` [s] (one entry a time; see ``COLUMNS`` for each, in
     force and length units of the case): ``M_J``, ``M_max``, ``x_M_max``, ``R_J``, ``R_O``,
-    ``F_B``; and the moment along the rod, ``M`` (times x points) at ``x``."""
+    ``F_B``, ``T_A``; and the moment along the rod, ``M`` (times x points) at ``x``."""
 
     t: np.ndarray
     M_J: np.ndarray
@@ -46,6 +48,7 @@ class Loads:
     R_J: np.ndarray
     R_O: np.ndarray
     F_B: np.ndarray
+    T_A: np.ndarray
     x: np.ndarray
     M: np.ndarray
 
@@ -59,16 +62,30 @@ class Loads:
                                             for f in dataclasses.fields(self)})  # fmt: skip
 
 
-def assembled(t: np.ndarray, x: np.ndarray, M: np.ndarray, M_J, R_J, R_O, F_B) -> Loads:
+def assembled(mech, t: np.ndarray, x: np.ndarray, M: np.ndarray, M_J, R_J, R_O, F_B,
+              v_x_J) -> Loads:  # fmt: skip
     """The ``Loads`` of moment profiles M (times x points) at x, with the peak |M| and its
-    place read off each profile."""
+    place read off each profile, and the crank torque from R_J and the rod's slope at the
+    joint ``v_x_J`` (``crank_torque``)."""
     def load(values) -> np.ndarray:  # + 0.0: a load at rest is 0, never -0 in a table
         return np.asarray(values, float) + 0.0
 
     at = np.argmax(np.abs(M), axis=1)
     rows = np.arange(M.shape[0])
     return Loads(t=t, M_J=load(M_J), M_max=np.abs(M[rows, at]), x_M_max=x[rows, at],
-                 R_J=load(R_J), R_O=load(R_O), F_B=load(F_B), x=x, M=load(M))  # fmt: skip
+                 R_J=load(R_J), R_O=load(R_O), F_B=load(F_B),
+                 T_A=load(crank_torque(mech, t, np.asarray(R_J), np.asarray(v_x_J))), x=x,
+                 M=load(M))  # fmt: skip
+
+
+def crank_torque(mech, t: np.ndarray, R_J: np.ndarray, v_x_J: np.ndarray) -> np.ndarray:
+    """T_A [force length], the drive's torque on the crank AJ about A (+ along theta) that
+    keeps its prescribed speed: the pin J takes -R_J along the rod's normal, which the
+    slope v'(x1) tilts, so T_A = R_J ((x1 - H cos phi) + H sin phi v'(x1)). Its power
+    T_A theta_dot is R_J times the rod's transverse velocity at the joint,
+    R_J (x1 phi_t - x1_t v'(x1)) (docs/MODEL.md, section 10)."""
+    kin = kinematics(mech, t)
+    return R_J * (kin.x1 - mech.H * np.cos(kin.phi) + mech.H * np.sin(kin.phi) * v_x_J)
 
 
 def tip_force(fr, v_L: float, v_L_t: float, v_L_tt: float) -> float:

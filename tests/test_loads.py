@@ -155,13 +155,17 @@ def test_run_writes_the_loads_as_columns_and_none_where_not_reported(tmp_path):
 
 
 def test_the_run_figure_draws_the_loads_when_there_are_some():
-    """Three more panels with the loads, their units on the axes; none without them."""
+    """Three more panels with the loads, their units on the axes (the joint's moment and the
+    crank's torque share one); none without them."""
     from qrbench import pictures
 
     mech = load_case("S1")
     sol = MovingNodeFEM().solve(mech, (6, 4), 1e-5, 0.2 * mech.period, samples=41, loads=True)
-    labels = [ax.get_ylabel() for ax in pictures.run_figure(mech, sol, "S1").axes]
-    assert labels[3:] == ["M_J [N m]", "force on the rod [N]", "M(x) [N m]"]
+    axes = pictures.run_figure(mech, sol, "S1").axes
+    assert [ax.get_ylabel() for ax in axes][3:] == ["moment [N m]", "force on the rod [N]",
+                                                    "M(x) [N m]"]  # fmt: skip
+    drawn = {line.get_label(): line.get_ydata() for line in axes[3].get_lines()}
+    assert list(drawn["T_A (crank's drive torque)"]) == list(sol.loads.T_A)
     sol.loads = None
     assert len(pictures.run_figure(mech, sol, "S1").axes) == 3
 

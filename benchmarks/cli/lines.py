@@ -28,4 +28,5 @@ def loads_line(name: str, mech, summary: dict) -> str:
         return f"max |{load}| {summary['max_abs_' + load]:.6g} {load_unit(load, mech.units)}"
     return (f"{peak('M_J')}, {peak('M_max').replace('|M_max|', '|M|')} at x = "
             f"{summary['x_M_max']:.4g} {mech.length_unit}, {peak('R_J')}, {peak('R_O')}, "
-            f"{peak('F_B')}; made in {summary['loads_s'] * 1e3:.1f} ms cpu after the solve")
+            f"{peak('F_B')}, {peak('T_A')}; made in {summary['loads_s'] * 1e3:.1f} ms cpu after "
+            "the solve")

@@ -39,7 +39,7 @@ def nodal_loads(mech: Mechanism, t: np.ndarray, x_snap: np.ndarray,
     x1s = kinematics(mech, t).x1
     width = x_snap.shape[1] + 1  # the nodes and the joint
     x_out, M_out = np.zeros((t.size, width)), np.zeros((t.size, width))
-    M_J, R_J, R_O, F_B = (np.zeros(t.size) for _ in range(4))
+    M_J, R_J, R_O, F_B, slope = (np.zeros(t.size) for _ in range(5))
     for p in range(t.size):
         x, v, x1 = x_snap[p], v_snap[p], float(x1s[p])
         tol = 1e-12 * mech.L
@@ -51,10 +51,11 @@ def nodal_loads(mech: Mechanism, t: np.ndarray, x_snap: np.ndarray,
         R_J[p] = mech.EI * (derivative(x_b, v_b, x1, 3) - derivative(x_a, v_a, x1, 3))
         R_O[p] = mech.EI * derivative(x_a, v_a, 0.0, 3)
         F_B[p] = -mech.EI * derivative(x_b, v_b, mech.L, 3)
+        slope[p] = 0.5 * (derivative(x_a, v_a, x1, 1) + derivative(x_b, v_b, x1, 1))
         # the joint twice where a node sits on it: every row has a point more than the nodes
         joint = np.full(width - int(left.sum() + right.sum()), x1)
         x_out[p] = np.r_[x[left], joint, x[right]]
         M_out[p] = np.r_[[mech.EI * derivative(x_a, v_a, at, 2) for at in x[left]],
                          np.full(joint.size, M_J[p]),
                          [mech.EI * derivative(x_b, v_b, at, 2) for at in x[right]]]
-    return assembled(t, x_out, M_out, M_J, R_J, R_O, F_B)
+    return assembled(mech, t, x_out, M_out, M_J, R_J, R_O, F_B, slope)

@@ -52,7 +52,8 @@ def element_loads(mech: Mechanism, n1: int, n2: int, t: np.ndarray,
         F_B[p] = tip_force(fr, d[tip], v[tip], app[BW + tip])
         x_out[p], M_out[p] = moments(mech, n1, n2, fr[X1], fr[X1_T], d, v)
         M_J[p] = 0.5 * (M_out[p, n1 * POINTS - 1] + M_out[p, n1 * POINTS])
-    return assembled(t, x_out, M_out, M_J, R_J, R_O, F_B)
+    slope = states[:, 2 * n1 + 1]  # the joint node's slope DOF, v'(x1)
+    return assembled(mech, t, x_out, M_out, M_J, R_J, R_O, F_B, slope)
 
 
 def reaction(mass: np.ndarray, force: np.ndarray, app: np.ndarray, c: int) -> float:

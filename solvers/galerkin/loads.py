@@ -38,7 +38,7 @@ def modal_loads(mech: Mechanism, count: int, tip_mass: float, t: np.ndarray,
     kin, params = kinematics(mech, t), kin_params(mech)
     x_rod = np.linspace(0.0, mech.L, points)
     x_out, M_out = np.zeros((t.size, points + 1)), np.zeros((t.size, points + 1))
-    M_J, R_J, R_O, F_B = (np.zeros(t.size) for _ in range(4))
+    M_J, R_J, R_O, F_B, slope = (np.zeros(t.size) for _ in range(5))
     near, h = None, STEP_X1 * mech.L
     for p in range(t.size):
         x1, x1_t, x1_tt = float(kin.x1[p]), float(kin.x1_t[p]), float(kin.x1_tt[p])
@@ -60,6 +60,7 @@ def modal_loads(mech: Mechanism, count: int, tip_mass: float, t: np.ndarray,
                 + x1_t**2 * field(q, Y_x1x1))[0]  # fmt: skip
         moment = mech.EI * (v[2] + mech.eta * v_t[2])
         M_J[p] = 0.5 * (moment[-2] + moment[-1])
+        slope[p] = 0.5 * (v[1, -2] + v[1, -1])
         n = xq.size
         load = (mech.rhoA * (v_tt[:n] + xq * kin.phi_tt[p] - v[0, :n] * kin.phi_t[p] ** 2)
                 + mech.c * v_t[0, :n])  # fmt: skip
@@ -69,4 +70,4 @@ def modal_loads(mech: Mechanism, count: int, tip_mass: float, t: np.ndarray,
         order = np.argsort(np.r_[x_rod, x1], kind="stable")
         x_out[p] = np.r_[x_rod, x1][order]
         M_out[p] = np.r_[moment[n : n + points], M_J[p]][order]
-    return assembled(t, x_out, M_out, M_J, R_J, R_O, F_B)
+    return assembled(mech, t, x_out, M_out, M_J, R_J, R_O, F_B, slope)
