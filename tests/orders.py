@@ -85,3 +85,58 @@ class RunOrder:
         order = observed_order(hs, errs)
         print(f"{type(self).__name__}: observed order {order:.3f}, errors {errs}")
         assert order >= self.min_order
+
+
+class LoadOrder:
+    """Each load's convergence (docs/MODEL.md, section 10): a method's loads, and its tip,
+    at LOAD_TIMES over half a revolution of S1 against a converged fem run, on a ladder of
+    grids whose steps leave the spatial error dominant; the order fitted to each quantity's
+    maximum error in h (region 1's spacing, or 1 / modes) is asserted to lie within
+    ``orders[quantity]`` (low, high). A subclass names the solver, the ladder and its step
+    (``dt``: a fraction of the grid's largest stable step, or a fixed count a half turn)."""
+
+    solver: str
+    ladder: tuple[str, ...]
+    orders: dict[str, tuple[float, float]]
+    steps: int | None = None  # steps a half revolution; None: 1/4 of the largest stable step
+    reference = ("fem", "48,36", 40000)
+
+    @staticmethod
+    def run(mech, solver: str, grid: str, steps: int):
+        """(tip values, loads) of a run of ``steps`` steps (rounded to a multiple of the
+        count of load times) over half a revolution, at the load times."""
+        from qrbench.registry import get
+
+        t_end, count = 0.5 * mech.period, 50
+        times = np.arange(1, count + 1) * (t_end / count)
+        steps = count * max(1, round(steps / count))
+        sol = get(solver)().solve(mech, grid, t_end / steps, t_end, t_eval=times, loads=times)
+        assert sol.completed and sol.loads is not None, grid
+        return sol.v_tip, sol.loads
+
+    def errors(self, mech) -> tuple[list[float], dict[str, list[float]]]:
+        from qrbench.registry import get
+        from qrbench.solvers.planner import largest_dt
+
+        v_ref, ref = self.run(mech, *self.reference)
+        s = get(self.solver)()
+        hs, errs = [], {name: [] for name in self.orders}
+        for spec in self.ladder:
+            grid = s.parse_grid(spec)
+            steps = self.steps or round(0.5 * mech.period / (0.25 * largest_dt(s, mech, grid)))
+            v_tip, loads = self.run(mech, self.solver, spec, steps)
+            hs.append(1.0 / grid[0])
+            for name in errs:
+                mine, theirs = (v_tip, v_ref) if name == "v_tip" else \
+                    (getattr(loads, name), getattr(ref, name))  # fmt: skip
+                errs[name].append(float(np.max(np.abs(mine - theirs)) / np.max(np.abs(theirs))))
+        return hs, errs
+
+    def test_orders(self):
+        from qrbench.cases import load_case
+
+        hs, errs = self.errors(load_case("S1"))
+        found = {name: observed_order(hs, e) for name, e in errs.items()}
+        print(f"{type(self).__name__}: observed orders {found}, errors {errs}")
+        for name, (low, high) in self.orders.items():
+            assert low <= found[name] <= high, (name, found[name], errs[name])
