@@ -170,38 +170,47 @@ class Mechanism:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Mechanism:
-        """Load a case file; every failure is a one-line ``MechanismError``. Only a regular
-        file of at most MAX_CASE_BYTES is read (a FIFO once blocked the command forever, a
-        link to /dev/zero was read until memory ran out, millions of keys took minutes)."""
-        path = Path(path)
-        try:
-            fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO's open does not wait
-            try:
-                info = os.fstat(fd)
-                if not stat.S_ISREG(info.st_mode):
-                    raise MechanismError(f"{path}: not a regular file (a case file is UTF-8 "
-                                         "TOML)")  # fmt: skip
-                if info.st_size > MAX_CASE_BYTES:
-                    raise MechanismError(f"{path}: {info.st_size} bytes; a case file has at "
-                                         f"most {MAX_CASE_BYTES}")  # fmt: skip
-                data = os.read(fd, MAX_CASE_BYTES + 1)
-            finally:
-                os.close(fd)
-            text = data.decode("utf-8-sig")  # a byte-order mark (some editors write one) read past
-        except OSError as exc:
-            raise MechanismError(f"{path}: cannot read ({exc.strerror})") from None
-        except UnicodeDecodeError:
-            raise MechanismError(f"{path}: not a text file (a case file is UTF-8 TOML)") from None
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise MechanismError(f"{path}: not valid TOML ({exc})") from None
-        extra = sorted(set(doc) - {"mechanism"})
-        if extra:
-            raise MechanismError(f"{extra[0]}: unknown table (a case file has [mechanism])")
+        """Load a case file's ``[mechanism]`` table (``read_case``); every failure is a
+        one-line ``MechanismError``."""
+        doc = read_case(path)
         if not isinstance(doc.get("mechanism"), dict):
             raise MechanismError(f"{path}: missing [mechanism] table")
-        return cls.from_dict(doc["mechanism"], name=path.stem)
+        return cls.from_dict(doc["mechanism"], name=Path(path).stem)
+
+
+def read_case(path: str | Path) -> dict:
+    """A case file's TOML document: a ``[mechanism]`` table and, optionally, a ``[section]``
+    one (``solvers.section``); every failure is a one-line ``MechanismError``. Only a regular
+    file of at most MAX_CASE_BYTES is read (a FIFO once blocked the command forever, a link
+    to /dev/zero was read until memory ran out, millions of keys took minutes)."""
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO's open does not wait
+        try:
+            info = os.fstat(fd)
+            if not stat.S_ISREG(info.st_mode):
+                raise MechanismError(f"{path}: not a regular file (a case file is UTF-8 "
+                                     "TOML)")  # fmt: skip
+            if info.st_size > MAX_CASE_BYTES:
+                raise MechanismError(f"{path}: {info.st_size} bytes; a case file has at "
+                                     f"most {MAX_CASE_BYTES}")  # fmt: skip
+            data = os.read(fd, MAX_CASE_BYTES + 1)
+        finally:
+            os.close(fd)
+        text = data.decode("utf-8-sig")  # a byte-order mark (some editors write one) read past
+    except OSError as exc:
+        raise MechanismError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise MechanismError(f"{path}: not a text file (a case file is UTF-8 TOML)") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MechanismError(f"{path}: not valid TOML ({exc})") from None
+    extra = sorted(set(doc) - {"mechanism", "section"})
+    if extra:
+        raise MechanismError(f"{extra[0]}: unknown table (a case file has [mechanism] and "
+                             "optionally [section])")  # fmt: skip
+    return doc
 
 
 def _combine(data: dict, product: str, factors: tuple[str, str]) -> dict:

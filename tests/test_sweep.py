@@ -528,8 +528,8 @@ def test_sweep_prints_its_peak_loads_and_the_safe_band_and_refuses_a_bad_limit(t
     assert band not in ("none", "60-140")  # the limit falls inside the range
     assert lines[-1] == ("safe (completed, last revolution's M <= 40 N m, v_tip <= 1 m) at "
                          f"theta_dot [rad/s]: {band}")  # fmt: skip
-    assert main([*args, "--safe-below", "sigma=1"]) == 2
-    assert "expected NAME=LIMIT with NAME one of v_tip, M, R_J, got 'sigma=1'" in \
+    assert main([*args, "--safe-below", "tau=1"]) == 2
+    assert "expected NAME=LIMIT with NAME one of v_tip, M, R_J, sigma, got 'tau=1'" in \
         capsys.readouterr().err
     assert main([*args, "--param", "r=0.005:0.006:0.001", "--safe-below", "M=1"]) == 2
     assert "needs a sweep over one field; this one varies 2" in capsys.readouterr().err

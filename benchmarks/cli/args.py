@@ -318,9 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "fields, and below it the largest moment and joint force")
     sweep.add_argument("--safe-below", type=_limit, action="append", metavar="NAME=LIMIT",
                        help="a limit on the last revolution's largest v_tip [length], M (the "
-                            "moment along the rod) [force length] or R_J (the joint force) "
-                            "[force] in the case's units (repeatable): print where the swept "
-                            "field keeps each under its limit (a sweep over one field)")
+                            "moment along the rod) [force length], sigma (its stress, by the "
+                            "case's [section]) or R_J (the joint force) [force] (repeatable): "
+                            "print where the swept field keeps each under its limit")
 
     flo = sub.add_parser("floquet", help="Floquet multipliers and the periodic response")
     study(flo)

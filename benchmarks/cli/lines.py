@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from qrbench.solvers.loads import NOT_REPORTED
 from qrbench.solvers.loads import unit as load_unit
+from qrbench.solvers.section import STRESS_UNITS
 
 
 def estimate_line(e) -> str:
@@ -28,5 +29,15 @@ def loads_line(name: str, mech, summary: dict) -> str:
         return f"max |{load}| {summary['max_abs_' + load]:.6g} {load_unit(load, mech.units)}"
     return (f"{peak('M_J')}, {peak('M_max').replace('|M_max|', '|M|')} at x = "
             f"{summary['x_M_max']:.4g} {mech.length_unit}, {peak('R_J')}, {peak('R_O')}, "
-            f"{peak('F_B')}, {peak('T_A')}; made in {summary['loads_s'] * 1e3:.1f} ms cpu after "
-            "the solve")
+            f"{peak('F_B')}, {peak('T_A')}{stress_text(mech, summary)}; made in "
+            f"{summary['loads_s'] * 1e3:.1f} ms cpu after the solve")
+
+
+def stress_text(mech, summary: dict) -> str:
+    """The largest bending stress and its margin, where the case gives its section."""
+    if "max_abs_sigma" not in summary:
+        return ""
+    unit = STRESS_UNITS[mech.units]
+    margin = summary.get("sigma_margin")
+    against = "" if margin is None else f" (margin {margin:+.3g} against the allowable)"
+    return f", max |sigma| {summary['max_abs_sigma']:.6g} {unit}{against}"

@@ -21,9 +21,9 @@ class Output:
 
     path: str | None
     columns: tuple[str, ...] | None = None
-    # another header a table of this output may have (``run --out`` with and without
-    # ``--loads``): a table qrbench wrote with it is replaced too
-    alike: tuple[str, ...] | None = None
+    # the other headers a table of this output may have (``run --out`` with and without
+    # ``--loads``, and with the stresses): a table qrbench wrote with any is replaced too
+    alike: tuple[tuple[str, ...], ...] = ()
     study: bool = False
 
 
@@ -43,10 +43,12 @@ def check_outputs(*outputs: Output, inputs: tuple = ()) -> None:
         if real in seen:
             raise UsageError(f"{out.path}: named for two outputs (also as {seen[real]})")
         if not out.study:
-            try:
-                check_replaceable(out.path, out.columns)
-            except FileExistsError:
-                if out.alike is None:
-                    raise
-                check_replaceable(out.path, out.alike)
+            headers = (out.columns, *out.alike)
+            for k, header in enumerate(headers):
+                try:
+                    check_replaceable(out.path, header)
+                    break
+                except FileExistsError:
+                    if k == len(headers) - 1:
+                        raise
         seen[real] = out.path

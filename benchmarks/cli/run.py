@@ -24,6 +24,7 @@ from qrbench.solvers.loads import COLUMNS as LOADS
 from qrbench.solvers.loads import NOT_REPORTED, trace
 from qrbench.solvers.loads import peaks as load_peaks
 from qrbench.solvers.mechanism import Mechanism, MechanismError
+from qrbench.solvers.section import STRESSES, load_section, stress_columns
 from qrbench.solvers.signal import spectrum
 
 
@@ -216,12 +217,15 @@ def cmd_run(args) -> int:
 
 TRACE_COLUMNS = ("t", "v_tip", "x1")  # run --out: the tip's history and the joint's place
 LOADS_TRACE = TRACE_COLUMNS + tuple(LOADS)  # run --loads --out: and the loads at each sample
+STRESS_TRACE = LOADS_TRACE + tuple(STRESSES)  # and the stresses, for a case with a section
 SPECTRUM_COLUMNS = ("f_hz", "amplitude")  # run --spectrum
 
 
 def _run(args, report) -> int:
-    headers = (LOADS_TRACE, TRACE_COLUMNS) if args.loads else (TRACE_COLUMNS, LOADS_TRACE)
-    check_outputs(Output(args.out, *headers), Output(args.spectrum, SPECTRUM_COLUMNS),
+    section = load_section(case_file(args.case)) if args.loads else None
+    header = (STRESS_TRACE if section else LOADS_TRACE) if args.loads else TRACE_COLUMNS
+    alike = tuple(h for h in (TRACE_COLUMNS, LOADS_TRACE, STRESS_TRACE) if h != header)
+    check_outputs(Output(args.out, header, alike), Output(args.spectrum, SPECTRUM_COLUMNS),
                   Output(args.plot), Output(args.animate), inputs=(case_file(args.case),))
     if args.out or args.spectrum:
         import pandas  # noqa: F401 - loaded before the run, so a Ctrl-C'd run ends at once
@@ -270,7 +274,8 @@ def _run(args, report) -> int:
             except ValueError as exc:  # a magnification past what can be drawn
                 raise UsageError(f"--animate: {exc}") from None
     if args.out:
-        atomic_write_table(args.out, trace(sol.t, sol.v_tip, sol.x1, sol.loads, args.loads))
+        table = trace(sol.t, sol.v_tip, sol.x1, sol.loads, args.loads)
+        atomic_write_table(args.out, stress_columns(section, table) if section else table)
     if args.spectrum and sol.t.size >= 4:
         f_hz, amp = spectrum(sol.t, sol.v_tip)
         atomic_write_table(args.spectrum, dict(zip(SPECTRUM_COLUMNS, (f_hz, amp), strict=True)))
@@ -299,6 +304,9 @@ def _run(args, report) -> int:
     if args.loads:
         summary.update({"loads": NOT_REPORTED} if sol.loads is None else
                        {**load_peaks(sol.loads), "loads_s": sol.loads_s})  # fmt: skip
+        if section and "max_abs_M_max" in summary:
+            summary.update(max_abs_sigma=section.stress(summary["max_abs_M_max"]),
+                           sigma_margin=section.margin(summary["max_abs_M_max"]))
     if estimate is not None:
         summary.update(estimate.as_dict())
     # a diverged run's peak is the bound it passed (the value that passed it is no number)

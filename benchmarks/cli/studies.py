@@ -3,6 +3,7 @@ and ``report``."""
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -147,6 +148,7 @@ def cmd_sweep(args) -> int:
     if limits and len(varied) != 1:
         raise UsageError(f"--safe-below: needs a sweep over one field; this one varies "
                          f"{len(varied)} ({', '.join(varied) or 'none'})")  # fmt: skip
+    moments = _as_moments(limits, args.case)  # bad input is refused before the sweep
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
     print(f"{_points_done(frame, args.param)} in {out}")
@@ -161,7 +163,7 @@ def cmd_sweep(args) -> int:
         shown = ", ".join(f"{name} <= {limit:g} {_limit_unit(name, mech)}"
                           for name, limit in limits.items())  # fmt: skip
         print(f"safe (completed, last revolution's {shown}) at "
-              f"{field_label(field, mech.units)}: {sweep_safe_zones(frame, field, limits)}")
+              f"{field_label(field, mech.units)}: {sweep_safe_zones(frame, field, moments)}")
     beyond = _beyond_range(frame, args.param)
     if beyond:
         print(beyond, file=sys.stderr)
@@ -176,10 +178,29 @@ def _varied(params: list[str]) -> list[str]:
     return [k for k in points[0] if len({p[k] for p in points}) > 1]
 
 
+def _as_moments(limits: dict[str, float], case: str) -> dict[str, float]:
+    """The limits with a stress limit as the moment limit Z sigma of the case's section (a
+    case without a [section] table is refused)."""
+    from qrbench.solvers.section import load_section
+
+    if "sigma" not in limits:
+        return limits
+    section = load_section(case_file(case))
+    if section is None:
+        raise UsageError(f"--safe-below sigma: {case} has no [section] table (its section "
+                         "modulus Z, or c and I), so no stress; limit M instead")  # fmt: skip
+    out = {name: limit for name, limit in limits.items() if name != "sigma"}
+    out["M"] = min(out.get("M", math.inf), section.Z * limits["sigma"])
+    return out
+
+
 def _limit_unit(name: str, mech) -> str:
     from qrbench.solvers.loads import unit
+    from qrbench.solvers.section import STRESS_UNITS
 
-    return mech.length_unit if name == "v_tip" else unit({"M": "M_max"}.get(name, name), mech.units)
+    if name in ("v_tip", "sigma"):
+        return mech.length_unit if name == "v_tip" else STRESS_UNITS[mech.units]
+    return unit({"M": "M_max"}.get(name, name), mech.units)
 
 
 def _load_peak(frame, params: list[str], mech) -> str:

@@ -168,9 +168,10 @@ def run_point(case: str, mech: Mechanism, solver: str, grid: str, dt: float,
 
 
 # what a sweep's safe band may limit (``sweep --safe-below NAME=LIMIT``): the last
-# revolution's largest tip deflection, bending moment along the rod and joint force
+# revolution's largest tip deflection, bending moment along the rod and joint force, and
+# the stress M / Z where the case gives its section (``solvers.section``)
 LIMITED = {"v_tip": "max_abs_v_tip_last_rev", "M": "max_abs_M_max_last_rev",
-           "R_J": "max_abs_R_J_last_rev"}  # fmt: skip
+           "R_J": "max_abs_R_J_last_rev", "sigma": "max_abs_M_max_last_rev"}  # fmt: skip
 
 
 def load_peaks(loads: Loads | None) -> dict:
