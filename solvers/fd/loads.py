@@ -20,14 +20,25 @@ from qrbench.solvers.mechanism import Mechanism
 STENCIL = 5  # points a derivative is taken from: a quartic through them
 
 
+def derivatives(x: np.ndarray, v: np.ndarray, at: np.ndarray, k: int) -> np.ndarray:
+    """The k-th derivative at each point of ``at`` of the polynomial through the STENCIL
+    points of (x, v) nearest to it (all of them, if fewer), in one batched solve."""
+    at = np.asarray(at, float)
+    near = np.argsort(np.abs(x[None, :] - at[:, None]), axis=1, kind="stable")[:, :STENCIL]
+    size = near.shape[1]
+    if k >= size:
+        return np.zeros(at.size)
+    offset = x[near] - at[:, None]
+    scale = np.max(np.abs(offset), axis=1)
+    scale[scale == 0.0] = 1.0
+    powers = (offset / scale[:, None])[..., None] ** np.arange(size)
+    coef = np.linalg.solve(powers, v[near][..., None])[..., 0]
+    return math.factorial(k) * coef[:, k] / scale**k
+
+
 def derivative(x: np.ndarray, v: np.ndarray, at: float, k: int) -> float:
-    """The k-th derivative at ``at`` of the polynomial through the STENCIL points of (x, v)
-    nearest to it (all of them, if fewer)."""
-    near = np.argsort(np.abs(x - at), kind="stable")[:STENCIL]
-    scale = float(np.max(np.abs(x[near] - at))) or 1.0
-    u = (x[near] - at) / scale
-    coef = np.linalg.solve(np.vander(u, near.size, increasing=True), v[near])
-    return math.factorial(k) * coef[k] / scale**k if k < near.size else 0.0
+    """``derivatives`` at the one point ``at``."""
+    return float(derivatives(x, v, np.array([at]), k)[0])
 
 
 def nodal_loads(mech: Mechanism, t: np.ndarray, x_snap: np.ndarray,
@@ -55,7 +66,7 @@ def nodal_loads(mech: Mechanism, t: np.ndarray, x_snap: np.ndarray,
         # the joint twice where a node sits on it: every row has a point more than the nodes
         joint = np.full(width - int(left.sum() + right.sum()), x1)
         x_out[p] = np.r_[x[left], joint, x[right]]
-        M_out[p] = np.r_[[mech.EI * derivative(x_a, v_a, at, 2) for at in x[left]],
+        M_out[p] = np.r_[mech.EI * derivatives(x_a, v_a, x[left], 2),
                          np.full(joint.size, M_J[p]),
-                         [mech.EI * derivative(x_b, v_b, at, 2) for at in x[right]]]
+                         mech.EI * derivatives(x_b, v_b, x[right], 2)]  # fmt: skip
     return assembled(mech, t, x_out, M_out, M_J, R_J, R_O, F_B, slope)
