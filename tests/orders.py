@@ -3,6 +3,8 @@ per method with its expected rate as data, errors on a ladder of h, and a log-lo
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from qrbench.solvers import overhang
@@ -102,6 +104,7 @@ class LoadOrder:
     reference = ("fem", "48,36", 40000)
 
     @staticmethod
+    @functools.cache  # the reference, once for every method's class
     def run(mech, solver: str, grid: str, steps: int):
         """(tip values, loads) of a run of ``steps`` steps (rounded to a multiple of the
         count of load times) over half a revolution, at the load times."""

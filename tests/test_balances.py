@@ -77,8 +77,9 @@ def residuals(name: str, grid: str, steps: int, profiles: int = PROFILES) -> dic
 
 
 @pytest.mark.parametrize(("name", "coarse", "fine", "within"), [
-    ("fem", ("8,6", 6000), ("32,24", 12000), 2e-4),
-    ("galerkin", ("4", 6000), ("12", 12000), 5e-4),
+    ("fem", ("8,6", 6000, PROFILES), ("32,24", 12000, PROFILES), 2e-4),
+    # galerkin's loads cost far more a sample than fem's: half the profiles
+    ("galerkin", ("4", 6000, PROFILES // 2), ("12", 12000, PROFILES // 2), 5e-4),
 ])  # fmt: skip
 def test_the_balances_hold_to_the_discretisation_and_the_power_balance_converges(
         name, coarse, fine, within):  # fmt: skip

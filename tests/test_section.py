@@ -79,18 +79,20 @@ def test_a_bad_section_is_one_line_before_the_run(tmp_path, capsys):
 
 
 def test_a_sweeps_stress_limit_is_the_moment_limit_of_its_section(sectioned, tmp_path, capsys):
-    """``--safe-below sigma=S`` gives the band of ``M=Z S``; a case without a section is
-    refused in one line."""
+    """``--safe-below sigma=S`` gives the band of the moment limit Z S over the sweep's rows;
+    a case without a section is refused in one line, before any point runs."""
+    from qrbench.reports.studies import sweep_safe_zones
+
+    out = tmp_path / "s.csv"
     args = ["sweep", "--case", str(sectioned), "--solver", "galerkin", "--grid", "2", "--dt",
-            "5e-5", "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out",
-            str(tmp_path / "s.csv")]  # fmt: skip
-    Z = load_section(sectioned).Z
-    assert main([*args, "--safe-below", "sigma=2e6"]) == 0
+            "5e-5", "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out", str(out)]
+    assert main([*args, "--safe-below", "sigma=1.5e7"]) == 0
     by_stress = capsys.readouterr().out.strip().splitlines()[-1]
-    assert main([*args, "--safe-below", f"M={2e6 * Z!r}"]) == 0
-    by_moment = capsys.readouterr().out.strip().splitlines()[-1]
-    assert by_stress.startswith("safe (completed, last revolution's sigma <= 2e+06 Pa)")
-    assert by_stress.split(": ")[-1] == by_moment.split(": ")[-1]
+    band = sweep_safe_zones(pd.read_csv(out), "theta_dot", {"M": 1.5e7 * load_section(sectioned).Z})
+    assert band not in ("none", "60-140")  # the limit falls inside the range
+    assert by_stress == ("safe (completed, last revolution's sigma <= 1.5e+07 Pa) at "
+                         f"theta_dot [rad/s]: {band}")  # fmt: skip
     plain = [a if a != str(sectioned) else "S1" for a in args]
-    assert main([*plain[:-1], str(tmp_path / "t.csv"), "--safe-below", "sigma=2e6"]) == 2
+    assert main([*plain[:-1], str(tmp_path / "t.csv"), "--safe-below", "sigma=1.5e7"]) == 2
     assert "--safe-below sigma: S1 has no [section] table" in capsys.readouterr().err
+    assert not (tmp_path / "t.csv").exists()
