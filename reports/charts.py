@@ -14,6 +14,7 @@ from qrbench.pictures import pyplot, save_figure
 from qrbench.solvers.loads import unit as load_unit
 from qrbench.solvers.mechanism import Mechanism, field_label
 from qrbench.solvers.overhang import first_frequency
+from qrbench.solvers.section import STRESS_UNITS, Section
 from qrbench.studies.sweep import SWEEPABLE
 
 # the loads a sweep's chart draws below the tip, by their sweep column (``sweep.load_peaks``)
@@ -116,17 +117,20 @@ def chart_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | N
 
 
 def draw_sweep(frame: pd.DataFrame, path: Path, title: str, unit: str,
-               mech: Mechanism | None = None) -> Path:  # fmt: skip
+               mech: Mechanism | None = None, section: Section | None = None) -> Path:
     """A sweep's chart (``sweep_figure``) as PNG."""
-    return save_figure(sweep_figure(frame, title, unit, mech), path, dpi=90, tight=True)
+    figure = sweep_figure(frame, title, unit, mech, section)
+    return save_figure(figure, path, dpi=90, tight=True)
 
 
-def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None):
+def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | None = None,
+                 section: Section | None = None):  # fmt: skip
     """A sweep's max |v_tip| over the whole run (the start-up transient included) and over
     its last revolution against the swept field, each diverged or failed point a red cross
     on the axis, and below, where the method reports loads, the last revolution's largest
-    bending moment and joint force (``SWEEP_LOADS``); over two fields, the last revolution's
-    tip peak as a colour map."""
+    bending moment (with the case's ``section``, its stress on the right-hand axis) and
+    joint force (``SWEEP_LOADS``); over two fields, the last revolution's tip peak as a
+    colour map."""
     params = swept_fields(frame)
     frame = frame.sort_values(params[::-1])
     units = frame["units"].iloc[0] if "units" in frame and not frame.empty else ""
@@ -154,6 +158,10 @@ def sweep_figure(frame: pd.DataFrame, title: str, unit: str, mech: Mechanism | N
             panel.semilogy(loaded[p], loaded[column], "-o", ms=3, lw=1,
                            label=f"{what}, last revolution")  # fmt: skip
             panel.set_ylabel(f"{what} [{load_unit(name, units)}]")
+            if section is not None and name == "M_max":
+                stress = panel.secondary_yaxis("right", functions=(
+                    lambda m: m / section.Z, lambda s: s * section.Z))  # fmt: skip
+                stress.set_ylabel(f"max |sigma| = M / Z [{STRESS_UNITS.get(units, '')}]")
         if mech is not None and p == "theta_dot":
             mark_speeds(axes, frame[p], speed_marks(frame, mech))
         axes[-1].set_xlabel(field_label(p, units))

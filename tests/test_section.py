@@ -84,15 +84,17 @@ def test_a_sweeps_stress_limit_is_the_moment_limit_of_its_section(sectioned, tmp
     from qrbench.reports.studies import sweep_safe_zones
 
     out = tmp_path / "s.csv"
-    args = ["sweep", "--case", str(sectioned), "--solver", "galerkin", "--grid", "2", "--dt",
-            "5e-5", "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out", str(out)]
+    args = ["sweep", "--case", str(sectioned), "--solver", "fem", "--grid", "4,3", "--dt",
+            "5e-5", "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out", str(out),
+            "--workers", "1"]  # fmt: skip
     assert main([*args, "--safe-below", "sigma=1.5e7"]) == 0
     by_stress = capsys.readouterr().out.strip().splitlines()[-1]
     band = sweep_safe_zones(pd.read_csv(out), "theta_dot", {"M": 1.5e7 * load_section(sectioned).Z})
     assert band not in ("none", "60-140")  # the limit falls inside the range
     assert by_stress == ("safe (completed, last revolution's sigma <= 1.5e+07 Pa) at "
                          f"theta_dot [rad/s]: {band}")  # fmt: skip
-    plain = [a if a != str(sectioned) else "S1" for a in args]
-    assert main([*plain[:-1], str(tmp_path / "t.csv"), "--safe-below", "sigma=1.5e7"]) == 2
+    plain = ["S1" if a == str(sectioned) else str(tmp_path / "t.csv") if a == str(out) else a
+             for a in args]
+    assert main([*plain, "--safe-below", "sigma=1.5e7"]) == 2
     assert "--safe-below sigma: S1 has no [section] table" in capsys.readouterr().err
     assert not (tmp_path / "t.csv").exists()

@@ -504,6 +504,15 @@ def test_the_sweep_chart_draws_every_completed_point_and_crosses_the_others():
         (line,) = [ln for ln in panel.get_lines() if "last revolution" in ln.get_label()]
         assert list(line.get_xdata()) == loaded
         assert list(line.get_ydata()) == [factor * s for s in loaded]
+    from qrbench.solvers.section import Section
+
+    figure = sweep_figure(frame, "S0", "m", mech, Section(Z=2e-5))
+    figure.canvas.draw()  # a secondary axis takes its limits when drawn
+    with_stress = figure.axes[1]
+    (stress,) = with_stress.child_axes  # the moment panel's right-hand axis
+    assert stress.get_ylabel() == "max |sigma| = M / Z [Pa]"
+    assert np.allclose(stress.get_ylim(), np.array(with_stress.get_ylim()) / 2e-5)
+    assert not moment.child_axes  # no section: moments only
     two = frame.assign(r=np.where(speeds < 500.0, 0.01, 0.02))  # over two fields: the map only
     assert len(sweep_figure(two, "S0", "m", mech).axes) == 2  # the map and its colour bar
 
@@ -515,8 +524,9 @@ def test_sweep_prints_its_peak_loads_and_the_safe_band_and_refuses_a_bad_limit(t
     from qrbench.reports.studies import sweep_safe_zones
 
     out = tmp_path / "s.csv"
-    args = ["sweep", "--case", "S0", "--solver", "galerkin", "--grid", "2", "--dt", "5e-5",
-            "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out", str(out)]
+    args = ["sweep", "--case", "S0", "--solver", "fem", "--grid", "4,3", "--dt", "5e-5",
+            "--revolutions", "1", "--param", "theta_dot=60:140:40", "--out", str(out),
+            "--workers", "1"]  # fmt: skip
     assert main([*args, "--safe-below", "M=40", "--safe-below", "v_tip=1"]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     frame = pd.read_csv(out)

@@ -137,6 +137,7 @@ def cmd_sweep(args) -> int:
     from qrbench.reports.charts import draw_sweep
     from qrbench.reports.studies import sweep_safe_zones
     from qrbench.solvers.mechanism import field_label
+    from qrbench.solvers.section import load_section
     from qrbench.studies.sweep import run_sweep
 
     out = Path(args.out)
@@ -148,13 +149,14 @@ def cmd_sweep(args) -> int:
     if limits and len(varied) != 1:
         raise UsageError(f"--safe-below: needs a sweep over one field; this one varies "
                          f"{len(varied)} ({', '.join(varied) or 'none'})")  # fmt: skip
-    moments = _as_moments(limits, args.case)  # bad input is refused before the sweep
+    section = load_section(case_file(args.case))  # a bad one is refused before the sweep
+    moments = _as_moments(limits, args.case, section)
     frame = run_sweep(out, args.case, args.solver, args.grid, args.dt, args.revolutions,
                       args.param, args.scheduler, args.restart, args.workers)  # fmt: skip
     print(f"{_points_done(frame, args.param)} in {out}")
     if args.chart:
         title = f"{mech.name or args.case} {args.solver} {args.grid}, dt {args.dt:g} s: sweep"
-        draw_sweep(frame, Path(args.chart), title, mech.length_unit, mech)
+        draw_sweep(frame, Path(args.chart), title, mech.length_unit, mech, section)
     for line in (_peak(frame, args.param, mech.length_unit), _load_peak(frame, args.param, mech)):
         if line:
             print(line)
@@ -178,14 +180,11 @@ def _varied(params: list[str]) -> list[str]:
     return [k for k in points[0] if len({p[k] for p in points}) > 1]
 
 
-def _as_moments(limits: dict[str, float], case: str) -> dict[str, float]:
-    """The limits with a stress limit as the moment limit Z sigma of the case's section (a
-    case without a [section] table is refused)."""
-    from qrbench.solvers.section import load_section
-
+def _as_moments(limits: dict[str, float], case: str, section) -> dict[str, float]:
+    """The limits with a stress limit as the moment limit Z sigma of the case's ``section``
+    (a case without a [section] table is refused)."""
     if "sigma" not in limits:
         return limits
-    section = load_section(case_file(case))
     if section is None:
         raise UsageError(f"--safe-below sigma: {case} has no [section] table (its section "
                          "modulus Z, or c and I), so no stress; limit M instead")  # fmt: skip
