@@ -206,10 +206,11 @@ def _quantities(c: Context) -> tuple[str, str]:
     loads = [m for m in searched_metrics(c.searched) if m != "tip"]
     if c.tta.empty or not loads:  # a bench that searched the tip alone (bench --quick)
         return QUANTITIES_TEXT, ""
-    parts = [html_table(winners(c.frame, c.searched))]
+    by_metric = {"tip": c.tta, **{m: time_to_accuracy_of(c.frame, c.searched, m) for m in loads}}
+    parts = [html_table(winners(by_metric))]
     for metric in loads:
         parts.append(f"<h3>{html.escape(QUANTITIES[metric])}</h3>")
-        parts.append(html_table(time_to_accuracy_of(c.frame, c.searched, metric)[FOUND]))
+        parts.append(html_table(by_metric[metric][FOUND]))
         ok = completed(as_metric(c.frame, metric))
         for case in sorted(ok["case"].unique()):
             titles: dict[str, str] = {}

@@ -48,22 +48,22 @@ def searched_metrics(searched: pd.DataFrame) -> list[str]:
     return [m for m in QUANTITIES if m in held]
 
 
-def winners(frame: pd.DataFrame, searched: pd.DataFrame) -> pd.DataFrame:
-    """Per case and target, the cheapest method found for each quantity searched (with its
-    cost), and whether the winner changes from the tip's."""
-    tables = {m: time_to_accuracy_of(frame, searched, m) for m in searched_metrics(searched)}
+def winners(by_metric: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Per case and target, the cheapest method found for each quantity of ``by_metric``
+    (its time-to-accuracy table, ``time_to_accuracy_of``; the tip's among them), with its cost, and
+    whether the winner changes from the tip's."""
     rows = []
-    tables["tip"] = tables["tip"].sort_values(["case", "target"])
-    for case, target in tables["tip"][["case", "target"]].drop_duplicates().itertuples(index=False):
+    tip = by_metric["tip"].sort_values(["case", "target"])
+    for case, target in tip[["case", "target"]].drop_duplicates().itertuples(index=False):
         row: dict = {"case": case, "target error": f"{target:.2%}"}
         first = {}
-        for metric, table in tables.items():
+        for metric, table in by_metric.items():
             g = table[(table["case"] == case) & (table["target"] == target)]
             ok = g.dropna(subset=["cost_s"]).sort_values("cost_s")
             first[metric] = ok["solver"].iloc[0] if not ok.empty else None
             row[QUANTITIES[metric]] = (f"{first[metric]} ({ok['cost_s'].iloc[0] * 1e3:.3g} ms)"
                                        if first[metric] else "none reached")  # fmt: skip
-        others = [QUANTITIES[m] for m in tables
+        others = [QUANTITIES[m] for m in by_metric
                   if m != "tip" and first[m] and first["tip"] and first[m] != first["tip"]]
         row["winner changes"] = ", ".join(others) or "no"
         rows.append(row)

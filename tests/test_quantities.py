@@ -13,7 +13,12 @@ import pytest
 
 from qrbench.harness.references import FLOOR, JUDGED_LOADS, METRICS, judge
 from qrbench.records.store import load_results, load_search
-from qrbench.reports.quantities import QUANTITIES, time_to_accuracy_of, winners
+from qrbench.reports.quantities import (
+    QUANTITIES,
+    searched_metrics,
+    time_to_accuracy_of,
+    winners,
+)
 
 
 def _reference() -> dict:
@@ -98,7 +103,8 @@ def test_the_time_to_accuracy_and_its_winner_per_quantity(bench):
     frame, searched = load_results(out), load_search(out)
     assert f"by the error of the {QUANTITIES['moment']}" in stdout
     assert "not searched: fdm-fixed (fdm-fixed reports no loads" in stdout
-    table = winners(frame, searched)
+    table = winners({m: time_to_accuracy_of(frame, searched, m)
+                     for m in searched_metrics(searched)})
     assert len(table) == 1  # one case, one target
     cheapest = {}
     for metric, name in QUANTITIES.items():

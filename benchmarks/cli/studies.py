@@ -16,10 +16,8 @@ from qrbench.solvers.base import PeriodicStepper
 
 
 def cmd_bench(args) -> int:
-    import pandas as pd
-
     from qrbench.api import full_bench
-    from qrbench.harness.references import METRICS
+    from qrbench.reports.quantities import searched_metrics
     from qrbench.records.store import BusyError, load_search
     from qrbench.reports.build import build
 
@@ -39,9 +37,8 @@ def cmd_bench(args) -> int:
     print(f"{done['runs']} runs ({done['measured']} measured, {done['runs'] - done['measured']} "
           f"reused); {len(done['frame'])} rows in {out / 'results.csv'}; report {report}")
     searched = load_search(out)
-    for metric in METRICS:  # each quantity this folder's searches are for
-        if metric in set(searched.get("metric", pd.Series(["tip"]))):
-            print(_cheapest(done["frame"], searched, out, metric), end="")
+    for metric in searched_metrics(searched):
+        print(_cheapest(done["frame"], searched, out, metric), end="")
     return 0
 
 
