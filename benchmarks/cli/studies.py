@@ -17,9 +17,9 @@ from qrbench.solvers.base import PeriodicStepper
 
 def cmd_bench(args) -> int:
     from qrbench.api import full_bench
-    from qrbench.reports.quantities import searched_metrics
     from qrbench.records.store import BusyError, load_search
     from qrbench.reports.build import build
+    from qrbench.reports.quantities import searched_metrics
 
     out = Path(args.out)
     if not args.no_report:  # the report's page replaces only one qrbench wrote
@@ -202,44 +202,37 @@ def _limit_unit(name: str, mech) -> str:
 def _load_peak(frame, params: list[str], mech) -> str:
     """The largest last-revolution bending moment and joint force among the study's
     completed points whose method reports loads, and where each is; or why there are none."""
-    from qrbench.records.identity import point_key
     from qrbench.solvers.loads import unit
-    from qrbench.studies.sweep import grid_points
 
-    asked = {point_key(p) for p in grid_points(params)}
     if frame.empty or "loads" not in frame:
         return ""
-    done = frame[frame["key"].isin(asked) & (frame["status"] == "completed")]
+    rows, points = _study_rows(frame, params)
+    done = rows[rows["status"] == "completed"]
     loaded = done[done["loads"] == "reported"]
     if loaded.empty:
         return "" if done.empty else "loads: not reported by this method at these settings"
-    names = sorted(grid_points(params)[0])
     parts = []
     for column, what, name in (("max_abs_M_max_last_rev", "max |M|", "M_max"),
                                ("max_abs_R_J_last_rev", "max |R_J|", "R_J")):  # fmt: skip
         top = loaded.loc[loaded[column].idxmax()]
-        at = ", ".join(f"{n} = {top[n]:.6g}" for n in names)
-        parts.append(f"{what} {top[column]:.4g} {unit(name, mech.units)} at {at}")
+        parts.append(f"{what} {top[column]:.4g} {unit(name, mech.units)} at "
+                     f"{_at(top, points)}")
     return f"peak loads over the last revolution: {'; '.join(parts)}"
 
 
 def _beyond_range(frame, params: list[str]) -> str:
     """A warning naming the study's points whose deflection passed the small-deflection
     model's range (``beyond_model_range``), or "" when none did."""
-    from qrbench.records.identity import point_key
     from qrbench.solvers.driver import SMALL_DEFLECTION
-    from qrbench.studies.sweep import grid_points
 
     if frame.empty or "beyond_model_range" not in frame:
         return ""
-    asked = {point_key(p) for p in grid_points(params)}
-    mine = frame[frame["key"].isin(asked) & (frame["status"] != "failed")]
+    rows, points = _study_rows(frame, params)
+    mine = rows[rows["status"] != "failed"]
     over = mine[mine["beyond_model_range"].astype(str).str.lower() == "true"]
     if over.empty:
         return ""
-    names = sorted(grid_points(params)[0])
-    where = ", ".join(" ".join(f"{n} = {r[n]:.6g}" for n in names)
-                      for r in over.head(3).to_dict("records"))  # fmt: skip
+    where = ", ".join(_at(r, points, " ") for r in over.head(3).to_dict("records"))
     more = f" and {len(over) - 3} more" if len(over) > 3 else ""
     return (f"qrbench: {len(over)} of {len(mine)} points passed {SMALL_DEFLECTION:.0%} of L, "
             f"beyond the small-deflection model's range ({where}{more}): their numbers are "
@@ -250,19 +243,13 @@ def _peak(frame, params: list[str], unit: str) -> str:
     """The largest last-revolution tip amplitude among the study's completed points, and
     where it is (what a sweep is run to find); at the edge of a swept range, it says the
     peak may lie beyond."""
-    from qrbench.records.identity import point_key
-    from qrbench.studies.sweep import grid_points
-
-    points = grid_points(params)
-    asked = {point_key(p) for p in points}
-    if frame.empty:
-        return ""
-    done = frame[frame["key"].isin(asked) & (frame["status"] == "completed")]
+    rows, points = _study_rows(frame, params)
+    done = rows[rows["status"] == "completed"] if not rows.empty else rows
     if done.empty:
         return ""
     top = done.loc[done["max_abs_v_tip_last_rev"].idxmax()]
     names = sorted(points[0])
-    at = ", ".join(f"{n} = {top[n]:.6g}" for n in names)
+    at = _at(top, points)
     edges = [n for n in names if len({p[n] for p in points}) > 2
              and top[n] in (min(p[n] for p in points), max(p[n] for p in points))]  # fmt: skip
     beyond = (f"; at the edge of the swept {', '.join(edges)}: the peak may lie beyond"
@@ -274,13 +261,26 @@ def _peak(frame, params: list[str], unit: str) -> str:
 def _points_done(frame, params: list[str]) -> str:
     """How many of the points the study asked for are in the file, and how many of those
     failed or diverged (a file may also hold points of an earlier, wider range)."""
+    mine, points = _study_rows(frame, params)
+    failed = int((mine["status"] != "completed").sum()) if not mine.empty else 0
+    return f"{len(mine)} of {len(points)} points ({failed} failed or diverged)"
+
+
+def _study_rows(frame, params: list[str]):
+    """(the file's rows of the points the study asks for, those points): a file may also
+    hold points of an earlier, wider range."""
     from qrbench.records.identity import point_key
     from qrbench.studies.sweep import grid_points
 
-    asked = {point_key(p) for p in grid_points(params)}
-    mine = frame[frame["key"].isin(asked)] if not frame.empty else frame
-    failed = int((mine["status"] != "completed").sum()) if not mine.empty else 0
-    return f"{len(mine)} of {len(asked)} points ({failed} failed or diverged)"
+    points = grid_points(params)
+    if frame.empty:
+        return frame, points
+    return frame[frame["key"].isin({point_key(p) for p in points})], points
+
+
+def _at(row, points: list[dict], between: str = ", ") -> str:
+    """Where a row's point is: each swept field's value, 'theta_dot = 140'."""
+    return between.join(f"{n} = {row[n]:.6g}" for n in sorted(points[0]))
 
 
 def cmd_floquet(args) -> int:
